@@ -1,0 +1,197 @@
+"""Flight plans: .plan/KML/GPX read back with real parsers, coordinates checked against the grid."""
+
+from __future__ import annotations
+
+import json
+import warnings
+import xml.etree.ElementTree as ET
+
+import gpxpy
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pyproj import Transformer
+
+from fusion.grid import Grid
+from missionlog.errors import InputError
+from missionlog.export import flightplan as fp
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")  # fastkml warns that lxml is missing (pretty print only)
+    import fastkml
+
+GRID = Grid(rows=6, cols=8, cell_size_m=100.0, origin_east_m=-11728503.8199, origin_north_m=4859535.223)
+PATH_CELLS = [(2, 1), (2, 2), (2, 2), (2, 3), (3, 3), (4, 3), (4, 2)]
+KML = "{http://www.opengis.net/kml/2.2}"
+
+
+def _lonlat(row: float, col: float) -> tuple[float, float]:
+    """Independent lon/lat of a cell centre: the affine map by hand, then pyproj EPSG:3857 -> 4326."""
+    east = -11728503.8199 + 100.0 * col
+    north = 4859535.223 - 100.0 * row
+    lon, lat = Transformer.from_crs("EPSG:3857", "EPSG:4326", always_xy=True).transform(east, north)
+    return float(lon), float(lat)
+
+
+def _path(**kw) -> fp.FlightPath:
+    return fp.build_flight_path(GRID, PATH_CELLS, name="test", target_cell=(4, 5), **kw)
+
+
+def test_dedupe_drops_stays_only() -> None:
+    idx = fp.dedupe_cells(np.array(PATH_CELLS))
+    assert idx.tolist() == [0, 1, 3, 4, 5, 6]
+
+
+def test_merge_straight_keeps_corners() -> None:
+    idx = fp.merge_straight_runs(np.array(PATH_CELLS))
+    # (2,1)->(2,3) east, corner at (2,3), (2,3)->(4,3) south, corner at (4,3), then west to (4,2)
+    assert np.array(PATH_CELLS)[idx].tolist() == [[2, 1], [2, 3], [4, 3], [4, 2]]
+
+
+def test_merge_straight_keeps_reversal() -> None:
+    cells = np.array([(0, 0), (0, 1), (0, 2), (0, 1), (0, 0)])
+    assert cells[fp.merge_straight_runs(cells)].tolist() == [[0, 0], [0, 2], [0, 0]]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.sampled_from([(-1, 0), (1, 0), (0, -1), (0, 1), (0, 0)]), min_size=0, max_size=40))
+def test_merge_straight_reconstructs_path(moves: list[tuple[int, int]]) -> None:
+    """Property: re-expanding the merged waypoints along straight legs gives the deduplicated path."""
+    cells = np.cumsum(np.array([(0, 0), *moves]), axis=0)
+    dedup = cells[fp.dedupe_cells(cells)]
+    merged = cells[fp.merge_straight_runs(cells)]
+    expanded = [merged[0]]
+    for a, b in zip(merged[:-1], merged[1:], strict=True):
+        d = b - a
+        n = int(np.abs(d).sum())
+        assert (d == 0).any()  # every leg is axis-aligned
+        for k in range(1, n + 1):
+            expanded.append(a + d // n * k)
+    assert np.array(expanded).tolist() == dedup.tolist()
+
+
+def test_build_path_coordinates_match_grid() -> None:
+    path = _path()
+    assert path.cells.tolist() == [[2, 1], [2, 2], [2, 3], [3, 3], [4, 3], [4, 2]]
+    for (r, c), lon, lat in zip(path.cells, path.lon_deg, path.lat_deg, strict=True):
+        elon, elat = _lonlat(r, c)
+        assert lon == pytest.approx(elon, abs=1e-9)
+        assert lat == pytest.approx(elat, abs=1e-9)
+    assert path.target_lon_lat == pytest.approx(_lonlat(4, 5), abs=1e-9)
+    # outline: closed ring through the outer corners of the grid
+    assert np.allclose(path.area_lon_lat[0], path.area_lon_lat[-1])
+    assert path.area_lon_lat[0] == pytest.approx(_lonlat(-0.5, -0.5), abs=1e-9)
+
+
+def test_build_path_rejects_bad_input() -> None:
+    with pytest.raises(InputError, match=r"^cells\[1\]"):
+        fp.build_flight_path(GRID, [(0, 0), (6, 0)])
+    with pytest.raises(InputError, match=r"^cells"):
+        fp.build_flight_path(GRID, [])
+    with pytest.raises(InputError, match=r"^times_ns"):
+        fp.build_flight_path(GRID, [(0, 0), (0, 1)], times_ns=[1])
+
+
+@pytest.mark.parametrize("alt", [0.0, -5.0, float("nan"), float("inf"), 1e6, "high"])
+def test_bad_altitude(alt: object) -> None:
+    with pytest.raises(InputError, match=r"^altitude_m"):
+        fp.render_flightplan(_path(), "plan", altitude_m=alt)  # type: ignore[arg-type]
+
+
+def test_bad_format() -> None:
+    with pytest.raises(InputError, match=r"^format"):
+        fp.render_flightplan(_path(), "kmz")
+
+
+def _check_plan_schema(doc: dict) -> None:
+    """Structure of a QGroundControl Plan file (dev guide, 'Plan File Format')."""
+    assert set(doc) == {"fileType", "version", "groundStation", "mission", "geoFence", "rallyPoints"}
+    assert doc["fileType"] == "Plan" and doc["version"] == 1 and doc["groundStation"] == "QGroundControl"
+    mission = doc["mission"]
+    for key, typ in [("version", int), ("firmwareType", int), ("vehicleType", int), ("cruiseSpeed", float),
+                     ("hoverSpeed", float), ("items", list), ("plannedHomePosition", list),
+                     ("globalPlanAltitudeMode", int)]:
+        assert isinstance(mission[key], typ), key
+    assert mission["version"] == 2
+    assert len(mission["plannedHomePosition"]) == 3
+    for i, item in enumerate(mission["items"]):
+        assert item["type"] == "SimpleItem"
+        assert item["doJumpId"] == i + 1
+        assert isinstance(item["command"], int) and isinstance(item["frame"], int)
+        assert item["autoContinue"] is True
+        assert len(item["params"]) == 7
+        assert all(p is None or isinstance(p, (int, float)) for p in item["params"])
+    assert doc["geoFence"]["version"] == 2 and doc["geoFence"]["circles"] == []
+    for poly in doc["geoFence"]["polygons"]:
+        assert poly["inclusion"] is True and poly["version"] == 1
+        assert all(len(p) == 2 for p in poly["polygon"])
+    assert doc["rallyPoints"] == {"points": [], "version": 2}
+
+
+def test_plan_round_trip(tmp_path) -> None:
+    path = _path()
+    out = fp.write_flight_path(path, tmp_path / "f.plan", "plan", altitude_m=45.0)
+    doc = json.loads(out.read_text())
+    _check_plan_schema(doc)
+    items = doc["mission"]["items"]
+    assert [it["command"] for it in items] == [22] + [16] * 6 + [20]
+    assert [it["frame"] for it in items] == [3] * 7 + [2]
+    lat0, lon0 = _lonlat(2, 1)[1], _lonlat(2, 1)[0]
+    assert doc["mission"]["plannedHomePosition"] == pytest.approx([lat0, lon0, 0])
+    assert items[0]["params"][4:] == pytest.approx([lat0, lon0, 45.0])
+    for it, (r, c) in zip(items[1:-1], path.cells, strict=True):
+        lon, lat = _lonlat(r, c)
+        assert it["params"][4] == pytest.approx(lat, abs=1e-9)
+        assert it["params"][5] == pytest.approx(lon, abs=1e-9)
+        assert it["params"][6] == 45.0 and it["Altitude"] == 45.0 and it["AltitudeMode"] == 1
+    fence = doc["geoFence"]["polygons"][0]["polygon"]
+    lats = [p[0] for p in fence]
+    lons = [p[1] for p in fence]
+    assert min(lats) == pytest.approx(_lonlat(5.5, 0)[1], abs=1e-9)
+    assert max(lons) == pytest.approx(_lonlat(0, 7.5)[0], abs=1e-9)
+    assert not list(tmp_path.glob(".f.plan*"))  # no temporary left behind
+
+
+def test_kml_round_trip_fastkml_and_etree(tmp_path) -> None:
+    path = _path()
+    out = fp.write_flight_path(path, tmp_path / "f.kml", "kml", altitude_m=60.0)
+    text = out.read_text()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        k = fastkml.KML.from_string(text.encode())
+    doc = next(iter(k.features))
+    marks = {pm.name: pm for pm in doc.features}
+    assert set(marks) == {"Flight path", "Search area", "Start", "Target"}
+    coords = np.array(marks["Flight path"].geometry.coords)
+    assert coords.shape == (6, 3)
+    for (lon, lat, alt), (r, c) in zip(coords, path.cells, strict=True):
+        assert (lon, lat) == pytest.approx(_lonlat(r, c), abs=1e-7)
+        assert alt == 60.0
+    assert marks["Target"].geometry.coords[0][:2] == pytest.approx(_lonlat(4, 5), abs=1e-7)
+    assert marks["Start"].geometry.coords[0][:2] == pytest.approx(_lonlat(2, 1), abs=1e-7)
+    root = ET.fromstring(text)
+    assert root.find(f"{KML}Document/{KML}Placemark/{KML}LineString/{KML}altitudeMode").text == "relativeToGround"
+
+
+def test_gpx_round_trip_gpxpy(tmp_path) -> None:
+    t0 = 1_700_000_000_000_000_000
+    times = [t0 + i * 2_000_000_000 for i in range(len(PATH_CELLS))]
+    path = _path(times_ns=times)
+    out = fp.write_flight_path(path, tmp_path / "f.gpx", "gpx", altitude_m=30.0)
+    g = gpxpy.parse(out.read_text())
+    assert len(g.tracks) == 1 and len(g.tracks[0].segments) == 1
+    pts = g.tracks[0].segments[0].points
+    assert len(pts) == 6
+    kept_times = [times[i] for i in [0, 1, 3, 4, 5, 6]]
+    for p, (r, c), t in zip(pts, path.cells, kept_times, strict=True):
+        lon, lat = _lonlat(r, c)
+        assert p.longitude == pytest.approx(lon, abs=1e-7)
+        assert p.latitude == pytest.approx(lat, abs=1e-7)
+        assert p.elevation == 30.0
+        assert p.time.timestamp() == pytest.approx(t / 1e9, abs=1e-6)
+    names = {w.name: w for w in g.waypoints}
+    assert set(names) == {"Start", "Target"}
+    assert (names["Target"].longitude, names["Target"].latitude) == pytest.approx(_lonlat(4, 5), abs=1e-7)
+    # ~100 m legs (Web Mercator cells are 100 m in projected units, ~77 m on the ground at 40 N)
+    assert g.length_2d() == pytest.approx(5 * 100 * np.cos(np.radians(39.94)), rel=0.01)
