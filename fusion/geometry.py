@@ -1,0 +1,78 @@
+"""Plane geometry of sketches: convex hull, area, centroid, area-preserving vertex reduction.
+
+Pure numpy on (N, 2) arrays in any Cartesian axes; "counter-clockwise" refers to those axes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull (H, 2) of points (N, 2), counter-clockwise in the given axes, no repeats.
+
+    Andrew's monotone chain; collinear points are dropped, so a degenerate input gives fewer
+    than three vertices.
+    """
+    pts = np.unique(np.asarray(points, dtype=float), axis=0)  # sorted by x, then y
+    if len(pts) <= 2:
+        return pts
+    lst = [tuple(p) for p in pts]
+
+    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[tuple[float, float]] = []
+    for p in lst:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple[float, float]] = []
+    for p in reversed(lst):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def polygon_area(poly: np.ndarray) -> float:
+    """Signed shoelace area of a polygon (V, 2): positive when counter-clockwise."""
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def polygon_centroid(poly: np.ndarray) -> np.ndarray:
+    """Area centroid (2,) of a simple polygon with non-zero area."""
+    x, y = poly[:, 0], poly[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cr = x * yn - xn * y
+    a = 0.5 * cr.sum()
+    return np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6.0 * a)
+
+
+def reduce_polygon(poly: np.ndarray, max_vertices: int = 5) -> np.ndarray:
+    """Drop vertices of a convex polygon one at a time, each time the one losing the least area.
+
+    Removing vertex i of a convex polygon loses exactly the triangle (i-1, i, i+1); ties go to
+    the lowest index, so the result is deterministic. Returns (min(V, max_vertices), 2), in the
+    input's order.
+    """
+    pts = [np.asarray(p, dtype=float) for p in poly]
+    while len(pts) > max_vertices:
+        arr = np.array(pts)
+        prev, nxt = np.roll(arr, 1, axis=0), np.roll(arr, -1, axis=0)
+        tri = 0.5 * np.abs((arr[:, 0] - prev[:, 0]) * (nxt[:, 1] - prev[:, 1]) - (arr[:, 1] - prev[:, 1]) * (nxt[:, 0] - prev[:, 0]))
+        del pts[int(np.argmin(tri))]
+    return np.array(pts)
+
+
+def point_to_polygon_distance(poly: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Distance (N,) from points (N, 2) to the boundary of polygon (V, 2) (0 on the boundary)."""
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    ab = b - a  # (V, 2)
+    ap = x[:, None, :] - a[None, :, :]  # (N, V, 2)
+    denom = np.maximum((ab * ab).sum(axis=1), 1e-300)
+    t = np.clip((ap * ab[None]).sum(axis=2) / denom[None], 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    return np.sqrt(((x[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
