@@ -1,0 +1,367 @@
+"""Compiled kernels of the POMCP solver and the MDP rollout (numba, ``cache=True``). Private.
+
+Only arrays and scalars cross this boundary; ``planner.pomcp.solver`` and ``planner.mdp``
+validate and shape the input (this module assumes validated input). Every random number comes
+from a splitmix64 generator whose 64-bit state lives in a ``uint64[1]`` array that the caller
+seeds, so a search is reproducible byte for byte and independent of numba's global RNG.
+
+Problem parameters are packed in two vectors to keep one compiled signature:
+``iparams`` (int64): [rows, cols, start_row, start_col, battery_cost, home_margin, d_obs]
+``fparams`` (float64): [z_true, z_prox, z_neg, r_time, r_target, discount]
+The visited set is a bit vector: cell ``i`` is bit ``i % 64`` of word ``i // 64``.
+
+The search tree is flat arrays indexed by node id (node 0 is the root history):
+``h_visits[h]``                 N(h): simulations that passed through history node h
+``ha_visits[h * 5 + a]``        N(h, a): simulations that took action a at h
+``ha_value[h * 5 + a]``         Q(h, a): running mean of the discounted return after (h, a)
+``ha_child[(h * 5 + a) * 6 + o]`` id of the history node h a o, or -1 when not yet expanded
+``counters``                    [nodes in use, simulations done, deepest tree depth reached]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# indices into iparams / fparams
+I_ROWS, I_COLS, I_SR, I_SC, I_COST, I_MARGIN, I_DOBS = range(7)
+F_ZTRUE, F_ZPROX, F_ZNEG, F_RTIME, F_RTARGET, F_DISCOUNT = range(6)
+# indices into counters
+C_NODES, C_SIMS, C_DEPTH = range(3)
+# rollout kinds
+ROLLOUT_RANDOM, ROLLOUT_MDP, ROLLOUT_GREEDY = 0, 1, 2
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_S30 = np.uint64(30)
+_S27 = np.uint64(27)
+_S31 = np.uint64(31)
+_S11 = np.uint64(11)
+_S33 = np.uint64(33)
+_INV53 = 1.0 / 9007199254740992.0  # 2**-53
+
+
+@njit(cache=True, inline="always")
+def next_u64(rng: np.ndarray) -> np.uint64:
+    """splitmix64: advance the state in rng[0] and return 64 random bits."""
+    s = rng[0] + _GOLDEN
+    rng[0] = s
+    z = (s ^ (s >> _S30)) * _MIX1
+    z = (z ^ (z >> _S27)) * _MIX2
+    return z ^ (z >> _S31)
+
+
+@njit(cache=True, inline="always")
+def uniform(rng: np.ndarray) -> float:
+    """A float in [0, 1) with 53 random bits."""
+    return float(next_u64(rng) >> _S11) * _INV53
+
+
+@njit(cache=True, inline="always")
+def randint(rng: np.ndarray, n: int) -> int:
+    """An int in [0, n) (31 random bits modulo n; bias below 1e-6 for n <= 2596*5)."""
+    return int(next_u64(rng) >> _S33) % n
+
+
+@njit(cache=True, inline="always")
+def sample_obs(r: int, c: int, tr: int, tc: int, d_obs: int, z_true: float, z_prox: float,
+               z_neg: float, rng: np.ndarray) -> int:
+    """Draw the sensor's observation for robot (r, c) and target (tr, tc); see planner.model."""
+    dr = tr - r
+    dc = tc - c
+    adr = dr if dr >= 0 else -dr
+    adc = dc if dc >= 0 else -dc
+    m = adr + adc
+    if m == 0:
+        return 1
+    if m > d_obs:
+        return 0
+    u = uniform(rng)
+    if u < z_neg:
+        return 0
+    u -= z_neg
+    if adr > adc:
+        vertical = True
+    elif adc > adr:
+        vertical = False
+    else:
+        vertical = uniform(rng) < 0.5
+    if vertical:
+        true_o = 4 if dr > 0 else 5
+        p1 = 2
+        p2 = 3
+    else:
+        true_o = 3 if dc > 0 else 2
+        p1 = 5
+        p2 = 4
+    if u < z_true:
+        return true_o
+    if u < z_true + z_prox:
+        return p1
+    return p2
+
+
+@njit(cache=True, inline="always")
+def move(r: int, c: int, a: int, rows: int, cols: int) -> tuple[int, int]:
+    """Cell reached by action a (0 N, 1 S, 2 W, 3 E, 4 stay), clamped to the grid."""
+    if a == 0:
+        return (r - 1 if r > 0 else r), c
+    if a == 1:
+        return (r + 1 if r < rows - 1 else r), c
+    if a == 2:
+        return r, (c - 1 if c > 0 else c)
+    if a == 3:
+        return r, (c + 1 if c < cols - 1 else c)
+    return r, c
+
+
+@njit(cache=True, inline="always")
+def toward(r: int, c: int, gr: int, gc: int, rng: np.ndarray) -> int:
+    """A move that shortens the Manhattan distance to (gr, gc); axis drawn by remaining length."""
+    dr = gr - r
+    dc = gc - c
+    adr = dr if dr >= 0 else -dr
+    adc = dc if dc >= 0 else -dc
+    if adr + adc == 0:
+        return 4
+    if randint(rng, adr + adc) < adr:
+        return 1 if dr > 0 else 0
+    return 3 if dc > 0 else 2
+
+
+@njit(cache=True)
+def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: int,
+            iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, kind: int,
+            mdp_policy: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
+            epsilon: float, rng: np.ndarray) -> float:
+    """Discounted return of ``steps`` rollout steps from (r, c, b) with visited bits vbuf (mutated)."""
+    rows = iparams[I_ROWS]
+    cols = iparams[I_COLS]
+    sr = iparams[I_SR]
+    sc = iparams[I_SC]
+    cost = iparams[I_COST]
+    margin = iparams[I_MARGIN]
+    d_obs = iparams[I_DOBS]
+    r_time = fparams[F_RTIME]
+    r_target = fparams[F_RTARGET]
+    gamma = fparams[F_DISCOUNT]
+    total = 0.0
+    disc = 1.0
+    goal = -1
+    n_cand = cand_cells.shape[0]
+    b_rows = mdp_policy.shape[0]
+    for _ in range(steps):
+        if kind == ROLLOUT_RANDOM:
+            a = randint(rng, 5)
+        elif kind == ROLLOUT_MDP:
+            bi = b if b < b_rows else b_rows - 1
+            a = int(mdp_policy[bi, r * cols + c]) if bi >= 0 else 4
+        else:
+            dtr = tr - r if tr >= r else r - tr
+            dtc = tc - c if tc >= c else c - tc
+            if dtr + dtc <= d_obs:
+                a = toward(r, c, tr, tc, rng)  # the sensor points at the target: follow it
+            elif uniform(rng) < epsilon:
+                a = randint(rng, 5)
+            else:
+                if goal >= 0:
+                    gi = cand_cells[goal]
+                    if (vbuf[gi >> 6] >> np.uint64(gi & 63)) & np.uint64(1):
+                        goal = -1
+                if goal < 0:
+                    best = -1.0
+                    for k in range(n_cand):
+                        ci = cand_cells[k]
+                        if (vbuf[ci >> 6] >> np.uint64(ci & 63)) & np.uint64(1):
+                            continue
+                        gr = ci // cols
+                        gc = ci - gr * cols
+                        d = (gr - r if gr >= r else r - gr) + (gc - c if gc >= c else c - gc)
+                        score = cand_values[k] / (d + 1.0)
+                        if score > best:
+                            best = score
+                            goal = k
+                if goal < 0:
+                    a = randint(rng, 5)
+                else:
+                    gi = cand_cells[goal]
+                    a = toward(r, c, gi // cols, gi % cols, rng)
+        nr, nc = move(r, c, a, rows, cols)
+        b -= cost
+        rew = r_time
+        idx = nr * cols + nc
+        found = nr == tr and nc == tc
+        if found:
+            rew += r_target
+        w = idx >> 6
+        bit = np.uint64(1) << np.uint64(idx & 63)
+        if not (vbuf[w] & bit):
+            rew += op[idx]
+            vbuf[w] |= bit
+        total += disc * rew
+        disc *= gamma
+        r = nr
+        c = nc
+        if found:
+            break
+        hr = r - sr if r >= sr else sr - r
+        hc = c - sc if c >= sc else sc - c
+        if b - (hr + hc) <= margin:
+            break
+    return total
+
+
+@njit(cache=True)
+def search(n_sims: int, root_r: int, root_c: int, root_b: int, root_bits: np.ndarray,
+           target_cdf: np.ndarray, iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray,
+           ucb_c: float, max_depth: int, kind: int, mdp_policy: np.ndarray,
+           cand_cells: np.ndarray, cand_values: np.ndarray, epsilon: float,
+           h_visits: np.ndarray, ha_visits: np.ndarray, ha_value: np.ndarray,
+           ha_child: np.ndarray, counters: np.ndarray, rng: np.ndarray) -> None:
+    """Run ``n_sims`` POMCP simulations from the root, growing the tree in place."""
+    rows = iparams[I_ROWS]
+    cols = iparams[I_COLS]
+    sr = iparams[I_SR]
+    sc = iparams[I_SC]
+    cost = iparams[I_COST]
+    margin = iparams[I_MARGIN]
+    d_obs = iparams[I_DOBS]
+    z_true = fparams[F_ZTRUE]
+    z_prox = fparams[F_ZPROX]
+    z_neg = fparams[F_ZNEG]
+    r_time = fparams[F_RTIME]
+    r_target = fparams[F_RTARGET]
+    gamma = fparams[F_DISCOUNT]
+    capacity = h_visits.shape[0]
+    n_cells = target_cdf.shape[0]
+    vbuf = np.empty_like(root_bits)
+    path_h = np.empty(max_depth, dtype=np.int64)
+    path_a = np.empty(max_depth, dtype=np.int64)
+    path_r = np.empty(max_depth, dtype=np.float64)
+    for _ in range(n_sims):
+        # root sampling: a target from the belief
+        t = np.searchsorted(target_cdf, uniform(rng), side="right")
+        if t >= n_cells:
+            t = n_cells - 1
+        tr = t // cols
+        tc = t - tr * cols
+        vbuf[:] = root_bits
+        r = root_r
+        c = root_c
+        b = root_b
+        h = 0
+        npath = 0
+        leaf = 0.0
+        while npath < max_depth:
+            # UCB1 action selection; untried actions first, uniformly at random
+            base = h * 5
+            n_untried = 0
+            for a in range(5):
+                if ha_visits[base + a] == 0:
+                    n_untried += 1
+            if n_untried > 0:
+                pick = randint(rng, n_untried)
+                act = 0
+                for a in range(5):
+                    if ha_visits[base + a] == 0:
+                        if pick == 0:
+                            act = a
+                            break
+                        pick -= 1
+            else:
+                logn = np.log(h_visits[h])
+                best = -np.inf
+                act = 0
+                for a in range(5):
+                    k = base + a
+                    score = ha_value[k] + ucb_c * np.sqrt(logn / ha_visits[k])
+                    if score > best:
+                        best = score
+                        act = a
+            nr, nc = move(r, c, act, rows, cols)
+            b -= cost
+            rew = r_time
+            idx = nr * cols + nc
+            found = nr == tr and nc == tc
+            if found:
+                rew += r_target
+            w = idx >> 6
+            bit = np.uint64(1) << np.uint64(idx & 63)
+            if not (vbuf[w] & bit):
+                rew += op[idx]
+                vbuf[w] |= bit
+            path_h[npath] = h
+            path_a[npath] = act
+            path_r[npath] = rew
+            npath += 1
+            r = nr
+            c = nc
+            if found:
+                break
+            hr = r - sr if r >= sr else sr - r
+            hc = c - sc if c >= sc else sc - c
+            if b - (hr + hc) <= margin:
+                break
+            o = sample_obs(r, c, tr, tc, d_obs, z_true, z_prox, z_neg, rng)
+            slot = (base + act) * 6 + o
+            child = ha_child[slot]
+            if child < 0:
+                if counters[C_NODES] < capacity:
+                    child = counters[C_NODES]
+                    counters[C_NODES] += 1
+                    ha_child[slot] = child
+                if npath < max_depth:
+                    leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
+                                   kind, mdp_policy, cand_cells, cand_values, epsilon, rng)
+                break
+            h = child
+        g = leaf
+        for i in range(npath - 1, -1, -1):
+            g = path_r[i] + gamma * g
+            hh = path_h[i]
+            k = hh * 5 + path_a[i]
+            h_visits[hh] += 1
+            ha_visits[k] += 1
+            ha_value[k] += (g - ha_value[k]) / ha_visits[k]
+        counters[C_SIMS] += 1
+        if npath > counters[C_DEPTH]:
+            counters[C_DEPTH] = npath
+
+
+@njit(cache=True)
+def mdp_value_iteration(rows: int, cols: int, sr: int, sc: int, target: int, battery_max: int,
+                        cost: int, margin: int, r_time: float, r_target: float,
+                        gamma: float) -> np.ndarray:
+    """Optimal policy of the position x battery MDP with a known target (no sensing, no operator reward).
+
+    Returns int8 (battery_max + 1, rows * cols): the action at each battery level and cell.
+    Terminal: the target is reached or battery - manhattan(cell, start) <= margin (value 0).
+    """
+    n = rows * cols
+    policy = np.full((battery_max + 1, n), 4, dtype=np.int8)
+    values = np.zeros((battery_max + 1, n), dtype=np.float64)
+    for b in range(battery_max + 1):
+        nb = b - cost
+        for i in range(n):
+            r = i // cols
+            c = i - r * cols
+            home = abs(r - sr) + abs(c - sc)
+            if i == target or b - home <= margin:
+                continue  # terminal: value 0
+            best = -np.inf
+            best_a = 4
+            for a in range(5):
+                nr, nc = move(r, c, a, rows, cols)
+                j = nr * cols + nc
+                q = r_time
+                if j == target:
+                    q += r_target
+                elif nb >= 0 and nb - (abs(nr - sr) + abs(nc - sc)) > margin:
+                    q += gamma * values[nb, j]
+                if q > best + 1e-12:
+                    best = q
+                    best_a = a
+            values[b, i] = best
+            policy[b, i] = best_a
+    return policy

@@ -1,0 +1,159 @@
+"""POMCP planner: the settings-only :class:`PomcpConfig`, and :class:`POMCPPlanner` that owns the tree.
+
+Each call of ``plan`` rebuilds the tree (as the paper's runs did), samples the target of every
+simulation from the belief's probabilities (root sampling), and runs the compiled simulations
+of ``planner.pomcp._kernels``. With ``max_time_s == 0`` the number of simulations is exactly
+``tree_queries`` and the same (problem, state, belief, seed) gives the same action and tree.
+Rollouts: ``random`` (uniform moves), ``mdp`` (the paper's value-iteration abstraction with a
+target sampled at problem start) or ``greedy`` (toward the unvisited cell of best
+value/distance among the best ``greedy_candidates`` cells by operator reward + r_target x
+posterior, following the sensor when the simulated target is in range).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from planner.config import PomcpConfig
+from planner.errors import PlannerConfigError
+from planner.mdp import sample_mdp_target, solve_mdp
+from planner.model import N_ACTIONS, AgentState, SearchProblem
+from planner.pomcp import _kernels
+
+_ROLLOUT_KINDS = {"random": _kernels.ROLLOUT_RANDOM, "mdp": _kernels.ROLLOUT_MDP, "greedy": _kernels.ROLLOUT_GREEDY}
+_TIME_CHUNK = 64  # simulations between clock checks under a time budget
+
+
+def pack_visited(visited: np.ndarray) -> np.ndarray:
+    """(rows, cols) bool -> uint64 words; cell i is bit i % 64 of word i // 64."""
+    flat = np.ascontiguousarray(visited, dtype=bool).ravel()
+    n_words = (flat.size + 63) // 64
+    packed = np.packbits(flat, bitorder="little")
+    buf = np.zeros(n_words * 8, dtype=np.uint8)
+    buf[: packed.size] = packed
+    return buf.view("<u8").astype(np.uint64)
+
+
+def problem_params(problem: SearchProblem) -> tuple[np.ndarray, np.ndarray]:
+    """The kernels' (iparams int64, fparams float64) vectors of a problem."""
+    cfg = problem.config
+    rows, cols = problem.shape
+    iparams = np.array(
+        [rows, cols, problem.start[0], problem.start[1], cfg.battery_cost, cfg.home_margin, cfg.d_obs],
+        dtype=np.int64,
+    )
+    fparams = np.array(
+        [cfg.z_true, cfg.z_prox, cfg.z_neg, cfg.r_time, cfg.r_target, cfg.discount], dtype=np.float64
+    )
+    return iparams, fparams
+
+
+def target_cdf(probs: np.ndarray) -> np.ndarray:
+    """Cumulative distribution over flat cells, ending exactly at 1.0."""
+    p = np.asarray(probs, dtype=np.float64).ravel()
+    if p.size == 0 or not np.all(np.isfinite(p)) or np.any(p < 0) or p.sum() <= 0:
+        raise PlannerConfigError("belief: probabilities must be finite, non-negative and not all zero")
+    cdf = np.cumsum(p)
+    return np.ascontiguousarray(cdf / cdf[-1])
+
+
+class POMCPPlanner:
+    """POMCP on one SearchProblem; satisfies :class:`planner.policy.Policy`."""
+
+    def __init__(self, problem: SearchProblem, config: PomcpConfig | None = None) -> None:
+        """Precompute the kernels' inputs (and the MDP rollout policy when configured)."""
+        self.problem = problem
+        self.config = config if config is not None else PomcpConfig()
+        if not isinstance(self.config, PomcpConfig):
+            raise PlannerConfigError(f"config: must be a PomcpConfig, got {type(config).__name__}")
+        self._iparams, self._fparams = problem_params(problem)
+        self._op = np.ascontiguousarray(problem.op_reward.ravel(), dtype=np.float64)
+        self._op_pos = np.maximum(self._op, 0.0)
+        self._kind = _ROLLOUT_KINDS[self.config.rollout]
+        if self.config.rollout == "mdp":
+            self.mdp_target = sample_mdp_target(problem, self.config.mdp_target_seed)
+            self._mdp_policy = solve_mdp(problem, self.mdp_target)
+        else:
+            self.mdp_target = None
+            self._mdp_policy = np.full((1, 1), 4, dtype=np.int8)
+        cap = self.config.tree_queries + 1  # one new node per simulation at most, plus the root
+        self._h_visits = np.zeros(cap, dtype=np.int64)
+        self._ha_visits = np.zeros(cap * N_ACTIONS, dtype=np.int64)
+        self._ha_value = np.zeros(cap * N_ACTIONS, dtype=np.float64)
+        self._ha_child = np.full(cap * N_ACTIONS * 6, -1, dtype=np.int32)
+        self._counters = np.zeros(3, dtype=np.int64)
+
+    def _reset_tree(self) -> None:
+        """Clear the nodes used by the previous search."""
+        used = max(int(self._counters[_kernels.C_NODES]), 1)
+        self._h_visits[:used] = 0
+        self._ha_visits[: used * N_ACTIONS] = 0
+        self._ha_value[: used * N_ACTIONS] = 0.0
+        self._ha_child[: used * N_ACTIONS * 6] = -1
+        self._counters[:] = 0
+        self._counters[_kernels.C_NODES] = 1  # the root
+
+    def _candidates(self, state: AgentState, probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Greedy-rollout goals: the best unvisited cells by operator reward + r_target x posterior."""
+        if self._kind != _kernels.ROLLOUT_GREEDY:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
+        value = self._op_pos * ~state.visited.ravel() + self.problem.config.r_target * probs.ravel()
+        k = min(self.config.greedy_candidates, value.size)
+        idx = np.argpartition(-value, k - 1)[:k] if k < value.size else np.arange(value.size)
+        idx = np.sort(idx[value[idx] > 0]).astype(np.int64)
+        return np.ascontiguousarray(idx), np.ascontiguousarray(value[idx])
+
+    def search(self, state: AgentState, belief: object, *, seed: int) -> dict[str, Any]:
+        """Build the tree for (state, belief) and return root statistics (no action choice)."""
+        probs = np.asarray(belief.probabilities(), dtype=np.float64)  # type: ignore[attr-defined]
+        if probs.shape != self.problem.shape:
+            raise PlannerConfigError(f"belief: shape {probs.shape} != grid {self.problem.shape}")
+        if state.visited.shape != self.problem.shape:
+            raise PlannerConfigError(f"state.visited: shape {state.visited.shape} != grid {self.problem.shape}")
+        cdf = target_cdf(probs)
+        bits = pack_visited(state.visited)
+        cand_cells, cand_values = self._candidates(state, probs)
+        rng = np.array([int(seed) & ((1 << 64) - 1)], dtype=np.uint64)
+        self._reset_tree()
+        cfg = self.config
+        t0 = time.perf_counter()
+        args = (
+            int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf,
+            self._iparams, self._fparams, self._op, float(cfg.c), int(cfg.max_depth), self._kind,
+            self._mdp_policy, cand_cells, cand_values, float(cfg.greedy_epsilon),
+            self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters, rng,
+        )
+        if cfg.max_time_s <= 0:
+            _kernels.search(cfg.tree_queries, *args)
+        else:
+            deadline = t0 + cfg.max_time_s
+            done = 0
+            while done < cfg.tree_queries:
+                n = min(_TIME_CHUNK, cfg.tree_queries - done)
+                _kernels.search(n, *args)
+                done += n
+                if time.perf_counter() >= deadline:
+                    break
+        elapsed_ms = (time.perf_counter() - t0) * 1e3
+        visits = self._ha_visits[:N_ACTIONS].copy()
+        values = np.where(visits > 0, self._ha_value[:N_ACTIONS], 0.0)
+        return {
+            "queries": int(self._counters[_kernels.C_SIMS]),
+            "action_visits": [int(v) for v in visits],
+            "action_values": [float(v) for v in values],
+            "depth": int(self._counters[_kernels.C_DEPTH]),
+            "nodes": int(self._counters[_kernels.C_NODES]),
+            "plan_ms": float(elapsed_ms),
+        }
+
+    def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict[str, Any]]:
+        """The root action of best value (ties: lowest index) and the search's info dict."""
+        info = self.search(state, belief, seed=seed)
+        visits = np.asarray(info["action_visits"])
+        values = np.where(visits > 0, np.asarray(info["action_values"]), -np.inf)
+        action = int(np.argmax(values))
+        info["root_value"] = float(values[action])
+        return action, info

@@ -1,0 +1,43 @@
+"""Named planner settings: ``paper`` (the paper's runs, REFERENCE.md) and ``default`` (measured best).
+
+``settings_for(preset, overrides)`` resolves a preset and applies ``--set``-style overrides
+(see :func:`planner.config.apply_overrides`). docs/planner.md explains how ``default`` was chosen.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from planner.config import BeliefConfig, PlannerSettings, PomcpConfig, SearchConfig, apply_overrides
+from planner.errors import PlannerConfigError
+
+PRESETS: dict[str, PlannerSettings] = {
+    # The paper's runs (HIPPO.jl, Sept. 2023): 10000 queries or 0.2 s, c = 5, depth 20, random
+    # rollouts, 10000-particle bootstrap filter, |reward map|, uniform initial belief.
+    "paper": PlannerSettings(
+        search=SearchConfig(abs_reward=True),
+        pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.2, c=5.0, max_depth=20, rollout="random"),
+        belief=BeliefConfig(kind="particle", n_particles=10000),
+    ),
+    # Ours: exact Bayes posterior, greedy belief- and reward-aware rollouts, a fixed query
+    # budget (reproducible, cheap), signed map.
+    "default": PlannerSettings(
+        search=SearchConfig(abs_reward=False),
+        pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=20.0, max_depth=40, rollout="greedy",
+                          greedy_candidates=128, greedy_epsilon=0.1),
+        belief=BeliefConfig(kind="exact"),
+    ),
+}
+
+
+def preset_names() -> list[str]:
+    """The available preset names."""
+    return sorted(PRESETS)
+
+
+def settings_for(preset: str = "default", overrides: Mapping[str, Any] | None = None) -> PlannerSettings:
+    """The settings of ``preset`` with ``overrides`` applied; PlannerConfigError on bad names/values."""
+    if preset not in PRESETS:
+        raise PlannerConfigError(f"preset: unknown preset {preset!r}; use one of {preset_names()}")
+    return apply_overrides(PRESETS[preset], overrides)
