@@ -1,0 +1,17 @@
+"""The envelope every logged message travels in: topic, mission-clock time, global sequence."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from missionlog.schemas.base import LogModel
+
+
+@dataclass(frozen=True, slots=True)
+class Envelope:
+    """One message of a recording in the total order (``log_time_ns`` and ``sequence`` both increase)."""
+
+    topic: str
+    log_time_ns: int  # mission clock: start_ns + step * step_seconds * 1e9 (+ ns bumps), ns
+    sequence: int  # global message number, 0 for /mission/start
+    message: LogModel

@@ -1,0 +1,282 @@
+"""Reading recordings: ``iter_mission`` yields typed messages in the total order, upcast to today.
+
+A finished file is read through its summary (chunk index, so a time window skips whole
+chunks); an unfinished ``.part`` only with ``allow_incomplete=True``, by scanning its complete
+chunks (what ``missionlog recover`` keeps). Grids are not decoded until asked for, so reading
+stays cheap (see ``missionlog bench``: ``mcap_read_msgs_per_s``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pydantic import ValidationError
+
+from missionlog.errors import RecordingError, one_line
+from missionlog.log import _mcap
+from missionlog.log.envelope import Envelope
+from missionlog.log.upcast import UPCASTERS, UpcastRegistry
+from missionlog.log.writer import METADATA_NAME
+from missionlog.schemas import MODELS, MissionOutcome, MissionStart, schema_version
+from missionlog.schemas.base import LogModel
+from missionlog.topics import MISSION_OUTCOME, MISSION_START
+
+M = TypeVar("M", bound=LogModel)
+_Decoder = Callable[[bytes, int], LogModel]
+
+
+def _load(path: str | Path) -> bytes:
+    """The whole file; RecordingError when missing or not MCAP."""
+    p = Path(path)
+    try:
+        buf = p.read_bytes()
+    except FileNotFoundError:
+        raise RecordingError(f"{p}: no such recording") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{p}: is a directory, not a recording") from None
+    except OSError as exc:
+        raise RecordingError(f"{p}: cannot read ({exc.strerror})") from None
+    try:
+        _mcap.parse_header(buf)
+    except _mcap.McapFormatError as exc:
+        raise RecordingError(f"{p}: not an MCAP file ({exc})") from None
+    return buf
+
+
+def _make_decoder(path: Path, schema: _mcap.SchemaRecord, channel: _mcap.ChannelRecord,
+                  upcasters: UpcastRegistry) -> _Decoder:
+    """A function bytes -> model for one channel: direct validation when current, else upcast."""
+    model = MODELS.get(schema.name)
+    if model is None:
+        raise RecordingError(f"{path}: {channel.topic}: unknown schema {schema.name!r} (newer missionlog?)")
+    if channel.message_encoding != "json":
+        raise RecordingError(f"{path}: {channel.topic}: message encoding {channel.message_encoding!r}, not json")
+    current = schema_version(model)
+    logged = channel.metadata.get("schema_version")
+    topic = channel.topic
+
+    def fail(err: Exception, seq: int) -> RecordingError:
+        return RecordingError(f"{path}: {topic} message {seq}: {one_line(err)}")
+
+    if current is None or logged == str(current):
+
+        def decode(data: bytes, seq: int) -> LogModel:
+            try:
+                return model.model_validate_json(data)
+            except ValidationError as err:
+                raise fail(err, seq) from None
+
+        return decode
+
+    def decode_old(data: bytes, seq: int) -> LogModel:
+        try:
+            payload: Any = json.loads(data)
+        except ValueError as err:
+            raise fail(err, seq) from None
+        if not isinstance(payload, dict):
+            raise RecordingError(f"{path}: {topic} message {seq}: payload is not a JSON object")
+        try:
+            return model.model_validate(upcasters.upcast(schema.name, payload, current))
+        except ValidationError as err:
+            raise fail(err, seq) from None
+
+    return decode_old
+
+
+@dataclass
+class _Scan:
+    """State of a pass over a file's records: schemas and channels seen, decoders built."""
+
+    path: Path
+    upcasters: UpcastRegistry
+    topics: frozenset[str] | None
+    schemas: dict[int, _mcap.SchemaRecord] = field(default_factory=dict)
+    channels: dict[int, _mcap.ChannelRecord] = field(default_factory=dict)
+    decoders: dict[int, _Decoder | None] = field(default_factory=dict)
+
+    def decoder(self, channel_id: int) -> _Decoder | None:
+        """The channel's decoder, or None when its topic is filtered out."""
+        dec = self.decoders.get(channel_id, False)
+        if dec is not False:
+            return dec  # type: ignore[return-value]
+        channel = self.channels.get(channel_id)
+        if channel is None:
+            raise RecordingError(f"{self.path}: message on unknown channel {channel_id}")
+        if self.topics is not None and channel.topic not in self.topics:
+            self.decoders[channel_id] = None
+            return None
+        schema = self.schemas.get(channel.schema_id)
+        if schema is None:
+            raise RecordingError(f"{self.path}: {channel.topic}: unknown schema id {channel.schema_id}")
+        dec = _make_decoder(self.path, schema, channel, self.upcasters)
+        self.decoders[channel_id] = dec
+        return dec
+
+    def chunk_messages(self, buf: bytes, chunk: _mcap.ChunkRecord, start_ns: int, end_ns: int | None
+                       ) -> Iterator[Envelope]:
+        """Decode the messages of one chunk that fall in [start_ns, end_ns)."""
+        data = _mcap.decompress_chunk(chunk)
+        yield from self.loose_records(data, 0, len(data), start_ns, end_ns)
+
+    def loose_records(self, buf: bytes, pos: int, end: int, start_ns: int, end_ns: int | None
+                      ) -> Iterator[Envelope]:
+        """Decode Schema/Channel/Message records of ``buf[pos:end]`` (chunk contents)."""
+        channels = self.channels
+        header = _mcap.parse_message_header
+        hsize = _mcap.MESSAGE_HEADER_SIZE
+        decoders = self.decoders
+        for op, body, stop in _mcap.records(buf, pos, end):
+            if op == _mcap.OP_MESSAGE:
+                channel_id, seq, log_time, _ = header(buf, body)
+                if log_time < start_ns or (end_ns is not None and log_time >= end_ns):
+                    continue
+                dec = decoders.get(channel_id, False)
+                if dec is False:
+                    dec = self.decoder(channel_id)
+                if dec is None:
+                    continue
+                yield Envelope(channels[channel_id].topic, log_time, seq, dec(buf[body + hsize : stop], seq))
+            elif op == _mcap.OP_SCHEMA:
+                rec = _mcap.parse_schema(buf, body, stop)
+                self.schemas[rec.id] = rec
+            elif op == _mcap.OP_CHANNEL:
+                ch = _mcap.parse_channel(buf, body, stop)
+                self.channels[ch.id] = ch
+                self.decoders.pop(ch.id, None)
+
+
+def iter_mission(
+    path: str | Path,
+    topics: Iterable[str] | None = None,
+    start_ns: int | None = None,
+    end_ns: int | None = None,
+    *,
+    allow_incomplete: bool = False,
+    upcasters: UpcastRegistry = UPCASTERS,
+) -> Iterator[Envelope]:
+    """Yield every message of the recording (only ``topics`` if given, log time in
+    [start_ns, end_ns)) as :class:`Envelope` in the total order, upcast to the current schemas.
+
+    RecordingError for a missing, non-MCAP, non-missionlog or (unless ``allow_incomplete``)
+    unfinished file.
+    """
+    p = Path(path)
+    buf = _load(p)
+    scan = _Scan(p, upcasters, frozenset(topics) if topics is not None else None)
+    lo = start_ns if start_ns is not None else 0
+    try:
+        summary = _mcap.read_summary(buf)
+    except _mcap.McapFormatError as exc:
+        raise RecordingError(f"{p}: corrupt MCAP summary ({exc})") from None
+    if summary is None:
+        if not allow_incomplete:
+            raise RecordingError(
+                f"{p}: recording is not finished (no summary); run `missionlog recover {p} -o OUT.mcap`"
+            )
+        return _iter_linear(buf, scan, lo, end_ns)
+    _require_missionlog(p, summary.schemas.values())
+    scan.schemas.update(summary.schemas)
+    scan.channels.update(summary.channels)
+    return _iter_indexed(buf, scan, summary, lo, end_ns)
+
+
+def _iter_indexed(buf: bytes, scan: _Scan, summary: _mcap.Summary, lo: int, end_ns: int | None
+                  ) -> Iterator[Envelope]:
+    """Messages of a finished file, chunk by chunk through the chunk index."""
+    try:
+        for idx in summary.chunk_indexes:
+            if idx.message_end_time < lo or (end_ns is not None and idx.message_start_time >= end_ns):
+                continue
+            off = idx.chunk_start_offset
+            ops = list(_mcap.records(buf, off, off + idx.chunk_length))
+            if len(ops) != 1 or ops[0][0] != _mcap.OP_CHUNK:
+                raise _mcap.McapFormatError(f"chunk index points to offset {off}, which holds no chunk")
+            _, body, stop = ops[0]
+            yield from scan.chunk_messages(buf, _mcap.parse_chunk(buf, off, body, stop), lo, end_ns)
+    except _mcap.McapFormatError as exc:
+        raise RecordingError(f"{scan.path}: corrupt MCAP ({exc})") from None
+
+
+def _require_missionlog(path: Path, schemas: Iterable[_mcap.SchemaRecord]) -> None:
+    if not any(s.name == "missionlog.MissionStart" for s in schemas):
+        raise RecordingError(f"{path}: an MCAP file, but not a missionlog recording (no /mission/start)")
+
+
+def _iter_linear(buf: bytes, scan: _Scan, lo: int, end_ns: int | None) -> Iterator[Envelope]:
+    """Messages of every complete chunk from the start, stopping quietly at a cut or bad chunk."""
+    _, _, pos = _mcap.parse_header(buf)
+    seen_start = False
+    try:
+        for op, body, stop in _mcap.records(buf, pos, len(buf)):
+            if op == _mcap.OP_CHUNK:
+                chunk = _mcap.parse_chunk(buf, pos, body, stop)
+                envs = list(scan.chunk_messages(buf, chunk, lo, end_ns))
+                if not seen_start:
+                    _require_missionlog(scan.path, scan.schemas.values())
+                    seen_start = True
+                yield from envs
+            elif op in (_mcap.OP_SCHEMA, _mcap.OP_CHANNEL, _mcap.OP_MESSAGE):
+                yield from scan.loose_records(buf, pos, stop, lo, end_ns)
+            elif op == _mcap.OP_DATA_END:
+                break
+            pos = stop
+    except _mcap.McapFormatError:
+        pass  # truncated or damaged tail: everything before it has been yielded
+    if not seen_start:
+        _require_missionlog(scan.path, scan.schemas.values())
+
+
+def read_messages(path: str | Path, topic: str, model: type[M] | None = None, **kwargs: Any) -> list[M]:
+    """All messages of one topic, as models (checked against ``model`` when given)."""
+    out: list[M] = []
+    for env in iter_mission(path, topics=[topic], **kwargs):
+        if model is not None and not isinstance(env.message, model):
+            raise RecordingError(f"{path}: {topic} carries {type(env.message).__name__}, not {model.__name__}")
+        out.append(env.message)  # type: ignore[arg-type]
+    return out
+
+
+def read_mission_start(path: str | Path, **kwargs: Any) -> MissionStart:
+    """The recording's MissionStart (its first message)."""
+    for env in iter_mission(path, topics=[MISSION_START], **kwargs):
+        assert isinstance(env.message, MissionStart)
+        return env.message
+    raise RecordingError(f"{path}: no {MISSION_START} message")
+
+
+def read_outcome(path: str | Path, **kwargs: Any) -> MissionOutcome | None:
+    """The recording's MissionOutcome, or None when the mission did not end cleanly."""
+    found = read_messages(path, MISSION_OUTCOME, MissionOutcome, **kwargs)
+    return found[-1] if found else None
+
+
+def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """The MCAP metadata records (name -> key/values), e.g. ``["missionlog"]["scenario"]``."""
+    p = Path(path)
+    buf = _load(p)
+    out: dict[str, dict[str, str]] = {}
+    _, _, pos = _mcap.parse_header(buf)
+    try:
+        for op, body, stop in _mcap.records(buf, pos, len(buf)):
+            if op == _mcap.OP_METADATA:
+                name, values = _mcap.parse_metadata(buf, body, stop)
+                out[name] = values
+            elif op == _mcap.OP_DATA_END:
+                break
+    except _mcap.McapFormatError:
+        pass
+    return out
+
+
+__all__ = [
+    "METADATA_NAME",
+    "iter_mission",
+    "read_messages",
+    "read_metadata",
+    "read_mission_start",
+    "read_outcome",
+]

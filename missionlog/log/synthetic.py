@@ -1,0 +1,141 @@
+"""Synthetic but realistically shaped mission recordings, for benchmarks, tests and fixtures.
+
+A seeded random walk over a Walker-Ranch-sized grid (44 x 59 cells by default) writes every
+message kind the mission loop writes, in the same order: start, truth, operator inputs and a
+map revision, then per step the planner step, the observation, the belief (every
+``belief_every`` steps), the Foxglove location, and timing; a second revision mid-mission; the
+outcome. No fusion or planning happens: the numbers are random, only the shapes are real.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from missionlog import __version__, topics
+from missionlog.log.writer import MissionWriter
+from missionlog.schemas import (
+    OBSERVATION_NAMES,
+    FusionMap,
+    Grid2D,
+    GridInfo,
+    MissionOutcome,
+    MissionStart,
+    OperatorInputMsg,
+    PlannerBelief,
+    PlannerStep,
+    SimTruth,
+    Timing,
+    UasObservation,
+)
+from missionlog.schemas.foxglove import geojson, grid_message, location_fix, waypoint_feature
+
+FEATURES = ("structures", "roads", "trails", "tree_canopy", "water_bodies", "streams")
+_MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1), (0, 0))
+
+
+def synthetic_start(*, rows: int = 44, cols: int = 59, seed: int = 0, step_seconds: float = 1.0) -> MissionStart:
+    """A plausible MissionStart for a synthetic mission."""
+    return MissionStart(
+        scenario_name="synthetic",
+        scenario_hash="0" * 64,
+        grid=GridInfo(rows=rows, cols=cols, cell_size_m=100.0, origin_east_m=-11728503.8199,
+                      origin_north_m=4859535.223),
+        start_name="north",
+        start_row=min(7, rows - 1),
+        start_col=min(24, cols - 1),
+        rescuer=1,
+        planner="pomcp",
+        preset="default",
+        planner_config={"battery_max": 1000, "max_steps": 1000, "discount": 0.95, "tree_queries": 10000},
+        seed=seed,
+        seeds={"target": seed + 1},
+        fusion_features="all",
+        software_version=__version__,
+        step_seconds=step_seconds,
+    )
+
+
+def _fusion_map(rng: np.random.Generator, rows: int, cols: int, revision: int, step: int,
+                inputs: list[int]) -> FusionMap:
+    f = len(FEATURES)
+    a = rng.normal(size=(f, f))
+    return FusionMap(
+        revision=revision,
+        applies_from_step=step,
+        input_indices=inputs,
+        feature_names=list(FEATURES),
+        weights_mean=rng.normal(size=f).tolist(),
+        weights_cov=(a @ a.T / f + np.eye(f)).tolist(),
+        reward_mean=Grid2D.from_numpy(rng.normal(size=(rows, cols))),
+        reward_var=Grid2D.from_numpy(rng.random((rows, cols))),
+    )
+
+
+def write_synthetic_mission(path: str | Path, *, steps: int = 200, seed: int = 0, rows: int = 44,
+                            cols: int = 59, belief_every: int = 1, timing: bool = True) -> Path:
+    """Write a synthetic mission of ``steps`` planner steps to ``path``; returns the path."""
+    rng = np.random.default_rng(seed)
+    start = synthetic_start(rows=rows, cols=cols, seed=seed)
+    row, col = start.start_row, start.start_col
+    battery = 1000
+    # a fixed stand-in for Grid.cell_to_lonlat: 100 m cells near Walker Ranch
+    lon0, lat0, dlon, dlat = -105.3594, 39.9575, 0.0011698, -0.000898
+
+    with MissionWriter(path) as log:
+        log.start(start)
+        tr, tc = int(rng.integers(rows)), int(rng.integers(cols))
+        log.write(topics.SIM_TRUTH, SimTruth(target_row=tr, target_col=tc, lon_deg=lon0 + dlon * tc,
+                                             lat_deg=lat0 + dlat * tr, target_seed=seed + 1), step=0)
+        raw = [{"kind": "priority", "name": "streams"}, {"kind": "waypoint", "row": 12, "col": 30, "visit": True}]
+        for i, obj in enumerate(raw):
+            log.write(topics.OPERATOR_INPUT, OperatorInputMsg(input_index=i, at_step=0, source="rescuer-file",
+                                                              accepted=True, raw_input=obj), step=0)
+        log.write(topics.OPERATOR_GEOJSON, geojson([waypoint_feature(lon0 + dlon * 30, lat0 + dlat * 12, visit=True)]),
+                  step=0)
+        fmap = _fusion_map(rng, rows, cols, 0, 0, [0, 1])
+        log.write(topics.FUSION_MAP, fmap, step=0)
+        log.write(topics.FUSION_REWARD_GRID, grid_message(fmap.reward_mean.to_numpy(),
+                                                          log_time_ns=log.step_time_ns(0), cell_size_m=100.0), step=0)
+        log.flush_step()
+        revision = 0
+        probs = np.full((rows, cols), 1.0 / (rows * cols))
+        for step in range(steps):
+            if step == steps // 2 and step > 0:
+                bad = {"kind": "sketch", "name": "Bridge", "vertices": [{"row": 1, "col": 1}]}
+                log.write(topics.OPERATOR_INPUT, OperatorInputMsg(
+                    input_index=2, at_step=step, source="inputs-file", accepted=False,
+                    rejection_reason="vertices: fewer than 3 distinct points", raw_input=bad), step=step)
+                revision += 1
+                log.write(topics.FUSION_MAP, _fusion_map(rng, rows, cols, revision, step + 1, [0, 1]), step=step)
+            action = int(rng.integers(5))
+            visits = rng.multinomial(10000, np.full(5, 0.2)).tolist()
+            log.write(topics.PLANNER_STEP, PlannerStep(
+                step=step, map_revision=revision, robot_row=row, robot_col=col, battery=battery, action=action,
+                action_visits=visits, action_values=rng.normal(size=5).tolist(), queries=10000, depth=20,
+                plan_seed=int(rng.integers(2**31))), step=step)
+            dr, dc = _MOVES[action]
+            row, col = min(max(row + dr, 0), rows - 1), min(max(col + dc, 0), cols - 1)
+            battery -= 1
+            obs = int(rng.choice(6, p=[0.9, 0.0, 0.025, 0.025, 0.025, 0.025]))
+            lon, lat = lon0 + dlon * col, lat0 + dlat * row
+            log.write(topics.UAS_OBSERVATION, UasObservation(
+                step=step, robot_row=row, robot_col=col, lon_deg=lon, lat_deg=lat, observation=obs,
+                observation_name=OBSERVATION_NAMES[obs], battery=battery), step=step)
+            if belief_every and step % belief_every == 0:
+                probs = probs * rng.uniform(0.9, 1.1, size=probs.shape)
+                probs /= probs.sum()
+                ent = float(-(probs * np.log(probs)).sum())
+                log.write(topics.PLANNER_BELIEF, PlannerBelief(
+                    step=step, probabilities=Grid2D.from_numpy(probs), entropy_nats=ent), step=step)
+            log.write(topics.UAS_LOCATION, location_fix(log_time_ns=log.step_time_ns(step), lat_deg=lat, lon_deg=lon),
+                      step=step)
+            if timing:
+                log.write(topics.TIMING, Timing(step=step, plan_ms=float(rng.uniform(50, 200)),
+                                                update_ms=float(rng.uniform(1, 5))), step=step)
+            log.flush_step()
+        log.write(topics.MISSION_OUTCOME, MissionOutcome(
+            found=False, steps=steps, reason="max_steps", discounted_reward=float(rng.normal()),
+            undiscounted_reward=float(rng.normal()), final_row=row, final_col=col, battery=battery))
+    return Path(path)

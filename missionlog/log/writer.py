@@ -1,0 +1,247 @@
+"""``MissionWriter``: record a mission as an MCAP file, crash-safely and byte-for-byte reproducibly.
+
+The file is written to ``<path>.part``; :meth:`MissionWriter.flush_step` closes the chunk in
+progress and flushes it to the OS after every planner step, so a SIGKILL loses at most the step
+in flight (``missionlog recover`` turns the .part into a valid file); :meth:`finish` writes the
+summary and renames the .part onto ``path``. Log times come from the mission clock
+(``start_ns + step * step_seconds * 1e9``), bumped by 1 ns per message within a step, so that
+they strictly increase; nothing in the file depends on wall time.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from types import TracebackType
+from typing import Literal
+
+from mcap.writer import CompressionType, IndexType, Writer
+
+from missionlog.errors import InputError, RecordingError
+from missionlog.log.envelope import Envelope
+from missionlog.schemas import MODELS, MissionStart, schema_bytes, schema_name, schema_version
+from missionlog.schemas.base import LogModel
+from missionlog.topics import MISSION_START, TOPIC_MODELS
+
+LIBRARY = "missionlog"  # MCAP header library string: fixed, so files do not depend on versions
+METADATA_NAME = "missionlog"  # MCAP metadata record holding the mission start
+PART_SUFFIX = ".part"
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+
+def part_path(path: str | Path) -> Path:
+    """Where a recording of ``path`` is written until it is finished."""
+    p = Path(path)
+    return p.with_name(p.name + PART_SUFFIX)
+
+
+def mission_metadata(start: MissionStart) -> dict[str, str]:
+    """The ``missionlog`` MCAP metadata of a recording (string values, sorted keys)."""
+    meta = {
+        "mission_start": start.model_dump_json(),
+        "planner": start.planner,
+        "preset": start.preset,
+        "scenario": start.scenario_name,
+        "scenario_hash": start.scenario_hash,
+        "software_version": start.software_version,
+    }
+    if start.source_recording_hash:
+        meta["source_recording_hash"] = start.source_recording_hash
+    return dict(sorted(meta.items()))
+
+
+class MissionWriter:
+    """Writes one mission: ``start(MissionStart)``, ``write(topic, msg, step=k)``..., ``finish()``.
+
+    As a context manager a clean exit finishes the file; an exception leaves the ``.part``
+    (complete chunks only, recoverable) and propagates.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        compression: Literal["zstd", "lz4", "none"] = "zstd",
+        fsync: bool = False,
+        chunk_size: int = 64 * 1024 * 1024,
+    ) -> None:
+        if compression not in _COMPRESSION:
+            raise InputError(f"compression: {compression!r} is not one of {sorted(_COMPRESSION)}")
+        self.path = Path(path)
+        self.part_path = part_path(self.path)
+        self._compression = _COMPRESSION[compression]
+        self._fsync = fsync
+        self._chunk_size = chunk_size  # large: chunks close at flush_step, not mid-step
+        self._stream = None
+        self._writer: Writer | None = None
+        self._channels: dict[str, tuple[int, type[LogModel]]] = {}
+        self._schemas: dict[type[LogModel], int] = {}
+        self._sequence = 0
+        self._last_ns = -1
+        self._last_step = 0
+        self._start_ns = 0
+        self._step_ns = 1_000_000_000.0
+        self._state: Literal["new", "open", "finished", "aborted"] = "new"
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def start(self, mission_start: MissionStart) -> Envelope:
+        """Open ``<path>.part``, write the header, the metadata and ``/mission/start`` (step 0)."""
+        if self._state != "new":
+            raise RecordingError(f"{self.path}: start() called twice")
+        if not isinstance(mission_start, MissionStart):
+            raise InputError(f"mission_start: expected MissionStart, got {type(mission_start).__name__}")
+        self.part_path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream = open(self.part_path, "wb")  # noqa: SIM115 - closed in finish/abort
+        self._writer = Writer(
+            self._stream,
+            chunk_size=self._chunk_size,
+            compression=self._compression,
+            index_types=IndexType.ALL,
+            repeat_channels=True,
+            repeat_schemas=True,
+            use_chunking=True,
+            use_statistics=True,
+            use_summary_offsets=True,
+            enable_crcs=True,
+        )
+        self._writer.start(profile="", library=LIBRARY)
+        self._writer.add_metadata(METADATA_NAME, mission_metadata(mission_start))
+        self._start_ns = mission_start.start_ns
+        self._step_ns = mission_start.step_seconds * 1e9
+        self._state = "open"
+        env = self.write(MISSION_START, mission_start, step=0)
+        self.flush_step()
+        return env
+
+    def finish(self) -> Path:
+        """Close the last chunk, write the summary, rename ``.part`` onto ``path``; returns ``path``."""
+        if self._state == "finished":
+            return self.path
+        self._require_open()
+        assert self._writer is not None and self._stream is not None
+        self._writer.finish()
+        self._stream.flush()
+        os.fsync(self._stream.fileno())
+        self._stream.close()
+        os.replace(self.part_path, self.path)
+        self._state = "finished"
+        return self.path
+
+    def abort(self) -> None:
+        """Stop without finishing: drop the chunk in flight, keep the ``.part`` as it is on disk."""
+        if self._state != "open":
+            return
+        assert self._stream is not None
+        self._stream.close()  # writes out buffered complete records only
+        self._state = "aborted"
+
+    def __enter__(self) -> MissionWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None and self._state == "open":
+            self.finish()
+        else:
+            self.abort()
+
+    # --- writing ---------------------------------------------------------------------------
+    @property
+    def sequence(self) -> int:
+        """Sequence number the next message will get."""
+        return self._sequence
+
+    @property
+    def last_log_time_ns(self) -> int:
+        """Log time of the last message written (-1 before any)."""
+        return self._last_ns
+
+    def step_time_ns(self, step: int) -> int:
+        """Mission-clock time of the start of ``step``: ``start_ns + step * step_seconds * 1e9``."""
+        return self._start_ns + round(step * self._step_ns)
+
+    def write(
+        self,
+        topic: str,
+        message: LogModel,
+        *,
+        step: int | None = None,
+        log_time_ns: int | None = None,
+    ) -> Envelope:
+        """Append ``message`` on ``topic`` at the mission clock of ``step`` (or at ``log_time_ns``).
+
+        With neither, the message goes 1 ns after the previous one. Times are bumped by 1 ns as
+        needed to strictly increase; a step earlier than the last one, or an explicit time not
+        after the last one, is an InputError.
+        """
+        self._require_open()
+        assert self._writer is not None
+        channel_id = self._channel(topic, message)
+        if log_time_ns is not None:
+            if step is not None:
+                raise InputError("log_time_ns: give step or log_time_ns, not both")
+            t = int(log_time_ns)
+            if t <= self._last_ns:
+                raise InputError(f"log_time_ns: {t} is not after the previous message ({self._last_ns})")
+        elif step is not None:
+            if step < self._last_step:
+                raise InputError(f"step: {step} is before the last step written ({self._last_step})")
+            self._last_step = step
+            t = max(self.step_time_ns(step), self._last_ns + 1)
+        else:
+            t = self._last_ns + 1
+        if t < 0:
+            raise InputError(f"log_time_ns: {t} is negative")
+        data = message.model_dump_json().encode()
+        seq = self._sequence
+        self._writer.add_message(channel_id=channel_id, log_time=t, data=data, publish_time=t, sequence=seq)
+        self._sequence += 1
+        self._last_ns = t
+        return Envelope(topic, t, seq, message)
+
+    def flush_step(self) -> None:
+        """Close the chunk in progress and hand it to the OS (fsync too when asked): call per step."""
+        self._require_open()
+        assert self._writer is not None and self._stream is not None
+        self._writer.flush()
+        if self._fsync:
+            os.fsync(self._stream.fileno())
+
+    # --- internals -------------------------------------------------------------------------
+    def _require_open(self) -> None:
+        if self._state != "open":
+            raise RecordingError(f"{self.path}: writer is {self._state}, not open (call start() first)")
+
+    def _channel(self, topic: str, message: LogModel) -> int:
+        """Channel id of ``topic``, registering schema and channel on first use."""
+        known = self._channels.get(topic)
+        model = type(message)
+        if known is not None:
+            if known[1] is not model:
+                raise InputError(f"topic: {topic} carries {known[1].__name__}, not {model.__name__}")
+            return known[0]
+        expected = TOPIC_MODELS.get(topic)
+        if expected is not None and model is not expected:
+            raise InputError(f"topic: {topic} must carry {expected.__name__}, not {model.__name__}")
+        name = schema_name(model)
+        if MODELS.get(name) is not model:
+            raise InputError(f"message: {model.__name__} is not a registered missionlog message model")
+        if not topic.startswith("/"):
+            raise InputError(f"topic: {topic!r} must start with '/'")
+        assert self._writer is not None
+        schema_id = self._schemas.get(model)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(name=name, encoding="jsonschema", data=schema_bytes(model))
+            self._schemas[model] = schema_id
+        version = schema_version(model)
+        metadata = {"schema_version": str(version)} if version is not None else {}
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding="json", schema_id=schema_id, metadata=metadata
+        )
+        self._channels[topic] = (channel_id, model)
+        return channel_id
+

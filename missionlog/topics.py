@@ -1,0 +1,63 @@
+"""Topic names of a mission recording, and the message model each topic carries.
+
+``/timing`` is the only topic with wall-clock figures; everything in ``REPRODUCIBLE_TOPICS`` is
+identical between two runs of the same command and seed. ``/sim/truth`` exists only in
+simulated missions, and replay never reads it.
+"""
+
+from __future__ import annotations
+
+from missionlog.schemas import (
+    FoxgloveGrid,
+    FusionMap,
+    GeoJSON,
+    LocationFix,
+    LogModel,
+    MissionOutcome,
+    MissionStart,
+    OperatorInputMsg,
+    PlannerBelief,
+    PlannerStep,
+    SimTruth,
+    Timing,
+    UasObservation,
+)
+
+MISSION_START = "/mission/start"
+OPERATOR_INPUT = "/operator/input"
+FUSION_MAP = "/fusion/map"
+PLANNER_STEP = "/planner/step"
+UAS_OBSERVATION = "/uas/observation"
+PLANNER_BELIEF = "/planner/belief"
+SIM_TRUTH = "/sim/truth"
+MISSION_OUTCOME = "/mission/outcome"
+TIMING = "/timing"
+
+# Foxglove well-known views of the same data
+UAS_LOCATION = "/uas/location"
+OPERATOR_GEOJSON = "/operator/geojson"
+FUSION_REWARD_GRID = "/fusion/reward_grid"
+PLANNER_BELIEF_GRID = "/planner/belief_grid"
+
+TOPIC_MODELS: dict[str, type[LogModel]] = {
+    MISSION_START: MissionStart,
+    OPERATOR_INPUT: OperatorInputMsg,
+    FUSION_MAP: FusionMap,
+    PLANNER_STEP: PlannerStep,
+    UAS_OBSERVATION: UasObservation,
+    PLANNER_BELIEF: PlannerBelief,
+    SIM_TRUTH: SimTruth,
+    MISSION_OUTCOME: MissionOutcome,
+    TIMING: Timing,
+    UAS_LOCATION: LocationFix,
+    OPERATOR_GEOJSON: GeoJSON,
+    FUSION_REWARD_GRID: FoxgloveGrid,
+    PLANNER_BELIEF_GRID: FoxgloveGrid,
+}
+"""The model each standard topic must carry (the writer checks it)."""
+
+FOXGLOVE_TOPICS: frozenset[str] = frozenset(
+    {UAS_LOCATION, OPERATOR_GEOJSON, FUSION_REWARD_GRID, PLANNER_BELIEF_GRID}
+)
+WALL_CLOCK_TOPICS: frozenset[str] = frozenset({TIMING})
+REPRODUCIBLE_TOPICS: frozenset[str] = frozenset(TOPIC_MODELS) - WALL_CLOCK_TOPICS
