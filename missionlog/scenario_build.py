@@ -1,0 +1,436 @@
+"""Build a scenario folder (the Walker Ranch format) from vector layers in GeoJSON.
+
+Each layer is a GeoJSON file in WGS84 lon/lat (RFC 7946). The area is a lon/lat bounding box,
+projected into a metric CRS (by default the local UTM zone of the box's centre, WGS84 datum,
+so cell sizes and distances are true metres up to the UTM scale factor, at most 0.1 %) and
+cut into square cells anchored at its north-west corner. For every cell and layer the folder
+gets, exactly to the geometry (shapely/GEOS, no rasterisation):
+
+* ``<layer>_dist_m``: the distance from the cell to the nearest feature of the layer. By
+  default from the cell's square, as in the shipped Walker Ranch data (there it is 0 exactly
+  where a feature touches the cell); ``distance_from="point"`` measures it from the cell's
+  reference point (its centre) instead. Either way it is 0 inside polygons.
+* ``<layer>_length_m`` (line layers) or ``<layer>_area_m2`` (polygon layers): the amount of the
+  layer inside the cell's square; point layers have no amount column;
+* ``<layer>_count``: the number of features that touch the cell's square.
+
+The folder is written to a temporary sibling, loaded back with
+:func:`missionlog.scenario.load_scenario` as a check, and only then renamed into place.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import re
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import shapely
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+from shapely.geometry import shape
+from shapely.geometry.base import BaseGeometry
+
+from fusion.grid import Grid
+from missionlog.errors import InputError
+
+#: Most cells a built scenario may have (guards against a cell size typed in the wrong unit).
+MAX_CELLS = 1_000_000
+_LAYER_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_GEOMETRY_TYPES = {
+    "Point": "points",
+    "MultiPoint": "points",
+    "LineString": "lines",
+    "MultiLineString": "lines",
+    "Polygon": "polygons",
+    "MultiPolygon": "polygons",
+}
+LayerKind = Literal["points", "lines", "polygons"]
+DistanceFrom = Literal["cell", "point"]
+
+
+class BuildSpec(BaseModel):
+    """What to build: validated once here, the builder assumes valid input."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = Field(min_length=1, max_length=200)
+    layers: dict[str, Path] = Field(min_length=1)  # layer name -> GeoJSON file, in column order
+    bbox: tuple[float, float, float, float]  # west, south, east, north (degrees, WGS84)
+    cell_size_m: float = Field(gt=0, allow_inf_nan=False)
+    starts: dict[str, tuple[float, float]] = Field(default_factory=dict)  # name -> (lon, lat)
+    crs: str | None = None  # None: the local UTM zone of the bbox centre
+    distance_from: DistanceFrom = "cell"
+
+    @field_validator("layers")
+    @classmethod
+    def _layer_names(cls, v: dict[str, Path]) -> dict[str, Path]:
+        for name in v:
+            if not _LAYER_NAME.match(name):
+                raise ValueError(f"layer name {name!r} must start with a letter and hold only letters, digits and '_'")
+        return v
+
+    @field_validator("bbox")
+    @classmethod
+    def _bbox(cls, v: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+        w, s, e, n = v
+        if not all(math.isfinite(x) for x in v):
+            raise ValueError("must be four finite numbers W,S,E,N")
+        if not (-180 <= w <= 180 and -180 <= e <= 180 and -90 <= s <= 90 and -90 <= n <= 90):
+            raise ValueError("longitudes must lie in [-180, 180] and latitudes in [-90, 90] (W,S,E,N order)")
+        if not w < e:
+            raise ValueError(f"west {w} must be less than east {e} (W,S,E,N order; boxes across the antimeridian are not supported)")
+        if not s < n:
+            raise ValueError(f"south {s} must be less than north {n} (W,S,E,N order)")
+        if abs(s) > 84 or abs(n) > 84:
+            raise ValueError("latitudes beyond 84 degrees are outside the UTM zones; pass a polar crs")
+        return v
+
+    @field_validator("starts")
+    @classmethod
+    def _starts(cls, v: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+        for name, (lon, lat) in v.items():
+            if not name.strip():
+                raise ValueError("start names must not be empty")
+            if not (math.isfinite(lon) and math.isfinite(lat) and -180 <= lon <= 180 and -90 <= lat <= 90):
+                raise ValueError(f"{name}: ({lon}, {lat}) is not a lon,lat point in degrees")
+        return v
+
+    @model_validator(mode="after")
+    def _bbox_holds_starts(self) -> BuildSpec:
+        w, s, e, n = self.bbox
+        for name, (lon, lat) in self.starts.items():
+            if not (w <= lon <= e and s <= lat <= n):
+                raise ValueError(f"starts.{name}: ({lon}, {lat}) is outside the bbox")
+        return self
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One layer's features, projected into the scenario CRS."""
+
+    name: str
+    kind: LayerKind
+    geometries: np.ndarray  # shapely geometries, projected metres
+    repaired: int  # invalid polygons repaired with shapely.make_valid
+    dropped: int  # degenerate polygons (no area even after repair) left out
+
+
+def local_utm_crs(lon_deg: float, lat_deg: float) -> str:
+    """EPSG code of the WGS84 UTM zone holding the point (``EPSG:326zz`` north, ``327zz`` south).
+
+    Plain 6-degree zones; the Norway and Svalbard exceptions are not applied (their metres are
+    still true metres, only a zone further from the central meridian).
+    """
+    zone = min(max(int(math.floor((lon_deg + 180.0) / 6.0)) + 1, 1), 60)
+    return f"EPSG:{32600 + zone if lat_deg >= 0 else 32700 + zone}"
+
+
+def _crs_label(crs: str) -> str:
+    """Suffix of the east/north columns: the EPSG code (``east_3857``) or ``m``."""
+    code = CRS.from_user_input(crs).to_epsg()
+    return str(code) if code is not None else "m"
+
+
+# --- GeoJSON ------------------------------------------------------------------------------
+def _iter_geometries(obj: Any, label: str) -> list[tuple[str, dict]]:
+    """(field path, geometry object) pairs of a FeatureCollection, Feature or bare geometry."""
+    if not isinstance(obj, dict) or "type" not in obj:
+        raise InputError(f"{label}: not a GeoJSON object (no 'type')")
+    if obj["type"] == "FeatureCollection":
+        feats = obj.get("features")
+        if not isinstance(feats, list):
+            raise InputError(f"{label}: features: must be a list")
+        out: list[tuple[str, dict]] = []
+        for i, feat in enumerate(feats):
+            out.extend(_feature_geometries(feat, f"{label}: features[{i}]"))
+        return out
+    if obj["type"] == "Feature":
+        return _feature_geometries(obj, f"{label}: feature")
+    return _flatten_geometry(obj, f"{label}: geometry")
+
+
+def _feature_geometries(feat: Any, where: str) -> list[tuple[str, dict]]:
+    if not isinstance(feat, dict) or feat.get("type") != "Feature":
+        got = feat.get("type") if isinstance(feat, dict) else type(feat).__name__
+        raise InputError(f"{where}: expected a Feature, got {got!r}")
+    geom = feat.get("geometry")
+    if geom is None:
+        return []  # a feature without geometry (allowed by RFC 7946) adds nothing
+    return _flatten_geometry(geom, f"{where}.geometry")
+
+
+def _flatten_geometry(geom: Any, where: str) -> list[tuple[str, dict]]:
+    if not isinstance(geom, dict):
+        raise InputError(f"{where}: must be a GeoJSON geometry object")
+    kind = geom.get("type")
+    if kind == "GeometryCollection":
+        parts = geom.get("geometries")
+        if not isinstance(parts, list):
+            raise InputError(f"{where}.geometries: must be a list")
+        out: list[tuple[str, dict]] = []
+        for j, part in enumerate(parts):
+            out.extend(_flatten_geometry(part, f"{where}.geometries[{j}]"))
+        return out
+    if kind not in _GEOMETRY_TYPES:
+        expected = ", ".join([*_GEOMETRY_TYPES, "GeometryCollection"])
+        raise InputError(f"{where}.type: unknown geometry type {kind!r} (expected one of {expected})")
+    return [(where, geom)]
+
+
+def _to_shapely(label: str, geom: dict) -> BaseGeometry:
+    try:
+        g = shape(geom)
+    except Exception as exc:  # shapely raises ValueError, TypeError, IndexError or GEOSException
+        raise InputError(f"{label}: bad coordinates for a {geom.get('type')} ({exc})") from None
+    if g.is_empty:
+        raise InputError(f"{label}: empty {geom.get('type')}")
+    xy = shapely.get_coordinates(g)
+    if not np.isfinite(xy).all():
+        raise InputError(f"{label}: coordinates must be finite")
+    if (np.abs(xy[:, 0]) > 180).any() or (np.abs(xy[:, 1]) > 90).any():
+        raise InputError(f"{label}: coordinates are not lon/lat degrees (GeoJSON must be WGS84 lon,lat)")
+    return g
+
+
+def read_geojson_layer(name: str, path: Path) -> list[tuple[str, BaseGeometry]]:
+    """The geometries of one GeoJSON file, in lon/lat; InputError naming the layer and feature."""
+    label = f"layers.{name}"
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{label}: file {str(path)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{label}: cannot read {str(path)!r} ({exc})") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{label}: {Path(path).name} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    if isinstance(obj, dict):
+        crs = obj.get("crs")
+        if crs is not None:
+            crs_name = str((crs.get("properties") or {}).get("name", "")) if isinstance(crs, dict) else str(crs)
+            if not any(tag in crs_name.upper() for tag in ("CRS84", "4326")):
+                raise InputError(f"{label}: crs: {crs_name!r}; GeoJSON layers must be WGS84 lon/lat")
+    geoms = [(where, _to_shapely(where, g)) for where, g in _iter_geometries(obj, label)]
+    if not geoms:
+        raise InputError(f"{label}: {Path(path).name} holds no features")
+    kinds = {_GEOMETRY_TYPES[g.geom_type] for _, g in geoms}
+    if len(kinds) > 1:
+        raise InputError(f"{label}: mixes {' and '.join(sorted(kinds))}; put each kind in its own layer")
+    return geoms
+
+
+def _polygonal(g: BaseGeometry) -> BaseGeometry | None:
+    """A valid polygonal version of ``g`` (make_valid, keeping only the area parts)."""
+    if g.is_valid:
+        return g
+    parts = [p for p in shapely.get_parts(shapely.make_valid(g)) if p.geom_type in ("Polygon", "MultiPolygon")]
+    if not parts:
+        return None
+    out = shapely.union_all(parts)
+    return out if not out.is_empty and out.area > 0 else None
+
+
+def _project(geoms: list[BaseGeometry], to_xy: Transformer) -> np.ndarray:
+    def fn(xy: np.ndarray) -> np.ndarray:
+        east, north = to_xy.transform(xy[:, 0], xy[:, 1])
+        return np.column_stack([east, north])
+
+    return shapely.transform(np.asarray(geoms, dtype=object), fn)
+
+
+def load_layer(name: str, path: Path, to_xy: Transformer) -> Layer:
+    """Read, check, project and (for polygons) repair one layer."""
+    items = read_geojson_layer(name, path)
+    kind: LayerKind = _GEOMETRY_TYPES[items[0][1].geom_type]  # type: ignore[assignment]
+    projected = _project([g for _, g in items], to_xy)
+    if not np.isfinite(shapely.get_coordinates(projected)).all():
+        raise InputError(f"layers.{name}: coordinates cannot be projected into the scenario CRS")
+    repaired = dropped = 0
+    if kind == "polygons":
+        fixed = []
+        for g in projected:
+            p = _polygonal(g)
+            if p is None:
+                dropped += 1  # e.g. a sliver clipped at an extract's edge: real data has them
+                continue
+            repaired += p is not g
+            fixed.append(p)
+        if not fixed:
+            raise InputError(f"layers.{name}: no polygon has an area (all {dropped} are degenerate)")
+        projected = np.asarray(fixed, dtype=object)
+    return Layer(name=name, kind=kind, geometries=projected, repaired=repaired, dropped=dropped)
+
+
+# --- the grid and the per-cell columns ----------------------------------------------------
+def make_grid(spec: BuildSpec) -> Grid:
+    """The grid covering the bbox: anchored at its projected north-west corner, row 0 north."""
+    crs = spec.crs or local_utm_crs(0.5 * (spec.bbox[0] + spec.bbox[2]), 0.5 * (spec.bbox[1] + spec.bbox[3]))
+    try:
+        to_xy = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+        if not CRS.from_user_input(crs).is_projected:
+            raise InputError(f"crs: {crs!r} is not a projected CRS (cells must be in metres)")
+    except CRSError as exc:
+        raise InputError(f"crs: {crs!r} is not a known CRS ({exc})") from None
+    xmin, ymin, xmax, ymax = to_xy.transform_bounds(*spec.bbox, densify_pts=21)
+    if not all(math.isfinite(v) for v in (xmin, ymin, xmax, ymax)):
+        raise InputError(f"bbox: cannot be projected into {crs}")
+    cs = spec.cell_size_m
+    cols = max(1, math.ceil((xmax - xmin) / cs - 1e-9))
+    rows = max(1, math.ceil((ymax - ymin) / cs - 1e-9))
+    if rows * cols > MAX_CELLS:
+        raise InputError(f"cell_size: {cs:g} m gives {rows} x {cols} = {rows * cols} cells (at most {MAX_CELLS}); use larger cells")
+    return Grid(rows=rows, cols=cols, cell_size_m=cs, origin_east_m=xmin + cs / 2, origin_north_m=ymax - cs / 2, crs=crs)
+
+
+def cell_boxes(grid: Grid) -> np.ndarray:
+    """(rows * cols,) shapely squares of the cells, row-major."""
+    east, north = grid.cell_centers_xy()
+    h = grid.cell_size_m / 2
+    return shapely.box(east.ravel() - h, north.ravel() - h, east.ravel() + h, north.ravel() + h)
+
+
+def layer_columns(layer: Layer, grid: Grid, *, distance_from: DistanceFrom = "cell") -> dict[str, np.ndarray]:
+    """The layer's (rows, cols) columns: ``_dist_m``, ``_length_m``/``_area_m2`` and ``_count``."""
+    boxes = cell_boxes(grid)
+    east, north = grid.cell_centers_xy()
+    targets = boxes if distance_from == "cell" else shapely.points(east.ravel(), north.ravel())
+    tree = shapely.STRtree(layer.geometries)
+    idx, dist = tree.query_nearest(targets, return_distance=True, all_matches=False)
+    d = np.full(grid.n_cells, np.inf)
+    d[idx[0]] = dist
+    out = {f"{layer.name}_dist_m": d.reshape(grid.shape)}
+    box_tree = shapely.STRtree(boxes)
+    geom_i, box_i = box_tree.query(layer.geometries, predicate="intersects")
+    count = np.bincount(box_i, minlength=grid.n_cells).astype(float)
+    if layer.kind != "points":
+        pieces = shapely.intersection(layer.geometries[geom_i], boxes[box_i])
+        amount = shapely.length(pieces) if layer.kind == "lines" else shapely.area(pieces)
+        suffix = "length_m" if layer.kind == "lines" else "area_m2"
+        out[f"{layer.name}_{suffix}"] = np.bincount(box_i, weights=amount, minlength=grid.n_cells).reshape(grid.shape)
+    out[f"{layer.name}_count"] = count.reshape(grid.shape)
+    return out
+
+
+# --- writing ------------------------------------------------------------------------------
+def _grid_json(spec: BuildSpec, grid: Grid, layers: list[Layer], starts: list[dict]) -> dict:
+    return {
+        "name": spec.name,
+        "rows": grid.rows,
+        "cols": grid.cols,
+        "crs": grid.crs,
+        "cell_size": grid.cell_size_m,
+        "origin_center": {
+            "east": round(grid.origin_east_m, 4),
+            "north": round(grid.origin_north_m, 4),
+            "note": "reference point (centre) of cell row 0, col 0 (north-west corner of the area); "
+            "col grows east by cell_size, row grows south by cell_size",
+        },
+        "row_0_is": "north",
+        "layers": [layer.name for layer in layers],
+        "starts": starts,
+        "built_by": {
+            "tool": "missionlog scenario build",
+            "bbox_lonlat": list(spec.bbox),
+            "distance_from": spec.distance_from,
+            "layer_kinds": {layer.name: layer.kind for layer in layers},
+            "layer_features": {layer.name: len(layer.geometries) for layer in layers},
+            "polygons_repaired": {layer.name: layer.repaired for layer in layers if layer.repaired},
+            "polygons_dropped": {layer.name: layer.dropped for layer in layers if layer.dropped},
+            "layer_files": {name: Path(p).name for name, p in spec.layers.items()},
+        },
+    }
+
+
+def _fmt(value: float, decimals: int) -> str:
+    return f"{value:.{decimals}f}"
+
+
+def _write_cells(path: Path, grid: Grid, columns: dict[str, np.ndarray], crs_label: str) -> None:
+    east, north = grid.cell_centers_xy()
+    lon, lat = grid.cell_to_lonlat(*np.meshgrid(np.arange(grid.rows), np.arange(grid.cols), indexing="ij"))
+    names = list(columns)
+    header = ["row", "col", "lon", "lat", f"east_{crs_label}", f"north_{crs_label}", *names]
+    with path.open("w", encoding="utf-8", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(header)
+        for r in range(grid.rows):
+            for c in range(grid.cols):
+                rec = [r, c, _fmt(lon[r, c], 8), _fmt(lat[r, c], 8), _fmt(east[r, c], 4), _fmt(north[r, c], 4)]
+                rec += [str(int(columns[n][r, c])) if n.endswith("_count") else _fmt(columns[n][r, c], 3) for n in names]
+                w.writerow(rec)
+
+
+def _readme(spec: BuildSpec, grid: Grid, layers: list[Layer]) -> str:
+    lines = [
+        f"# {spec.name}",
+        "",
+        "Built by `missionlog scenario build` from these GeoJSON layers (cite their sources and",
+        "licences when you share this folder):",
+        "",
+        *[f"- `{layer.name}` ({layer.kind}, {len(layer.geometries)} features"
+          + (f", {layer.repaired} invalid polygons repaired" if layer.repaired else "")
+          + (f", {layer.dropped} degenerate polygons dropped" if layer.dropped else "")
+          + f"): `{Path(spec.layers[layer.name]).name}`" for layer in layers],
+        "",
+        f"Grid: {grid.rows} x {grid.cols} cells of {grid.cell_size_m:g} m in {grid.crs}, row 0 north,",
+        f"covering the lon/lat box {', '.join(f'{v:g}' for v in spec.bbox)} (W, S, E, N).",
+        f"Distances are measured from each cell's {'square' if spec.distance_from == 'cell' else 'centre'}.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def build_scenario(spec: BuildSpec, output: str | Path) -> Path:
+    """Build the scenario folder ``output`` (must not exist, or be empty) and return its path."""
+    from missionlog.scenario import load_scenario  # local: scenario imports nothing from here
+
+    out = Path(output)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise InputError(f"output: {str(out)!r} exists and is not an empty folder")
+    grid = make_grid(spec)
+    layers = [load_layer(name, path, grid._to_xy) for name, path in spec.layers.items()]
+    columns: dict[str, np.ndarray] = {}
+    for layer in layers:
+        columns.update(layer_columns(layer, grid, distance_from=spec.distance_from))
+    starts = []
+    for name, (lon, lat) in spec.starts.items():
+        row, col = (float(v) for v in grid.lonlat_to_cell(lon, lat))
+        r, c = int(round(row)), int(round(col))
+        if not (0 <= r < grid.rows and 0 <= c < grid.cols):
+            raise InputError(f"starts.{name}: ({lon}, {lat}) is outside the {grid.rows} x {grid.cols} grid")
+        slon, slat = (float(v) for v in grid.cell_to_lonlat(r, c))
+        starts.append({"name": name, "row": r, "col": c, "lon": round(slon, 8), "lat": round(slat, 8)})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        (tmp / "grid.json").write_text(json.dumps(_grid_json(spec, grid, layers, starts), indent=1) + "\n", encoding="utf-8")
+        _write_cells(tmp / "cells.csv", grid, columns, _crs_label(grid.crs))
+        (tmp / "README.md").write_text(_readme(spec, grid, layers), encoding="utf-8")
+        load_scenario(tmp)  # the result must load: fail here rather than leave a broken folder
+        if out.exists():
+            out.rmdir()  # empty, checked above
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def make_spec(**fields: Any) -> BuildSpec:
+    """A :class:`BuildSpec` from plain values; InputError naming the field otherwise."""
+    try:
+        return BuildSpec.model_validate(fields)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        msg = str(first["msg"]).removeprefix("Value error, ")
+        raise InputError(f"{loc}: {msg}" if loc else msg) from None
