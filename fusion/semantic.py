@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fusion._linalg import gram_matmul
 from fusion.geometry import (
     convex_hull,
     point_to_polygon_distance,
@@ -132,11 +133,17 @@ def geometric_labels(poly: np.ndarray, x: np.ndarray, near: float) -> np.ndarray
     n = len(x)
     out = np.zeros((n, len(LABELS)), dtype=bool)
     model = SoftmaxPolygon.from_polygon(poly, 1.0)
-    inside = (x @ model.normals.T - model.offsets[None, :]).max(axis=1) <= 0.0
-    dist = np.where(inside, 0.0, point_to_polygon_distance(poly, x))
+    beyond = (x @ model.normals.T - model.offsets[None, :]).max(axis=1)  # max signed edge distance
+    inside = beyond <= 0.0
+    # The true distance to a convex polygon is >= the largest signed edge distance, so only
+    # points with 0 < beyond <= near can be near; compute exact distances for those alone.
+    band = np.flatnonzero(~inside & (beyond <= near))
+    near_mask = np.zeros(n, dtype=bool)
+    if band.size:
+        near_mask[band] = point_to_polygon_distance(poly, x[band]) <= near
     out[:, LABEL_INDEX["inside"]] = inside
-    out[:, LABEL_INDEX["near"]] = ~inside & (dist <= near)
-    out[:, LABEL_INDEX["outside"]] = ~inside & (dist > near)
+    out[:, LABEL_INDEX["near"]] = near_mask
+    out[:, LABEL_INDEX["outside"]] = ~inside & ~near_mask
     c = polygon_centroid(poly)
     bearing = np.degrees(np.arctan2(x[:, 0] - c[0], x[:, 1] - c[1]))  # clockwise from north
     sector = (np.floor(((bearing + 22.5) % 360.0) / 45.0).astype(np.int64)) % 8
@@ -227,7 +234,7 @@ def _label_given_class(
     po = outer.probabilities(x)
     joint = (pi[:, :, None] * po[:, None, :]).reshape(len(x), -1)  # (N, Ci*Co)
     mass = joint.sum(axis=0)  # (C,)
-    num = joint.T @ labels  # (C, 11)
+    num = gram_matmul(joint.T, labels)  # (C, 11)
     with np.errstate(invalid="ignore", divide="ignore"):
         table = np.where(mass[:, None] > 1e-9 * len(x), num / mass[:, None], 0.0)
     return table.reshape(inner.n_classes, outer.n_classes, len(LABELS))
