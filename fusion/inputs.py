@@ -392,9 +392,9 @@ def resolve_inputs(
                 add_obs(inp.name, "inside", prioritized=True, explicit=False)
             else:
                 known = ", ".join(list(layers) + list(sketches)) or "none"
-                raise FusionInputError(
-                    f"{path}.name: unknown layer or sketch {inp.name!r} (known so far: {known})"
-                )
+                # In the rescuer format a priority is a bare string: its path is the field itself.
+                where = path if path.startswith("priorities[") else f"{path}.name"
+                raise FusionInputError(f"{where}: unknown layer or sketch {inp.name!r} (known so far: {known})")
         elif isinstance(inp, ObservationInput):
             if inp.sketch not in sketches:
                 known = ", ".join(sketches) or "none"
