@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from missionlog.errors import RecordingError, one_line
 from missionlog.log import _mcap
@@ -23,7 +23,7 @@ from missionlog.log.upcast import UPCASTERS, UpcastRegistry
 from missionlog.log.writer import METADATA_NAME
 from missionlog.schemas import MODELS, MissionOutcome, MissionStart, schema_version
 from missionlog.schemas.base import LogModel
-from missionlog.topics import MISSION_OUTCOME, MISSION_START
+from missionlog.topics import MISSION_OUTCOME, MISSION_START, SIM_TRUTH
 
 M = TypeVar("M", bound=LogModel)
 _Decoder = Callable[[bytes, int], LogModel]
@@ -97,6 +97,7 @@ class _Scan:
     schemas: dict[int, _mcap.SchemaRecord] = field(default_factory=dict)
     channels: dict[int, _mcap.ChannelRecord] = field(default_factory=dict)
     decoders: dict[int, _Decoder | None] = field(default_factory=dict)
+    chunks: int = 0  # chunks decoded so far
 
     def decoder(self, channel_id: int) -> _Decoder | None:
         """The channel's decoder, or None when its topic is filtered out."""
@@ -120,6 +121,7 @@ class _Scan:
                        ) -> Iterator[Envelope]:
         """Decode the messages of one chunk that fall in [start_ns, end_ns)."""
         data = _mcap.decompress_chunk(chunk)
+        self.chunks += 1
         yield from self.loose_records(data, 0, len(data), start_ns, end_ns)
 
     def loose_records(self, buf: bytes, pos: int, end: int, start_ns: int, end_ns: int | None
@@ -272,8 +274,100 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
     return out
 
 
+class TopicInfo(BaseModel):
+    """One topic of a recording."""
+
+    model_config = ConfigDict(extra="forbid")
+    schema_name: str
+    schema_version: int | None
+    count: int
+
+
+class RecordingInfo(BaseModel):
+    """What ``missionlog info`` shows: topics, counts, time span, scenario, outcome."""
+
+    model_config = ConfigDict(extra="forbid")
+    path: str
+    size_bytes: int
+    finished: bool  # has its summary; False for a .part or a cut file (run recover)
+    message_count: int
+    chunk_count: int
+    start_ns: int | None
+    end_ns: int | None
+    duration_s: float | None  # mission-clock span of the log times
+    topics: dict[str, TopicInfo]
+    mission_start: MissionStart | None
+    outcome: MissionOutcome | None
+    has_truth: bool
+
+
+def summarize(path: str | Path) -> RecordingInfo:
+    """Topics, counts, time span, mission start and outcome of a (finished or unfinished) recording."""
+    p = Path(path)
+    buf = _load(p)
+    try:
+        summary = _mcap.read_summary(buf)
+    except _mcap.McapFormatError as exc:
+        raise RecordingError(f"{p}: corrupt MCAP summary ({exc})") from None
+    counts: dict[str, int] = {}
+    start: MissionStart | None = None
+    outcome: MissionOutcome | None = None
+    lo: int | None = None
+    hi: int | None = None
+    if summary is None:  # scan the complete chunks, decoding everything once
+        scan = _Scan(p, UPCASTERS, None)
+        for env in _iter_linear(buf, scan, 0, None):
+            counts[env.topic] = counts.get(env.topic, 0) + 1
+            lo = env.log_time_ns if lo is None else lo
+            hi = env.log_time_ns
+            if isinstance(env.message, MissionStart) and start is None:
+                start = env.message
+            elif isinstance(env.message, MissionOutcome):
+                outcome = env.message
+        channels, schemas, n_chunks = scan.channels, scan.schemas, scan.chunks
+    else:
+        channels, schemas = summary.channels, summary.schemas
+        for cid, n in summary.channel_message_counts.items():
+            if cid in channels:
+                counts[channels[cid].topic] = n
+        n_chunks = summary.chunk_count if summary.chunk_count is not None else len(summary.chunk_indexes)
+        if summary.message_count:
+            lo, hi = summary.message_start_time, summary.message_end_time
+        for env in iter_mission(p, topics=[MISSION_START, MISSION_OUTCOME]):
+            if isinstance(env.message, MissionStart) and start is None:
+                start = env.message
+            elif isinstance(env.message, MissionOutcome):
+                outcome = env.message
+    topics: dict[str, TopicInfo] = {}
+    for ch in channels.values():
+        schema = schemas.get(ch.schema_id)
+        version = ch.metadata.get("schema_version", "")
+        topics[ch.topic] = TopicInfo(
+            schema_name=schema.name if schema else "",
+            schema_version=int(version) if version.isdigit() else None,
+            count=counts.get(ch.topic, 0),
+        )
+    return RecordingInfo(
+        path=str(p),
+        size_bytes=len(buf),
+        finished=summary is not None,
+        message_count=sum(counts.values()),
+        chunk_count=n_chunks,
+        start_ns=lo,
+        end_ns=hi,
+        duration_s=None if lo is None or hi is None else (hi - lo) / 1e9,
+        topics=dict(sorted(topics.items())),
+        mission_start=start,
+        outcome=outcome,
+        has_truth=counts.get(SIM_TRUTH, 0) > 0,
+    )
+
+
 __all__ = [
     "METADATA_NAME",
+    "RecordingInfo",
+    "TopicInfo",
+    "summarize",
     "iter_mission",
     "read_messages",
     "read_metadata",

@@ -1,0 +1,55 @@
+"""``missionlog info IN.mcap [--json]``: topics, counts, time span, scenario and outcome of a recording."""
+
+from __future__ import annotations
+
+import argparse
+
+from missionlog.cli._common import add_json_arg, print_json
+from missionlog.log.reader import RecordingInfo, summarize
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("info", help="summarise a recording: topics, counts, time span, scenario, outcome")
+    p.add_argument("recording", help="an MCAP recording (finished, or a .part)")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def format_info(info: RecordingInfo) -> str:
+    """Human-readable summary, a few lines."""
+    lines = [f"{info.path}: {info.size_bytes} bytes, {info.message_count} messages in {info.chunk_count} chunks"]
+    if not info.finished:
+        lines.append(f"  UNFINISHED (no summary): run `missionlog recover {info.path} -o OUT.mcap`")
+    if info.start_ns is not None and info.end_ns is not None:
+        lines.append(f"  log time {info.start_ns} .. {info.end_ns} ns ({info.duration_s:.3f} s of mission clock)")
+    ms = info.mission_start
+    if ms is not None:
+        start = ms.start_name or f"({ms.start_row}, {ms.start_col})"
+        lines.append(
+            f"  scenario {ms.scenario_name} ({ms.scenario_hash[:12]}), grid {ms.grid.rows}x{ms.grid.cols}, "
+            f"start {start}, rescuer {ms.rescuer}, planner {ms.planner}/{ms.preset}, seed {ms.seed}, "
+            f"{ms.mode}, missionlog {ms.software_version}"
+        )
+    oc = info.outcome
+    if oc is not None:
+        lines.append(
+            f"  outcome: {'found' if oc.found else 'not found'} after {oc.steps} steps ({oc.reason}), "
+            f"discounted reward {oc.discounted_reward:.4g}, undiscounted {oc.undiscounted_reward:.4g}"
+        )
+    else:
+        lines.append("  outcome: none (the mission did not end cleanly)")
+    lines.append(f"  simulated truth: {'yes' if info.has_truth else 'no'}")
+    width = max((len(t) for t in info.topics), default=0)
+    for topic, t in info.topics.items():
+        version = f" v{t.schema_version}" if t.schema_version is not None else ""
+        lines.append(f"  {topic:<{width}}  {t.count:>7}  {t.schema_name}{version}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    info = summarize(args.recording)
+    if args.json:
+        print_json(info.model_dump(mode="json"))
+    else:
+        print(format_info(info))
+    return 0

@@ -1,0 +1,27 @@
+"""``missionlog recover IN -o OUT.mcap``: rebuild a valid, indexed recording from a crashed one."""
+
+from __future__ import annotations
+
+import argparse
+
+from missionlog.cli._common import add_json_arg, print_json
+from missionlog.log.recover import recover
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("recover", help="recover every complete chunk of a crashed recording (.part)")
+    p.add_argument("recording", help="the damaged or unfinished MCAP file (e.g. OUT.mcap.part)")
+    p.add_argument("-o", "--output", required=True, help="where to write the recovered MCAP")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    report = recover(args.recording, args.output)
+    if args.json:
+        print_json({"output": args.output, **report.__dict__})
+    else:
+        print(f"{args.output}: {report.summary_line()}")
+        for topic, n in sorted(report.topic_counts.items()):
+            print(f"  {topic}  {n}")
+    return 0
