@@ -28,8 +28,11 @@ from typing import Literal, get_args
 import numpy as np
 
 from fusion.grid import Grid
+from missionlog import topics
 from missionlog.cli._common import write_atomic
-from missionlog.errors import InputError
+from missionlog.errors import InputError, RecordingError
+from missionlog.log import iter_mission
+from missionlog.schemas import MissionStart, PlannerStep, SimTruth, UasObservation
 
 FlightPlanFormat = Literal["plan", "kml", "gpx"]
 FORMATS: tuple[str, ...] = get_args(FlightPlanFormat)
@@ -364,3 +367,77 @@ def write_flight_path(path: FlightPath, out_path: str | Path, fmt: str, *, altit
     out = Path(out_path)
     write_atomic(out, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     return out
+
+
+# --- from a recording ----------------------------------------------------------------------
+_DELTAS = ((-1, 0), (1, 0), (0, -1), (0, 1), (0, 0))  # planner actions: north, south, west, east, stay
+
+
+def grid_of(start: MissionStart) -> Grid:
+    """The ``fusion.grid.Grid`` described by ``/mission/start``."""
+    g = start.grid
+    return Grid(rows=g.rows, cols=g.cols, cell_size_m=g.cell_size_m, origin_east_m=g.origin_east_m,
+                origin_north_m=g.origin_north_m, crs=g.crs, row_0_is=g.row_0_is)
+
+
+def read_flight_path(mcap_path: str | Path, *, planned: bool = False, merge_straight: bool = False) -> FlightPath:
+    """The flown path (launch cell + ``/uas/observation`` cells) or, with ``planned``, the cells
+    the planner chose (``/planner/step``: its cell moved by its action, clamped to the grid)."""
+    path = Path(mcap_path)
+    if not path.is_file():
+        raise InputError(f"recording: {str(path)!r} does not exist")
+    start: MissionStart | None = None
+    target: tuple[float, float] | None = None
+    cells: list[tuple[int, int]] = []
+    times: list[int] = []
+    wanted = [topics.MISSION_START, topics.SIM_TRUTH, topics.PLANNER_STEP if planned else topics.UAS_OBSERVATION]
+    for env in iter_mission(path, topics=wanted):
+        msg = env.message
+        if isinstance(msg, MissionStart):
+            start = msg
+            cells.append((msg.start_row, msg.start_col))
+            times.append(env.log_time_ns)
+        elif isinstance(msg, SimTruth):
+            target = (float(msg.target_row), float(msg.target_col))
+        elif isinstance(msg, UasObservation):
+            cells.append((msg.robot_row, msg.robot_col))
+            times.append(env.log_time_ns)
+        elif isinstance(msg, PlannerStep) and start is not None:
+            dr, dc = _DELTAS[msg.action]
+            r = min(max(msg.robot_row + dr, 0), start.grid.rows - 1)
+            c = min(max(msg.robot_col + dc, 0), start.grid.cols - 1)
+            cells.append((r, c))
+            times.append(env.log_time_ns)
+    if start is None:
+        raise RecordingError(f"{path}: no {topics.MISSION_START} message")
+    where = start.start_name or f"({start.start_row}, {start.start_col})"
+    kind = "planned" if planned else "flown"
+    return build_flight_path(
+        grid_of(start),
+        cells,
+        name=f"{start.planner} from {where} ({kind})",
+        times_ns=times,
+        target_cell=target,
+        merge_straight=merge_straight,
+        description=(
+            f"missionlog {kind} path of {path.name}: scenario {start.scenario_name}, planner {start.planner} "
+            f"({start.preset}), seed {start.seed}, {len(cells) - 1} moves"
+        ),
+    )
+
+
+def write_flightplan(
+    mcap_path: str | Path,
+    out_path: str | Path,
+    fmt: str,
+    *,
+    altitude_m: float = 60.0,
+    planned: bool = False,
+    merge_straight: bool = False,
+) -> FlightPath:
+    """Write the recording's flown (or planned) path as a ``plan``/``kml``/``gpx`` file, atomically."""
+    validate_format(fmt)
+    validate_altitude(altitude_m)
+    path = read_flight_path(mcap_path, planned=planned, merge_straight=merge_straight)
+    write_flight_path(path, out_path, fmt, altitude_m=altitude_m)
+    return path

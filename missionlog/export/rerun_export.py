@@ -55,6 +55,7 @@ from missionlog.schemas import (
 )
 
 LOGGER = logging.getLogger("missionlog.export")
+LOGGER.addHandler(logging.NullHandler())  # warnings are returned in ExportSummary; the CLI prints them
 APPLICATION_ID = "missionlog"
 STEP_TIMELINE = "step"
 TIME_TIMELINE = "mission_time"

@@ -1,0 +1,46 @@
+"""``missionlog export IN.mcap -o OUT.rrd [--compare OTHER.mcap] [--png FILE]``: Rerun file and Figure 7."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from missionlog.cli._common import add_json_arg, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="write a Rerun .rrd (and optionally the trajectory PNG) from a recording")
+    p.add_argument("recording", help="mission recording (.mcap)")
+    p.add_argument("-o", "--output", required=True, help="the .rrd file to write (open it with `rerun FILE`)")
+    p.add_argument("--compare", default=None, metavar="OTHER.mcap",
+                   help="a second recording of the same incident, shown side by side")
+    p.add_argument("--png", default=None, metavar="FILE", help="also write the trajectory figure (paper Figure 7)")
+    p.add_argument("--scenario", default=None,
+                   help="scenario name or folder for the map layers (default: the one named in the recording)")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from missionlog.export.rerun_export import export_rrd
+    from missionlog.figures.trajectory import plot_trajectory
+
+    summary = export_rrd(args.recording, args.output, compare=args.compare, scenario=args.scenario)
+    png = None
+    if args.png:
+        paths = [args.recording] + ([args.compare] if args.compare else [])
+        png = str(plot_trajectory(paths, args.png))
+    for w in summary.warnings:
+        print(f"missionlog export: warning: {w}", file=sys.stderr)
+    if args.json:
+        print_json({
+            "rrd": str(summary.rrd_path), "png": png, "recordings": summary.labels, "steps": summary.steps,
+            "beliefs": summary.beliefs, "maps": summary.maps, "inputs": summary.inputs, "warnings": summary.warnings,
+        })
+        return 0
+    for label, steps, maps, inputs in zip(summary.labels, summary.steps, summary.maps, summary.inputs, strict=True):
+        print(f"{label}: {steps} steps, {maps} map revisions, {inputs} operator inputs")
+    print(f"wrote {summary.rrd_path}; open it with: rerun {summary.rrd_path}")
+    if png:
+        print(f"wrote {png}")
+    return 0
