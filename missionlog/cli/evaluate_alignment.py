@@ -1,0 +1,63 @@
+"""``missionlog evaluate alignment``: the paper's Table I (fusion alignment) on synthetic rescuers."""
+
+from __future__ import annotations
+
+import argparse
+
+from fusion.synthetic import SyntheticConfig, average_scores, evaluate_alignment
+from missionlog.cli._common import add_json_arg, add_scenario_arg, print_json
+from missionlog.errors import InputError
+from missionlog.scenario import load_scenario
+
+_COLUMNS = ("error", "pos_mcndcg", "neg_mcndcg")
+
+
+def register(evaluate_subparsers: argparse._SubParsersAction) -> None:
+    """Add ``alignment`` under ``evaluate``."""
+    p = evaluate_subparsers.add_parser(
+        "alignment",
+        help="Table I: total error and MCnDCG of the fusion on synthetic rescuers, with random baselines",
+        description="Draw synthetic rescuers whose true weights are known (fusion.synthetic), fuse their "
+        "inputs and score the result as the paper's Table I: total error e (optimal 0) and the MCnDCG "
+        "of the positive and negative features (optimal 1), each beside its random baseline.",
+    )
+    add_scenario_arg(p)
+    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic rescuers and samples (default 0)")
+    p.add_argument("--rescuers", type=int, default=5, help="number of synthetic rescuers (default 5)")
+    p.add_argument("--samples", type=int, default=1000, help="MCnDCG weight samples N (default 1000)")
+    p.add_argument("--features", choices=("all", "geographic"), default="all",
+                   help="fuse with all features (default) or the geographic layers alone")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate and print the table (or one JSON object)."""
+    if args.seed < 0:
+        raise InputError(f"--seed: must be >= 0, got {args.seed}")
+    if args.rescuers < 1:
+        raise InputError(f"--rescuers: must be >= 1, got {args.rescuers}")
+    if args.samples < 1:
+        raise InputError(f"--samples: must be >= 1, got {args.samples}")
+    scen = load_scenario(args.scenario)
+    cfg = SyntheticConfig(samples=args.samples)
+    scores = evaluate_alignment(scen.grid, scen.layer_distances_m, seed=args.seed, n_rescuers=args.rescuers,
+                                config=cfg, features=args.features)
+    avg = average_scores(scores)
+    if args.json:
+        print_json({
+            "scenario": scen.name,
+            "seed": args.seed,
+            "features": args.features,
+            "samples": args.samples,
+            "rescuers": [s.to_json() for s in scores],
+            "average": avg,
+        })
+        return 0
+    print(f"Fusion alignment on {len(scores)} synthetic rescuers ({scen.name}, seed {args.seed}); random baseline in ()")
+    print(f"{'rescuer':<8} {'error (opt 0)':>18} {'pos rank (opt 1)':>18} {'neg rank (opt 1)':>18}")
+    rows = [(str(s.rescuer), s.to_json()) for s in scores] + [("average", avg)]
+    for label, d in rows:
+        cells = [f"{d[c]:.3f} ({d[c + '_random']:.2f})" for c in _COLUMNS]
+        print(f"{label:<8} {cells[0]:>18} {cells[1]:>18} {cells[2]:>18}")
+    return 0
