@@ -20,11 +20,14 @@ from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pyproj import CRS
 
 from fusion.grid import Grid
 from missionlog.errors import InputError
 
 EMBEDDED = "walker-ranch"
+#: How far (in cells, per axis) a cell's or start's lon/lat may lie from the cell grid.json defines.
+LONLAT_TOLERANCE_CELLS = 0.5
 
 
 class _Strict(BaseModel):
@@ -184,7 +187,8 @@ def _validate(model: type[BaseModel], data: dict, label: str) -> BaseModel:
         first = exc.errors()[0]
         loc = ".".join(str(p) for p in first["loc"])
         where = f"{label}: {loc}" if loc else label
-        raise InputError(f"{where}: {first['msg']}") from None
+        msg = str(first["msg"]).removeprefix("Value error, ")
+        raise InputError(f"{where}: {msg}") from None
 
 
 def hash_folder(root: Path) -> str:
@@ -257,11 +261,36 @@ def _read_cells(path: Path, spec: GridSpec) -> dict[str, np.ndarray]:
             r, c = np.argwhere(np.isnan(data[name]))[0]
             raise InputError(f"{label}: {name} is empty for cell ({r}, {c})")
     for layer in spec.layers:
-        d = data[f"{layer}_dist_m"]
-        if (d < 0).any():
-            raise InputError(f"{label}: {layer}_dist_m must be >= 0")
+        for suffix in ("dist_m", "length_m", "area_m2", "count"):
+            col = data.get(f"{layer}_{suffix}")
+            if col is not None and (col < 0).any():
+                r, c = np.argwhere(col < 0)[0]
+                raise InputError(f"{label}: {layer}_{suffix} must be >= 0 (cell ({r}, {c}) has {col[r, c]:g})")
     # Drop extra columns that were wholly non-numeric.
     return {k: v for k, v in data.items() if not np.isnan(v).all()}
+
+
+def _check_lonlat(grid: Grid, lon: np.ndarray, lat: np.ndarray, spec: GridSpec) -> None:
+    """cells.csv's lon/lat and the starts' lon/lat must lie in the cells that grid.json defines."""
+    lon_ok = (lon >= -180) & (lon <= 180) & (lat >= -90) & (lat <= 90)
+    if not lon_ok.all():
+        r, c = np.argwhere(~lon_ok)[0]
+        raise InputError(f"cells.csv: lon/lat of cell ({r}, {c}) are not degrees")
+    rows, cols = grid.lonlat_to_cell(lon, lat)
+    rr, cc = np.meshgrid(np.arange(grid.rows), np.arange(grid.cols), indexing="ij")
+    off = np.maximum(np.abs(rows - rr), np.abs(cols - cc))
+    if not (off < LONLAT_TOLERANCE_CELLS).all():
+        r, c = np.unravel_index(int(np.argmax(off)), off.shape)
+        raise InputError(
+            f"cells.csv: lon/lat of cell ({r}, {c}) lie {float(off[r, c]):.2f} cells from where grid.json's "
+            f"origin_center, cell_size and crs put that cell"
+        )
+    for s in spec.starts:
+        if s.lon is None or s.lat is None:
+            continue
+        sr, sc = (float(v) for v in grid.lonlat_to_cell(s.lon, s.lat))
+        if max(abs(sr - s.row), abs(sc - s.col)) >= LONLAT_TOLERANCE_CELLS:
+            raise InputError(f"grid.json: starts.{s.name}: lon/lat ({s.lon}, {s.lat}) are not in cell ({s.row}, {s.col})")
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -279,20 +308,28 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         row_0_is=spec.row_0_is,
     )
     try:
+        projected = CRS.from_user_input(spec.crs).is_projected
         grid._to_xy  # noqa: B018 - fail early on an unknown CRS
     except Exception as exc:  # pyproj raises CRSError
         raise InputError(f"grid.json: crs: {spec.crs!r} is not a known CRS ({exc})") from None
+    if not projected:
+        raise InputError(f"grid.json: crs: {spec.crs!r} is not a projected CRS (cell_size must be in metres)")
     cols = _read_cells(root / "cells.csv", spec)
+    _check_lonlat(grid, cols["lon"], cols["lat"], spec)
     truth = None
     truth_path = root / "truth_model.json"
     if truth_path.exists():
         tm = _validate(TruthModelSpec, _read_json(truth_path, "truth_model.json"), "truth_model.json")
         assert isinstance(tm, TruthModelSpec)
         truth = np.zeros((spec.rows, spec.cols))
+        listed: set[tuple[int, int]] = set()
         for i, cell in enumerate(tm.cells):
             if not (0 <= cell.row < spec.rows and 0 <= cell.col < spec.cols):
                 raise InputError(f"truth_model.json: cells.{i}: cell ({cell.row}, {cell.col}) is outside the grid")
-            truth[cell.row, cell.col] += cell.weight
+            if (cell.row, cell.col) in listed:
+                raise InputError(f"truth_model.json: cells.{i}: cell ({cell.row}, {cell.col}) is listed twice")
+            listed.add((cell.row, cell.col))
+            truth[cell.row, cell.col] = cell.weight
         total = truth.sum()
         if total <= 0:
             raise InputError("truth_model.json: cells: weights sum to zero")

@@ -1,0 +1,199 @@
+"""Scenario folders: the embedded Walker Ranch data, and every way a folder can be broken."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from missionlog.cli import main
+from missionlog.errors import InputError
+from missionlog.scenario import embedded_scenarios, load_scenario, resolve_scenario_path
+
+WALKER = resolve_scenario_path("walker-ranch")
+
+
+@pytest.fixture
+def folder(tmp_path: Path) -> Path:
+    """A private copy of the Walker Ranch folder to break."""
+    dst = tmp_path / "wr"
+    shutil.copytree(WALKER, dst)
+    return dst
+
+
+def _edit_json(path: Path, fn: Callable[[dict], None]) -> None:
+    data = json.loads(path.read_text())
+    fn(data)
+    path.write_text(json.dumps(data))
+
+
+def _edit_csv(path: Path, fn: Callable[[list[str], list[list[str]]], None]) -> None:
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    fn(header, body)
+    with path.open("w", newline="") as fh:
+        csv.writer(fh, lineterminator="\n").writerows([header, *body])
+
+
+def _set_cell(column: str, value: str, line: int = 5) -> Callable[[list[str], list[list[str]]], None]:
+    def fn(header: list[str], body: list[list[str]]) -> None:
+        body[line][header.index(column)] = value
+
+    return fn
+
+
+# --- the embedded scenario ------------------------------------------------------------------
+def test_walker_ranch_loads_as_its_readme_says() -> None:
+    s = load_scenario("walker-ranch")
+    assert s.grid.shape == (44, 59)
+    assert s.grid.cell_size_m == 100.0 and s.grid.crs == "EPSG:3857" and s.grid.row_0_is == "north"
+    assert s.layers == ["structures", "roads", "trails", "tree_canopy", "water_bodies", "streams"]
+    assert s.starts == {"north": (7, 24), "south": (37, 21), "west": (24, 13), "northeast": (0, 41)}
+    assert sorted(s.rescuer_files) == [1, 2, 3, 4, 5]
+    assert s.truth is not None and s.truth.sum() == pytest.approx(1.0) and int((s.truth > 0).sum()) == 270
+    for layer, d in s.layer_distances_m.items():
+        assert d.shape == (44, 59) and np.isfinite(d).all() and (d >= 0).all(), layer
+    # first data line of cells.csv: row 0, col 0
+    assert s.layer_distances_m["structures"][0, 0] == pytest.approx(153.733)
+    assert s.layer_distances_m["roads"][0, 0] == pytest.approx(45.38)
+    assert s.layer_distances_m["streams"][0, 1] == pytest.approx(82.911)
+    assert s.lon_deg[0, 0] == pytest.approx(-105.35894241) and s.lat_deg[0, 0] == pytest.approx(39.95589564)
+    assert s.load_rescuer(1)["priorities"] == ["trails", "streams"]
+
+
+def test_walker_ranch_is_installed_package_data() -> None:
+    root = resources.files("missionlog") / "scenarios" / "walker-ranch"
+    for name in ("grid.json", "cells.csv", "truth_model.json", "README.md", *[f"rescuers/rescuer-{k}.json" for k in range(1, 6)]):
+        assert (root / name).is_file(), name
+    assert "walker-ranch" in embedded_scenarios()
+    shipped = Path("/work/shared/data/walker-ranch/cells.csv")
+    if shipped.is_file():  # the package copy is the source data, byte for byte
+        assert (root / "cells.csv").read_bytes() == shipped.read_bytes()
+
+
+def test_content_hash_is_stable_and_tracks_content(folder: Path) -> None:
+    a = load_scenario("walker-ranch").content_hash
+    assert a == load_scenario(folder).content_hash  # same bytes, other place
+    _edit_json(folder / "truth_model.json", lambda d: d.update(description="changed"))
+    assert load_scenario(folder).content_hash != a
+
+
+def test_optional_files_and_extra_layer(folder: Path) -> None:
+    (folder / "truth_model.json").unlink()
+    shutil.rmtree(folder / "rescuers")
+
+    def add_layer(header: list[str], body: list[list[str]]) -> None:
+        header.append("ponds_dist_m")
+        for i, rec in enumerate(body):
+            rec.append(str(float(i % 7)))
+
+    _edit_csv(folder / "cells.csv", add_layer)
+    _edit_json(folder / "grid.json", lambda d: d["layers"].append("ponds"))
+    s = load_scenario(folder)
+    assert s.truth is None and s.rescuer_files == {}
+    assert s.layers[-1] == "ponds"
+    assert s.layer_distances_m["ponds"][0, :3].tolist() == [0.0, 1.0, 2.0]
+    with pytest.raises(InputError, match=r"^rescuer: scenario 'walker-ranch' has no rescuer 1 \(it has none\)"):
+        s.load_rescuer(1)
+
+
+# --- broken folders -------------------------------------------------------------------------
+def _break_start_lonlat(d: dict) -> None:
+    d["starts"][0]["lon"] += 0.01  # ~ 8.5 cells east of its cell
+
+
+BREAKAGES: list[tuple[str, Callable[[Path], None], str]] = [
+    ("missing grid.json", lambda f: (f / "grid.json").unlink(), r"^grid\.json: file is missing"),
+    ("missing cells.csv", lambda f: (f / "cells.csv").unlink(), r"^cells\.csv: file is missing"),
+    ("bad JSON", lambda f: (f / "grid.json").write_text("{ rows: 4"), r"^grid\.json: not valid JSON"),
+    ("not an object", lambda f: (f / "grid.json").write_text("[1, 2]"), r"^grid\.json: must be a JSON object"),
+    ("rows zero", lambda f: _edit_json(f / "grid.json", lambda d: d.update(rows=0)), r"^grid\.json: rows: "),
+    ("no cell size", lambda f: _edit_json(f / "grid.json", lambda d: d.pop("cell_size")), r"^grid\.json: cell_size: Field required"),
+    ("duplicate layer", lambda f: _edit_json(f / "grid.json", lambda d: d["layers"].append("roads")),
+     r"^grid\.json: layers: layer names must be unique"),
+    ("unknown crs", lambda f: _edit_json(f / "grid.json", lambda d: d.update(crs="EPSG:999999")), r"^grid\.json: crs: 'EPSG:999999' is not a known CRS"),
+    ("geographic crs", lambda f: _edit_json(f / "grid.json", lambda d: d.update(crs="EPSG:4326")), r"^grid\.json: crs: .*not a projected CRS"),
+    ("start outside grid", lambda f: _edit_json(f / "grid.json", lambda d: d["starts"][0].update(row=99)),
+     r"^grid\.json: starts\.north: cell \(99, 24\) is outside the 44 x 59 grid"),
+    ("duplicate start", lambda f: _edit_json(f / "grid.json", lambda d: d["starts"].append(dict(d["starts"][0]))),
+     r"^grid\.json: starts: start names must be unique"),
+    ("start lon/lat elsewhere", lambda f: _edit_json(f / "grid.json", _break_start_lonlat), r"^grid\.json: starts\.north: lon/lat"),
+    ("origin moved", lambda f: _edit_json(f / "grid.json", lambda d: d["origin_center"].update(east=d["origin_center"]["east"] + 500)),
+     r"^cells\.csv: lon/lat of cell \(\d+, \d+\) lie 5\.00 cells from"),
+    ("missing column", lambda f: _edit_csv(f / "cells.csv", lambda h, b: h.__setitem__(h.index("trails_dist_m"), "trail_dist_m")),
+     r"^cells\.csv: missing column 'trails_dist_m'"),
+    ("duplicate cell", lambda f: _edit_csv(f / "cells.csv", _set_cell("col", "0", line=1)),
+     r"^cells\.csv: line 3: cell \(0, 0\) appears twice"),
+    ("missing cell", lambda f: _edit_csv(f / "cells.csv", lambda h, b: b.pop(100)), r"^cells\.csv: cell \(1, 41\) is missing \(1 cells missing\)"),
+    ("cell outside", lambda f: _edit_csv(f / "cells.csv", _set_cell("row", "44")), r"^cells\.csv: line 7: cell \(44, 5\) outside the 44 x 59 grid"),
+    ("NaN distance", lambda f: _edit_csv(f / "cells.csv", _set_cell("trails_dist_m", "nan")), r"^cells\.csv: line 7: trails_dist_m = 'nan' is not finite"),
+    ("inf distance", lambda f: _edit_csv(f / "cells.csv", _set_cell("roads_dist_m", "inf")), r"^cells\.csv: line 7: roads_dist_m = 'inf' is not finite"),
+    ("text distance", lambda f: _edit_csv(f / "cells.csv", _set_cell("roads_dist_m", "far")), r"^cells\.csv: line 7: roads_dist_m = 'far' is not a number"),
+    ("empty distance", lambda f: _edit_csv(f / "cells.csv", _set_cell("streams_dist_m", "")), r"^cells\.csv: streams_dist_m is empty for cell \(0, 5\)"),
+    ("negative distance", lambda f: _edit_csv(f / "cells.csv", _set_cell("streams_dist_m", "-1")), r"^cells\.csv: streams_dist_m must be >= 0 \(cell \(0, 5\)"),
+    ("negative count", lambda f: _edit_csv(f / "cells.csv", _set_cell("roads_count", "-2")), r"^cells\.csv: roads_count must be >= 0"),
+    ("short line", lambda f: _edit_csv(f / "cells.csv", lambda h, b: b[3].pop()), r"^cells\.csv: line 5 has \d+ fields, expected \d+"),
+    ("row not int", lambda f: _edit_csv(f / "cells.csv", _set_cell("row", "0.5")), r"^cells\.csv: line 7: row/col must be integers"),
+    ("empty csv", lambda f: (f / "cells.csv").write_text(""), r"^cells\.csv: file is empty"),
+    ("truth sum", lambda f: _edit_json(f / "truth_model.json", lambda d: d["cells"][0].update(weight=0.5)),
+     r"^truth_model\.json: cells: weights sum to 1\.49\d+, expected 1"),
+    ("truth negative", lambda f: _edit_json(f / "truth_model.json", lambda d: d["cells"][0].update(weight=-0.1)),
+     r"^truth_model\.json: cells\.0\.weight: Input should be greater than or equal to 0"),
+    ("truth outside", lambda f: _edit_json(f / "truth_model.json", lambda d: d["cells"][0].update(row=-1)),
+     r"^truth_model\.json: cells\.0: cell \(-1, 39\) is outside the grid"),
+    ("truth duplicate", lambda f: _edit_json(f / "truth_model.json", lambda d: d["cells"][1].update(col=d["cells"][0]["col"])),
+     r"^truth_model\.json: cells\.1: cell \(2, 39\) is listed twice"),
+    ("truth extra key", lambda f: _edit_json(f / "truth_model.json", lambda d: d["cells"][0].update(prob=1)),
+     r"^truth_model\.json: cells\.0\.prob: Extra inputs are not permitted"),
+    ("truth empty", lambda f: _edit_json(f / "truth_model.json", lambda d: d.update(cells=[])), r"^truth_model\.json: cells: "),
+]
+
+
+@pytest.mark.parametrize(("how", "brk", "pattern"), BREAKAGES, ids=[b[0] for b in BREAKAGES])
+def test_broken_folder_names_file_and_field(folder: Path, how: str, brk: Callable[[Path], None], pattern: str) -> None:
+    brk(folder)
+    with pytest.raises(InputError, match=pattern):
+        load_scenario(folder)
+
+
+def test_broken_rescuer_file_names_it(folder: Path) -> None:
+    (folder / "rescuers" / "rescuer-2.json").write_text("{not json")
+    s = load_scenario(folder)  # rescuers are read on demand
+    with pytest.raises(InputError, match=r"^rescuers/rescuer-2\.json: not valid JSON"):
+        s.load_rescuer(2)
+    with pytest.raises(InputError, match=r"^rescuer: scenario 'walker-ranch' has no rescuer 9 \(it has \[1, 2, 3, 4, 5\]\)"):
+        s.load_rescuer(9)
+    with pytest.raises(InputError, match=r"^start: unknown start 'east'"):
+        s.start("east")
+
+
+def test_unknown_scenario(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r"^scenario: '.*nowhere' is neither an embedded scenario \(walker-ranch\) nor a folder"):
+        load_scenario(tmp_path / "nowhere")
+
+
+# --- the CLI with --scenario PATH ------------------------------------------------------------
+def test_cli_scenario_show_takes_a_folder(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenario", "show", str(folder), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["rows"] == 44 and info["cols"] == 59 and info["rescuers"] == [1, 2, 3, 4, 5]
+    assert info["truth_cells"] == 270 and info["root"] == str(folder)
+    assert main(["scenario", "list", "--json"]) == 0
+    assert "walker-ranch" in json.loads(capsys.readouterr().out)["scenarios"]
+
+
+def test_cli_broken_folder_is_one_line_exit_2(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _edit_csv(folder / "cells.csv", _set_cell("trails_dist_m", "nan"))
+    assert main(["scenario", "show", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert err.startswith("missionlog scenario: error: cells.csv: line 7: trails_dist_m = 'nan' is not finite")
+    assert main(["evaluate", "alignment", "--scenario", str(folder)]) == 2
+    assert "cells.csv: line 7" in capsys.readouterr().err
