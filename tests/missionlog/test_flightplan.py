@@ -195,3 +195,81 @@ def test_gpx_round_trip_gpxpy(tmp_path) -> None:
     assert (names["Target"].longitude, names["Target"].latitude) == pytest.approx(_lonlat(4, 5), abs=1e-7)
     # ~100 m legs (Web Mercator cells are 100 m in projected units, ~77 m on the ground at 40 N)
     assert g.length_2d() == pytest.approx(5 * 100 * np.cos(np.radians(39.94)), rel=0.01)
+
+
+# --- from a recording (the hand-made fixture of _export_fixtures) ----------------------------
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    from _export_fixtures import write_fixture
+
+    return write_fixture(tmp_path_factory.mktemp("fp") / "rec.mcap")
+
+
+def test_read_flown_path(recording) -> None:
+    from _export_fixtures import CELLS, START, TARGET
+
+    from missionlog.scenario import load_scenario
+
+    grid = load_scenario("walker-ranch").grid
+    path = fp.read_flight_path(recording)
+    # launch cell, then the cells after each move with the revisit kept and the "stay" dropped
+    expected = [START, *CELLS]
+    dedup = [c for i, c in enumerate(expected) if i == 0 or c != expected[i - 1]]
+    assert path.cells.tolist() == [list(c) for c in dedup]
+    lon, lat = grid.cell_to_lonlat(np.array(dedup)[:, 0], np.array(dedup)[:, 1])
+    assert path.lon_deg == pytest.approx(lon, abs=1e-12) and path.lat_deg == pytest.approx(lat, abs=1e-12)
+    tlon, tlat = grid.cell_to_lonlat(*TARGET)
+    assert path.target_lon_lat == pytest.approx((float(tlon), float(tlat)), abs=1e-12)
+    # mission clock: step k at k * 2 s (the stay at step 4 is dropped)
+    assert ((path.times_ns - path.times_ns[0]) // 1_000_000_000).tolist() == [0, 0, 2, 4, 6, 10]
+
+
+def test_planned_path_equals_flown_when_moves_are_exact(recording) -> None:
+    flown = fp.read_flight_path(recording)
+    planned = fp.read_flight_path(recording, planned=True)
+    assert planned.cells.tolist() == flown.cells.tolist()
+    assert "planned" in planned.name and "flown" in flown.name
+
+
+def test_write_flightplan_all_formats(recording, tmp_path) -> None:
+    from missionlog.scenario import load_scenario
+
+    grid = load_scenario("walker-ranch").grid
+    merged = fp.write_flightplan(recording, tmp_path / "m.plan", "plan", altitude_m=50.0, merge_straight=True)
+    # (7,24)->(7,26) east, back west to (7,25), south to (9,25): ends of straight runs only
+    assert merged.cells.tolist() == [[7, 24], [7, 26], [7, 25], [9, 25]]
+    doc = json.loads((tmp_path / "m.plan").read_text())
+    _check_plan_schema(doc)
+    wps = [it for it in doc["mission"]["items"] if it["command"] == 16]
+    for it, (r, c) in zip(wps, merged.cells, strict=True):
+        lon, lat = grid.cell_to_lonlat(r, c)
+        assert it["params"][4:] == pytest.approx([float(lat), float(lon), 50.0], abs=1e-12)
+    gpx_path = fp.write_flightplan(recording, tmp_path / "f.gpx", "gpx")
+    g = gpxpy.parse((tmp_path / "f.gpx").read_text())
+    assert len(g.tracks[0].segments[0].points) == gpx_path.n_waypoints == 6
+    fp.write_flightplan(recording, tmp_path / "f.kml", "kml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        k = fastkml.KML.from_string((tmp_path / "f.kml").read_bytes())
+    marks = {pm.name: pm for pm in next(iter(k.features)).features}
+    assert len(marks["Flight path"].geometry.coords) == 6 and "Target" in marks
+
+
+def test_write_flightplan_bad_input(recording, tmp_path) -> None:
+    with pytest.raises(InputError, match=r"^format"):
+        fp.write_flightplan(recording, tmp_path / "x.txt", "txt")
+    with pytest.raises(InputError, match=r"^recording"):
+        fp.write_flightplan(tmp_path / "none.mcap", tmp_path / "x.gpx", "gpx")
+    assert not (tmp_path / "x.gpx").exists()
+
+
+def test_cli_flightplan_smoke(recording, tmp_path, capsys) -> None:
+    from missionlog.cli import main
+
+    out = tmp_path / "cli.gpx"
+    assert main(["flightplan", str(recording), "-o", str(out), "--altitude-m", "40"]) == 0
+    assert gpxpy.parse(out.read_text()).tracks[0].segments[0].points[0].elevation == 40.0
+    assert "6 waypoints at 40 m" in capsys.readouterr().out
+    assert main(["flightplan", str(recording), "-o", str(tmp_path / "x.plan"), "--altitude-m", "0"]) == 2
+    assert capsys.readouterr().err.startswith("missionlog flightplan: error: altitude_m:")
+    assert main(["flightplan", str(recording), "-o", str(tmp_path / "x.txt")]) == 2
