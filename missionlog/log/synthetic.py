@@ -29,6 +29,7 @@ from missionlog.schemas import (
     Timing,
     UasObservation,
 )
+from missionlog.schemas.base import LogModel
 from missionlog.schemas.foxglove import geojson, grid_message, location_fix, waypoint_feature
 
 FEATURES = ("structures", "roads", "trails", "tree_canopy", "water_bodies", "streams")
@@ -55,6 +56,32 @@ def synthetic_start(*, rows: int = 44, cols: int = 59, seed: int = 0, step_secon
         software_version=__version__,
         step_seconds=step_seconds,
     )
+
+
+def one_of_each() -> list[tuple[str, LogModel]]:
+    """One small hand-made instance of every message kind, on its standard topic, in log order."""
+    g = Grid2D.from_numpy(np.array([[0.25, -1.5, 3.0], [4.0, 5.5, -6.0]]))
+    return [
+        (topics.MISSION_START, synthetic_start(rows=2, cols=3, seed=3)),
+        (topics.SIM_TRUTH, SimTruth(target_row=1, target_col=1, lon_deg=-105.0, lat_deg=39.0, target_seed=9)),
+        (topics.OPERATOR_INPUT, OperatorInputMsg(input_index=0, at_step=0, source="live", accepted=True,
+                                                 raw_input={"kind": "priority", "name": "streams"})),
+        (topics.OPERATOR_GEOJSON, geojson([waypoint_feature(-105.3, 39.9, visit=True)])),
+        (topics.FUSION_MAP, FusionMap(revision=1, applies_from_step=1, input_indices=[0], feature_names=["a", "b"],
+                                      weights_mean=[0.5, -0.25], weights_cov=[[1.0, 0.1], [0.1, 2.0]],
+                                      reward_mean=g, reward_var=g)),
+        (topics.FUSION_REWARD_GRID, grid_message(np.ones((2, 3)), log_time_ns=5, cell_size_m=100.0)),
+        (topics.PLANNER_STEP, PlannerStep(step=1, map_revision=1, robot_row=1, robot_col=2, battery=990, action=3,
+                                          action_visits=[1, 2, 3, 4, 5], action_values=[0.1, 0.2, 0.3, 0.4, 0.5],
+                                          queries=15, depth=4, plan_seed=77)),
+        (topics.UAS_OBSERVATION, UasObservation.make(step=1, robot_row=1, robot_col=2, lon_deg=-105.3,
+                                                     lat_deg=39.9, observation=3)),
+        (topics.PLANNER_BELIEF, PlannerBelief(step=1, probabilities=g, entropy_nats=1.25, searched_mass=0.5)),
+        (topics.UAS_LOCATION, location_fix(log_time_ns=1_000_000_001, lat_deg=39.9, lon_deg=-105.3)),
+        (topics.TIMING, Timing(step=1, plan_ms=12.5, other_ms={"belief": 0.5})),
+        (topics.MISSION_OUTCOME, MissionOutcome(found=True, steps=2, reason="found", discounted_reward=12.5,
+                                                undiscounted_reward=20.0, final_row=1, final_col=1, battery=994)),
+    ]
 
 
 def _fusion_map(rng: np.random.Generator, rows: int, cols: int, revision: int, step: int,

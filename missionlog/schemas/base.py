@@ -109,7 +109,8 @@ class Grid2D(LogModel):
         arr = np.asarray(array)
         if arr.ndim != 2:
             raise ValueError(f"data: grid must be 2-D, got shape {arr.shape}")
-        enc = np.ascontiguousarray(arr, dtype=_DTYPES[dtype])
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow to inf is caught just below
+            enc = np.ascontiguousarray(arr, dtype=_DTYPES[dtype])
         if not np.isfinite(enc).all():
             bad = np.argwhere(~np.isfinite(enc))[0]
             raise ValueError(f"data: non-finite value at cell ({bad[0]}, {bad[1]}) (as {dtype})")
