@@ -1,0 +1,87 @@
+"""``missionlog simulate``: a simulated mission (rescuer inputs at step 0, timed inputs later), recorded to MCAP."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
+from missionlog.errors import InputError
+from missionlog.inputs_file import TimedInput, read_inputs_file
+from missionlog.mission import MissionResult, TimedInputs, make_spec, record_mission
+from missionlog.scenario import load_scenario
+from planner import POLICY_NAMES
+from planner.presets import preset_names
+
+
+def add_planner_args(p: argparse.ArgumentParser, *, required: bool = False) -> None:
+    """``--planner``, ``--preset``, ``--set`` (shared by simulate, live and replan)."""
+    p.add_argument("--planner", choices=POLICY_NAMES, default=None if not required else "pomcp",
+                   help="the policy: pomcp (default), lawnmower (operational baseline) or greedy")
+    p.add_argument("--preset", default=None, help=f"planner settings preset: {', '.join(preset_names())} (default: default)")
+    p.add_argument("--set", dest="set_items", action="append", metavar="KEY=VALUE",
+                   help="override a planner setting, e.g. --set tree_queries=200 or --set pomcp.c=10 (repeatable)")
+
+
+def add_seed_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=int, default=0, help="mission seed (all randomness derives from it; default 0)")
+
+
+def report_input(*, index: int, item: TimedInput, accepted: bool, reason: str | None) -> None:
+    """Print a rejected input on stderr, one line (the mission goes on)."""
+    if not accepted:
+        print(f"missionlog: input {index} (line {item.line}, step {item.at_step}) rejected: {reason}",
+              file=sys.stderr)
+
+
+def format_result(result: MissionResult) -> str:
+    """A short summary: found, steps, path, rewards, inputs, output."""
+    s = result.summary()
+    head = (f"found the target at step {s['steps']}" if s["found"]
+            else f"target not found after {s['steps']} steps ({s['reason']})")
+    lines = [
+        head,
+        f"  path: {s['path_cells']} cells ({s['distinct_cells']} distinct), from ({result.path[0][0]}, "
+        f"{result.path[0][1]}) to ({s['final_cell'][0]}, {s['final_cell'][1]}), battery left {s['battery']}",
+        f"  reward: discounted {s['discounted_reward']:.4g}, undiscounted {s['undiscounted_reward']:.4g}, "
+        f"per step {s['reward_per_step']:.4g}",
+        f"  inputs: {s['inputs_accepted']} accepted, {s['inputs_rejected']} rejected; map revisions {s['map_revisions']}",
+    ]
+    if s["output"]:
+        lines.append(f"  recording: {s['output']}")
+    return "\n".join(lines)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="simulate a mission and record it to MCAP")
+    add_scenario_arg(p)
+    p.add_argument("--rescuer", type=int, required=True, help="the rescuer whose shipped inputs arrive at step 0")
+    p.add_argument("--start", required=True, help="named launch point of the scenario (e.g. north)")
+    add_planner_args(p)
+    add_seed_arg(p)
+    p.add_argument("--inputs-file", default=None, help="JSONL of timed operator inputs (each with at_step)")
+    p.add_argument("--features", choices=("all", "geographic"), default="all",
+                   help="fusion features: all (geographic + semantic) or geographic only")
+    p.add_argument("--record-timing", action="store_true",
+                   help="also log wall-clock timings on /timing (the file is then not reproducible)")
+    p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    overrides: dict[str, Any] = parse_set_args(args.set_items)
+    spec = make_spec(scenario, planner=args.planner or "pomcp", start=args.start, rescuer=args.rescuer,
+                     preset=args.preset or "default", overrides=overrides, seed=args.seed,
+                     features=args.features, record_timing=args.record_timing)
+    if not str(args.output).endswith(".mcap"):
+        raise InputError(f"-o: {args.output!r} must end in .mcap")
+    timed = read_inputs_file(args.inputs_file) if args.inputs_file else []
+    result = record_mission(spec, args.output, inputs=TimedInputs(timed, "inputs-file"), on_input=report_input)
+    if args.json:
+        print_json(result.summary())
+    else:
+        print(format_result(result))
+    return 0
