@@ -1,0 +1,518 @@
+"""Monte Carlo evaluation of search planners: the paper's Table II (section IV, simulation study).
+
+An episode is one (rescuer, start, run): the target is drawn from the truth model (never shown
+to a planner), then every planner flies the same problem against that same target until it
+finds it, the battery only just suffices to fly home, or ``max_steps``. All planners are scored
+with the POMDP's discounted reward (``r_time`` + ``r_target`` + operator reward of new cells);
+the paper's baseline-style score (discounted operator reward of new cells only) is kept too.
+
+Seeds: each (seed, rescuer, start, run) gives a ``SeedSequence`` from which the target and the
+mission seed (sensor, planner and belief streams of ``planner.simulate.run_episode``) derive, so
+the table does not depend on how episodes are spread over worker processes.
+
+Statistics per rescuer (runs of all starts pooled, as the paper's N = 400): localization ratio,
+reward per step (mean, standard error), mean steps to find (found runs only); POMCP against the
+lawnmower by a two-sided binomial test of POMCP's successes against the lawnmower's ratio (the
+paper's test) and a two-sample z-test of reward per step. The average row averages the
+per-rescuer figures; its standard error is that of the per-rescuer means (as the paper's row).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+import zlib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from scipy import stats
+
+from planner.errors import PlannerConfigError
+
+PlannerName = Literal["pomcp", "lawnmower", "greedy"]
+PLANNERS: tuple[str, ...] = ("pomcp", "lawnmower", "greedy")
+METRIC_KEYS: tuple[str, ...] = (
+    "localization_ratio",
+    "reward_per_step",
+    "reward_per_step_sem",
+    "mean_steps_to_find",
+)
+_MASK63 = (1 << 63) - 1
+
+Cell = tuple[int, int]
+
+
+# --- inputs --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RescuerCase:
+    """One rescuer's fused inputs as plain arrays (what the CLI hands the planner)."""
+
+    rescuer: int
+    reward: np.ndarray  # (rows, cols) float64 operator reward map (fusion's reward_mean)
+    visit_cells: np.ndarray  # (K, 2) int (row, col) visit-waypoints, for the lawnmower
+    sketch_polygons: tuple[np.ndarray, ...] = ()  # (M, 2) float (row, col) vertices each
+
+
+class EvaluationSettings(BaseModel):
+    """What a Table II run is: planners, runs per start, preset, seed; validated, frozen."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    runs_per_start: int = Field(ge=1, description="episodes per (rescuer, start)")
+    planners: tuple[PlannerName, ...] = Field(PLANNERS, min_length=1)
+    preset: str = Field("default", min_length=1, description="planner preset (planner.presets)")
+    overrides: dict[str, Any] = Field(default_factory=dict, description="preset overrides")
+    seed: int = Field(0, ge=0, description="root seed of the whole table")
+    lawnmower_sketch_mode: Literal["sweep", "boundary"] = "sweep"
+    max_steps: int | None = Field(None, ge=1, description="episode step cap (default: config)")
+
+    @field_validator("planners")
+    @classmethod
+    def _unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if len(set(v)) != len(v):
+            raise ValueError("planner names must be unique")
+        return v
+
+
+def settings_from(data: Mapping[str, Any]) -> EvaluationSettings:
+    """``EvaluationSettings`` from a dict; PlannerConfigError naming the field on bad input."""
+    try:
+        return EvaluationSettings.model_validate(dict(data))
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = ".".join(str(p) for p in first.get("loc", ())) or "settings"
+        raise PlannerConfigError(f"{loc}: {first.get('msg', 'invalid')}") from None
+
+
+# --- seeds ---------------------------------------------------------------------------------------
+def start_key(name: str) -> int:
+    """A stable integer for a start name (independent of which starts a run selects)."""
+    return zlib.crc32(name.encode("utf-8"))
+
+
+def run_seed_sequence(seed: int, rescuer: int, start: str, run: int) -> np.random.SeedSequence:
+    """The SeedSequence of one (seed, rescuer, start, run)."""
+    return np.random.SeedSequence([int(seed), int(rescuer), start_key(start), int(run)])
+
+
+def draw_target(truth: np.ndarray, seed: int, rescuer: int, start: str, run: int) -> Cell:
+    """The run's target cell, drawn from the truth model ((rows, cols) probabilities)."""
+    ss = run_seed_sequence(seed, rescuer, start, run)
+    rng = np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(0,)))
+    flat = int(rng.choice(truth.size, p=truth.ravel()))
+    return divmod(flat, truth.shape[1])
+
+
+def mission_seed(seed: int, rescuer: int, start: str, run: int) -> int:
+    """The run's mission seed (the same for every planner), in [0, 2**63)."""
+    ss = run_seed_sequence(seed, rescuer, start, run)
+    child = np.random.SeedSequence(ss.entropy, spawn_key=(1,))
+    return int(child.generate_state(1, np.uint64)[0]) & _MASK63
+
+
+# --- one episode ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    """The result of one planner on one (rescuer, start, run)."""
+
+    rescuer: int
+    start: str
+    run: int
+    planner: str
+    target: Cell
+    found: bool
+    steps: int
+    discounted_reward: float  # the POMDP's discounted return
+    reward_per_step: float  # discounted return / steps
+    baseline_score_per_step: float  # discounted operator reward of new cells / steps
+    wall_s: float  # wall time of the episode, seconds
+
+    def key(self, order: Mapping[str, int]) -> tuple[int, int, int, int]:
+        """Sort key: rescuer, start name, run, planner order."""
+        return (self.rescuer, start_key(self.start), self.run, order[self.planner])
+
+
+def baseline_style_score(op_reward: np.ndarray, path: np.ndarray, discount: float) -> float:
+    """Discounted operator reward of the cells first entered along ``path`` ((N, 2), start first).
+
+    Step t (0-based) entering a not-yet-visited cell earns ``discount**t * op_reward[cell]``;
+    the launch cell counts as visited. No time or target term (the paper's baseline score).
+    """
+    visited = np.zeros(op_reward.shape, dtype=bool)
+    visited[int(path[0, 0]), int(path[0, 1])] = True
+    total, disc = 0.0, 1.0
+    for r, c in path[1:]:
+        if not visited[r, c]:
+            visited[r, c] = True
+            total += disc * float(op_reward[r, c])
+        disc *= discount
+    return total
+
+
+class _Episodes:
+    """Builds problems/policies lazily (per process) and runs single episodes."""
+
+    def __init__(
+        self,
+        cases: Mapping[int, RescuerCase],
+        starts: Mapping[str, Cell],
+        truth: np.ndarray,
+        settings: EvaluationSettings,
+    ) -> None:
+        self.cases = dict(cases)
+        self.starts = dict(starts)
+        self.truth = truth
+        self.settings = settings
+        self._problems: dict[tuple[int, str], Any] = {}
+        self._policies: dict[tuple[int, str, str], Any] = {}
+
+    def problem(self, rescuer: int, start: str) -> Any:
+        """The SearchProblem of (rescuer, start) under the preset's search settings."""
+        from planner import make_problem
+
+        key = (rescuer, start)
+        if key not in self._problems:
+            s = self.settings
+            self._problems[key] = make_problem(
+                self.cases[rescuer].reward, self.starts[start], preset=s.preset, overrides=s.overrides
+            )
+        return self._problems[key]
+
+    def policy(self, rescuer: int, start: str, planner: str) -> Any:
+        """The planner's policy for (rescuer, start), built once per process."""
+        from planner import make_policy
+        from planner.baselines.lawnmower import LawnmowerPolicy
+
+        key = (rescuer, start, planner)
+        if key not in self._policies:
+            s, case, problem = self.settings, self.cases[rescuer], self.problem(rescuer, start)
+            if planner == "lawnmower":
+                pol: Any = LawnmowerPolicy(
+                    problem,
+                    visit_cells=case.visit_cells,
+                    sketch_polygons=list(case.sketch_polygons),
+                    sketch_mode=s.lawnmower_sketch_mode,
+                )
+            else:
+                pol = make_policy(planner, problem, preset=s.preset, overrides=s.overrides)
+            self._policies[key] = pol
+        return self._policies[key]
+
+    def run(self, rescuer: int, start: str, run: int, planner: str) -> EpisodeOutcome:
+        """One episode of ``planner``; the target and mission seed come from the run's seeds."""
+        from planner import make_updater
+        from planner.simulate import run_episode
+
+        s = self.settings
+        t0 = time.perf_counter()
+        problem = self.problem(rescuer, start)
+        policy = self.policy(rescuer, start, planner)
+        target = draw_target(self.truth, s.seed, rescuer, start, run)
+        updater = make_updater(s.preset, s.overrides)
+        res = run_episode(
+            problem,
+            policy,
+            updater,
+            target,
+            seed=mission_seed(s.seed, rescuer, start, run),
+            max_steps=s.max_steps,
+        )
+        score = baseline_style_score(np.asarray(problem.op_reward), res.path, problem.config.discount)
+        return EpisodeOutcome(
+            rescuer=rescuer,
+            start=start,
+            run=run,
+            planner=planner,
+            target=(int(target[0]), int(target[1])),
+            found=bool(res.found),
+            steps=int(res.steps),
+            discounted_reward=float(res.discounted_reward),
+            reward_per_step=float(res.reward_per_step),
+            baseline_score_per_step=score / res.steps if res.steps else 0.0,
+            wall_s=time.perf_counter() - t0,
+        )
+
+
+# --- worker processes ------------------------------------------------------------------------------
+_WORKER: _Episodes | None = None
+
+
+def _init_worker(episodes: _Episodes) -> None:
+    """Pool initializer: keep this process's episode runner (problems and policies cached)."""
+    global _WORKER
+    _WORKER = episodes
+
+
+def _run_task(task: tuple[int, str, int, str]) -> EpisodeOutcome:
+    assert _WORKER is not None, "worker not initialised"
+    return _WORKER.run(*task)
+
+
+def _pool_context() -> mp.context.BaseContext:
+    """``fork`` where available (workers inherit imports and compiled kernels), else ``spawn``."""
+    methods = mp.get_all_start_methods()
+    return mp.get_context("fork" if "fork" in methods else "spawn")
+
+
+# --- the table ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SearchEvaluation:
+    """All episode outcomes of a Table II run, sorted, plus the settings that produced them."""
+
+    settings: EvaluationSettings
+    rescuers: tuple[int, ...]
+    starts: tuple[str, ...]
+    outcomes: tuple[EpisodeOutcome, ...]
+    wall_s: float = 0.0
+    workers: int = 1
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def select(self, *, planner: str, rescuer: int | None = None) -> list[EpisodeOutcome]:
+        """Outcomes of ``planner`` (of one rescuer, or all)."""
+        return [
+            o
+            for o in self.outcomes
+            if o.planner == planner and (rescuer is None or o.rescuer == rescuer)
+        ]
+
+    def found_curve(self, planner: str, rescuer: int | None = None, *, horizon: int | None = None) -> np.ndarray:
+        """(horizon + 1,) share of runs that found the target within t steps, t = 0..horizon."""
+        runs = self.select(planner=planner, rescuer=rescuer)
+        if horizon is None:
+            horizon = max((o.steps for o in self.outcomes), default=0)
+        counts = np.zeros(horizon + 2, dtype=np.int64)
+        for o in runs:
+            if o.found:
+                counts[min(o.steps, horizon + 1)] += 1
+        if not runs:
+            return np.zeros(horizon + 1)
+        return np.cumsum(counts)[: horizon + 1] / len(runs)
+
+    def summary(self) -> dict[str, Any]:
+        """The Table II JSON object (docs/search.md): per rescuer, average, settings."""
+        return summarize(self)
+
+
+def evaluate_search(
+    cases: Sequence[RescuerCase],
+    starts: Mapping[str, Cell],
+    truth: np.ndarray,
+    settings: EvaluationSettings,
+    *,
+    workers: int | None = None,
+    progress: bool = False,
+) -> SearchEvaluation:
+    """Run every (rescuer, start, run, planner) episode, in ``workers`` processes.
+
+    ``cases``: one RescuerCase per rescuer; ``starts``: name -> (row, col) launch cells;
+    ``truth``: (rows, cols) probabilities of the target's cell (sums to 1). ``workers``
+    defaults to ``os.cpu_count()``; 1 runs in this process. The result does not depend on
+    ``workers``. ``progress`` shows a tqdm bar on stderr.
+    """
+    if not isinstance(settings, EvaluationSettings):
+        raise PlannerConfigError(f"settings: must be EvaluationSettings, got {type(settings).__name__}")
+    if not cases:
+        raise PlannerConfigError("rescuers: at least one rescuer is needed")
+    if not starts:
+        raise PlannerConfigError("starts: at least one start is needed")
+    by_rescuer: dict[int, RescuerCase] = {}
+    for case in cases:
+        if case.rescuer in by_rescuer:
+            raise PlannerConfigError(f"rescuers: rescuer {case.rescuer} given twice")
+        by_rescuer[case.rescuer] = case
+    shape = np.shape(next(iter(by_rescuer.values())).reward)
+    truth = np.asarray(truth, dtype=np.float64)
+    if truth.shape != shape:
+        raise PlannerConfigError(f"truth: shape {truth.shape} differs from the reward map's {shape}")
+    if not np.all(np.isfinite(truth)) or np.any(truth < 0) or not math.isclose(truth.sum(), 1.0, abs_tol=1e-6):
+        raise PlannerConfigError("truth: must be finite non-negative probabilities summing to 1")
+    truth = truth / truth.sum()
+    for case in by_rescuer.values():
+        if np.shape(case.reward) != shape:
+            raise PlannerConfigError(f"rescuers[{case.rescuer}].reward: shape {np.shape(case.reward)} != {shape}")
+    for name, (r, c) in starts.items():
+        if not (0 <= r < shape[0] and 0 <= c < shape[1]):
+            raise PlannerConfigError(f"starts.{name}: cell ({r}, {c}) is outside the grid")
+    n_workers = int(workers) if workers is not None else (os.cpu_count() or 1)
+    if n_workers < 1:
+        raise PlannerConfigError(f"workers: must be >= 1, got {workers}")
+    episodes = _Episodes(by_rescuer, {k: (int(v[0]), int(v[1])) for k, v in starts.items()}, truth, settings)
+    # validate the preset and every planner's construction once, here, before any process starts
+    first_r, first_s = next(iter(by_rescuer)), next(iter(starts))
+    for planner in settings.planners:
+        episodes.policy(first_r, first_s, planner)
+    # POMCP tasks first (the slow ones), so the pool's tail is short
+    order = {p: i for i, p in enumerate(settings.planners)}
+    slow_first = sorted(settings.planners, key=lambda p: (p != "pomcp", order[p]))
+    tasks = [
+        (k, s, run, p)
+        for p in slow_first
+        for run in range(settings.runs_per_start)
+        for k in by_rescuer
+        for s in starts
+    ]
+    t0 = time.perf_counter()
+    outcomes = list(_execute(episodes, tasks, n_workers, progress))
+    outcomes.sort(key=lambda o: o.key(order))
+    return SearchEvaluation(
+        settings=settings,
+        rescuers=tuple(by_rescuer),
+        starts=tuple(starts),
+        outcomes=tuple(outcomes),
+        wall_s=time.perf_counter() - t0,
+        workers=n_workers,
+    )
+
+
+def _execute(
+    episodes: _Episodes, tasks: list[tuple[int, str, int, str]], workers: int, progress: bool
+) -> Iterable[EpisodeOutcome]:
+    """Run ``tasks`` in this process (workers == 1) or a process pool, with a progress bar."""
+    from tqdm import tqdm
+
+    if workers == 1 or len(tasks) <= 1:
+        with tqdm(total=len(tasks), desc="episodes", unit="ep", file=sys.stderr, disable=not progress) as bar:
+            for task in tasks:
+                yield episodes.run(*task)
+                bar.update(1)
+        return
+    ctx = _pool_context()
+    # the pool is started before the bar: no tqdm monitor thread exists when workers fork
+    with ctx.Pool(min(workers, len(tasks)), initializer=_init_worker, initargs=(episodes,)) as pool:
+        it = pool.imap_unordered(_run_task, tasks, chunksize=1)
+        with tqdm(total=len(tasks), desc="episodes", unit="ep", file=sys.stderr, disable=not progress) as bar:
+            for outcome in it:
+                yield outcome
+                bar.update(1)
+
+
+# --- statistics ----------------------------------------------------------------------------------------
+def binomial_test_p(successes: int, n: int, p0: float) -> float:
+    """Two-sided exact binomial test of ``successes`` out of ``n`` against success rate ``p0``."""
+    if n < 1:
+        raise PlannerConfigError(f"n: must be >= 1, got {n}")
+    if not 0 <= successes <= n:
+        raise PlannerConfigError(f"successes: must be in [0, {n}], got {successes}")
+    if not 0.0 <= p0 <= 1.0:
+        raise PlannerConfigError(f"p0: must be in [0, 1], got {p0}")
+    return float(stats.binomtest(int(successes), int(n), float(p0)).pvalue)
+
+
+def z_test_p(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> float:
+    """Two-sided two-sample z-test of equal means: z = (mean a - mean b) / sqrt(s_a^2/n_a + s_b^2/n_b).
+
+    Sample variances use ddof=1 (0 for a single value). With zero standard error the p-value is
+    1 for equal means and 0 otherwise.
+    """
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if x.size < 1 or y.size < 1:
+        raise PlannerConfigError("samples: both samples need at least one value")
+    vx = float(x.var(ddof=1)) if x.size > 1 else 0.0
+    vy = float(y.var(ddof=1)) if y.size > 1 else 0.0
+    se = math.sqrt(vx / x.size + vy / y.size)
+    diff = float(x.mean() - y.mean())
+    if se == 0.0:
+        return 1.0 if diff == 0.0 else 0.0
+    return float(2.0 * stats.norm.sf(abs(diff) / se))
+
+
+def sem(values: Sequence[float] | np.ndarray) -> float:
+    """Standard error of the mean (ddof=1); 0 for fewer than two values."""
+    v = np.asarray(values, dtype=np.float64)
+    return float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
+
+
+def planner_metrics(runs: Sequence[EpisodeOutcome]) -> dict[str, Any]:
+    """Localization ratio, reward/step (mean, sem), mean steps to find, and extras, of ``runs``."""
+    found = np.array([o.found for o in runs], dtype=bool)
+    steps = np.array([o.steps for o in runs], dtype=np.float64)
+    rps = np.array([o.reward_per_step for o in runs], dtype=np.float64)
+    bps = np.array([o.baseline_score_per_step for o in runs], dtype=np.float64)
+    return {
+        "localization_ratio": float(found.mean()),
+        "reward_per_step": float(rps.mean()),
+        "reward_per_step_sem": sem(rps),
+        "mean_steps_to_find": float(steps[found].mean()) if found.any() else None,
+        "steps_to_find_sem": sem(steps[found]) if found.any() else None,
+        "mean_steps": float(steps.mean()),
+        "baseline_score_per_step": float(bps.mean()),
+        "baseline_score_per_step_sem": sem(bps),
+        "n_runs": int(found.size),
+        "n_found": int(found.sum()),
+    }
+
+
+def _comparisons(ours: Sequence[EpisodeOutcome], other: Sequence[EpisodeOutcome]) -> dict[str, float]:
+    """p-values of ``ours`` against ``other``: binomial (localization), z (reward per step)."""
+    k = sum(o.found for o in ours)
+    p0 = sum(o.found for o in other) / len(other)
+    return {
+        "p_localization": binomial_test_p(k, len(ours), p0),
+        "p_reward": z_test_p([o.reward_per_step for o in ours], [o.reward_per_step for o in other]),
+    }
+
+
+def summarize(ev: SearchEvaluation) -> dict[str, Any]:
+    """The Table II dict: ``{"rescuers": [...], "average": {...}, "settings": {...}}``."""
+    planners = ev.settings.planners
+    rows = []
+    for k in ev.rescuers:
+        row: dict[str, Any] = {"rescuer": k}
+        runs = {p: ev.select(planner=p, rescuer=k) for p in planners}
+        for p in planners:
+            row[p] = planner_metrics(runs[p])
+        if "pomcp" in planners and "lawnmower" in planners:
+            row.update(_comparisons(runs["pomcp"], runs["lawnmower"]))
+        if "pomcp" in planners and "greedy" in planners:
+            cmp = _comparisons(runs["pomcp"], runs["greedy"])
+            row["p_localization_vs_greedy"] = cmp["p_localization"]
+            row["p_reward_vs_greedy"] = cmp["p_reward"]
+        rows.append(row)
+    average: dict[str, Any] = {}
+    for p in planners:
+        per = [r[p] for r in rows]
+        steps = [m["mean_steps_to_find"] for m in per if m["mean_steps_to_find"] is not None]
+        rps = [m["reward_per_step"] for m in per]
+        average[p] = {
+            "localization_ratio": float(np.mean([m["localization_ratio"] for m in per])),
+            "reward_per_step": float(np.mean(rps)),
+            "reward_per_step_sem": sem(rps),
+            "mean_steps_to_find": float(np.mean(steps)) if steps else None,
+            "baseline_score_per_step": float(np.mean([m["baseline_score_per_step"] for m in per])),
+            "n_runs": int(sum(m["n_runs"] for m in per)),
+            "n_found": int(sum(m["n_found"] for m in per)),
+        }
+    if "pomcp" in planners and "lawnmower" in planners:
+        average.update(_comparisons(ev.select(planner="pomcp"), ev.select(planner="lawnmower")))
+    s = ev.settings
+    timing = {
+        p: {
+            "mean_episode_s": float(np.mean([o.wall_s for o in ev.select(planner=p)])),
+            "total_episode_s": float(np.sum([o.wall_s for o in ev.select(planner=p)])),
+        }
+        for p in planners
+    }
+    return {
+        "rescuers": rows,
+        "average": average,
+        "timing": timing,
+        "settings": {
+            "rescuers": list(ev.rescuers),
+            "starts": list(ev.starts),
+            "runs_per_start": s.runs_per_start,
+            "planners": list(planners),
+            "preset": s.preset,
+            "overrides": dict(s.overrides),
+            "seed": s.seed,
+            "lawnmower_sketch_mode": s.lawnmower_sketch_mode,
+            "workers": ev.workers,
+            "wall_s": ev.wall_s,
+            **ev.extra,
+        },
+    }
