@@ -17,6 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--png", default=None, metavar="FILE", help="also write the trajectory figure (paper Figure 7)")
     p.add_argument("--scenario", default=None,
                    help="scenario name or folder for the map layers (default: the one named in the recording)")
+    p.add_argument("--allow-incomplete", action="store_true",
+                   help="also export a recording whose mission did not finish (no MCAP summary)")
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -25,7 +27,8 @@ def run(args: argparse.Namespace) -> int:
     from missionlog.export.rerun_export import export_rrd
     from missionlog.figures.trajectory import plot_trajectory
 
-    summary = export_rrd(args.recording, args.output, compare=args.compare, scenario=args.scenario)
+    summary = export_rrd(args.recording, args.output, compare=args.compare, scenario=args.scenario,
+                         allow_incomplete=args.allow_incomplete)
     png = None
     if args.png:
         paths = [args.recording] + ([args.compare] if args.compare else [])

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -397,6 +398,10 @@ def log_sim_truth(rec: rr.RecordingStream, msg: SimTruth, ctx: ExportContext) ->
 def log_mission_outcome(rec: rr.RecordingStream, msg: MissionOutcome, ctx: ExportContext) -> None:
     """The outcome as a text entry at the last step."""
     ctx.outcome = msg
+    total = ctx.reward_cum[-1] if ctx.reward_cum else 0.0
+    if not math.isclose(total, msg.undiscounted_reward, rel_tol=1e-6, abs_tol=1e-3):
+        ctx.warn(f"cumulative_reward: {total:.6g} from the logged maps and moves differs from the outcome's "
+                 f"undiscounted_reward {msg.undiscounted_reward:.6g}")
     _at(rec, ctx, msg.steps)
     level = rr.TextLogLevel.INFO if msg.found else rr.TextLogLevel.WARN
     rec.log(ctx.path(LOG, "mission"), rr.TextLog(
@@ -518,18 +523,19 @@ class ExportSummary:
     warnings: list[str]
 
 
-def _read_messages(mcap_path: Path) -> Iterable[object]:
+def _read_messages(mcap_path: Path, *, allow_incomplete: bool = False) -> Iterable[object]:
     """The typed messages of the export's topics, in log order."""
-    for env in iter_mission(mcap_path, topics=EXPORT_TOPICS):
+    for env in iter_mission(mcap_path, topics=EXPORT_TOPICS, allow_incomplete=allow_incomplete):
         yield env.message
 
 
-def log_recording(rec: rr.RecordingStream, mcap_path: str | Path, ctx: ExportContext) -> ExportContext:
+def log_recording(rec: rr.RecordingStream, mcap_path: str | Path, ctx: ExportContext, *,
+                  allow_incomplete: bool = False) -> ExportContext:
     """Log every message of one recording under ``ctx.root``, then the batched series."""
     path = Path(mcap_path)
     if not path.is_file():
         raise InputError(f"recording: {str(path)!r} does not exist")
-    for msg in _read_messages(path):
+    for msg in _read_messages(path, allow_incomplete=allow_incomplete):
         log_message(rec, msg, ctx)
     finish(rec, ctx)
     return ctx
@@ -545,9 +551,9 @@ def _labels(paths: Sequence[Path], starts: Sequence[MissionStart | None]) -> lis
     return [rr.escape_entity_path_part(c) for c in cands]
 
 
-def _peek_start(path: Path) -> MissionStart:
+def _peek_start(path: Path, *, allow_incomplete: bool = False) -> MissionStart:
     """The recording's /mission/start (RecordingError when it has none)."""
-    return read_mission_start(path)
+    return read_mission_start(path, allow_incomplete=allow_incomplete)
 
 
 def _recording_id(paths: Sequence[Path]) -> str:
@@ -566,14 +572,19 @@ def export_rrd(
     *,
     compare: str | Path | None = None,
     scenario: str | Path | None = None,
+    allow_incomplete: bool = False,
 ) -> ExportSummary:
-    """Export one recording (or two side by side with ``compare``) to ``rrd_path``, atomically."""
+    """Export one recording (or two side by side with ``compare``) to ``rrd_path``, atomically.
+
+    ``scenario`` overrides the scenario named in ``/mission/start`` (for the map layers);
+    ``allow_incomplete`` also reads recordings of missions that did not finish.
+    """
     paths = [Path(mcap_path)] + ([Path(compare)] if compare is not None else [])
     for p in paths:
         if not p.is_file():
             raise InputError(f"recording: {str(p)!r} does not exist")
     scen = load_scenario(scenario) if scenario is not None else None
-    starts = [_peek_start(p) for p in paths]
+    starts = [_peek_start(p, allow_incomplete=allow_incomplete) for p in paths]
     if compare is None:
         roots, titles = [""], [_title(starts[0], paths[0])]
     else:
@@ -597,7 +608,7 @@ def export_rrd(
         try:
             rec.save(tmp, default_blueprint=blueprint)
             for p, ctx in zip(paths, contexts, strict=True):
-                log_recording(rec, p, ctx)
+                log_recording(rec, p, ctx, allow_incomplete=allow_incomplete)
             rec.flush()
         finally:
             rec.disconnect()

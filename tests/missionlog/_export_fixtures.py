@@ -74,8 +74,13 @@ def entropy(p: np.ndarray) -> float:
 
 
 def write_fixture(path: Path, *, planner: str = "pomcp", scenario_hash: str | None = None,
-                  scenario_name: str = "walker-ranch", truth: bool = True) -> Path:
-    """Write the recording to ``path``; ``scenario_hash`` defaults to the embedded scenario's."""
+                  scenario_name: str = "walker-ranch", truth: bool = True, outcome_reward: float | None = None,
+                  finished: bool = True) -> Path:
+    """Write the recording to ``path``; ``scenario_hash`` defaults to the embedded scenario's.
+
+    ``outcome_reward`` replaces the outcome's (correct) undiscounted reward; ``finished=False``
+    stops after the steps without an outcome or MCAP summary (left as ``<path>.part``).
+    """
     scen = load_scenario("walker-ranch")
     g = scen.grid
     start = MissionStart(
@@ -125,9 +130,13 @@ def write_fixture(path: Path, *, planner: str = "pomcp", scenario_hash: str | No
                 step=step, probabilities=Grid2D.from_numpy(bels[step]), entropy_nats=entropy(bels[step])), step=step)
             log.write(topics.TIMING, Timing(step=step, plan_ms=10.0 + step), step=step)
             log.flush_step()
+        if not finished:
+            log.abort()
+            return log.part_path
+        total = expected_cumulative_reward()[-1] if outcome_reward is None else outcome_reward
         log.write(topics.MISSION_OUTCOME, MissionOutcome(
             found=True, steps=len(ACTIONS), reason="found", discounted_reward=0.0,
-            undiscounted_reward=expected_cumulative_reward()[-1], final_row=row, final_col=col, battery=battery))
+            undiscounted_reward=total, final_row=row, final_col=col, battery=battery))
     return path
 
 

@@ -226,3 +226,21 @@ def test_cli_export_smoke(recording, tmp_path, capsys) -> None:
     assert f"rerun {out}" in capsys.readouterr().out
     assert main(["export", str(tmp_path / "nope.mcap"), "-o", str(out)]) == 2
     assert capsys.readouterr().err.startswith("missionlog export: error: recording:")
+
+
+def test_outcome_reward_mismatch_warns(tmp_path) -> None:
+    rec = write_fixture(tmp_path / "r.mcap", outcome_reward=123.0)
+    summary = export_rrd(rec, tmp_path / "r.rrd")
+    assert len(summary.warnings) == 1 and summary.warnings[0].startswith("cumulative_reward:")
+
+
+def test_incomplete_recording(tmp_path) -> None:
+    part = write_fixture(tmp_path / "crash.mcap", finished=False)
+    assert part.name == "crash.mcap.part" and not (tmp_path / "crash.mcap").exists()
+    with pytest.raises(RecordingError, match="not finished"):
+        export_rrd(part, tmp_path / "crash.rrd")
+    summary = export_rrd(part, tmp_path / "crash.rrd", allow_incomplete=True)
+    rrd = Rrd(tmp_path / "crash.rrd")
+    # the writer flushed a chunk after every step: all steps are there, but no outcome entry
+    assert summary.steps == [N] and len(rrd.temporal["/map/uas"]) == N
+    assert not any(t[0].startswith("mission end") for t in rrd.column("/log/mission", "TextLog:text"))
