@@ -55,6 +55,15 @@ class _Input(BaseModel):
         """Field path of this input in its source document, or None when built in code."""
         return self._source
 
+    def __eq__(self, other: object) -> bool:
+        """Equal when the same kind with the same fields; where it came from does not matter."""
+        if not isinstance(other, BaseModel):
+            return NotImplemented
+        return type(self) is type(other) and self.__dict__ == other.__dict__
+
+    def __hash__(self) -> int:
+        return hash((type(self), tuple(self.__dict__.values())))
+
     def with_source(self, source: str | None) -> _Input:
         """Record the field path used in error messages about this input; returns self."""
         self._source = source
