@@ -1,0 +1,83 @@
+"""``missionlog demo``: the main job on the embedded default scenario, end to end.
+
+It runs the public verbs in order, so the demo exercises exactly what a user runs: fuse the
+five Walker Ranch rescuers' inputs (Figure 5 PNGs), simulate a mission with POMCP and one with
+the lawnmower baseline for the same incident, replay the POMCP recording in a second process,
+export both to a Rerun ``.rrd`` side by side with the Figure 7 PNG, and write the flight plan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+from missionlog.cli._common import add_scenario_arg
+from missionlog.errors import InputError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="run the main job on the embedded scenario (what `make demo` runs)")
+    add_scenario_arg(p)
+    p.add_argument("--out", default="recordings", help="output folder (default: recordings)")
+    p.add_argument("--rescuer", type=int, default=1, help="rescuer whose inputs drive the missions (default 1)")
+    p.add_argument("--start", default="north", help="launch point (default north)")
+    p.add_argument("--seed", type=int, default=7, help="mission seed (default 7)")
+    p.set_defaults(func=run)
+
+
+def _verb(*argv: str) -> None:
+    """Run one missionlog verb in-process; stop the demo on failure."""
+    from missionlog.cli import main
+
+    print(f"$ missionlog {' '.join(argv)}", flush=True)
+    code = main(list(argv))
+    if code != 0:
+        raise SystemExit(code)
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    scen = ["--scenario", args.scenario]
+    from missionlog.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if not scenario.rescuer_files:
+        raise InputError(f"scenario: {args.scenario!r} has no rescuers to run the demo with")
+
+    print("== 1. Fusion of every rescuer's inputs (paper Fig. 5)")
+    for k in sorted(scenario.rescuer_files):
+        _verb("fuse", *scen, "--rescuer", str(k), "--png", str(out / f"fusion-rescuer-{k}.png"))
+
+    print("\n== 2. A simulated mission, recorded: POMCP and the lawnmower baseline, same incident")
+    mission = [*scen, "--rescuer", str(args.rescuer), "--start", args.start, "--seed", str(args.seed)]
+    pomcp = out / "demo-pomcp.mcap"
+    lawn = out / "demo-lawnmower.mcap"
+    _verb("simulate", *mission, "--planner", "pomcp", "-o", str(pomcp))
+    _verb("simulate", *mission, "--planner", "lawnmower", "-o", str(lawn))
+    _verb("info", str(pomcp))
+
+    print("\n== 3. Deterministic replay of the POMCP recording, in a second process")
+    print(f"$ missionlog replay {pomcp}", flush=True)
+    code = subprocess.call([sys.executable, "-m", "missionlog", "replay", str(pomcp)])
+    if code != 0:
+        print("replay diverged from the recording", file=sys.stderr)
+        return code
+
+    print("\n== 4. Views: Rerun recording (both missions side by side), Figure 7 PNG, flight plan")
+    rrd = out / "demo.rrd"
+    png = out / "demo-trajectories.png"
+    plan = out / "demo-pomcp.plan"
+    _verb("export", str(pomcp), "--compare", str(lawn), "-o", str(rrd), "--png", str(png))
+    _verb("flightplan", str(pomcp), "--format", "plan", "-o", str(plan))
+    _verb("flightplan", str(pomcp), "--format", "kml", "-o", str(out / "demo-pomcp.kml"))
+    _verb("flightplan", str(pomcp), "--format", "gpx", "-o", str(out / "demo-pomcp.gpx"))
+
+    print("\nDone. Written to", out.resolve())
+    print(f"  recordings : {pomcp}  {lawn}  (open in Foxglove/Lichtblick, or `missionlog info`)")
+    print(f"  rerun      : {rrd}   -> open with:  rerun {rrd}")
+    print(f"  figures    : {png}  {out}/fusion-rescuer-*.png")
+    print(f"  flight plan: {plan} (QGroundControl), .kml, .gpx")
+    return 0
