@@ -594,6 +594,9 @@ def export_rrd(
         if titles[0] == titles[1]:
             titles = labels
     contexts = [ExportContext(root=root, scenario=scen) for root in roots]
+    if compare is not None and starts[0].scenario_hash != starts[1].scenario_hash:
+        contexts[1].warn(f"compare: {paths[0].name} ({starts[0].scenario_name}) and {paths[1].name} "
+                         f"({starts[1].scenario_name}) are of different scenarios (content hash)")
     layers = []
     for ctx, st in zip(contexts, starts, strict=True):
         found = resolve_scenario(ctx, st)  # type: ignore[arg-type]

@@ -244,3 +244,40 @@ def test_incomplete_recording(tmp_path) -> None:
     # the writer flushed a chunk after every step: all steps are there, but no outcome entry
     assert summary.steps == [N] and len(rrd.temporal["/map/uas"]) == N
     assert not any(t[0].startswith("mission end") for t in rrd.column("/log/mission", "TextLog:text"))
+
+
+def _views(path: Path) -> dict[str, tuple[str, str]]:
+    """Blueprint views of an .rrd: display name -> (view class, space origin)."""
+    reader = RrdReader(path)
+    out = {}
+    cols = ("ViewBlueprint:display_name", "ViewBlueprint:class_identifier", "ViewBlueprint:space_origin")
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        rb = chunk.to_record_batch()
+        if cols[0] not in rb.schema.names:
+            continue
+        for name, cls, origin in zip(*(rb.column(c).to_pylist() for c in cols), strict=True):
+            out[name[0]] = (cls[0], origin[0])
+    return out
+
+
+def test_default_blueprint(single) -> None:
+    _, summary = single
+    views = _views(summary.rrd_path)
+    title = "pomcp rescuer 1 from north"
+    layers = load_scenario("walker-ranch").layers
+    expected = {
+        f"{title}: belief": ("2D", "/map"), f"{title}: reward mean": ("2D", "/map"),
+        f"{title}: reward variance": ("2D", "/map"), f"{title}: map": ("Map", "/geo"),
+        f"{title}: time series": ("TimeSeries", "/series"), f"{title}: log": ("TextLog", "/log"),
+        f"{title}: timing (ms)": ("TimeSeries", "/timing"),
+        **{f"{title}: layer {layer}": ("2D", "/map") for layer in layers},
+    }
+    assert views == expected
+
+
+def test_compare_blueprint_and_scenario_warning(recording, tmp_path) -> None:
+    other = write_fixture(tmp_path / "lawn.mcap", planner="lawnmower", scenario_hash="e" * 64)
+    summary = export_rrd(recording, tmp_path / "c.rrd", compare=other)
+    origins = {origin for _, origin in _views(tmp_path / "c.rrd").values()}
+    assert {"/pomcp/map", "/lawnmower/map", "/pomcp/geo", "/lawnmower/geo", "/pomcp/series"} <= origins
+    assert [w.split(":")[0] for w in summary.warnings] == ["compare", "scenario"]
