@@ -1,0 +1,169 @@
+"""``missionlog evaluate search``: the paper's Table II (POMCP vs the lawnmower, plus greedy).
+
+Fuses each rescuer's shipped inputs once (``fusion.fuse``), then runs ``planner.evaluate`` over
+rescuers x starts x runs with targets drawn from the scenario's truth model, in worker
+processes, and prints the table (or one JSON object with ``--json``; ``--png`` writes the
+figure). docs/search.md describes the protocol and the measured table.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from fusion import fuse
+from fusion.inputs import load_rescuer_inputs
+from missionlog.cli._common import (
+    add_json_arg,
+    add_scenario_arg,
+    parse_int_list,
+    parse_name_list,
+    parse_set_args,
+    print_json,
+)
+from missionlog.errors import InputError
+from missionlog.scenario import load_scenario
+from planner.evaluate import PLANNERS, RescuerCase, evaluate_search, settings_from
+from planner.presets import preset_names
+
+
+def register(evaluate_subparsers: argparse._SubParsersAction) -> None:
+    """Add ``search`` under ``evaluate``."""
+    p = evaluate_subparsers.add_parser(
+        "search",
+        help="Table II: localization ratio, reward/step and steps to find of POMCP, lawnmower and greedy",
+        description="Monte Carlo target search on the scenario: for every rescuer, start and run a "
+        "target drawn from the truth model; every planner flies the same problem against it. "
+        "Prints per rescuer and planner the localization ratio, reward per step (mean +- sem) and "
+        "mean steps to find, with p-values of POMCP vs the lawnmower (binomial, z-test).",
+    )
+    add_scenario_arg(p)
+    p.add_argument("--rescuers", default=None, help="comma-separated rescuer numbers (default: all)")
+    p.add_argument("--starts", default=None, help="comma-separated start names (default: all)")
+    p.add_argument("--runs-per-start", type=int, required=True, help="episodes per rescuer and start")
+    p.add_argument("--planners", default=",".join(PLANNERS), help="comma-separated planners (default: all three)")
+    p.add_argument("--preset", default="default", help=f"planner preset: {', '.join(preset_names())} (default: default)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a preset setting (repeatable)")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the table (default 0)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--features", choices=("all", "geographic"), default="all",
+                   help="fuse with all features (default) or the geographic layers only")
+    p.add_argument("--lawnmower-sketches", choices=("sweep", "boundary"), default="sweep",
+                   help="lawnmower over each sketch (default, the paper's text) or its boundary cells (its code)")
+    p.add_argument("--max-steps", type=int, default=None, help="episode step cap (default: the preset's)")
+    p.add_argument("--png", default=None, metavar="FILE", help="write the Table II figure to FILE")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def _selection(args: argparse.Namespace, scen: Any) -> tuple[list[int], dict[str, tuple[int, int]], list[str]]:
+    """Rescuers, starts and planners chosen on the command line (InputError naming the flag)."""
+    have = sorted(scen.rescuer_files)
+    rescuers = parse_int_list(args.rescuers, "--rescuers") if args.rescuers else have
+    for k in rescuers:
+        if k not in scen.rescuer_files:
+            raise InputError(f"--rescuers: unknown rescuer {k}; scenario {scen.name!r} has {have}")
+    if len(set(rescuers)) != len(rescuers):
+        raise InputError("--rescuers: a rescuer is named twice")
+    all_starts = scen.starts
+    names = parse_name_list(args.starts, "--starts") if args.starts else list(all_starts)
+    for name in names:
+        if name not in all_starts:
+            raise InputError(f"--starts: unknown start {name!r}; scenario {scen.name!r} has {list(all_starts)}")
+    if len(set(names)) != len(names):
+        raise InputError("--starts: a start is named twice")
+    planners = parse_name_list(args.planners, "--planners")
+    for name in planners:
+        if name not in PLANNERS:
+            raise InputError(f"--planners: unknown planner {name!r}; use {list(PLANNERS)}")
+    if len(set(planners)) != len(planners):
+        raise InputError("--planners: a planner is named twice")
+    return rescuers, {n: all_starts[n] for n in names}, planners
+
+
+def run(args: argparse.Namespace) -> int:
+    """Fuse, evaluate, print the table or JSON, write the PNG."""
+    if args.runs_per_start < 1:
+        raise InputError(f"--runs-per-start: must be >= 1, got {args.runs_per_start}")
+    if args.seed < 0:
+        raise InputError(f"--seed: must be >= 0, got {args.seed}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {args.workers}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise InputError(f"--max-steps: must be >= 1, got {args.max_steps}")
+    if args.preset not in preset_names():
+        raise InputError(f"--preset: unknown preset {args.preset!r}; use one of {preset_names()}")
+    scen = load_scenario(args.scenario)
+    if scen.truth is None:
+        raise InputError(f"--scenario: scenario {scen.name!r} has no truth model to draw targets from")
+    rescuers, starts, planners = _selection(args, scen)
+    settings = settings_from({
+        "runs_per_start": args.runs_per_start,
+        "planners": planners,
+        "preset": args.preset,
+        "overrides": parse_set_args(args.set),
+        "seed": args.seed,
+        "lawnmower_sketch_mode": args.lawnmower_sketches,
+        "max_steps": args.max_steps,
+    })
+    cases = []
+    for k in rescuers:
+        fused = fuse(load_rescuer_inputs(scen.load_rescuer(k)), scen.grid, scen.layer_distances_m,
+                     features=args.features)
+        cases.append(RescuerCase(
+            rescuer=k,
+            reward=fused.reward_mean,
+            visit_cells=fused.visit_cells,
+            sketch_polygons=tuple(fused.sketches.values()),
+        ))
+    ev = evaluate_search(cases, starts, scen.truth, settings, workers=args.workers,
+                         progress=not args.no_progress)
+    ev.extra.update({"scenario": scen.name, "features": args.features})
+    table = ev.summary()
+    if args.png:
+        from missionlog.figures.search import write_search_figure
+
+        write_search_figure(ev, args.png)
+    if args.json:
+        print_json(table)
+    else:
+        print(format_table(table))
+        if args.png:
+            print(f"wrote {args.png}")
+    return 0
+
+
+def _fmt_steps(x: float | None) -> str:
+    return "-" if x is None else f"{x:.0f}"
+
+
+def format_table(table: dict[str, Any]) -> str:
+    """The Table II text: one line per rescuer and the average line."""
+    s = table["settings"]
+    planners = s["planners"]
+    lines = [
+        f"Table II on {s.get('scenario', '?')}: {s['runs_per_start']} runs x {len(s['starts'])} starts per rescuer, "
+        f"preset {s['preset']}, seed {s['seed']} ({s['wall_s']:.0f} s, {s['workers']} workers)",
+    ]
+    head = f"{'rescuer':<8}"
+    for p in planners:
+        head += f" | {p + ' loc':>14} {'reward/step':>16} {'steps':>6}"
+    if "pomcp" in planners and "lawnmower" in planners:
+        head += f" | {'p_loc':>8} {'p_reward':>8}"
+    lines.append(head)
+
+    def line(label: str, row: dict[str, Any]) -> str:
+        out = f"{label:<8}"
+        for p in planners:
+            m = row[p]
+            rps = f"{m['reward_per_step']:.2f} +- {m['reward_per_step_sem']:.2f}"
+            out += f" | {100 * m['localization_ratio']:>13.1f}% {rps:>16} {_fmt_steps(m['mean_steps_to_find']):>6}"
+        if "p_localization" in row:
+            out += f" | {row['p_localization']:>8.2g} {row['p_reward']:>8.2g}"
+        return out
+
+    for row in table["rescuers"]:
+        lines.append(line(str(row["rescuer"]), row))
+    lines.append(line("average", table["average"]))
+    return "\n".join(lines)
