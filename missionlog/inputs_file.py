@@ -35,7 +35,7 @@ class TimedInput:
     line: int  # 1-based line number in its source (file or stdin)
     at_step: int  # the step during which it arrives; the planner uses it from at_step + 1
     raw: str  # the line as read, without its newline (kept so nothing is lost)
-    payload: dict[str, Any] | None  # the JSON object without "at_step", when the line is a JSON object
+    payload: dict[str, Any] | None  # the finite JSON object without "at_step"; None when the line itself is bad
     parsed: OperatorInput | None  # the validated input, None when rejected
     error: str | None  # why the line is rejected ("<field>: <problem>"), None when it parsed
 
@@ -96,19 +96,24 @@ def parse_line(text: str, *, line: int, at_step: int | None = None) -> TimedInpu
         return _rejected(line, step, raw, None, f"line: not valid JSON ({exc.msg} at column {exc.colno})")
     if not isinstance(obj, dict):
         return _rejected(line, step, raw, None, f"line: must be a JSON object, got {type(obj).__name__}")
+    # Rejections that are not about the input object itself keep no payload (the raw line is
+    # logged instead), so that replay can tell them from inputs that fusion refused.
     payload = dict(obj)
     if step_given:
         if "at_step" in payload:
-            return _rejected(line, step, raw, payload, "at_step: not allowed in live input (inputs apply from the next step)")
+            return _rejected(line, step, raw, None, "at_step: not allowed in live input (inputs apply from the next step)")
     else:
         if "at_step" not in payload:
-            return _rejected(line, step, raw, payload, "at_step: missing (the step at which the input arrives)")
+            return _rejected(line, step, raw, None, "at_step: missing (the step at which the input arrives)")
         value = payload.pop("at_step")
         if isinstance(value, bool) or not isinstance(value, int):
-            return _rejected(line, step, raw, payload, f"at_step: must be an integer >= 0, got {value!r}")
+            return _rejected(line, step, raw, None, f"at_step: must be an integer >= 0, got {value!r}")
         if value < 0:
-            return _rejected(line, step, raw, payload, f"at_step: must be >= 0, got {value}")
+            return _rejected(line, step, raw, None, f"at_step: must be >= 0, got {value}")
         step = value
+    bad = _check_finite(payload, "")
+    if bad:
+        return _rejected(line, step, raw, None, f"{bad}: must be a finite number")
     parsed, error = parse_input_object(payload)
     if error is not None:
         return _rejected(line, step, raw, payload, error)

@@ -66,6 +66,7 @@ from planner.seeding import rng_for, step_seed
 Mode = Literal["simulate", "live", "replan"]
 Features = Literal["all", "geographic"]
 EndReason = Literal["found", "battery", "max_steps", "interrupted"]
+LATE_REASON = "at_step: arrived after the mission ended"  # rejection of inputs due after the last step
 UNPARSED_KEY = "unparsed_line"  # raw_input of a line that is not a finite JSON object: {UNPARSED_KEY: text}
 
 
@@ -762,7 +763,7 @@ def run_mission(
         index = n_inputs
         n_inputs += 1
         n_rejected += 1
-        why = item.error or f"at_step: input arrived at step {item.at_step}, after the mission ended at step {end_step}"
+        why = item.error or f"{LATE_REASON} at step {end_step} (input due at step {item.at_step})"
         rec.operator_input(index, item.at_step, source.source, False, why, raw_input_of(item), end_step)
         if on_input is not None:
             on_input(index=index, item=item, accepted=False, reason=why)
