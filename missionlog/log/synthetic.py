@@ -3,8 +3,9 @@
 A seeded random walk over a Walker-Ranch-sized grid (44 x 59 cells by default) writes every
 message kind the mission loop writes, in the same order: start, truth, operator inputs and a
 map revision, then per step the planner step, the observation, the belief (every
-``belief_every`` steps), the Foxglove location, and timing; a second revision mid-mission; the
-outcome. No fusion or planning happens: the numbers are random, only the shapes are real.
+``belief_every`` steps), the Foxglove location and belief grid, and timing; a second revision mid-mission; the
+outcome. No fusion or planning happens: the numbers are random (the belief is uniform over the cells not
+yet visited, as a Bayes filter's is after "none" observations), only the shapes are real.
 """
 
 from __future__ import annotations
@@ -151,13 +152,19 @@ def write_synthetic_mission(path: str | Path, *, steps: int = 200, seed: int = 0
                 step=step, robot_row=row, robot_col=col, lon_deg=lon, lat_deg=lat, observation=obs,
                 observation_name=OBSERVATION_NAMES[obs], battery=battery), step=step)
             if belief_every and step % belief_every == 0:
-                probs = probs * rng.uniform(0.9, 1.1, size=probs.shape)
+                # like a Bayes filter after "none" observations: visited cells drop to zero
+                probs[row, col] = 0.0
                 probs /= probs.sum()
-                ent = float(-(probs * np.log(probs)).sum())
-                log.write(topics.PLANNER_BELIEF, PlannerBelief(
-                    step=step, probabilities=Grid2D.from_numpy(probs), entropy_nats=ent), step=step)
+                nz = probs[probs > 0]
+                ent = float(-(nz * np.log(nz)).sum())
+                belief = PlannerBelief(step=step, probabilities=Grid2D.from_numpy(probs), entropy_nats=ent)
+                log.write(topics.PLANNER_BELIEF, belief, step=step)
             log.write(topics.UAS_LOCATION, location_fix(log_time_ns=log.step_time_ns(step), lat_deg=lat, lon_deg=lon),
                       step=step)
+            if belief_every and step % belief_every == 0:
+                log.write(topics.PLANNER_BELIEF_GRID, grid_message(belief.probabilities.to_numpy(),
+                                                                   log_time_ns=log.step_time_ns(step),
+                                                                   cell_size_m=100.0), step=step)
             if timing:
                 log.write(topics.TIMING, Timing(step=step, plan_ms=float(rng.uniform(50, 200)),
                                                 update_ms=float(rng.uniform(1, 5))), step=step)
