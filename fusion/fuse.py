@@ -16,6 +16,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from fusion._threads import single_threaded_blas
 from fusion.errors import FusionInputError
 from fusion.features import geographic_features
 from fusion.grid import Grid
@@ -84,6 +85,20 @@ def fuse(
     maps): sketch priorities and observations are then validated but add no feature.
     """
     t0 = time.perf_counter()
+    with single_threaded_blas():
+        return _fuse(inputs, grid, layer_distances_m, features, prior, semantic, t0)
+
+
+def _fuse(
+    inputs: Sequence[Any],
+    grid: Grid,
+    layer_distances_m: Mapping[str, np.ndarray],
+    features: str,
+    prior: FusionPrior | None,
+    semantic: SemanticConfig | None,
+    t0: float,
+) -> FusionResult:
+    """The body of :func:`fuse`, run with single-threaded BLAS."""
     if features not in ("all", "geographic"):
         raise FusionInputError(f"features: must be 'all' or 'geographic', got {features!r}")
     prior = prior or FusionPrior()

@@ -19,8 +19,6 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.linalg import cho_factor, cho_solve
 
-from fusion._linalg import rowwise_matmul
-
 
 class FusionPrior(BaseModel):
     """Gaussian prior on the weights; the defaults are the paper's code's values (REFERENCE.md)."""
@@ -133,5 +131,5 @@ def laplace_fit(
 def reward_moments(features: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-cell reward mean F w and variance diag(F Sigma F^T) for a feature matrix F (n, F)."""
     mu = features @ mean
-    var = np.einsum("ij,ij->i", rowwise_matmul(features, cov), features)
+    var = np.einsum("ij,ij->i", features @ cov, features)
     return mu, np.maximum(var, 0.0)

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion._linalg import gram_matmul
 from fusion.geometry import (
     convex_hull,
     point_to_polygon_distance,
@@ -109,18 +108,22 @@ class SoftmaxPolygon:
         return len(self.offsets) + 1
 
     def logits(self, x: np.ndarray) -> np.ndarray:
-        """(N, n+1) class logits at points (N, 2)."""
-        out = np.zeros((len(x), self.n_classes))
-        out[:, 1:] = self.steepness * (x @ self.normals.T - self.offsets[None, :])
-        return out
+        """(N, n+1) class logits at points (N, 2) (a transposed view of a class-major array)."""
+        out = np.zeros((self.n_classes, len(x)))
+        out[1:] = self.steepness * (self.normals @ x.T - self.offsets[:, None])
+        return out.T
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
-        """(N, n+1) p(class | x), a numerically stable softmax (rows sum to 1)."""
-        z = self.logits(x)
-        z -= z.max(axis=1, keepdims=True)
+        """(N, n+1) p(class | x), a numerically stable softmax (rows sum to 1).
+
+        Computed class-major (reductions over a short leading axis are several times faster
+        in numpy than over a short trailing one) and returned as a transposed view.
+        """
+        z = self.logits(x).T  # (C, N), contiguous
+        z -= z.max(axis=0)
         np.exp(z, out=z)
-        z /= z.sum(axis=1, keepdims=True)
-        return z
+        z /= z.sum(axis=0)
+        return z.T
 
 
 def geometric_labels(poly: np.ndarray, x: np.ndarray, near: float) -> np.ndarray:
@@ -174,7 +177,7 @@ class SketchModel:
         """(N,) p(label | x) = sum over product classes of p(label | class) p(class | x)."""
         pi, po = self.class_probabilities(x)
         table = self.label_given_class[:, :, LABEL_INDEX[label]]
-        return np.einsum("na,ab,nb->n", pi, table, po)
+        return ((pi @ table) * po).sum(axis=1)
 
     def to_local(self, east_m: np.ndarray, north_m: np.ndarray) -> np.ndarray:
         """(N, 2) local coordinates of projected points."""
@@ -234,7 +237,7 @@ def _label_given_class(
     po = outer.probabilities(x)
     joint = (pi[:, :, None] * po[:, None, :]).reshape(len(x), -1)  # (N, Ci*Co)
     mass = joint.sum(axis=0)  # (C,)
-    num = gram_matmul(joint.T, labels)  # (C, 11)
+    num = joint.T @ labels  # (C, 11)
     with np.errstate(invalid="ignore", divide="ignore"):
         table = np.where(mass[:, None] > 1e-9 * len(x), num / mass[:, None], 0.0)
     return table.reshape(inner.n_classes, outer.n_classes, len(LABELS))
