@@ -10,8 +10,10 @@ stop flag (:func:`stop_on_signals`); the loop ends after the step in flight, log
 
 from __future__ import annotations
 
+import math
 import queue
 import signal
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -22,6 +24,7 @@ from typing import IO, Any
 
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput, parse_line
+from missionlog.mission import MissionResult, MissionSpec, record_mission
 
 
 class LineFeed:
@@ -114,7 +117,7 @@ class StepPacer:
     """Paces planner steps to ``step_seconds`` of wall time, measured from the mission's start (no drift)."""
 
     def __init__(self, step_seconds: float, stop: StopFlag) -> None:
-        if not step_seconds >= 0 or step_seconds != step_seconds or step_seconds == float("inf"):
+        if not (math.isfinite(step_seconds) and step_seconds >= 0):
             raise InputError(f"--step-seconds: must be a finite number >= 0, got {step_seconds!r}")
         self.step_seconds = float(step_seconds)
         self.stop = stop
@@ -128,6 +131,8 @@ class StepPacer:
 
 class LiveInputs:
     """The arrival hook of a live mission: paces the step, then turns the lines received into inputs."""
+
+    source = "live"
 
     def __init__(self, feed: LineFeed, pacer: StepPacer) -> None:
         self.feed = feed
@@ -152,9 +157,17 @@ class LiveInputs:
         return out
 
 
-def default_output_check(path: str | Path) -> Path:
-    """The output path of a live mission; InputError when its folder does not exist."""
-    p = Path(path)
-    if not p.parent.exists():
-        raise InputError(f"-o: folder {str(p.parent)!r} does not exist")
-    return p
+def run_live(spec: MissionSpec, output: str | Path, *, stream: IO[str] | None = None,
+             on_input: Any = None, stop: StopFlag | None = None) -> MissionResult:
+    """Fly ``spec`` in real time (``spec.step_seconds`` a step), reading inputs from ``stream`` (stdin).
+
+    SIGINT/SIGTERM (or ``stop``) end the mission after the step in flight with the outcome
+    "interrupted"; the recording is finished properly either way.
+    """
+    if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
+        raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
+    flag = stop if stop is not None else StopFlag()
+    feed = LineFeed(stream if stream is not None else sys.stdin).start()
+    with stop_on_signals(flag):
+        source = LiveInputs(feed, StepPacer(spec.step_seconds, flag))
+        return record_mission(spec, output, inputs=source, stop=flag, on_input=on_input)
