@@ -118,6 +118,8 @@ class ExportContext:
     timing: dict[str, tuple[list[int], list[float]]] = field(default_factory=dict)
     sketches: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (k, 2) fractional (row, col)
     waypoints: list[tuple[float, float, bool]] = field(default_factory=list)  # (row, col, visit)
+    sketch_steps: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)  # step -> sketches then
+    waypoint_steps: dict[int, list[tuple[float, float, bool]]] = field(default_factory=dict)  # step -> waypoints
     n_inputs: int = 0
     n_maps: int = 0
     n_beliefs: int = 0
@@ -295,29 +297,31 @@ def log_operator_input(rec: rr.RecordingStream, msg: OperatorInputMsg, ctx: Expo
         rc = np.array([p for p in pts if p is not None], dtype=float).reshape(-1, 2)
         if rc.shape[0] >= 2:
             ctx.sketches[str(raw.get("name", f"sketch {msg.input_index}"))] = np.vstack([rc, rc[:1]])
-            _log_sketches(rec, ctx)
+            ctx.sketch_steps[msg.at_step] = dict(ctx.sketches)  # the sketches as of this step
     elif kind == "waypoint":
         p = _input_cells(ctx, raw)
         if p is not None:
             ctx.waypoints.append((p[0], p[1], bool(raw.get("visit", True))))
-            _log_waypoints(rec, ctx)
+            ctx.waypoint_steps[msg.at_step] = list(ctx.waypoints)  # the waypoints as of this step
 
 
-def _log_sketches(rec: rr.RecordingStream, ctx: ExportContext) -> None:
-    names = list(ctx.sketches)
-    strips = [_xy(s[:, 0], s[:, 1]) for s in ctx.sketches.values()]
+def _log_sketches(rec: rr.RecordingStream, ctx: ExportContext, sketches: dict[str, np.ndarray]) -> None:
+    """All sketches known at the current time: closed outlines, labelled with their names."""
+    names = list(sketches)
+    strips = [_xy(s[:, 0], s[:, 1]) for s in sketches.values()]
     rec.log(ctx.path(MAP, "sketches"), rr.LineStrips2D(strips, labels=names, colors=[_COLORS["sketch"]],
                                                       radii=[0.15], draw_order=_ORDER["sketches"]))
     if ctx.grid is not None:
         rec.log(ctx.path(GEO, "sketches"), rr.GeoLineStrings(
-            lat_lon=[_lat_lon(ctx, s) for s in ctx.sketches.values()], colors=[_COLORS["sketch"]],
+            lat_lon=[_lat_lon(ctx, s) for s in sketches.values()], colors=[_COLORS["sketch"]],
             radii=rr.components.Radius.ui_points(2.0)))
 
 
-def _log_waypoints(rec: rr.RecordingStream, ctx: ExportContext) -> None:
-    wp = np.array([(r, c) for r, c, _ in ctx.waypoints], dtype=float)
-    colors = [_COLORS["visit"] if v else _COLORS["avoid"] for _, _, v in ctx.waypoints]
-    labels = ["visit" if v else "avoid" for _, _, v in ctx.waypoints]
+def _log_waypoints(rec: rr.RecordingStream, ctx: ExportContext, waypoints: list[tuple[float, float, bool]]) -> None:
+    """All waypoints known at the current time: green to visit, red to avoid."""
+    wp = np.array([(r, c) for r, c, _ in waypoints], dtype=float)
+    colors = [_COLORS["visit"] if v else _COLORS["avoid"] for _, _, v in waypoints]
+    labels = ["visit" if v else "avoid" for _, _, v in waypoints]
     rec.log(ctx.path(MAP, "waypoints"), rr.Points2D(_xy(wp[:, 0], wp[:, 1]), colors=colors, labels=labels,
                                                     radii=[0.4], draw_order=_ORDER["waypoints"]))
     if ctx.grid is not None:
@@ -483,6 +487,13 @@ def finish(rec: rr.RecordingStream, ctx: ExportContext) -> None:
     _send_series(rec, ctx, ctx.path(SERIES, "found"), "found", ctx.obs_steps, ctx.found, (255, 0, 255))
     for name, (steps, vals) in sorted(ctx.timing.items()):
         _send_series(rec, ctx, ctx.path(TIMING, name), name, steps, vals, (180, 180, 180))
+    # Sketches and waypoints: one row a step at which they changed (not one an input).
+    for step, sketches in sorted(ctx.sketch_steps.items()):
+        _at(rec, ctx, step)
+        _log_sketches(rec, ctx, sketches)
+    for step, waypoints in sorted(ctx.waypoint_steps.items()):
+        _at(rec, ctx, step)
+        _log_waypoints(rec, ctx, waypoints)
     if not ctx.obs_steps:
         return
     s = ctx.start

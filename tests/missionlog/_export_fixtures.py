@@ -75,11 +75,12 @@ def entropy(p: np.ndarray) -> float:
 
 def write_fixture(path: Path, *, planner: str = "pomcp", scenario_hash: str | None = None,
                   scenario_name: str = "walker-ranch", truth: bool = True, outcome_reward: float | None = None,
-                  finished: bool = True) -> Path:
+                  finished: bool = True, late_inputs: dict[int, list[dict]] | None = None) -> Path:
     """Write the recording to ``path``; ``scenario_hash`` defaults to the embedded scenario's.
 
     ``outcome_reward`` replaces the outcome's (correct) undiscounted reward; ``finished=False``
     stops after the steps without an outcome or MCAP summary (left as ``<path>.part``).
+    ``late_inputs`` maps a step to accepted inputs arriving at it (logged before its decision).
     """
     scen = load_scenario("walker-ranch")
     g = scen.grid
@@ -117,6 +118,10 @@ def write_fixture(path: Path, *, planner: str = "pomcp", scenario_hash: str | No
                     revision=1, applies_from_step=3, input_indices=[0, 1, 2], feature_names=feats,
                     weights_mean=[2.0], weights_cov=[[0.1]], reward_mean=Grid2D.from_numpy(r1),
                     reward_var=Grid2D.from_numpy(var)), step=step)
+            for raw in (late_inputs or {}).get(step, []):
+                n_in = len(INPUTS) + sum(len(v) for k, v in (late_inputs or {}).items() if k < step)
+                log.write(topics.OPERATOR_INPUT, OperatorInputMsg(
+                    input_index=n_in, at_step=step, source="inputs-file", accepted=True, raw_input=raw), step=step)
             log.write(topics.PLANNER_STEP, PlannerStep(
                 step=step, map_revision=rev, robot_row=row, robot_col=col, battery=battery, action=action,
                 plan_seed=100 + step), step=step)

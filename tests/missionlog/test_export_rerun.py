@@ -281,3 +281,45 @@ def test_compare_blueprint_and_scenario_warning(recording, tmp_path) -> None:
     origins = {origin for _, origin in _views(tmp_path / "c.rrd").values()}
     assert {"/pomcp/map", "/lawnmower/map", "/pomcp/geo", "/lawnmower/geo", "/pomcp/series"} <= origins
     assert [w.split(":")[0] for w in summary.warnings] == ["compare", "scenario"]
+
+
+def test_geometry_one_row_per_step_it_changed(tmp_path) -> None:
+    g = load_scenario("walker-ranch").grid
+    lon, lat = g.cell_to_lonlat(20.0, 40.0)
+    late = {2: [{"kind": "waypoint", "lon": float(lon), "lat": float(lat), "visit": False},
+                {"kind": "waypoint", "row": 3, "col": 4, "visit": True}],
+            4: [{"kind": "sketch", "name": "Late", "vertices": [{"row": 1, "col": 1}, {"row": 1, "col": 3},
+                                                                 {"row": 3, "col": 2}]}]}
+    rec = write_fixture(tmp_path / "late.mcap", late_inputs=late)
+    summary = export_rrd(rec, tmp_path / "late.rrd")
+    assert summary.inputs == [len(INPUTS) + 3]
+    rrd = Rrd(tmp_path / "late.rrd")
+    wp_rows = rrd.temporal["/map/waypoints"]
+    assert [r["step"] for r in wp_rows] == [0, 2]
+    pos = np.array(wp_rows[1]["Points2D:positions"])
+    assert pos[:2].tolist() == [[30.5, 12.5], [40.5, 20.5]]  # the lon/lat waypoint lands on its cell
+    assert pos[2].tolist() == [4.5, 3.5]
+    assert wp_rows[1]["Points2D:labels"] == ["visit", "avoid", "visit"]
+    sk_rows = rrd.temporal["/map/sketches"]
+    assert [r["step"] for r in sk_rows] == [0, 4] and sk_rows[1]["LineStrips2D:labels"] == ["Bridge", "Late"]
+    assert [r["step"] for r in rrd.temporal["/geo/sketches"]] == [0, 4]
+
+
+def test_simulated_recording_end_to_end(tmp_path) -> None:
+    """A real `missionlog simulate` recording (lawnmower, fast): rows match it, rewards agree with its outcome."""
+    from missionlog.log import read_messages, read_outcome
+
+    rec = tmp_path / "sim.mcap"
+    assert main(["simulate", "--rescuer", "1", "--start", "north", "--planner", "lawnmower", "--seed", "3",
+                 "-o", str(rec)]) == 0
+    summary = export_rrd(rec, tmp_path / "sim.rrd")
+    assert summary.warnings == []  # includes the cumulative-reward cross-check against the outcome
+    outcome = read_outcome(rec)
+    n_obs = len(read_messages(rec, "/uas/observation"))
+    rrd = Rrd(tmp_path / "sim.rrd")
+    assert summary.steps == [n_obs] == [outcome.steps]
+    assert len(rrd.temporal["/map/belief"]) == len(read_messages(rec, "/planner/belief"))
+    assert len(rrd.temporal["/log/inputs"]) == len(read_messages(rec, "/operator/input"))
+    assert rrd.scalars("/series/cumulative_reward")[-1] == pytest.approx(outcome.undiscounted_reward, rel=1e-6)
+    p_found = rrd.scalars("/series/p_found")
+    assert np.all(np.diff(p_found) >= -1e-12) and 0 < p_found[-1] <= 1
