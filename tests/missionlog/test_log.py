@@ -294,3 +294,24 @@ def test_bad_files(tmp_path: Path) -> None:
     cut.write_bytes(raw[: len(raw) - 40])
     with pytest.raises(RecordingError, match="not finished"):
         iter_mission(cut)
+
+
+def test_messages_validate_against_their_stored_json_schema(tmp_path: Path) -> None:
+    """An independent check of the schemas: jsonschema validates each payload read by mcap."""
+    import jsonschema
+
+    path = tmp_path / "m.mcap"
+    write_each(path)
+    checked = set()
+    with open(path, "rb") as f:
+        for schema, _channel, message in NonSeekingReader(f).iter_messages():
+            js = json.loads(schema.data)
+            jsonschema.Draft202012Validator.check_schema(js)
+            jsonschema.Draft202012Validator(js).validate(json.loads(message.data))
+            checked.add(schema.name)
+            if schema.name.startswith("foxglove."):
+                assert js["title"] == schema.name
+    assert checked == set(MODELS)
+    bad = {"schema_version": 1, "step": -1}
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, json.loads(schema_bytes(Timing)))
