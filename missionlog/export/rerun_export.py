@@ -59,6 +59,7 @@ LOGGER = logging.getLogger("missionlog.export")
 LOGGER.addHandler(logging.NullHandler())  # warnings are returned in ExportSummary; the CLI prints them
 APPLICATION_ID = "missionlog"
 STEP_TIMELINE = "step"
+MAX_TRAJECTORY_ROWS = 2000  # trajectory rows per recording (growing strips: quadratic size)
 TIME_TIMELINE = "mission_time"
 
 # Topics the export reads (the Foxglove views duplicate these and are skipped).
@@ -470,6 +471,16 @@ def _send_series(rec: rr.RecordingStream, ctx: ExportContext, path: str, name: s
                      columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
 
 
+def trajectory_rows(n_steps: int, max_rows: int | None = None) -> list[int]:
+    """Which of ``n_steps`` steps get a trajectory row: all up to ``max_rows``, else an even stride
+    ending at the last step (the cumulative strips grow quadratically with the step count)."""
+    cap = MAX_TRAJECTORY_ROWS if max_rows is None else max_rows
+    if n_steps <= cap:
+        return list(range(n_steps))
+    stride = -(-n_steps // cap)
+    return list(range(n_steps - 1, -1, -stride))[::-1]
+
+
 def finish(rec: rr.RecordingStream, ctx: ExportContext) -> None:
     """Send the accumulated trajectory, UAS position and time series as columns."""
     if ctx.start is None:
@@ -504,9 +515,12 @@ def finish(rec: rr.RecordingStream, ctx: ExportContext) -> None:
     rec.send_columns(ctx.path(MAP, "uas"), indexes=idx, columns=rr.Points2D.columns(positions=xy[1:]))
     rec.log(ctx.path(MAP, "uas"), rr.Points2D.from_fields(colors=[_COLORS["uas"]], radii=[0.5],
                                                           draw_order=[_ORDER["uas"]]), static=True)
-    # The trajectory at step k is the path from the start to the position after move k.
-    strips = [xy[: k + 2] for k in range(n)]
-    rec.send_columns(ctx.path(MAP, "trajectory"), indexes=idx, columns=rr.LineStrips2D.columns(strips=strips))
+    # The trajectory at step k is the path from the start to the position after move k (every
+    # step up to MAX_TRAJECTORY_ROWS steps, then every stride-th step and the last one).
+    rows = trajectory_rows(n)
+    t_idx = _index(ctx, [ctx.obs_steps[k] for k in rows])
+    strips = [xy[: k + 2] for k in rows]
+    rec.send_columns(ctx.path(MAP, "trajectory"), indexes=t_idx, columns=rr.LineStrips2D.columns(strips=strips))
     rec.log(ctx.path(MAP, "trajectory"), rr.LineStrips2D.from_fields(
         colors=[_COLORS["trajectory"]], radii=[0.12], draw_order=_ORDER["trajectory"]), static=True)
     start_ll = _lat_lon(ctx, cells[:1])
@@ -514,8 +528,8 @@ def finish(rec: rr.RecordingStream, ctx: ExportContext) -> None:
     rec.send_columns(ctx.path(GEO, "uas"), indexes=idx, columns=rr.GeoPoints.columns(positions=ll[1:]))
     rec.log(ctx.path(GEO, "uas"), rr.GeoPoints.from_fields(colors=[_COLORS["uas"]],
                                                            radii=rr.components.Radius.ui_points(7.0)), static=True)
-    rec.send_columns(ctx.path(GEO, "trajectory"), indexes=idx,
-                     columns=rr.GeoLineStrings.columns(line_strings=[ll[: k + 2] for k in range(n)]))
+    rec.send_columns(ctx.path(GEO, "trajectory"), indexes=t_idx,
+                     columns=rr.GeoLineStrings.columns(line_strings=[ll[: k + 2] for k in rows]))
     rec.log(ctx.path(GEO, "trajectory"), rr.GeoLineStrings.from_fields(
         colors=[_COLORS["trajectory"]], radii=rr.components.Radius.ui_points(2.0)), static=True)
 

@@ -323,3 +323,12 @@ def test_simulated_recording_end_to_end(tmp_path) -> None:
     assert rrd.scalars("/series/cumulative_reward")[-1] == pytest.approx(outcome.undiscounted_reward, rel=1e-6)
     p_found = rrd.scalars("/series/p_found")
     assert np.all(np.diff(p_found) >= -1e-12) and 0 < p_found[-1] <= 1
+
+
+def test_trajectory_rows_cap() -> None:
+    from missionlog.export.rerun_export import trajectory_rows
+
+    assert trajectory_rows(5, 10) == [0, 1, 2, 3, 4]
+    rows = trajectory_rows(25, 10)  # stride 3, ending at the last step
+    assert rows == [0, 3, 6, 9, 12, 15, 18, 21, 24]
+    assert len(trajectory_rows(10_001, 2000)) <= 2000 and trajectory_rows(10_001, 2000)[-1] == 10_000
