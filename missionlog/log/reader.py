@@ -229,6 +229,8 @@ def _iter_linear(buf: bytes, scan: _Scan, lo: int, end_ns: int | None) -> Iterat
     except _mcap.McapFormatError:
         pass  # truncated or damaged tail: everything before it has been yielded
     if not seen_start:
+        if not scan.schemas:
+            raise RecordingError(f"{scan.path}: holds no complete chunk (nothing recorded yet)")
         _require_missionlog(scan.path, scan.schemas.values())
 
 

@@ -315,3 +315,15 @@ def test_messages_validate_against_their_stored_json_schema(tmp_path: Path) -> N
     bad = {"schema_version": 1, "step": -1}
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, json.loads(schema_bytes(Timing)))
+
+
+def test_part_without_a_complete_chunk(tmp_path: Path) -> None:
+    path = tmp_path / "m.mcap"
+    write_each(path)
+    data = path.read_bytes()
+    with open(path, "rb") as f:
+        first = SeekingReader(f).get_summary().chunk_indexes[0]
+    part = tmp_path / "early.mcap.part"
+    part.write_bytes(data[: first.chunk_start_offset + 10])  # header and metadata only
+    with pytest.raises(RecordingError, match="holds no complete chunk"):
+        list(iter_mission(part, allow_incomplete=True))
