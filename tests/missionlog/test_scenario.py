@@ -197,3 +197,41 @@ def test_cli_broken_folder_is_one_line_exit_2(folder: Path, capsys: pytest.Captu
     assert err.startswith("missionlog scenario: error: cells.csv: line 7: trails_dist_m = 'nan' is not finite")
     assert main(["evaluate", "alignment", "--scenario", str(folder)]) == 2
     assert "cells.csv: line 7" in capsys.readouterr().err
+
+
+def test_row_0_south_folder_is_read_in_its_own_order(folder: Path) -> None:
+    """The same area written with row 0 at the south edge gives the same data, rows flipped."""
+    wr = load_scenario("walker-ranch")
+    rows, cs = wr.grid.rows, wr.grid.cell_size_m
+
+    def flip_grid(d: dict) -> None:
+        d["row_0_is"] = "south"
+        d["origin_center"]["north"] -= (rows - 1) * cs
+        for s in d["starts"]:
+            s["row"] = rows - 1 - s["row"]
+
+    def flip_cells(header: list[str], body: list[list[str]]) -> None:
+        i = header.index("row")
+        for rec in body:
+            rec[i] = str(rows - 1 - int(rec[i]))
+
+    _edit_json(folder / "grid.json", flip_grid)
+    _edit_csv(folder / "cells.csv", flip_cells)
+    _edit_json(folder / "truth_model.json", lambda d: [c.update(row=rows - 1 - c["row"]) for c in d["cells"]])
+    s = load_scenario(folder)
+    assert s.grid.row_0_is == "south"
+    for layer in wr.layers:
+        assert np.array_equal(s.layer_distances_m[layer], wr.layer_distances_m[layer][::-1])
+    assert np.array_equal(s.lat_deg, wr.lat_deg[::-1])
+    assert s.starts["north"] == (rows - 1 - 7, 24)
+    assert s.truth is not None and wr.truth is not None and np.array_equal(s.truth, wr.truth[::-1])
+    # a cell's lon/lat maps back to the same fractional cell in both orientations
+    r, c = s.grid.lonlat_to_cell(float(s.lon_deg[5, 9]), float(s.lat_deg[5, 9]))
+    assert (float(r), float(c)) == pytest.approx((5.0, 9.0), abs=1e-3)
+
+
+def test_forgotten_row_flip_is_caught(folder: Path) -> None:
+    """Declaring row 0 south without moving the origin puts every lon/lat in the wrong cell."""
+    _edit_json(folder / "grid.json", lambda d: d.update(row_0_is="south"))
+    with pytest.raises(InputError, match=r"^cells\.csv: lon/lat of cell \(\d+, \d+\) lie .* cells from"):
+        load_scenario(folder)

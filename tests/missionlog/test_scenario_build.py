@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from pyproj import Geod, Transformer
 from shapely.geometry import box, mapping, shape
 
@@ -313,3 +315,68 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.Capture
     assert err.startswith("missionlog scenario: error: ")
     assert re.search(pattern, err), err
     assert not (tmp_path / "out").exists()
+
+
+# --- GeoJSON variants and property tests ------------------------------------------------------
+def test_geojson_variants_are_accepted(tmp_path: Path) -> None:
+    """A bare geometry, a single Feature, collections and multi-geometries give the same layer."""
+    t = _to_lonlat(UTM13)
+    a = t.transform(X0 + 150.0, Y0 + 150.0)
+    b = t.transform(X0 + 550.0, Y0 + 150.0)
+    c = t.transform(X0 + 550.0, Y0 + 350.0)
+    seg1 = [list(a), list(b)]
+    seg2 = [list(b), list(c)]
+    variants = {
+        "multi": {"type": "MultiLineString", "coordinates": [seg1, seg2]},
+        "feature": {"type": "Feature", "properties": None, "geometry": {"type": "MultiLineString", "coordinates": [seg1, seg2]}},
+        "collection": {"type": "GeometryCollection", "geometries": [{"type": "LineString", "coordinates": seg1},
+                                                                    {"type": "LineString", "coordinates": seg2}]},
+        "with_null": {"type": "FeatureCollection", "features": [
+            {"type": "Feature", "properties": {}, "geometry": None},
+            {"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": seg1}},
+            {"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": seg2 + [[c[0], c[1]]]}}]},
+    }
+    layers = {name: _gj(tmp_path, f"{name}.geojson", obj) for name, obj in variants.items()}
+    spec = make_spec(name="v", layers=layers, bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13)
+    s = load_scenario(build_scenario(spec, tmp_path / "out"))
+    ref = s.layer_distances_m["multi"]
+    for name in variants:
+        np.testing.assert_allclose(s.layer_distances_m[name], ref, atol=1e-3)
+        assert s.columns[f"{name}_length_m"].sum() == pytest.approx(600.0, abs=0.01)
+    assert s.columns["multi_count"].sum() == s.columns["feature_count"].sum()
+
+
+def test_web_mercator_build_names_its_columns(tmp_path: Path) -> None:
+    spec = make_spec(name="m", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=200, crs="EPSG:3857")
+    s = load_scenario(build_scenario(spec, tmp_path / "m"))
+    header = (s.root / "cells.csv").read_text().splitlines()[0].split(",")
+    assert header[:8] == ["row", "col", "lon", "lat", "east_3857", "north_3857", "roads_dist_m", "roads_length_m"]
+    # Web Mercator's scale on the WGS84 ellipsoid is sec(lat) sqrt(1 - e^2 sin^2 lat): 200 units ~ 98.6 m here
+    _, _, step = Geod(ellps="WGS84").inv(s.lon_deg[3, 3], s.lat_deg[3, 3], s.lon_deg[3, 4], s.lat_deg[3, 4])
+    lat = math.radians(float(s.lat_deg[3, 3]))
+    assert step == pytest.approx(200.0 * math.cos(lat) / math.sqrt(1 - 0.00669438 * math.sin(lat) ** 2), rel=1e-4)
+
+
+def _closed_form(px: np.ndarray, py: np.ndarray, ce: np.ndarray, cn: np.ndarray, half: float) -> np.ndarray:
+    """Distance from each cell (square of half-width ``half``, or its centre when half=0) to the nearest point."""
+    dx = np.maximum(np.abs(ce[..., None] - px) - half, 0.0)
+    dy = np.maximum(np.abs(cn[..., None] - py) - half, 0.0)
+    return np.hypot(dx, dy).min(-1)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(pts=st.lists(st.tuples(st.floats(-300, 950), st.floats(-300, 750)), min_size=1, max_size=6),
+       mode=st.sampled_from(["cell", "point"]))
+def test_point_distances_match_closed_form(tmp_path: Path, pts: list[tuple[float, float]], mode: str) -> None:
+    """Random points (inside and outside the grid): distances equal the closed-form square/centre distance."""
+    t = _to_lonlat(UTM13)
+    px = np.array([X0 + p[0] for p in pts])
+    py = np.array([Y0 + p[1] for p in pts])
+    lon, lat = t.transform(px, py)
+    path = _gj(tmp_path, "p.geojson", {"type": "MultiPoint", "coordinates": [[a, b] for a, b in zip(lon, lat, strict=True)]})
+    out = tmp_path / f"o-{len(list(tmp_path.iterdir()))}"
+    spec = make_spec(name="p", layers={"p": path}, bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13, distance_from=mode)
+    s = load_scenario(build_scenario(spec, out))
+    ce, cn = s.grid.cell_centers_xy()
+    expected = _closed_form(px, py, ce, cn, 50.0 if mode == "cell" else 0.0)
+    np.testing.assert_allclose(s.layer_distances_m["p"], expected, atol=2e-3)
