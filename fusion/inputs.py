@@ -420,7 +420,8 @@ def resolve_inputs(
             if not (math.isfinite(r) and math.isfinite(c)) or not grid.contains_cell(r, c):
                 where = f"row {wp.row}, col {wp.col}" if wp.row is not None else f"lon {wp.lon}, lat {wp.lat}"
                 raise FusionInputError(f"{path}: waypoint ({where}) lies outside the {grid.rows} x {grid.cols} grid")
-            cell = (min(max(int(round(r)), 0), grid.rows - 1), min(max(int(round(c)), 0), grid.cols - 1))
+            # Nearest cell; a point on a boundary (x.5) goes to the higher index, never banker-rounded.
+            cell = (min(max(math.floor(r + 0.5), 0), grid.rows - 1), min(max(math.floor(c + 0.5), 0), grid.cols - 1))
             waypoints.pop(cell, None)  # re-insert so that the last mention decides and orders
             waypoints[cell] = wp.visit
 

@@ -180,6 +180,15 @@ def test_waypoints_count_once_and_the_last_decides():
     np.testing.assert_array_equal(res.avoid_cells, [[4, 4]])
 
 
+def test_fractional_waypoints_round_half_up():
+    res = _resolve([wp_ for wp_ in (
+        {"kind": "waypoint", "row": 2.5, "col": 3.5, "visit": True},  # banker's rounding would give (2, 4)
+        {"kind": "waypoint", "row": -0.5, "col": 9.49, "visit": False},  # on the grid's outer edge
+    )])
+    np.testing.assert_array_equal(res.visit_cells, [[3, 4]])
+    np.testing.assert_array_equal(res.avoid_cells, [[0, 9]])
+
+
 def test_lonlat_waypoint_maps_to_its_cell():
     lon, lat = GRID.cell_to_lonlat(3.0, 7.0)
     res = _resolve([{"kind": "waypoint", "lon": float(lon), "lat": float(lat), "visit": True}])
