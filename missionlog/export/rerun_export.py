@@ -635,6 +635,7 @@ def export_rrd(
         rec.set_log_tick_enabled(False)
         try:
             rec.save(tmp, default_blueprint=blueprint)
+            rec.send_recording_name(" vs ".join(titles))
             for p, ctx in zip(paths, contexts, strict=True):
                 log_recording(rec, p, ctx, allow_incomplete=allow_incomplete)
             rec.flush()
