@@ -140,22 +140,19 @@ def _spread_cells(candidates: np.ndarray, k: int, chosen: list[np.ndarray], rng:
 
 def _scored_locations(levels: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` cells spread over the grid, taken round-robin from the four quartile levels."""
-    pools = {lv: np.argwhere(levels == lv) for lv in (-1, 0, 1, 2)}
+    taken = np.zeros(levels.shape, dtype=bool)
     chosen: list[np.ndarray] = []
-    taken: set[tuple[int, int]] = set()
-    total = int(levels.size)
-    n = min(n, total)
+    n = min(n, int(levels.size))
     while len(chosen) < n:
         progressed = False
         for lv in (-1, 0, 1, 2):
             if len(chosen) >= n:
                 break
-            pool = np.array([c for c in pools[lv] if (int(c[0]), int(c[1])) not in taken]).reshape(-1, 2)
-            cell = _spread_cells(pool, 1, chosen, rng)
+            cell = _spread_cells(np.argwhere((levels == lv) & ~taken), 1, chosen, rng)
             if cell is None:
                 continue
             chosen.append(cell)
-            taken.add((int(cell[0]), int(cell[1])))
+            taken[cell[0], cell[1]] = True
             progressed = True
         if not progressed:
             break
@@ -184,10 +181,11 @@ def _waypoints(true_reward: np.ndarray, cfg: SyntheticConfig, rng: np.random.Gen
     low, high = order[:k], order[-k:]
     pick_low = rng.choice(low, size=min(n_ext // 2, len(low)), replace=False)
     pick_high = rng.choice(high, size=min(n_ext - len(pick_low), len(high)), replace=False)
-    picked = set(pick_low.tolist()) | set(pick_high.tolist())
-    rest = np.array([i for i in range(n_cells) if i not in picked])
-    pick_uni = rng.choice(rest, size=min(n - len(picked), len(rest)), replace=False) if len(rest) else np.array([], int)
-    cells = np.sort(np.concatenate([pick_low, pick_high, pick_uni]).astype(np.int64))
+    picked = np.union1d(pick_low, pick_high)
+    rest = np.setdiff1d(np.arange(n_cells), picked)
+    n_rest = min(n - len(picked), len(rest))
+    pick_uni = rng.choice(rest, size=n_rest, replace=False) if n_rest > 0 else np.array([], dtype=np.int64)
+    cells = np.sort(np.concatenate([picked, pick_uni]).astype(np.int64))
     visit = rng.uniform(size=len(cells)) < _sigmoid(flat[cells])
     cols = true_reward.shape[1]
     return [{"kind": "waypoint", "row": int(i // cols), "col": int(i % cols), "visit": bool(v)} for i, v in zip(cells, visit, strict=True)]
