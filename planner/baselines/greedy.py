@@ -7,8 +7,10 @@ home_margin``; with the simulator's rule "terminal when battery - manhattan(robo
 a margin of ``config.home_margin + 1`` (the default) guarantees that no cell on the way, nor the
 goal, ends the flight early):
 
-- *follow*: when the belief puts at least ``follow_threshold`` on one cell (a direction
-  observation points at a neighbour), the goal is the cell with the best posterior / distance;
+- *follow*: when the belief singles out a cell (a direction observation points at a
+  neighbour): its largest posterior is at least ``follow_threshold`` and at least
+  ``follow_factor`` times the mean posterior of the cells still allowed; the goal is then the
+  cell with the best posterior / distance;
 - *explore*: otherwise the cell with the best operator reward (``problem.op_reward``, the reward
   the POMDP pays) / distance ** ``distance_power``,
   the reward clipped at zero plus a floor (``reward_floor`` times the largest reward) so that
@@ -65,6 +67,7 @@ def greedy_goal(
     battery: int,
     *,
     follow_threshold: float = 0.05,
+    follow_factor: float = 2.0,
     distance_power: float = 1.0,
     home_margin: int = 2,
 ) -> tuple[Cell | None, str]:
@@ -80,7 +83,9 @@ def greedy_goal(
     if not cand.any():
         return None, "home"
     d = np.maximum(dist, 1).astype(np.float64)
-    if float(posterior[cand].max()) >= follow_threshold:
+    p_max = float(posterior[cand].max())
+    n_open = int(np.count_nonzero(posterior > 0))
+    if p_max >= follow_threshold and p_max * n_open >= follow_factor * float(posterior.sum()):
         score = np.where(cand, posterior / d, -np.inf)
         mode = "follow"
     else:
@@ -133,12 +138,15 @@ class GreedyPolicy:
         problem: Any,
         *,
         follow_threshold: float = 0.05,
+        follow_factor: float = 2.0,
         distance_power: float = 1.0,
         reward_floor: float = 1e-3,
         home_margin: int | None = None,
     ) -> None:
         if not 0.0 < follow_threshold <= 1.0:
             raise PlannerConfigError(f"follow_threshold: must be in (0, 1], got {follow_threshold}")
+        if not (np.isfinite(follow_factor) and follow_factor >= 1.0):
+            raise PlannerConfigError(f"follow_factor: must be finite and >= 1, got {follow_factor}")
         if not (np.isfinite(distance_power) and distance_power >= 0.0):
             raise PlannerConfigError(f"distance_power: must be finite and >= 0, got {distance_power}")
         if not (np.isfinite(reward_floor) and reward_floor > 0.0):
@@ -149,6 +157,7 @@ class GreedyPolicy:
             raise PlannerConfigError(f"home_margin: must be >= 0, got {home_margin}")
         self.problem = problem
         self.follow_threshold = float(follow_threshold)
+        self.follow_factor = float(follow_factor)
         self.distance_power = float(distance_power)
         self.home_margin = int(home_margin)
         self.start: Cell = (int(problem.start[0]), int(problem.start[1]))
@@ -165,6 +174,7 @@ class GreedyPolicy:
             self.start,
             int(state.battery),
             follow_threshold=self.follow_threshold,
+            follow_factor=self.follow_factor,
             distance_power=self.distance_power,
             home_margin=self.home_margin,
         )

@@ -112,7 +112,8 @@ def polygon_mask(vertices: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
             continue
         # ray toward +col from each point; an edge counts when it straddles the point's row
         straddles = (r0 > rr) != (r1 > rr)
-        c_cross = c0 + (rr - r0) * (c1 - c0) / (r1 - r0)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            c_cross = c0 + (rr - r0) * (c1 - c0) / (r1 - r0)  # finite wherever it straddles
         inside ^= straddles & (cc < c_cross)
     ring = polygon_ring_cells(v, shape)
     inside[ring[:, 0], ring[:, 1]] = True
