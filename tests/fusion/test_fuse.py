@@ -105,6 +105,23 @@ def test_real_rescuers_fuse(walker, k):
     assert len(res.feature_names) == 6 + n_sketch_prios
 
 
+def test_real_rescuer_map_matches_scipy_on_its_own_features(walker):
+    from scipy.optimize import minimize
+
+    res = fuse(load_rescuer_inputs(walker.load_rescuer(3)), walker.grid, walker.layer_distances_m)
+    f = res.features
+    X = np.concatenate([f[:, res.visit_cells[:, 0], res.visit_cells[:, 1]].T, f[:, res.avoid_cells[:, 0], res.avoid_cells[:, 1]].T])
+    y = np.r_[np.ones(len(res.visit_cells)), np.zeros(len(res.avoid_cells))]
+
+    def objective(w):
+        z = X @ w
+        return 0.5 * np.sum((w - res.prior_mean) ** 2 / res.prior_var) + np.sum(np.logaddexp(0, z) - y * z)
+
+    ref = minimize(objective, np.zeros(len(res.feature_names)), method="BFGS", options={"gtol": 1e-8})
+    np.testing.assert_allclose(res.weights_mean, ref.x, atol=1e-4)
+    assert res.prior_mean.tolist()[6:] == [5.625] * 3  # inside(A), inside(C), inside(G)
+
+
 def test_lonlat_only_rescuer_matches_row_col(walker):
     raw = walker.load_rescuer(4)
     geo = json.loads(json.dumps(raw))

@@ -181,10 +181,12 @@ def test_waypoints_count_once_and_the_last_decides():
 
 
 def test_fractional_waypoints_round_half_up():
-    res = _resolve([wp_ for wp_ in (
-        {"kind": "waypoint", "row": 2.5, "col": 3.5, "visit": True},  # banker's rounding would give (2, 4)
-        {"kind": "waypoint", "row": -0.5, "col": 9.49, "visit": False},  # on the grid's outer edge
-    )])
+    res = _resolve(
+        [
+            {"kind": "waypoint", "row": 2.5, "col": 3.5, "visit": True},  # banker's rounding would give (2, 4)
+            {"kind": "waypoint", "row": -0.5, "col": 9.49, "visit": False},  # on the grid's outer edge
+        ]
+    )
     np.testing.assert_array_equal(res.visit_cells, [[3, 4]])
     np.testing.assert_array_equal(res.avoid_cells, [[0, 9]])
 
