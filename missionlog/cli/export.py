@@ -9,6 +9,7 @@ from missionlog.cli._common import add_json_arg, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``export`` verb."""
     p = sub.add_parser("export", help="write a Rerun .rrd (and optionally the trajectory PNG) from a recording")
     p.add_argument("recording", help="mission recording (.mcap)")
     p.add_argument("-o", "--output", required=True, help="the .rrd file to write (open it with `rerun FILE`)")
@@ -24,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Export the .rrd (and PNG), print a short summary; exit code."""
     from missionlog.export.rerun_export import export_rrd
     from missionlog.figures.trajectory import plot_trajectory
 

@@ -11,6 +11,7 @@ from missionlog.export.flightplan import FORMATS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``flightplan`` verb."""
     p = sub.add_parser("flightplan", help="write the flown (or planned) path as QGroundControl .plan, KML or GPX")
     p.add_argument("recording", help="mission recording (.mcap)")
     p.add_argument("-o", "--output", required=True, help="file to write")
@@ -26,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Write the flight plan, print a short summary; exit code."""
     from missionlog.export.flightplan import write_flightplan
 
     fmt = args.format or Path(args.output).suffix.lstrip(".").lower()

@@ -29,6 +29,7 @@ def entity(root: str, *parts: str) -> str:
 
 
 def _map_view(root: str, name: str, base: Sequence[str]) -> rrb.Spatial2DView:
+    """A 2D view of ``root``/map showing the ``base`` image entities and every overlay."""
     origin = entity(root, MAP)
     contents = [f"$origin/{b}/**" for b in base] + [f"$origin/{o}/**" for o in _OVERLAYS]
     return rrb.Spatial2DView(origin=origin, contents=contents, name=name)

@@ -68,6 +68,7 @@ class FlightPath:
 
     @property
     def n_waypoints(self) -> int:
+        """Number of path cells (waypoints of the flight plan)."""
         return int(self.cells.shape[0])
 
 
@@ -248,10 +249,12 @@ def plan_text(path: FlightPath, *, altitude_m: float = 60.0) -> str:
 
 # --- KML -----------------------------------------------------------------------------------
 def _kml_coords(lon: Sequence[float], lat: Sequence[float], alt: float) -> str:
+    """KML ``coordinates`` text: lon,lat,alt tuples separated by spaces."""
     return " ".join(f"{float(lo):.8f},{float(la):.8f},{alt:g}" for lo, la in zip(lon, lat, strict=True))
 
 
 def _kml_placemark(parent: ET.Element, name: str, style: str, description: str = "") -> ET.Element:
+    """A named Placemark with a style reference under ``parent``."""
     pm = ET.SubElement(parent, f"{{{KML_NS}}}Placemark")
     ET.SubElement(pm, f"{{{KML_NS}}}name").text = name
     if description:
@@ -261,6 +264,7 @@ def _kml_placemark(parent: ET.Element, name: str, style: str, description: str =
 
 
 def _kml_style(doc: ET.Element, style_id: str, *, line_abgr: str | None = None, icon_abgr: str | None = None) -> None:
+    """A shared Style (line and/or icon colour, KML aabbggrr) in the document."""
     st = ET.SubElement(doc, f"{{{KML_NS}}}Style", id=style_id)
     if line_abgr is not None:
         ls = ET.SubElement(st, f"{{{KML_NS}}}LineStyle")
@@ -316,6 +320,7 @@ def kml_text(path: FlightPath, *, altitude_m: float = 60.0) -> str:
 
 # --- GPX -----------------------------------------------------------------------------------
 def _iso(ns: int) -> str:
+    """ISO 8601 UTC text of ns since the Unix epoch (GPX ``time``)."""
     return datetime.fromtimestamp(ns / 1e9, tz=UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
@@ -330,6 +335,7 @@ def gpx_text(path: FlightPath, *, altitude_m: float = 60.0) -> str:
         ET.SubElement(meta, f"{{{GPX_NS}}}desc").text = path.description
 
     def wpt(tag: str, lon: float, lat: float, name: str, ele: float) -> ET.Element:
+        """A GPX point element (``wpt``) with elevation and name."""
         el = ET.SubElement(root, f"{{{GPX_NS}}}{tag}", lat=f"{lat:.8f}", lon=f"{lon:.8f}")
         ET.SubElement(el, f"{{{GPX_NS}}}ele").text = f"{ele:g}"
         ET.SubElement(el, f"{{{GPX_NS}}}name").text = name

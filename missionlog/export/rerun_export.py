@@ -129,6 +129,7 @@ class ExportContext:
 
     @property
     def step_seconds(self) -> float:
+        """Mission-clock seconds a step (1 before /mission/start)."""
         return self.start.step_seconds if self.start is not None else 1.0
 
     def path(self, *parts: str) -> str:
@@ -143,6 +144,7 @@ class ExportContext:
 
 # --- helpers -----------------------------------------------------------------------------------
 def _at(rec: rr.RecordingStream, ctx: ExportContext, step: int) -> None:
+    """Set both timelines to planner step ``step``."""
     rec.set_time(STEP_TIMELINE, sequence=int(step))
     rec.set_time(TIME_TIMELINE, duration=float(step) * ctx.step_seconds)
 
@@ -167,6 +169,7 @@ def colorize(values: np.ndarray, cmap: str, *, vmin: float | None = None, vmax: 
 
 
 def _image(rgb: np.ndarray, order: float) -> rr.Image:
+    """An RGB image archetype drawn at ``order`` in the 2D views."""
     return rr.Image(rgb, draw_order=order)
 
 
@@ -196,6 +199,7 @@ def _lat_lon(ctx: ExportContext, rc: np.ndarray) -> np.ndarray:
 
 
 def _summary_of_input(raw: dict) -> str:
+    """A one-line description of an operator input object (fusion.inputs JSON shape)."""
     kind = raw.get("kind", "?")
     if kind == "priority":
         return f"priority {raw.get('name')!r}"
@@ -455,6 +459,7 @@ def log_message(rec: rr.RecordingStream, msg: object, ctx: ExportContext) -> boo
 
 # --- batched series and trajectory ----------------------------------------------------------------
 def _index(ctx: ExportContext, steps: Sequence[int]) -> list[rr.TimeColumn]:
+    """Time columns (step, mission_time) of ``steps`` for send_columns."""
     s = np.asarray(steps, dtype=np.int64)
     return [
         rr.TimeColumn(STEP_TIMELINE, sequence=s),
@@ -655,6 +660,7 @@ def export_rrd(
 
 
 def _title(start: MissionStart | None, path: Path) -> str:
+    """A human title of a recording: planner, rescuer, launch point."""
     if start is None:
         return path.stem
     where = start.start_name or f"({start.start_row}, {start.start_col})"
