@@ -1,0 +1,64 @@
+"""Bench suite ``mission``: what recording costs a mission, and how fast missions and replays run.
+
+The mission is a realistic one: Walker Ranch, rescuer 1, launch point ``north``, POMCP with the
+``default`` preset, seed 0, cut to 120 steps (40 with ``quick``) so that the bench stays short.
+It runs alternately with and without recording (the same mission, so the same decisions); the
+ratio of the medians is ``recording_overhead_ratio`` (issue 4: must be < 1.10).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from missionlog.mission import MissionSpec, make_spec, record_mission, run_mission
+from missionlog.replay import replay
+from missionlog.scenario import load_scenario
+
+
+def _spec(planner: str, steps: int) -> MissionSpec:
+    sc = load_scenario("walker-ranch")
+    return make_spec(sc, planner=planner, start="north", rescuer=1, seed=0,
+                     overrides={"max_steps": steps, "battery_max": 3000})
+
+
+def _timed(fn: Callable[[], object]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def run(quick: bool) -> dict[str, float]:
+    """``recording_overhead_ratio``, ``mission_steps_per_s`` (POMCP default), lawnmower and replay rates."""
+    steps = 40 if quick else 120
+    repeats = 3 if quick else 7
+    spec = _spec("pomcp", steps)
+    lawn = _spec("lawnmower", 1000)
+    with tempfile.TemporaryDirectory(prefix="missionlog-bench-") as tmp:
+        out = Path(tmp) / "bench.mcap"
+        run_mission(spec)  # warm-up: numba compilation, caches
+        record_mission(spec, out)
+        bare, recorded = [], []
+        for _ in range(repeats):  # alternate, so that drifts in machine load hit both alike
+            bare.append(_timed(lambda: run_mission(spec)))
+            recorded.append(_timed(lambda: record_mission(spec, out)))
+        n = run_mission(spec).steps
+        replay_s = statistics.median(_timed(lambda: replay(out)) for _ in range(max(1, repeats // 2)))
+        lawn_out = Path(tmp) / "lawn.mcap"
+        lawn_steps = record_mission(lawn, lawn_out).steps
+        lawn_bare = statistics.median(_timed(lambda: run_mission(lawn)) for _ in range(max(1, repeats // 2)))
+        lawn_rec = statistics.median(_timed(lambda: record_mission(lawn, lawn_out)) for _ in range(max(1, repeats // 2)))
+        lawn_replay = statistics.median(_timed(lambda: replay(lawn_out)) for _ in range(max(1, repeats // 2)))
+    b, r = statistics.median(bare), statistics.median(recorded)
+    return {
+        "recording_overhead_ratio": r / b,
+        "mission_steps_per_s": n / b,
+        "mission_recorded_steps_per_s": n / r,
+        "replay_steps_per_s": n / replay_s,
+        "lawnmower_mission_steps_per_s": lawn_steps / lawn_bare,
+        "lawnmower_recording_ms_per_step": (lawn_rec - lawn_bare) / lawn_steps * 1e3,
+        "lawnmower_replay_steps_per_s": lawn_steps / lawn_replay,
+    }
