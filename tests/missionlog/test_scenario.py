@@ -235,3 +235,18 @@ def test_forgotten_row_flip_is_caught(folder: Path) -> None:
     _edit_json(folder / "grid.json", lambda d: d.update(row_0_is="south"))
     with pytest.raises(InputError, match=r"^cells\.csv: lon/lat of cell \(\d+, \d+\) lie .* cells from"):
         load_scenario(folder)
+
+
+def test_every_embedded_file_is_declared_package_data() -> None:
+    """A non-editable install ships only files matched by pyproject's package-data globs."""
+    import tomllib
+    from pathlib import PurePosixPath
+
+    pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
+    globs = tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["package-data"]["missionlog"]
+    pkg = Path(str(resources.files("missionlog")))
+    files = [p.relative_to(pkg).as_posix() for p in (pkg / "scenarios").rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+    assert files
+    for rel in files:
+        path = PurePosixPath(rel)
+        assert any(path.match(g) and len(path.parts) == len(PurePosixPath(g).parts) for g in globs), rel
