@@ -273,3 +273,33 @@ def test_cli_flightplan_smoke(recording, tmp_path, capsys) -> None:
     assert main(["flightplan", str(recording), "-o", str(tmp_path / "x.plan"), "--altitude-m", "0"]) == 2
     assert capsys.readouterr().err.startswith("missionlog flightplan: error: altitude_m:")
     assert main(["flightplan", str(recording), "-o", str(tmp_path / "x.txt")]) == 2
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.tuples(st.integers(0, 5), st.integers(0, 7)),
+    st.lists(st.sampled_from([(-1, 0), (1, 0), (0, -1), (0, 1), (0, 0)]), min_size=0, max_size=30),
+    st.sampled_from(["plan", "kml", "gpx"]),
+)
+def test_any_walk_round_trips(start: tuple[int, int], moves: list[tuple[int, int]], fmt: str) -> None:
+    """Property: every format, read back with its parser, gives the grid's lon/lat of each kept cell."""
+    cells = [start]
+    for dr, dc in moves:
+        r, c = cells[-1]
+        cells.append((min(max(r + dr, 0), GRID.rows - 1), min(max(c + dc, 0), GRID.cols - 1)))
+    path = fp.build_flight_path(GRID, cells)
+    text = fp.render_flightplan(path, fmt, altitude_m=70.0)
+    if fmt == "plan":
+        items = json.loads(text)["mission"]["items"]
+        got = [(it["params"][5], it["params"][4]) for it in items if it["command"] == 16]
+    elif fmt == "gpx":
+        got = [(p.longitude, p.latitude) for p in gpxpy.parse(text).tracks[0].segments[0].points]
+    else:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            doc = next(iter(fastkml.KML.from_string(text.encode()).features))
+        line = next(pm for pm in doc.features if pm.name == "Flight path")
+        got = [(lon, lat) for lon, lat, _ in line.geometry.coords]
+    assert len(got) == path.n_waypoints == len(fp.dedupe_cells(np.array(cells)))
+    for (lon, lat), (r, c) in zip(got, path.cells, strict=True):
+        assert (lon, lat) == pytest.approx(_lonlat(r, c), abs=1e-7)
