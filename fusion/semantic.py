@@ -56,7 +56,7 @@ class SemanticConfig:
     steepness: float = 10.0  # softmax steepness per cell size of distance (REFERENCE.md: 10)
     max_vertices: int = 5  # the paper's reduction of a sketch to at most five vertices
     near_min_cells: float = 2.0  # "near" reaches at least this many cells out of the polygon
-    near_area_fraction: float = 0.5  # ... or this fraction of sqrt(polygon area), if larger
+    near_area_fraction: float = 0.25  # ... or this fraction of sqrt(polygon area), if larger
     window_near_multiple: float = 3.0  # MC window: polygon bbox grown by this many near distances
     n_samples: int = 4096  # Monte Carlo points for p(label | class)
     seed: int = 0  # seed of the Monte Carlo generator (same sketch -> same floats)

@@ -158,7 +158,10 @@ def test_features_where_expected():
     north = semantic_feature(m, "N", grid)
     south = semantic_feature(m, "S", grid)
     assert inside[14, 14] > 0.95 and inside[2, 2] < 0.01 and inside[28, 14] < 0.01
-    assert near[14, 14] < 0.05 and near[8, 14] > 0.8 and near[0, 0] < 0.1  # near = 2..4 cells out
+    # near = outside, within max(2 cells, sqrt(64) / 4 = 2 cells) of the square (rows/cols 10..18).
+    assert m.near == pytest.approx(2.0)
+    assert near[14, 14] < 0.05 and near[9, 14] > 0.8 and near[14, 19] > 0.8
+    assert near[6, 14] < 0.2 and near[0, 0] < 0.05
     assert outside[0, 0] > 0.9 and outside[14, 14] < 0.05
     # Row 0 is north: "N of the sketch" is high above it and low below it, and vice versa.
     assert north[3, 14] > 0.3 and north[26, 14] < 0.05
@@ -203,3 +206,12 @@ def test_config_is_validated():
         SemanticConfig(steepness=0.0)
     with pytest.raises(FusionInputError, match="^semantic.max_vertices"):
         SemanticConfig(max_vertices=2)
+
+
+def test_monte_carlo_converges_to_a_large_sample_estimate():
+    grid, small = _model()
+    _, large = _model(cfg=SemanticConfig(n_samples=65536, seed=7))
+    for label in ("inside", "near", "outside", "N", "SE"):
+        a = semantic_feature(small, label, grid)
+        b = semantic_feature(large, label, grid)
+        assert np.abs(a - b).max() < 0.05, label
