@@ -33,6 +33,8 @@ _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
+REC_HEADER = _REC  # opcode, body length
+MSG_HEADER = _MSG
 _CHUNK = struct.Struct("<QQQI")  # message_start_time, message_end_time, uncompressed_size, crc
 _FOOTER = struct.Struct("<QQI")
 _CHUNK_INDEX_HEAD = struct.Struct("<QQQQ")  # start/end time, chunk offset, chunk length
@@ -212,11 +214,25 @@ def parse_metadata(buf: bytes, body: int, stop: int) -> tuple[str, dict[str, str
 
 
 def parse_chunk(buf: bytes, offset: int, body: int, stop: int) -> ChunkRecord:
-    cur = _Cursor(buf, body, stop)
-    start_t, end_t, size, crc = cur.u64(), cur.u64(), cur.u64(), cur.u32()
-    compression = cur.string()
-    data = cur.raw(cur.u64())
-    return ChunkRecord(offset, stop, start_t, end_t, size, crc, compression, data)
+    """The Chunk record whose body is ``buf[body:stop]`` (``offset`` = where the record starts)."""
+    if body + _CHUNK.size + 4 > stop:
+        raise McapFormatError(f"short chunk record at offset {offset}")
+    start_t, end_t, size, crc = _CHUNK.unpack_from(buf, body)
+    pos = body + _CHUNK.size
+    (n,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    if pos + n + 8 > stop:
+        raise McapFormatError(f"chunk compression field runs past the record at offset {offset}")
+    try:
+        compression = buf[pos : pos + n].decode("utf-8")
+    except UnicodeDecodeError:
+        raise McapFormatError(f"chunk at offset {offset}: compression is not UTF-8") from None
+    pos += n
+    (n,) = _U64.unpack_from(buf, pos)
+    pos += 8
+    if pos + n > stop:
+        raise McapFormatError(f"chunk records run past the record at offset {offset}")
+    return ChunkRecord(offset, stop, start_t, end_t, size, crc, compression, buf[pos : pos + n])
 
 
 _ZSTD: list[object] = []
@@ -231,8 +247,8 @@ def _zstd():  # noqa: ANN202 - a zstandard.ZstdDecompressor, imported on first u
     return _ZSTD[0]
 
 
-def decompress_chunk(chunk: ChunkRecord) -> bytes:
-    """The chunk's records, uncompressed and CRC-checked."""
+def decompress_chunk(chunk: ChunkRecord, *, verify_crc: bool = True) -> bytes:
+    """The chunk's records, uncompressed (and CRC-checked unless told not to)."""
     try:
         if chunk.compression == "":
             data = chunk.data
@@ -250,7 +266,7 @@ def decompress_chunk(chunk: ChunkRecord) -> bytes:
         raise McapFormatError(f"chunk at offset {chunk.offset}: cannot decompress ({exc})") from None
     if len(data) != chunk.uncompressed_size:
         raise McapFormatError(f"chunk at offset {chunk.offset}: size {len(data)} != {chunk.uncompressed_size}")
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+    if verify_crc and chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
         raise McapFormatError(f"chunk at offset {chunk.offset}: CRC mismatch")
     return data
 

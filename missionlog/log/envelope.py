@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from missionlog.schemas.base import LogModel
 
 
-@dataclass(frozen=True, slots=True)
-class Envelope:
+class Envelope(NamedTuple):
     """One message of a recording in the total order (``log_time_ns`` and ``sequence`` both increase)."""
 
     topic: str

@@ -97,6 +97,8 @@ class _Scan:
     schemas: dict[int, _mcap.SchemaRecord] = field(default_factory=dict)
     channels: dict[int, _mcap.ChannelRecord] = field(default_factory=dict)
     decoders: dict[int, _Decoder | None] = field(default_factory=dict)
+    verify_crc: bool = False
+    topic_of: dict[int, str] = field(default_factory=dict)  # channel id -> topic
     chunks: int = 0  # chunks decoded so far
 
     def decoder(self, channel_id: int) -> _Decoder | None:
@@ -120,35 +122,51 @@ class _Scan:
     def chunk_messages(self, buf: bytes, chunk: _mcap.ChunkRecord, start_ns: int, end_ns: int | None
                        ) -> Iterator[Envelope]:
         """Decode the messages of one chunk that fall in [start_ns, end_ns)."""
-        data = _mcap.decompress_chunk(chunk)
+        data = _mcap.decompress_chunk(chunk, verify_crc=self.verify_crc)
         self.chunks += 1
-        yield from self.loose_records(data, 0, len(data), start_ns, end_ns)
+        return self.loose_records(data, 0, len(data), start_ns, end_ns)
 
     def loose_records(self, buf: bytes, pos: int, end: int, start_ns: int, end_ns: int | None
                       ) -> Iterator[Envelope]:
-        """Decode Schema/Channel/Message records of ``buf[pos:end]`` (chunk contents)."""
-        channels = self.channels
-        header = _mcap.parse_message_header
+        """Decode Schema/Channel/Message records of ``buf[pos:end]`` (chunk contents).
+
+        The hot loop of reading: record framing and message headers are unpacked inline.
+        """
+        rec_head = _mcap.REC_HEADER.unpack_from
+        msg_head = _mcap.MSG_HEADER.unpack_from
         hsize = _mcap.MESSAGE_HEADER_SIZE
         decoders = self.decoders
-        for op, body, stop in _mcap.records(buf, pos, end):
+        topic_of = self.topic_of
+        hi = end_ns if end_ns is not None else 1 << 64
+        while pos < end:
+            if pos + 9 > end:
+                raise _mcap.McapFormatError(f"truncated record header at offset {pos}")
+            op, length = rec_head(buf, pos)
+            body = pos + 9
+            pos = body + length
+            if pos > end:
+                raise _mcap.McapFormatError(f"truncated record (opcode {op:#x}) at offset {body - 9}")
             if op == _mcap.OP_MESSAGE:
-                channel_id, seq, log_time, _ = header(buf, body)
-                if log_time < start_ns or (end_ns is not None and log_time >= end_ns):
+                channel_id, seq, log_time, _ = msg_head(buf, body)
+                if log_time < start_ns or log_time >= hi:
                     continue
                 dec = decoders.get(channel_id, False)
                 if dec is False:
                     dec = self.decoder(channel_id)
                 if dec is None:
                     continue
-                yield Envelope(channels[channel_id].topic, log_time, seq, dec(buf[body + hsize : stop], seq))
+                yield Envelope(topic_of[channel_id], log_time, seq, dec(buf[body + hsize : pos], seq))
             elif op == _mcap.OP_SCHEMA:
-                rec = _mcap.parse_schema(buf, body, stop)
+                rec = _mcap.parse_schema(buf, body, pos)
                 self.schemas[rec.id] = rec
             elif op == _mcap.OP_CHANNEL:
-                ch = _mcap.parse_channel(buf, body, stop)
-                self.channels[ch.id] = ch
-                self.decoders.pop(ch.id, None)
+                self.add_channel(_mcap.parse_channel(buf, body, pos))
+
+    def add_channel(self, ch: _mcap.ChannelRecord) -> None:
+        """Learn (or re-learn) a channel."""
+        self.channels[ch.id] = ch
+        self.topic_of[ch.id] = ch.topic
+        self.decoders.pop(ch.id, None)
 
 
 def iter_mission(
@@ -158,17 +176,19 @@ def iter_mission(
     end_ns: int | None = None,
     *,
     allow_incomplete: bool = False,
+    verify_crc: bool = False,
     upcasters: UpcastRegistry = UPCASTERS,
 ) -> Iterator[Envelope]:
     """Yield every message of the recording (only ``topics`` if given, log time in
     [start_ns, end_ns)) as :class:`Envelope` in the total order, upcast to the current schemas.
 
     RecordingError for a missing, non-MCAP, non-missionlog or (unless ``allow_incomplete``)
-    unfinished file.
+    unfinished file, or for a message that does not validate. ``verify_crc`` also checks each
+    chunk's CRC (off by default, as in the mcap readers; ``recover`` always checks).
     """
     p = Path(path)
     buf = _load(p)
-    scan = _Scan(p, upcasters, frozenset(topics) if topics is not None else None)
+    scan = _Scan(p, upcasters, frozenset(topics) if topics is not None else None, verify_crc=verify_crc)
     lo = start_ns if start_ns is not None else 0
     try:
         summary = _mcap.read_summary(buf)
@@ -182,7 +202,8 @@ def iter_mission(
         return _iter_linear(buf, scan, lo, end_ns)
     _require_missionlog(p, summary.schemas.values())
     scan.schemas.update(summary.schemas)
-    scan.channels.update(summary.channels)
+    for ch in summary.channels.values():
+        scan.add_channel(ch)
     return _iter_indexed(buf, scan, summary, lo, end_ns)
 
 

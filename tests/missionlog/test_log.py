@@ -274,6 +274,8 @@ def test_bad_files(tmp_path: Path) -> None:
     tampered = tmp_path / "tampered.mcap"
     tampered.write_bytes(raw.replace(b'"plan_ms":1.5', b'"plan_ms":-1.'))
     with pytest.raises(RecordingError, match=r"corrupt MCAP \(chunk at offset \d+: CRC mismatch\)"):
+        list(iter_mission(tampered, verify_crc=True))
+    with pytest.raises(RecordingError, match=r"/timing message 1: (?s:.*)JSON"):  # without the CRC: bad JSON
         list(iter_mission(tampered))
     # a well-formed MCAP whose missionlog payload does not validate
     invalid = tmp_path / "invalid.mcap"
