@@ -11,6 +11,8 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.writer import CompressionType, Writer
 
@@ -329,3 +331,38 @@ def test_part_without_a_complete_chunk(tmp_path: Path) -> None:
     part.write_bytes(data[: first.chunk_start_offset + 10])  # header and metadata only
     with pytest.raises(RecordingError, match="holds no complete chunk"):
         list(iter_mission(part, allow_incomplete=True))
+
+
+def test_same_bytes_across_processes(tmp_path: Path) -> None:
+    """No hash-seed or process dependence: two interpreters write the file this one writes."""
+    here = write_synthetic_mission(tmp_path / "here.mcap", steps=6, seed=8, rows=3, cols=4)
+    code = ("import sys; from missionlog.log.synthetic import write_synthetic_mission as w; "
+            "w(sys.argv[1], steps=6, seed=8, rows=3, cols=4)")
+    for hash_seed in ("1", "2"):
+        out = tmp_path / f"proc-{hash_seed}.mcap"
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        subprocess.run([sys.executable, "-c", code, str(out)], check=True, env=env, timeout=120)
+        assert out.read_bytes() == here.read_bytes()
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(plan=st.lists(st.tuples(st.integers(0, 3), st.integers(1, 4)), min_size=1, max_size=8),
+       step_seconds=st.sampled_from([0.5, 1.0, 1e-9, 3.25]), start_ns=st.integers(0, 10**12))
+def test_log_times_follow_the_mission_clock(tmp_path: Path, plan: list[tuple[int, int]], step_seconds: float,
+                                            start_ns: int) -> None:
+    """Property: each message at max(clock(step), previous + 1), sequence 0, 1, 2, ..."""
+    path = tmp_path / f"clock-{abs(hash((tuple(plan), step_seconds, start_ns)))}.mcap"
+    start = synthetic_start().model_copy(update={"start_ns": start_ns, "step_seconds": step_seconds})
+    expected = [start_ns]
+    with MissionWriter(path, compression="none") as log:
+        log.start(start)
+        step = 0
+        for gap, count in plan:
+            step += gap
+            for _ in range(count):
+                log.write(topics.PLANNER_STEP, step_msg(step), step=step)
+                expected.append(max(start_ns + round(step * step_seconds * 1e9), expected[-1] + 1))
+            log.flush_step()
+    got = list(iter_mission(path))
+    assert [e.log_time_ns for e in got] == expected
+    assert [e.sequence for e in got] == list(range(len(expected)))
