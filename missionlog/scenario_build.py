@@ -2,7 +2,8 @@
 
 Each layer is a GeoJSON file in WGS84 lon/lat (RFC 7946). The area is a lon/lat bounding box,
 projected into a metric CRS (by default the local UTM zone of the box's centre, WGS84 datum,
-so cell sizes and distances are true metres up to the UTM scale factor, at most 0.1 %) and
+so cell sizes and distances are true metres up to the UTM scale factor: within 3.5 degrees of
+the zone's central meridian, which the builder enforces, at most about 0.15 %) and
 cut into square cells anchored at its north-west corner. For every cell and layer the folder
 gets, exactly to the geometry (shapely/GEOS, no rasterisation):
 
@@ -44,6 +45,8 @@ from missionlog.errors import InputError
 
 #: Most cells a built scenario may have (guards against a cell size typed in the wrong unit).
 MAX_CELLS = 1_000_000
+#: Widest longitude offset from the default UTM zone's central meridian (scale error <= ~0.15 %).
+UTM_MAX_OFFSET_DEG = 3.5
 _LAYER_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _GEOMETRY_TYPES = {
     "Point": "points",
@@ -274,6 +277,15 @@ def load_layer(name: str, path: Path, to_xy: Transformer) -> Layer:
 def make_grid(spec: BuildSpec) -> Grid:
     """The grid covering the bbox: anchored at its projected north-west corner, row 0 north."""
     crs = spec.crs or local_utm_crs(0.5 * (spec.bbox[0] + spec.bbox[2]), 0.5 * (spec.bbox[1] + spec.bbox[3]))
+    if spec.crs is None:
+        zone = int(crs[-2:])
+        meridian = -183.0 + 6.0 * zone
+        far = max(abs(spec.bbox[0] - meridian), abs(spec.bbox[2] - meridian))
+        if far > UTM_MAX_OFFSET_DEG:
+            raise InputError(
+                f"bbox: reaches {far:.1f} degrees from the central meridian of {crs} (UTM zone {zone}); "
+                f"at most {UTM_MAX_OFFSET_DEG:g} keeps metres true to 0.15 %: pass --crs for wider areas"
+            )
     try:
         to_xy = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
         if not CRS.from_user_input(crs).is_projected:
