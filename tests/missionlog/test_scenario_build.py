@@ -296,7 +296,7 @@ POLY = {"type": "Polygon", "coordinates": [[[26.94, 60.525], [26.95, 60.525], [2
         (_fc(LINE), ["--cell-size", "0.5"], r"cell_size: 0\.5 m gives \d+ x \d+ = \d+ cells \(at most 1000000\)"),
         (_fc(LINE), ["--crs", "EPSG:4326"], r"crs: 'EPSG:4326' is not a projected CRS"),
         (_fc(LINE), ["--bbox", "26.93,60.52,35.0,60.54", "--cell-size", "5000"],
-         r"bbox: reaches 5\.0 degrees from the central meridian of EPSG:32636 \(UTM zone 36\); .* pass --crs"),
+         r"bbox: reaches 6\.1 degrees from the central meridian of EPSG:32636 \(UTM zone 36\); .* pass --crs"),
         (_fc(LINE), ["--crs", "EPSG:999999"], r"crs: 'EPSG:999999' is not a known CRS"),
         (_fc(LINE), ["--start", "a=27.5,60.53"], r"starts\.a: \(27\.5, 60\.53\) is outside the bbox"),
         (_fc(LINE), ["--start", "a=27.5"], r"--start a: '27\.5' must be LON,LAT \(2 numbers, got 1\)"),
