@@ -1,0 +1,61 @@
+"""Shared helpers of the mission, replay, replan, live and kill/recover tests."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+
+from missionlog.log import MissionWriter, iter_mission
+from missionlog.log.envelope import Envelope
+from missionlog.mission import MissionSpec, make_spec
+from missionlog.scenario import Scenario, load_scenario
+from missionlog.schemas import MissionStart
+
+ROOT = Path(__file__).resolve().parents[2]
+# A cheap POMCP: few queries, short missions (keeps every test well under a second or two).
+CHEAP_POMCP = {"tree_queries": 60, "max_depth": 12}
+
+
+@cache
+def walker() -> Scenario:
+    """The embedded Walker Ranch scenario (loaded once)."""
+    return load_scenario("walker-ranch")
+
+
+def spec(planner: str = "pomcp", *, steps: int = 30, seed: int = 0, rescuer: int | None = 1,
+         start: str = "north", extra: dict | None = None, **kwargs) -> MissionSpec:
+    """A short Walker Ranch mission spec (POMCP made cheap)."""
+    overrides: dict = {"max_steps": steps}
+    if planner == "pomcp":
+        overrides.update(CHEAP_POMCP)
+    overrides.update(extra or {})
+    return make_spec(walker(), planner=planner, start=start, rescuer=rescuer, seed=seed, overrides=overrides,
+                     **kwargs)
+
+
+def cli(*args: str, stdin: str | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    """Run ``python -m missionlog ARGS`` in a second process."""
+    return subprocess.run([sys.executable, "-m", "missionlog", *args], input=stdin, capture_output=True,
+                          text=True, timeout=timeout, cwd=ROOT, env=dict(os.environ))
+
+
+def messages(path: Path, **kwargs) -> list[Envelope]:
+    """Every message of a recording."""
+    return list(iter_mission(path, **kwargs))
+
+
+def rewrite(src: Path, dst: Path, transform: Callable[[Envelope], Envelope | None]) -> Path:
+    """Copy a recording message by message (same log times), through ``transform`` (None drops one)."""
+    envs = messages(src)
+    assert isinstance(envs[0].message, MissionStart)
+    with MissionWriter(dst) as w:
+        w.start(envs[0].message)
+        for env in envs[1:]:
+            new = transform(env)
+            if new is not None:
+                w.write(new.topic, new.message, log_time_ns=new.log_time_ns)
+    return dst
