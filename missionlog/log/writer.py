@@ -90,8 +90,11 @@ class MissionWriter:
             raise RecordingError(f"{self.path}: start() called twice")
         if not isinstance(mission_start, MissionStart):
             raise InputError(f"mission_start: expected MissionStart, got {type(mission_start).__name__}")
-        self.part_path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream = open(self.part_path, "wb")  # noqa: SIM115 - closed in finish/abort
+        try:
+            self.part_path.parent.mkdir(parents=True, exist_ok=True)
+            self._stream = open(self.part_path, "wb")  # noqa: SIM115 - closed in finish/abort
+        except OSError as exc:
+            raise RecordingError(f"{self.path}: cannot write ({exc.strerror})") from None
         self._writer = Writer(
             self._stream,
             chunk_size=self._chunk_size,
@@ -180,7 +183,7 @@ class MissionWriter:
         """
         self._require_open()
         assert self._writer is not None
-        channel_id = self._channel(topic, message)
+        last_step = self._last_step
         if log_time_ns is not None:
             if step is not None:
                 raise InputError("log_time_ns: give step or log_time_ns, not both")
@@ -190,17 +193,19 @@ class MissionWriter:
         elif step is not None:
             if step < self._last_step:
                 raise InputError(f"step: {step} is before the last step written ({self._last_step})")
-            self._last_step = step
+            last_step = step
             t = max(self.step_time_ns(step), self._last_ns + 1)
         else:
             t = self._last_ns + 1
         if t < 0:
             raise InputError(f"log_time_ns: {t} is negative")
+        channel_id = self._channel(topic, message)
         data = message.model_dump_json().encode()
         seq = self._sequence
         self._writer.add_message(channel_id=channel_id, log_time=t, data=data, publish_time=t, sequence=seq)
         self._sequence += 1
         self._last_ns = t
+        self._last_step = last_step
         return Envelope(topic, t, seq, message)
 
     def flush_step(self) -> None:

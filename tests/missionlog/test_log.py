@@ -366,3 +366,18 @@ def test_log_times_follow_the_mission_clock(tmp_path: Path, plan: list[tuple[int
     got = list(iter_mission(path))
     assert [e.log_time_ns for e in got] == expected
     assert [e.sequence for e in got] == list(range(len(expected)))
+
+
+def test_rejected_writes_change_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "r.mcap"
+    with MissionWriter(path) as log:
+        log.start(synthetic_start())
+        log.write(topics.PLANNER_STEP, step_msg(2), step=2)
+        with pytest.raises(InputError):
+            log.write(topics.PLANNER_STEP, Timing(), step=7)  # wrong model: the clock must not move to 7
+        assert log.write(topics.PLANNER_STEP, step_msg(3), step=3).sequence == 2
+    assert [e.sequence for e in iter_mission(path)] == [0, 1, 2]
+    blocked = tmp_path / "file"
+    blocked.write_text("x")
+    with pytest.raises(RecordingError, match="cannot write"):
+        MissionWriter(blocked / "sub" / "m.mcap").start(synthetic_start())
