@@ -56,9 +56,9 @@ class SemanticConfig:
     steepness: float = 10.0  # softmax steepness per cell size of distance (REFERENCE.md: 10)
     max_vertices: int = 5  # the paper's reduction of a sketch to at most five vertices
     near_min_cells: float = 2.0  # "near" reaches at least this many cells out of the polygon
-    near_area_fraction: float = 0.25  # ... or this fraction of sqrt(polygon area), if larger
+    near_area_fraction: float = 0.5  # ... or this fraction of sqrt(polygon area), if larger
     window_near_multiple: float = 3.0  # MC window: polygon bbox grown by this many near distances
-    n_samples: int = 4096  # Monte Carlo points for p(label | class)
+    n_samples: int = 4096  # Monte Carlo points for p(label | class) (stratified, 64 x 64)
     seed: int = 0  # seed of the Monte Carlo generator (same sketch -> same floats)
 
     def __post_init__(self) -> None:
@@ -218,20 +218,33 @@ def build_sketch_model(name: str, vertices_rc: np.ndarray, grid: Grid, config: S
     )
 
 
+def stratified_unit_samples(n: int, seed: int) -> np.ndarray:
+    """(k*k, 2) jittered points in the unit square, k = ceil(sqrt(n)): one uniform point per cell
+    of a k x k lattice, from a generator seeded with ``seed``.
+
+    Stratification keeps the estimate unbiased and cuts its error for these piecewise-smooth
+    integrands (label boundaries are curves) well below plain uniform sampling of the same size.
+    """
+    k = int(np.ceil(np.sqrt(n)))
+    rng = np.random.default_rng(seed)
+    i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+    base = np.stack([i.ravel(), j.ravel()], axis=1).astype(float)
+    return (base + rng.random((k * k, 2))) / k
+
+
 def _label_given_class(
     poly: np.ndarray, inner: SoftmaxPolygon, outer: SoftmaxPolygon, near: float, cfg: SemanticConfig
 ) -> np.ndarray:
     """Monte Carlo p(label | product class), (Ci, Co, 11), over a window around the polygon.
 
     p(label | c) = E[1(label at x) p(c | x)] / E[p(c | x)] for x uniform over the window, i.e.
-    Bayes' rule with a uniform prior over the window. Classes with no mass in the window
+    Bayes' rule with a uniform prior over the window, estimated with stratified samples. Classes with no mass in the window
     (e.g. inside the sketch but outside its grown copy) get probability 0 for every label.
     """
-    rng = np.random.default_rng(cfg.seed)
     margin = cfg.window_near_multiple * near
     lo = poly.min(axis=0) - margin
     hi = poly.max(axis=0) + margin
-    x = lo + rng.random((cfg.n_samples, 2)) * (hi - lo)
+    x = lo + stratified_unit_samples(cfg.n_samples, cfg.seed) * (hi - lo)
     labels = geometric_labels(poly, x, near).astype(float)  # (N, 11)
     pi = inner.probabilities(x)
     po = outer.probabilities(x)

@@ -19,6 +19,7 @@ from fusion.semantic import (
     build_sketch_model,
     geometric_labels,
     semantic_feature,
+    stratified_unit_samples,
 )
 
 SQUARE = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]])
@@ -158,10 +159,10 @@ def test_features_where_expected():
     north = semantic_feature(m, "N", grid)
     south = semantic_feature(m, "S", grid)
     assert inside[14, 14] > 0.95 and inside[2, 2] < 0.01 and inside[28, 14] < 0.01
-    # near = outside, within max(2 cells, sqrt(64) / 4 = 2 cells) of the square (rows/cols 10..18).
-    assert m.near == pytest.approx(2.0)
-    assert near[14, 14] < 0.05 and near[9, 14] > 0.8 and near[14, 19] > 0.8
-    assert near[6, 14] < 0.2 and near[0, 0] < 0.05
+    # near = outside, within max(2 cells, sqrt(64) / 2 = 4 cells) of the square (rows/cols 10..18).
+    assert m.near == pytest.approx(4.0)
+    assert near[14, 14] < 0.05 and near[9, 14] > 0.8 and near[7, 14] > 0.8 and near[14, 21] > 0.8
+    assert near[4, 14] < 0.2 and near[0, 0] < 0.05
     assert outside[0, 0] > 0.9 and outside[14, 14] < 0.05
     # Row 0 is north: "N of the sketch" is high above it and low below it, and vice versa.
     assert north[3, 14] > 0.3 and north[26, 14] < 0.05
@@ -209,9 +210,20 @@ def test_config_is_validated():
 
 
 def test_monte_carlo_converges_to_a_large_sample_estimate():
-    grid, small = _model()
-    _, large = _model(cfg=SemanticConfig(n_samples=65536, seed=7))
-    for label in ("inside", "near", "outside", "N", "SE"):
+    # Stratified 64 x 64 samples stay within 0.03 of a 512 x 512 estimate with another seed
+    # (plain uniform samples of the same size missed by up to 0.1 on the bearing labels).
+    v = np.array([[5.0, 5.0], [8.0, 20.0], [20.0, 25.0], [25.0, 8.0]])
+    grid, small = _model(vertices=v)
+    _, large = _model(vertices=v, cfg=SemanticConfig(n_samples=262144, seed=99))
+    for label in LABELS:
         a = semantic_feature(small, label, grid)
         b = semantic_feature(large, label, grid)
-        assert np.abs(a - b).max() < 0.05, label
+        assert np.abs(a - b).max() < 0.03, label
+
+
+def test_stratified_samples_have_one_point_per_lattice_cell():
+    u = stratified_unit_samples(4000, seed=3)  # rounded up to 64 x 64
+    assert u.shape == (4096, 2) and u.min() >= 0.0 and u.max() < 1.0
+    cells = np.floor(u * 64).astype(int)
+    assert len({(a, b) for a, b in cells}) == 4096
+    np.testing.assert_array_equal(u, stratified_unit_samples(4000, seed=3))
