@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from fusion.errors import FusionInputError
 from fusion.fuse import FusionResult, fuse
@@ -65,6 +65,13 @@ class SyntheticConfig(BaseModel):
     n_scored: int = Field(default=21, ge=1)  # scored locations (the paper's 21)
     samples: int = Field(default=DEFAULT_SAMPLES, ge=1)  # MCnDCG weight samples (the paper's N)
     error_random_draws: int = Field(default=100, ge=1)  # random maps averaged for e's baseline
+
+    @field_validator("sketch_radius_cells")
+    @classmethod
+    def _radius_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not (0 < v[0] <= v[1] and np.isfinite(v[1])):
+            raise ValueError(f"must be (low, high) with 0 < low <= high, got {v}")
+        return v
 
 
 @dataclass(frozen=True)
@@ -127,9 +134,9 @@ def _random_sketch(grid: Grid, rng: np.random.Generator, radius: tuple[float, fl
     return {"kind": "sketch", "name": name, "vertices": verts}
 
 
-def _spread_cells(candidates: np.ndarray, k: int, chosen: list[np.ndarray], rng: np.random.Generator) -> np.ndarray | None:
+def _farthest_cell(candidates: np.ndarray, chosen: list[np.ndarray], rng: np.random.Generator) -> np.ndarray | None:
     """The candidate cell farthest from the already chosen ones (random when none is chosen)."""
-    if len(candidates) == 0 or k <= 0:
+    if len(candidates) == 0:
         return None
     if not chosen:
         return candidates[int(rng.integers(len(candidates)))]
@@ -148,7 +155,7 @@ def _scored_locations(levels: np.ndarray, n: int, rng: np.random.Generator) -> n
         for lv in (-1, 0, 1, 2):
             if len(chosen) >= n:
                 break
-            cell = _spread_cells(np.argwhere((levels == lv) & ~taken), 1, chosen, rng)
+            cell = _farthest_cell(np.argwhere((levels == lv) & ~taken), chosen, rng)
             if cell is None:
                 continue
             chosen.append(cell)
@@ -162,7 +169,9 @@ def _scored_locations(levels: np.ndarray, n: int, rng: np.random.Generator) -> n
 def _relevance(weights: np.ndarray) -> np.ndarray:
     """Likert ratings -7..7: the weights scaled so the strongest is +-7, rounded."""
     top = float(np.abs(weights).max())
-    return np.clip(np.round(LIKERT_MAX * weights / top), -LIKERT_MAX, LIKERT_MAX) if top > 0 else np.zeros_like(weights)
+    if top <= 0:
+        return np.zeros_like(weights)
+    return np.clip(np.round(LIKERT_MAX * weights / top), -LIKERT_MAX, LIKERT_MAX) + 0.0  # + 0.0: no -0.0
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:
