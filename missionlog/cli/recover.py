@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.log.recover import recover
@@ -17,6 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Exit 0 when something was recovered, 1 when the input held no complete chunk."""
     report = recover(args.recording, args.output)
     if args.json:
         print_json({"output": args.output, **report.__dict__})
@@ -24,4 +26,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.output}: {report.summary_line()}")
         for topic, n in sorted(report.topic_counts.items()):
             print(f"  {topic}  {n}")
+    if report.messages == 0:
+        print(f"missionlog recover: {args.recording} holds no complete chunk; nothing recovered", file=sys.stderr)
+        return 1
     return 0

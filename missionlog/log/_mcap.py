@@ -296,10 +296,13 @@ def read_summary(buf: bytes) -> Summary | None:
     footer = read_footer(buf)
     if footer is None or footer[0] == 0:
         return None
-    summary_start = footer[0]
+    summary_start, _, summary_crc = footer
     summary_end = len(buf) - len(MAGIC) - 9 - _FOOTER.size
     if not len(MAGIC) <= summary_start <= summary_end:
         raise McapFormatError(f"footer points to summary at offset {summary_start}, outside the file")
+    # the CRC covers the summary section and the footer up to (not including) the CRC itself
+    if summary_crc and zlib.crc32(buf[summary_start : summary_end + 9 + 16]) != summary_crc:
+        raise McapFormatError("summary CRC mismatch")
     out = Summary()
     for op, body, stop in records(buf, summary_start, summary_end):
         if op == OP_SCHEMA:

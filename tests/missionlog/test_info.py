@@ -11,6 +11,7 @@ from mcap.reader import SeekingReader
 
 from missionlog import topics
 from missionlog.cli import main
+from missionlog.errors import RecordingError
 from missionlog.log import iter_mission
 from missionlog.log.reader import summarize
 from missionlog.log.synthetic import write_synthetic_mission
@@ -91,3 +92,20 @@ def test_recover_cli(recording: Path, capsys: pytest.CaptureFixture[str], tmp_pa
     with pytest.raises(SystemExit) as exc:
         main(["recover", str(part)])  # -o is required
     assert exc.value.code == 2
+
+
+def test_recover_cli_nothing_to_recover(recording: Path, capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    part = tmp_path / "early.mcap.part"
+    part.write_bytes(recording.read_bytes()[:40])  # header only
+    assert main(["recover", str(part), "-o", str(tmp_path / "o.mcap")]) == 1
+    assert "nothing recovered" in capsys.readouterr().err
+
+
+def test_corrupt_summary_is_reported(recording: Path, tmp_path: Path) -> None:
+    data = bytearray(recording.read_bytes())
+    data[-40] ^= 0xFF  # in the summary section (footer record + magic are the last 29 + 8 bytes)
+    bad = tmp_path / "bad-summary.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(RecordingError, match="corrupt MCAP summary \\(summary CRC mismatch\\)"):
+        summarize(bad)
+    assert main(["info", str(bad)]) == 2
