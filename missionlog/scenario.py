@@ -169,12 +169,16 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 
 def _read_json(path: Path, label: str) -> dict:
     try:
-        with path.open("r", encoding="utf-8") as fh:
+        with path.open("r", encoding="utf-8-sig") as fh:
             data = json.load(fh)
     except FileNotFoundError:
         raise InputError(f"{label}: file is missing") from None
     except json.JSONDecodeError as exc:
         raise InputError(f"{label}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{label}: not UTF-8 text") from None
+    except IsADirectoryError:
+        raise InputError(f"{label}: is a folder, not a file") from None
     if not isinstance(data, dict):
         raise InputError(f"{label}: must be a JSON object")
     return data
@@ -208,7 +212,17 @@ def _read_cells(path: Path, spec: GridSpec) -> dict[str, np.ndarray]:
     label = "cells.csv"
     if not path.is_file():
         raise InputError(f"{label}: file is missing")
-    with path.open("r", encoding="utf-8", newline="") as fh:
+    try:
+        return _parse_cells(path, spec, label)
+    except UnicodeDecodeError:
+        raise InputError(f"{label}: not UTF-8 text") from None
+    except csv.Error as exc:
+        raise InputError(f"{label}: not a CSV file ({exc})") from None
+
+
+def _parse_cells(path: Path, spec: GridSpec, label: str) -> dict[str, np.ndarray]:
+    """The body of :func:`_read_cells`; assumes the file exists."""
+    with path.open("r", encoding="utf-8-sig", newline="") as fh:
         reader = csv.reader(fh)
         try:
             header = next(reader)

@@ -142,6 +142,8 @@ BREAKAGES: list[tuple[str, Callable[[Path], None], str]] = [
     ("short line", lambda f: _edit_csv(f / "cells.csv", lambda h, b: b[3].pop()), r"^cells\.csv: line 5 has \d+ fields, expected \d+"),
     ("row not int", lambda f: _edit_csv(f / "cells.csv", _set_cell("row", "0.5")), r"^cells\.csv: line 7: row/col must be integers"),
     ("empty csv", lambda f: (f / "cells.csv").write_text(""), r"^cells\.csv: file is empty"),
+    ("binary csv", lambda f: (f / "cells.csv").write_bytes(b"\xff\xfe\x00row"), r"^cells\.csv: not UTF-8 text"),
+    ("binary json", lambda f: (f / "grid.json").write_bytes(b"\x89PNG\xff"), r"^grid\.json: not UTF-8 text"),
     ("truth sum", lambda f: _edit_json(f / "truth_model.json", lambda d: d["cells"][0].update(weight=0.5)),
      r"^truth_model\.json: cells: weights sum to 1\.49\d+, expected 1"),
     ("truth negative", lambda f: _edit_json(f / "truth_model.json", lambda d: d["cells"][0].update(weight=-0.1)),
@@ -250,3 +252,18 @@ def test_every_embedded_file_is_declared_package_data() -> None:
     for rel in files:
         path = PurePosixPath(rel)
         assert any(path.match(g) and len(path.parts) == len(PurePosixPath(g).parts) for g in globs), rel
+
+
+def test_cells_in_any_order_with_bom_and_crlf(folder: Path) -> None:
+    """Spreadsheet-saved files (UTF-8 BOM, CRLF, shuffled lines) read the same."""
+    ref = load_scenario(folder)
+    text = (folder / "cells.csv").read_text()
+    head, *lines = text.strip("\n").split("\n")
+    order = np.random.default_rng(0).permutation(len(lines))
+    shuffled = "\r\n".join([head, *[lines[i] for i in order]]) + "\r\n"
+    (folder / "cells.csv").write_bytes(b"\xef\xbb\xbf" + shuffled.encode())
+    (folder / "grid.json").write_bytes(b"\xef\xbb\xbf" + (folder / "grid.json").read_bytes())
+    s = load_scenario(folder)
+    for layer in ref.layers:
+        assert np.array_equal(s.layer_distances_m[layer], ref.layer_distances_m[layer])
+    assert np.array_equal(s.lon_deg, ref.lon_deg)
