@@ -57,6 +57,9 @@ def test_round_trip_every_message_kind(tmp_path: Path) -> None:
     # the mission clock: step 0 at 0 ns, step 1 at 1e9 ns (+1 ns per further message), outcome 1 ns later
     assert [e.log_time_ns for e in got] == [0] + [1_000_000_000 + k for k in range(len(msgs) - 1)]
     assert not path.with_name("m.mcap.part").exists()
+    fmap = next(e.message for e in got if e.topic == topics.FUSION_MAP)
+    assert fmap.reward_mean._array is None  # grids are decoded only when asked for
+    assert fmap.reward_mean.to_numpy().shape == (2, 3) and fmap.reward_mean._array is not None
 
 
 def test_independent_mcap_readers_accept_the_file(tmp_path: Path) -> None:
