@@ -155,6 +155,12 @@ class WaypointInput(_Input):
     lat: _Finite | None = Field(default=None, ge=-90.0, le=90.0)
     visit: StrictBool
 
+    @field_validator("visit", mode="before")
+    @classmethod
+    def _only_booleans(cls, v: Any) -> Any:
+        """true/false (numpy booleans too); never "yes", 1 or 0."""
+        return bool(v) if isinstance(v, np.bool_) else v
+
     @model_validator(mode="after")
     def _has_a_pair(self) -> WaypointInput:
         _check_pair(self.row, self.col, self.lon, self.lat)

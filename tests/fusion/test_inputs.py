@@ -44,6 +44,9 @@ def test_parse_each_kind():
     wp = parse_input({"kind": "waypoint", "lon": -105.3, "lat": 39.9, "visit": False})
     assert isinstance(wp, WaypointInput) and wp.visit is False
     assert parse_input(wp) is wp
+    # numpy scalars (as built by code) are accepted like their Python counterparts.
+    npw = parse_input({"kind": "waypoint", "row": np.int64(3), "col": np.float32(2.0), "visit": np.bool_(True)})
+    assert npw.row == 3.0 and npw.visit is True
 
 
 @pytest.mark.parametrize(
@@ -59,6 +62,7 @@ def test_parse_each_kind():
         ({"kind": "sketch", "name": "B", "vertices": [TRI[0], {"row": 2.0}, TRI[2]]}, "input.vertices[1]: give both row and col"),
         ({"kind": "sketch", "name": "", "vertices": TRI}, "input.name:"),
         ({"kind": "waypoint", "row": 1, "col": 2, "visit": "yes"}, "input.visit:"),
+        ({"kind": "waypoint", "row": 1, "col": 2, "visit": 1}, "input.visit:"),
         ({"kind": "waypoint", "row": 1, "visit": True}, "input: give both row and col"),
         ({"kind": "waypoint", "lon": math.nan, "lat": 39.9, "visit": True}, "input.lon:"),
         ({"kind": "waypoint", "lon": 500.0, "lat": 39.9, "visit": True}, "input.lon:"),
