@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -62,7 +62,8 @@ class _Input(BaseModel):
         return type(self) is type(other) and self.__dict__ == other.__dict__
 
     def __hash__(self) -> int:
-        return hash((type(self), tuple(self.__dict__.values())))
+        """Hash of the kind and the fields (consistent with ``==``; sketches hash their vertices)."""
+        return hash((type(self), self.model_dump_json()))
 
     def with_source(self, source: str | None) -> _Input:
         """Record the field path used in error messages about this input; returns self."""
@@ -300,7 +301,6 @@ class ResolvedInputs:
     observations: list[ResolvedObservation]  # distinct (sketch, label), first mention order
     visit_cells: np.ndarray  # (V, 2) int (row, col), each cell once
     avoid_cells: np.ndarray  # (A, 2) int (row, col), each cell once
-    sources: dict[str, str] = field(default_factory=dict)  # sketch name -> field path
 
 
 def _points_to_cells(points: Sequence[Point | WaypointInput], grid: Grid) -> np.ndarray:
@@ -439,5 +439,4 @@ def resolve_inputs(
         observations=list(obs.values()),
         visit_cells=visit,
         avoid_cells=avoid,
-        sources={k: s.source for k, s in sketches.items()},
     )

@@ -44,6 +44,7 @@ def test_parse_each_kind():
     wp = parse_input({"kind": "waypoint", "lon": -105.3, "lat": 39.9, "visit": False})
     assert isinstance(wp, WaypointInput) and wp.visit is False
     assert parse_input(wp) is wp
+    assert len({sk, parse_input({"kind": "sketch", "name": "Bridge", "vertices": TRI})}) == 1  # hashable, == ignores source
     # numpy scalars (as built by code) are accepted like their Python counterparts.
     npw = parse_input({"kind": "waypoint", "row": np.int64(3), "col": np.float32(2.0), "visit": np.bool_(True)})
     assert npw.row == 3.0 and npw.visit is True
