@@ -6,9 +6,10 @@ generative model (paper section III-A and appendix):
 
 1. Inputs that shape the prior: ``n_priorities`` layers chosen at random, and ``n_sketches``
    random convex sketches, each prioritised (a priority naming a sketch is the observation
-   "inside <sketch>" with the positive prior, as in the shipped rescuer files). The feature set
-   is then whatever ``fuse`` builds from these inputs (layers first, then one semantic feature
-   per sketch), so the truth lives in exactly the model's feature space.
+   "inside <sketch>" with the positive prior, as in the shipped rescuer files) and given
+   ``n_observations`` further semantic observations with random labels ("N of S1", "near S1").
+   The feature set is then whatever ``fuse`` builds from these inputs (layers first, then one
+   semantic feature per observation), so the truth lives in exactly the model's feature space.
 2. True weights drawn from the model's prior given those priorities: prioritised weights from
    the combined Gaussian ``N(0, v) x N(m_p, v_p)``, the others from ``N(0, v)``
    (``fusion.laplace.FusionPrior``). Draws are repeated until some relevance is positive and
@@ -28,7 +29,7 @@ Then ``fuse`` on the generated inputs and :mod:`fusion.metrics` score the result
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -38,6 +39,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from fusion.errors import FusionInputError
 from fusion.fuse import FusionResult, fuse
 from fusion.grid import Grid
+from fusion.inputs import LABELS
 from fusion.laplace import FusionPrior, prior_moments
 from fusion.metrics import (
     DEFAULT_SAMPLES,
@@ -58,6 +60,7 @@ class SyntheticConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     n_priorities: int = Field(default=2, ge=0)  # prioritised layers
     n_sketches: int = Field(default=1, ge=0)  # random convex sketches, each prioritised ("inside")
+    n_observations: int = Field(default=1, ge=0)  # extra semantic observations per sketch ("N of S1", ...)
     sketch_radius_cells: tuple[float, float] = (3.0, 7.0)  # range of a sketch's circumradius
     n_waypoints: int = Field(default=80, ge=1)  # visit + avoid waypoints together
     extreme_fraction: float = Field(default=0.15, gt=0.0, le=0.5)  # share of cells at each end of r_true
@@ -88,7 +91,14 @@ class SyntheticRescuer:
     true_scores: np.ndarray  # (K,) in {-1, 0, 1, 2}
 
     def to_rescuer_file(self) -> dict[str, Any]:
-        """The inputs in the shipped ``rescuers/rescuer-K.json`` format (cells as row/col)."""
+        """The inputs in the shipped ``rescuers/rescuer-K.json`` format (cells as row/col).
+
+        That format has no field for explicit semantic observations (only "inside", as a
+        priority naming a sketch); a rescuer drawn with ``n_observations > 0`` raises
+        FusionInputError: save ``inputs`` (a JSON list of operator inputs) instead.
+        """
+        if any(item["kind"] == "observation" for item in self.inputs):
+            raise FusionInputError("inputs: explicit observations cannot be written in the rescuer-K.json format")
         out: dict[str, Any] = {"rescuer": self.index, "priorities": [], "sketches": [],
                                "waypoints_visit": [], "waypoints_avoid": []}
         for item in self.inputs:
@@ -218,9 +228,12 @@ def draw_rescuer(
         raise FusionInputError(f"n_priorities: {cfg.n_priorities} priorities but only {len(layers)} layers")
     prio_layers = [layers[i] for i in sorted(rng.choice(len(layers), size=cfg.n_priorities, replace=False))]
     shape_inputs: list[dict[str, Any]] = [{"kind": "priority", "name": name} for name in prio_layers]
+    others = [lab for lab in LABELS if lab != "inside"]
     for j in range(cfg.n_sketches if features == "all" else 0):
         sketch = _random_sketch(grid, rng, cfg.sketch_radius_cells, f"S{j + 1}")
         shape_inputs += [sketch, {"kind": "priority", "name": sketch["name"]}]
+        for lab in rng.choice(others, size=min(cfg.n_observations, len(others)), replace=False):
+            shape_inputs.append({"kind": "observation", "sketch": sketch["name"], "label": str(lab)})
     if not shape_inputs:
         shape_inputs = [{"kind": "waypoint", "row": 0, "col": 0, "visit": True}]  # fuse needs some input
     skeleton = fuse(shape_inputs, grid, layer_distances_m, features=features, prior=prior)
@@ -285,11 +298,13 @@ def evaluate_alignment(
     config: SyntheticConfig | None = None,
     prior: FusionPrior | None = None,
     features: Literal["all", "geographic"] = "all",
+    on_rescuer: Callable[[SyntheticRescuer], object] | None = None,
 ) -> list[AlignmentScores]:
     """Draw ``n_rescuers`` synthetic rescuers, fuse each one's inputs and score the result.
 
     Rescuer k (1-based) draws from ``default_rng([seed, k, 0])`` and is scored with
     ``default_rng([seed, k, 1])``, so each rescuer's figures depend only on (seed, k).
+    ``on_rescuer`` is called with each drawn rescuer (to save its inputs, say).
     """
     if n_rescuers < 1:
         raise FusionInputError(f"n_rescuers: must be >= 1, got {n_rescuers}")
@@ -300,6 +315,8 @@ def evaluate_alignment(
     for k in range(1, n_rescuers + 1):
         rescuer = draw_rescuer(k, grid, layer_distances_m, np.random.default_rng([seed, k, 0]),
                                config=cfg, prior=prior, features=features)
+        if on_rescuer is not None:
+            on_rescuer(rescuer)
         result = fuse(rescuer.inputs, grid, layer_distances_m, features=features, prior=prior)
         out.append(score_alignment(rescuer, result, np.random.default_rng([seed, k, 1]), config=cfg))
     return out

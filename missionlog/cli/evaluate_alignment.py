@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
-from fusion.synthetic import SyntheticConfig, average_scores, evaluate_alignment
-from missionlog.cli._common import add_json_arg, add_scenario_arg, print_json
+from fusion.synthetic import SyntheticConfig, SyntheticRescuer, average_scores, evaluate_alignment
+from missionlog.cli._common import add_json_arg, add_scenario_arg, print_json, write_atomic
 from missionlog.errors import InputError
 from missionlog.scenario import load_scenario
 
@@ -27,6 +29,8 @@ def register(evaluate_subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int, default=1000, help="MCnDCG weight samples N (default 1000)")
     p.add_argument("--features", choices=("all", "geographic"), default="all",
                    help="fuse with all features (default) or the geographic layers alone")
+    p.add_argument("--save-inputs", metavar="DIR", default=None,
+                   help="also write each synthetic rescuer's inputs to DIR/synthetic-K.json (for missionlog fuse --inputs)")
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -41,8 +45,17 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--samples: must be >= 1, got {args.samples}")
     scen = load_scenario(args.scenario)
     cfg = SyntheticConfig(samples=args.samples)
+    rescuers: list[SyntheticRescuer] = []
     scores = evaluate_alignment(scen.grid, scen.layer_distances_m, seed=args.seed, n_rescuers=args.rescuers,
-                                config=cfg, features=args.features)
+                                config=cfg, features=args.features, on_rescuer=rescuers.append)
+    if args.save_inputs:
+        out = Path(args.save_inputs)
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--save-inputs: {args.save_inputs!r} is not a folder")
+        out.mkdir(parents=True, exist_ok=True)
+        for r in rescuers:
+            text = json.dumps(r.inputs, indent=1) + "\n"
+            write_atomic(out / f"synthetic-{r.index}.json", lambda tmp, text=text: tmp.write_text(text, encoding="utf-8"))
     avg = average_scores(scores)
     if args.json:
         print_json({

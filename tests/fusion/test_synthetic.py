@@ -42,7 +42,9 @@ def test_rescuer_is_deterministic_and_seeded(walker) -> None:
 
 def test_rescuer_structure(walker) -> None:
     r = _draw(walker, k=3)
-    assert r.feature_names == [*walker.layers, "inside(S1)"]
+    obs = [i for i in r.inputs if i["kind"] == "observation"]
+    assert len(obs) == 1 and obs[0]["sketch"] == "S1" and obs[0]["label"] != "inside"
+    assert r.feature_names == [*walker.layers, "inside(S1)", f"{obs[0]['label']}(S1)"]
     kinds = [i["kind"] for i in r.inputs]
     assert kinds.count("priority") == 3 and kinds.count("sketch") == 1 and kinds.count("waypoint") == 80
     cells = {(i["row"], i["col"]) for i in r.inputs if i["kind"] == "waypoint"}
@@ -98,12 +100,14 @@ def test_waypoint_labels_follow_the_logistic_model(walker) -> None:
 
 
 def test_rescuer_file_round_trip(walker) -> None:
-    r = _draw(walker, k=5)
+    r = _draw(walker, k=5, n_observations=0)
     obj = json.loads(json.dumps(r.to_rescuer_file()))
     a = fuse(load_rescuer_inputs(obj), walker.grid, walker.layer_distances_m)
     b = fuse(r.inputs, walker.grid, walker.layer_distances_m)
-    assert a.feature_names == b.feature_names
+    assert a.feature_names == b.feature_names == [*walker.layers, "inside(S1)"]
     np.testing.assert_allclose(a.reward_mean, b.reward_mean)
+    with pytest.raises(FusionInputError, match=r"^inputs: explicit observations cannot be written"):
+        _draw(walker, k=5).to_rescuer_file()
 
 
 def test_fusion_recovers_synthetic_rescuers(walker) -> None:
@@ -154,3 +158,18 @@ def test_cli_evaluate_alignment_json(capsys: pytest.CaptureFixture[str]) -> None
     assert main(["evaluate", "alignment", "--rescuers", "1", "--samples", "50"]) == 0
     text = capsys.readouterr().out
     assert text.splitlines()[0].startswith("Fusion alignment on 1 synthetic rescuers") and "average" in text
+
+
+def test_cli_saves_inputs_that_fuse_again(tmp_path, capsys: pytest.CaptureFixture[str], walker) -> None:
+    out = tmp_path / "syn"
+    assert main(["evaluate", "alignment", "--rescuers", "2", "--samples", "50", "--save-inputs", str(out)]) == 0
+    capsys.readouterr()
+    assert sorted(p.name for p in out.iterdir()) == ["synthetic-1.json", "synthetic-2.json"]
+    inputs = json.loads((out / "synthetic-2.json").read_text())
+    r = _draw(walker, k=2)
+    assert inputs == r.inputs
+    assert main(["fuse", "--inputs", str(out / "synthetic-2.json"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["feature_names"] == r.feature_names
+    (tmp_path / "file").write_text("x")
+    assert main(["evaluate", "alignment", "--rescuers", "1", "--save-inputs", str(tmp_path / "file")]) == 2
+    assert "--save-inputs: " in capsys.readouterr().err
