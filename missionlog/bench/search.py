@@ -1,0 +1,52 @@
+"""Bench suite ``search``: the baselines' planning cost and the Table II episode cost.
+
+On Walker Ranch, rescuer 1's fused map, north start: ``greedy_plan_ms`` and
+``lawnmower_plan_ms`` (median warm ``plan`` call on the launch state), and per planner the mean
+wall time of whole episodes of ``planner.evaluate`` (targets from the truth model, fixed seeds),
+from which ``table2_estimate_min`` estimates the full Table II (5 rescuers x 4 starts x 100 runs,
+all three planners) on 2 worker processes. The estimate assumes rescuer 1's episodes are typical.
+"""
+
+from __future__ import annotations
+
+import statistics
+
+from fusion import fuse, load_rescuer_inputs
+from missionlog.bench import median_time_s
+from missionlog.scenario import load_scenario
+from planner import make_policy, make_problem, make_updater
+from planner.evaluate import PLANNERS, RescuerCase, _Episodes, settings_from
+
+FULL_TABLE_EPISODES_PER_PLANNER = 5 * 4 * 100
+WORKERS = 2
+
+
+def run(quick: bool = False) -> dict[str, object]:
+    """Baseline ``plan`` latency (ms) and mean episode seconds per planner; Table II estimate."""
+    scen = load_scenario("walker-ranch")
+    fused = fuse(load_rescuer_inputs(scen.load_rescuer(1)), scen.grid, scen.layer_distances_m)
+    start = scen.start("north")
+    problem = make_problem(fused.reward_mean, start)
+    state = problem.initial_state()
+    belief = make_updater().initial(problem)
+    out: dict[str, object] = {}
+    for name in ("greedy", "lawnmower"):
+        policy = make_policy(
+            name, problem, visit_cells=fused.visit_cells, sketch_polygons=list(fused.sketches.values())
+        )
+        seconds = median_time_s(lambda policy=policy: policy.plan(state, belief, seed=0),
+                                repeats=5 if quick else 50, warmup=1 if quick else 5)
+        out[f"{name}_plan_ms"] = round(seconds * 1e3, 4)
+    case = RescuerCase(1, fused.reward_mean, fused.visit_cells, tuple(fused.sketches.values()))
+    episodes = _Episodes({1: case}, {"north": start}, scen.truth, settings_from({"runs_per_start": 1}))
+    runs = 1 if quick else 4
+    per_planner: dict[str, float] = {}
+    for name in PLANNERS:
+        episodes.run(1, "north", 0, name)  # warm: build the policy, compile kernels
+        per_planner[name] = statistics.mean(
+            episodes.run(1, "north", run, name).wall_s for run in range(1, runs + 1)
+        )
+        out[f"{name}_episode_s"] = round(per_planner[name], 4)
+    total_s = sum(per_planner.values()) * FULL_TABLE_EPISODES_PER_PLANNER / WORKERS
+    out["table2_estimate_min"] = round(total_s / 60.0, 2)
+    return out
