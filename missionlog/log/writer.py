@@ -10,6 +10,7 @@ they strictly increase; nothing in the file depends on wall time.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from types import TracebackType
@@ -48,6 +49,15 @@ def mission_metadata(start: MissionStart) -> dict[str, str]:
     if start.source_recording_hash:
         meta["source_recording_hash"] = start.source_recording_hash
     return dict(sorted(meta.items()))
+
+
+def _reject_non_finite(topic: str, data: bytes) -> None:
+    """InputError when the JSON holds a bare NaN/Infinity (text that merely says so is fine)."""
+
+    def bad(constant: str) -> float:
+        raise InputError(f"message: {topic} message holds a non-finite number ({constant})")
+
+    json.loads(data, parse_constant=bad)
 
 
 class MissionWriter:
@@ -199,8 +209,10 @@ class MissionWriter:
             t = self._last_ns + 1
         if t < 0:
             raise InputError(f"log_time_ns: {t} is negative")
-        channel_id = self._channel(topic, message)
         data = message.model_dump_json().encode()
+        if b"NaN" in data or b"Infinity" in data:
+            _reject_non_finite(topic, data)
+        channel_id = self._channel(topic, message)
         seq = self._sequence
         self._writer.add_message(channel_id=channel_id, log_time=t, data=data, publish_time=t, sequence=seq)
         self._sequence += 1

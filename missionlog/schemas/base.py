@@ -60,7 +60,9 @@ JsonObject = Annotated[dict[str, Any], AfterValidator(_finite_json_object)]
 class LogModel(BaseModel):
     """Base of every missionlog message and sub-record: strict, immutable, finite."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    # a non-finite number that slips past validation (model_construct, a mutated list) is
+    # written as a bare NaN/Infinity, never as null, and the writer refuses it (see writer.py)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, ser_json_inf_nan="constants")
 
 
 class Message(LogModel):

@@ -384,3 +384,21 @@ def test_rejected_writes_change_nothing(tmp_path: Path) -> None:
     blocked.write_text("x")
     with pytest.raises(RecordingError, match="cannot write"):
         MissionWriter(blocked / "sub" / "m.mcap").start(synthetic_start())
+
+
+def test_non_finite_numbers_are_never_written(tmp_path: Path) -> None:
+    """Values that dodge validation (a mutated list, model_construct) are refused, not written as null."""
+    path = tmp_path / "nan.mcap"
+    with MissionWriter(path) as log:
+        log.start(synthetic_start())
+        msg = PlannerStep(step=0, map_revision=0, robot_row=0, robot_col=0, battery=1, action=0, plan_seed=0,
+                          action_values=[0.0] * 5)
+        msg.action_values[2] = float("nan")  # lists inside frozen models stay mutable
+        with pytest.raises(InputError, match="^message: /planner/step message holds a non-finite number"):
+            log.write(topics.PLANNER_STEP, msg, step=0)
+        with pytest.raises(InputError, match="non-finite"):
+            log.write(topics.TIMING, Timing.model_construct(plan_ms=float("inf")), step=0)
+        log.write(topics.TIMING, Timing(other_ms={"NaN": 1.0, "Infinity": 2.0}), step=0)  # only text: fine
+    got = list(iter_mission(path))
+    assert [e.topic for e in got] == [topics.MISSION_START, topics.TIMING]
+    assert got[1].message.other_ms == {"NaN": 1.0, "Infinity": 2.0}
