@@ -22,7 +22,7 @@ from fusion.features import geographic_features
 from fusion.grid import Grid
 from fusion.inputs import ResolvedInputs, resolve_inputs
 from fusion.laplace import FusionPrior, laplace_fit, prior_moments, reward_moments
-from fusion.semantic import SemanticConfig, SketchModel, build_sketch_model, semantic_feature
+from fusion.semantic import SemanticConfig, SketchModel, build_sketch_model, semantic_features
 
 
 @dataclass(frozen=True)
@@ -111,15 +111,18 @@ def _fuse(
     models: dict[str, SketchModel] = {}
     if features == "all" and resolved.observations:
         psi = np.empty((len(resolved.observations), *grid.shape))
+        centers = grid.cell_centers_xy()
+        by_sketch: dict[str, list[int]] = {}
         for i, ob in enumerate(resolved.observations):
-            model = models.get(ob.sketch)
-            if model is None:
-                sk = resolved.sketches[ob.sketch]
-                model = build_sketch_model(sk.name, sk.vertices_rc, grid, semantic)
-                models[ob.sketch] = model
-            psi[i] = semantic_feature(model, ob.label, grid)
+            by_sketch.setdefault(ob.sketch, []).append(i)
             names.append(ob.feature_name)
             prioritized.append(ob.prioritized)
+        for name, rows in by_sketch.items():  # one model per sketch, all its labels at once
+            sk = resolved.sketches[name]
+            model = build_sketch_model(sk.name, sk.vertices_rc, grid, semantic)
+            models[name] = model
+            labels = [resolved.observations[i].label for i in rows]
+            psi[rows] = semantic_features(model, labels, grid, centers)
         stacks.append(psi)
     stack = np.concatenate(stacks, axis=0) if len(stacks) > 1 else phi
     return _infer(stack, names, prioritized, resolved, prior, models, grid, features, t0)

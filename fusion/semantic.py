@@ -44,6 +44,7 @@ __all__ = [
     "polygon_area",
     "reduce_polygon",
     "semantic_feature",
+    "semantic_features",
 ]
 
 LABEL_INDEX: dict[str, int] = {lab: i for i, lab in enumerate(LABELS)}
@@ -175,9 +176,16 @@ class SketchModel:
 
     def label_probability(self, label: str, x: np.ndarray) -> np.ndarray:
         """(N,) p(label | x) = sum over product classes of p(label | class) p(class | x)."""
+        return self.label_probabilities([label], x)[0]
+
+    def label_probabilities(self, labels: list[str], x: np.ndarray) -> np.ndarray:
+        """(L, N) p(label | x) for several labels, the class probabilities computed once."""
         pi, po = self.class_probabilities(x)
-        table = self.label_given_class[:, :, LABEL_INDEX[label]]
-        return ((pi @ table) * po).sum(axis=1)
+        out = np.empty((len(labels), len(x)))
+        for k, label in enumerate(labels):
+            table = self.label_given_class[:, :, LABEL_INDEX[label]]
+            out[k] = ((pi @ table) * po).sum(axis=1)
+        return out
 
     def to_local(self, east_m: np.ndarray, north_m: np.ndarray) -> np.ndarray:
         """(N, 2) local coordinates of projected points."""
@@ -258,5 +266,16 @@ def _label_given_class(
 
 def semantic_feature(model: SketchModel, label: str, grid: Grid) -> np.ndarray:
     """Psi over the grid, (rows, cols): p(label | cell reference point) for one sketch model."""
-    east, north = grid.cell_centers_xy()
-    return model.label_probability(label, model.to_local(east, north)).reshape(grid.shape)
+    return semantic_features(model, [label], grid)[0]
+
+
+def semantic_features(
+    model: SketchModel, labels: list[str], grid: Grid, centers_xy: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """Psi of several labels of one sketch over the grid, (L, rows, cols).
+
+    ``centers_xy``: the grid's cell reference points (``grid.cell_centers_xy()``), when the
+    caller already has them.
+    """
+    east, north = centers_xy if centers_xy is not None else grid.cell_centers_xy()
+    return model.label_probabilities(labels, model.to_local(east, north)).reshape(len(labels), *grid.shape)
