@@ -63,10 +63,11 @@ def _make_decoder(path: Path, schema: _mcap.SchemaRecord, channel: _mcap.Channel
         return RecordingError(f"{path}: {topic} message {seq}: {one_line(err)}")
 
     if current is None or logged == str(current):
+        validate_json = model.__pydantic_validator__.validate_json  # model_validate_json minus its wrapper
 
         def decode(data: bytes, seq: int) -> LogModel:
             try:
-                return model.model_validate_json(data)
+                return validate_json(data)
             except ValidationError as err:
                 raise fail(err, seq) from None
 
@@ -210,16 +211,19 @@ def iter_mission(
 def _iter_indexed(buf: bytes, scan: _Scan, summary: _mcap.Summary, lo: int, end_ns: int | None
                   ) -> Iterator[Envelope]:
     """Messages of a finished file, chunk by chunk through the chunk index."""
+    rec_head = _mcap.REC_HEADER.unpack_from
     try:
         for idx in summary.chunk_indexes:
             if idx.message_end_time < lo or (end_ns is not None and idx.message_start_time >= end_ns):
                 continue
             off = idx.chunk_start_offset
-            ops = list(_mcap.records(buf, off, off + idx.chunk_length))
-            if len(ops) != 1 or ops[0][0] != _mcap.OP_CHUNK:
+            stop = off + idx.chunk_length
+            if stop > len(buf) or idx.chunk_length < 9:
+                raise _mcap.McapFormatError(f"chunk index points past the file at offset {off}")
+            op, length = rec_head(buf, off)
+            if op != _mcap.OP_CHUNK or off + 9 + length != stop:
                 raise _mcap.McapFormatError(f"chunk index points to offset {off}, which holds no chunk")
-            _, body, stop = ops[0]
-            yield from scan.chunk_messages(buf, _mcap.parse_chunk(buf, off, body, stop), lo, end_ns)
+            yield from scan.chunk_messages(buf, _mcap.parse_chunk(buf, off, off + 9, stop), lo, end_ns)
     except _mcap.McapFormatError as exc:
         raise RecordingError(f"{scan.path}: corrupt MCAP ({exc})") from None
 

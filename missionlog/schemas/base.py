@@ -20,7 +20,6 @@ from pydantic import (
     ConfigDict,
     Field,
     PrivateAttr,
-    field_validator,
     model_validator,
 )
 
@@ -66,20 +65,15 @@ class LogModel(BaseModel):
 
 
 class Message(LogModel):
-    """Base of the top-level messages: carries ``schema_version`` (checked against the class)."""
+    """Base of the top-level messages: carries ``schema_version``, which must be the current one.
+
+    A model moving to version 2 sets ``SCHEMA_VERSION = 2`` and ``schema_version: Literal[2] = 2``
+    and registers an upcaster from 1 (missionlog.log.upcast); older payloads are upcast before
+    they are validated.
+    """
 
     SCHEMA_VERSION: ClassVar[int] = 1
-    schema_version: int = 1
-
-    @field_validator("schema_version")
-    @classmethod
-    def _current_version(cls, v: int) -> int:
-        if v != cls.SCHEMA_VERSION:
-            raise ValueError(
-                f"schema_version {v} is not the current version {cls.SCHEMA_VERSION} of {cls.__name__}"
-                " (old versions are upcast by missionlog.log.upcast)"
-            )
-        return v
+    schema_version: Literal[1] = 1
 
 
 class Grid2D(LogModel):

@@ -78,7 +78,7 @@ def test_schema_data_is_json_schema_of_the_model(model: type) -> None:
 def test_extra_fields_and_wrong_version_rejected() -> None:
     with pytest.raises(ValidationError, match="extra"):
         Timing.model_validate({"schema_version": 1, "plan_ms": 1.0, "planms": 2.0})
-    with pytest.raises(ValidationError, match="schema_version 2 is not the current version 1"):
+    with pytest.raises(ValidationError, match="(?s)schema_version.*Input should be 1"):
         Timing.model_validate({"schema_version": 2})
 
 
