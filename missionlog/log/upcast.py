@@ -2,9 +2,9 @@
 
 A registry keyed by (schema name, version) holds functions ``dict -> dict`` that turn a message
 of that version into the next one; :meth:`UpcastRegistry.upcast` chains them up to the model's
-current ``SCHEMA_VERSION``. When a message model changes, bump its ``SCHEMA_VERSION``, register
-an upcaster from the old version here, and add a recording of the old version under
-``tests/missionlog/fixtures/``.
+current ``SCHEMA_VERSION``. When a message model changes, bump its ``SCHEMA_VERSION`` (and its
+``schema_version: Literal[N] = N`` field), register an upcaster from the old version here, and
+add a recording of the old version under ``tests/missionlog/fixtures/``.
 """
 
 from __future__ import annotations
