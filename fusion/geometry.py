@@ -68,11 +68,11 @@ def reduce_polygon(poly: np.ndarray, max_vertices: int = 5) -> np.ndarray:
 
 def point_to_polygon_distance(poly: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Distance (N,) from points (N, 2) to the boundary of polygon (V, 2) (0 on the boundary)."""
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    ab = b - a  # (V, 2)
-    ap = x[:, None, :] - a[None, :, :]  # (N, V, 2)
-    denom = np.maximum((ab * ab).sum(axis=1), 1e-300)
-    t = np.clip((ap * ab[None]).sum(axis=2) / denom[None], 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    return np.sqrt(((x[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
+    ax, ay = poly[:, 0][:, None], poly[:, 1][:, None]  # (V, 1): edge starts
+    bx, by = np.roll(poly[:, 0], -1)[:, None], np.roll(poly[:, 1], -1)[:, None]
+    dx, dy = bx - ax, by - ay
+    denom = np.maximum(dx * dx + dy * dy, 1e-300)
+    px, py = x[:, 0][None, :] - ax, x[:, 1][None, :] - ay  # (V, N), edge-major for fast reductions
+    t = np.clip((px * dx + py * dy) / denom, 0.0, 1.0)
+    ex, ey = px - t * dx, py - t * dy
+    return np.sqrt((ex * ex + ey * ey).min(axis=0))

@@ -135,25 +135,26 @@ def geometric_labels(poly: np.ndarray, x: np.ndarray, near: float) -> np.ndarray
     in which the point lies as seen from the polygon's area centroid (x east, y north).
     """
     n = len(x)
-    out = np.zeros((n, len(LABELS)), dtype=bool)
+    out = np.zeros((len(LABELS), n), dtype=bool)  # label-major while filling, returned transposed
     model = SoftmaxPolygon.from_polygon(poly, 1.0)
-    beyond = (x @ model.normals.T - model.offsets[None, :]).max(axis=1)  # max signed edge distance
+    beyond = (model.normals @ x.T - model.offsets[:, None]).max(axis=0)  # max signed edge distance
     inside = beyond <= 0.0
+    outside_any = ~inside
     # The true distance to a convex polygon is >= the largest signed edge distance, so only
     # points with 0 < beyond <= near can be near; compute exact distances for those alone.
-    band = np.flatnonzero(~inside & (beyond <= near))
-    near_mask = np.zeros(n, dtype=bool)
+    band = np.flatnonzero(outside_any & (beyond <= near))
+    near_mask = out[LABEL_INDEX["near"]]
     if band.size:
         near_mask[band] = point_to_polygon_distance(poly, x[band]) <= near
-    out[:, LABEL_INDEX["inside"]] = inside
-    out[:, LABEL_INDEX["near"]] = near_mask
-    out[:, LABEL_INDEX["outside"]] = ~inside & ~near_mask
+    out[LABEL_INDEX["inside"]] = inside
+    np.logical_and(outside_any, ~near_mask, out=out[LABEL_INDEX["outside"]])
     c = polygon_centroid(poly)
     bearing = np.degrees(np.arctan2(x[:, 0] - c[0], x[:, 1] - c[1]))  # clockwise from north
     sector = (np.floor(((bearing + 22.5) % 360.0) / 45.0).astype(np.int64)) % 8
+    sector[inside] = -1  # bearings only for points outside the polygon
     for k in range(len(BEARINGS)):
-        out[:, k] = ~inside & (sector == k)
-    return out
+        np.equal(sector, k, out=out[k])
+    return out.T
 
 
 @dataclass(frozen=True)
