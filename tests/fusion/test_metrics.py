@@ -185,3 +185,24 @@ def test_random_mc_ndcg_matches_exact_permutation_average() -> None:
         )
         got = random_mc_ndcg(rel, np.random.default_rng(11), sign=sign, samples=20000)
         assert got == pytest.approx(exact, abs=0.01)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    scale=st.floats(0.01, 100.0),
+    shift=st.floats(-1e3, 1e3),
+)
+def test_total_error_depends_on_the_map_only_through_its_range_quartiles(seed: int, scale: float, shift: float) -> None:
+    rng = np.random.default_rng(seed)
+    mean = rng.normal(size=(6, 8))
+    var = rng.uniform(0.1, 3.0, size=(6, 8))
+    cells = np.argwhere(np.ones((6, 8), bool))[rng.choice(48, size=10, replace=False)]
+    truth = rng.integers(-1, 3, size=10)
+    e = total_error(mean, var, cells, truth)
+    assert e >= 0.0
+    assert total_error(scale * mean + shift, var, cells, truth) == pytest.approx(e)
+    q = quartile_scores(mean)[cells[:, 0], cells[:, 1]]
+    assert (e == 0.0) == bool(np.all(q == truth))
+    # each term is bounded by 9 / var (scores differ by at most 3)
+    assert e <= np.mean(9.0 / var[cells[:, 0], cells[:, 1]]) + 1e-12
