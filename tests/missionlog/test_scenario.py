@@ -267,3 +267,14 @@ def test_cells_in_any_order_with_bom_and_crlf(folder: Path) -> None:
     for layer in ref.layers:
         assert np.array_equal(s.layer_distances_m[layer], ref.layer_distances_m[layer])
     assert np.array_equal(s.lon_deg, ref.lon_deg)
+
+
+def test_walker_ranch_distances_are_from_the_cell_square() -> None:
+    """Why `scenario build` measures from the square by default: in the shipped data a layer's
+    distance is 0 exactly in the cells that hold some of it (a centre-point distance would be > 0
+    in most cells a trail merely crosses)."""
+    s = load_scenario("walker-ranch")
+    for layer in s.layers:
+        amount = s.columns.get(f"{layer}_length_m", s.columns.get(f"{layer}_area_m2"))
+        assert amount is not None, layer
+        assert np.array_equal(s.layer_distances_m[layer] == 0, amount > 0), layer
