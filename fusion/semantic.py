@@ -247,8 +247,9 @@ def _label_given_class(
     """Monte Carlo p(label | product class), (Ci, Co, 11), over a window around the polygon.
 
     p(label | c) = E[1(label at x) p(c | x)] / E[p(c | x)] for x uniform over the window, i.e.
-    Bayes' rule with a uniform prior over the window, estimated with stratified samples. Classes with no mass in the window
-    (e.g. inside the sketch but outside its grown copy) get probability 0 for every label.
+    Bayes' rule with a uniform prior over the window, estimated with stratified samples.
+    Classes with no mass in the window (e.g. inside the sketch but outside its grown copy)
+    get probability 0 for every label.
     """
     margin = cfg.window_near_multiple * near
     lo = poly.min(axis=0) - margin

@@ -11,7 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fusion.errors import FusionInputError
-from fusion.geometry import convex_hull, polygon_area, polygon_centroid, reduce_polygon
+from fusion.geometry import (
+    convex_hull,
+    point_to_polygon_distance,
+    polygon_area,
+    polygon_centroid,
+    reduce_polygon,
+)
 from fusion.inputs import LABELS
 from fusion.semantic import (
     SemanticConfig,
@@ -76,6 +82,18 @@ def test_reduction_property_against_brute_force(pts):
     assert polygon_area(red) >= 0.7 * best
     small = reduce_polygon(SQUARE, 5)
     np.testing.assert_array_equal(small, SQUARE)  # already small: unchanged
+
+
+def test_distance_to_polygon_against_shapely():
+    from shapely.geometry import Point as ShPoint
+    from shapely.geometry import Polygon as ShPolygon
+
+    rng = np.random.default_rng(4)
+    poly = reduce_polygon(convex_hull(rng.normal(0, 5, (30, 2))), 5)
+    x = rng.uniform(-15, 15, (300, 2))
+    ring = ShPolygon(poly).exterior
+    expect = np.array([ring.distance(ShPoint(p)) for p in x])
+    np.testing.assert_allclose(point_to_polygon_distance(poly, x), expect, atol=1e-9)
 
 
 def test_centroid_of_square():
