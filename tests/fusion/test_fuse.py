@@ -187,7 +187,12 @@ def input_sets(draw):
     for name in draw(st.lists(st.sampled_from(["trails", "streams", *sketches]), max_size=3)):
         items.append({"kind": "priority", "name": name})
     for _ in range(draw(st.integers(0, 25))):
-        items.append(wp(draw(st.integers(0, 7)), draw(st.integers(0, 9)), draw(st.booleans())))
+        r, c, visit = draw(st.integers(0, 7)), draw(st.integers(0, 9)), draw(st.booleans())
+        if draw(st.booleans()):
+            items.append(wp(r, c, visit))
+        else:  # the same cell by lon/lat, anywhere inside it
+            lon, lat = GRID.cell_to_lonlat(r + draw(st.floats(-0.45, 0.45)), c + draw(st.floats(-0.45, 0.45)))
+            items.append({"kind": "waypoint", "lon": float(lon), "lat": float(lat), "visit": visit})
     if not items:
         items.append(wp(0, 0, True))
     return items
