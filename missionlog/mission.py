@@ -107,7 +107,8 @@ class MissionSpec:
     start_ns: int = 0  # mission-clock time of step 0
     record_timing: bool = False  # wall-clock figures on /timing (makes the file non-reproducible)
     target: tuple[int, int] | None = None  # a fixed target (replan); None: drawn from the truth model
-    target_drawn_from: str | None = None  # how a fixed target was chosen ("replayed:<hash>")
+    target_drawn_from: str | None = None  # how a fixed target was chosen ("source:truth-model")
+    target_seed: int | None = None  # the seed a fixed target was once drawn with, when known
     source_recording_hash: str | None = None  # replan: sha256 of the source recording
     initial_inputs: tuple[dict[str, Any], ...] | None = None  # replan: the source's rescuer inputs
 
@@ -299,6 +300,14 @@ def advance(problem: SearchProblem, updater: Updater, state: AgentState, belief:
         reward += float(problem.op_reward[nxt.robot])
     return Advance(state=nxt, belief=new_belief, obs=int(obs), reward=float(reward), found=found,
                    terminal=found or problem.battery_terminal(nxt))
+
+
+def action_to(problem: SearchProblem, robot: tuple[int, int], cell: tuple[int, int]) -> int | None:
+    """The first action that moves ``robot`` onto ``cell`` (None when no single move does)."""
+    for a in range(5):
+        if problem.move(robot, a) == (int(cell[0]), int(cell[1])):
+            return a
+    return None
 
 
 def sense(problem: SearchProblem, state: AgentState, action: int, target: tuple[int, int], *,
@@ -657,7 +666,7 @@ def run_mission(
     # The hidden target (simulation ground truth, never shown to the planner).
     if spec.target is not None:
         target = (int(spec.target[0]), int(spec.target[1]))
-        drawn_from, target_seed = spec.target_drawn_from or "fixed", None
+        drawn_from, target_seed = spec.target_drawn_from or "fixed", spec.target_seed
     else:
         target, drawn_from, target_seed = draw_target(scenario, spec.seed)
     rec.truth(target, drawn_from, target_seed)

@@ -28,6 +28,8 @@ from missionlog.mission import (
     LATE_REASON,
     UNPARSED_KEY,
     MapBook,
+    MapRevision,
+    action_to,
     advance,
     belief_message,
     build_policy,
@@ -52,7 +54,10 @@ from missionlog.schemas.base import LogModel
 from planner import make_updater
 from planner.config import PlannerSettings
 from planner.errors import PlannerConfigError
-from planner.model import AgentState
+from planner.model import AgentState, SearchProblem
+from planner.policy import Policy
+
+COUNTERFACTUAL = "counterfactual"  # MissionStart.settings["replan"] of a replan without truth
 
 # Topics replay reads. Never /sim/truth; /timing and the Foxglove views are derived or wall-clock.
 REPLAY_TOPICS: tuple[str, ...] = (
@@ -143,6 +148,14 @@ def settings_of(start: MissionStart) -> PlannerSettings:
         return PlannerSettings.model_validate(start.planner_config)
     except ValidationError as exc:
         raise RecordingError(f"planner_config: not valid planner settings ({one_line(exc)})") from None
+
+
+def settings_of_source(start: MissionStart) -> PlannerSettings:
+    """The source mission's settings recorded by a counterfactual replan."""
+    try:
+        return PlannerSettings.model_validate(start.settings["source_planner_config"])
+    except (KeyError, ValidationError) as exc:
+        raise RecordingError(f"settings.source_planner_config: missing or invalid ({exc})") from None
 
 
 def scenario_of(start: MissionStart, scenario: str | Path | None = None) -> Scenario:
@@ -314,29 +327,40 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
         report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
         return report
     settings = settings_of(start)
+    # A counterfactual replan scores and tracks the belief with the source's settings (the UAS
+    # flew the source's mission); its policy is the new one.
+    follow_log = start.mode == "replan" and start.settings.get("replan") == COUNTERFACTUAL
+    score_settings = settings_of_source(start) if follow_log else settings
     book = replay_maps(rec, sc, report)
     if report.divergences:
         return report
     cell = (start.start_row, start.start_col)
     rev = book.current(0)
-    try:
-        problem, policy = build_policy(start.planner, rev, cell, settings)
-    except PlannerConfigError as exc:
-        raise RecordingError(f"planner: cannot rebuild {start.planner!r} ({one_line(exc)})") from None
+
+    def rebuild(rev: MapRevision) -> tuple[SearchProblem, Policy]:
+        try:
+            problem, policy = build_policy(start.planner, rev, cell, settings)
+        except PlannerConfigError as exc:
+            raise RecordingError(f"planner: cannot rebuild {start.planner!r} ({one_line(exc)})") from None
+        if follow_log:
+            problem = SearchProblem(rev.reward, cell, score_settings.search)
+        return problem, policy
+
+    problem, policy = rebuild(rev)
     policy_rev = rev.revision
-    updater = make_updater(settings=settings)
+    updater = make_updater(settings=score_settings)
     belief = updater.initial(problem)
     prior = np.asarray(belief.probabilities(), dtype=np.float64).copy()
     state: AgentState = problem.initial_state()
     n = rec.n_steps
     extra = sorted(set(rec.steps) - set(range(n)))
-    gamma = settings.search.discount
+    gamma = score_settings.search.discount
     disc, discounted, undiscounted = 1.0, 0.0, 0.0
     found = terminal = False
     for t in range(n):
         rev = book.current(t)
         if rev.revision != policy_rev:
-            problem, policy = build_policy(start.planner, rev, cell, settings)
+            problem, policy = rebuild(rev)
             policy_rev = rev.revision
         logged = rec.steps[t]
         decision = decide(policy, state, belief, mission_seed=start.seed, step=t, map_revision=rev.revision)
@@ -346,7 +370,15 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
             report.steps = t
             return report
         obs_msg = rec.observations[t]
-        adv = advance(problem, updater, state, belief, decision.action, obs_msg.observation,
+        moved = decision.action
+        if follow_log:  # a counterfactual replan: the UAS flew the source's path, not these decisions
+            moved = action_to(problem, state.robot, (obs_msg.robot_row, obs_msg.robot_col))
+            if moved is None:
+                report.divergences.append(Divergence(t, topics.UAS_OBSERVATION, "robot_cell",
+                                                     [obs_msg.robot_row, obs_msg.robot_col], "not one move away"))
+                report.steps = t
+                return report
+        adv = advance(problem, updater, state, belief, moved, obs_msg.observation,
                       mission_seed=start.seed, step=t)
         divs = compare_messages(obs_msg, observation_message(sc, t, adv), step=t, topic=topics.UAS_OBSERVATION)
         bel = rec.beliefs.get(t)
@@ -363,7 +395,7 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
         state, belief = adv.state, adv.belief
         found, terminal = adv.found, adv.terminal
         report.steps = t + 1
-        if adv.terminal and t + 1 < n:
+        if adv.terminal and t + 1 < n and not follow_log:
             report.divergences.append(Divergence(t, topics.PLANNER_STEP, "steps",
                                                  f"{n} steps logged", f"mission ends after step {t}"))
             return report
@@ -377,6 +409,8 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     report.outcome_checked = True
     natural = _natural_reason(found, terminal, n, settings.search.max_steps)
     reason = natural if natural is not None else "interrupted"
+    if follow_log:
+        reason = COUNTERFACTUAL
     replayed = MissionOutcome(found=found, steps=n, reason=reason, discounted_reward=float(discounted),
                               undiscounted_reward=float(undiscounted), final_row=state.robot[0],
                               final_col=state.robot[1], battery=state.battery)

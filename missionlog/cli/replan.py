@@ -1,0 +1,55 @@
+"""``missionlog replan IN.mcap [--planner ...] [--preset P] [--set k=v ...] -o OUT.mcap``: re-plan a past incident."""
+
+from __future__ import annotations
+
+import argparse
+
+from missionlog.cli._common import add_json_arg, parse_set_args, print_json
+from missionlog.cli.simulate import add_planner_args
+from missionlog.replan import ReplanReport, replan
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replan", help="re-plan a recorded mission with another planner or settings")
+    p.add_argument("recording", help="the source MCAP recording")
+    add_planner_args(p)
+    p.add_argument("--scenario", default=None, help="scenario name or folder (default: the recording's)")
+    p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def _fmt(v: object, spec: str) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return format(v, spec)
+
+
+def format_report(report: ReplanReport) -> str:
+    """The comparison table: found, steps, rewards of the source and of the replanned mission."""
+    how = ("re-simulated: same target, timed inputs and seed" if report.mode == "resimulated"
+           else "counterfactual: no /sim/truth, the new planner asked at every logged step")
+    lines = [f"replan of {report.source} (sha256 {report.source_hash[:12]}) -> {report.output}", f"  {how}",
+             f"  {'':<10} {'planner':<18} {'found':>5} {'steps':>6} {'reward':>10} {'reward/step':>12}"]
+    for label, s in (("source", report.source_summary), ("replanned", report.replanned_summary)):
+        who = f"{s['planner']}/{s['preset']}"
+        lines.append(f"  {label:<10} {who:<18} {_fmt(s['found'], ''):>5} {s['steps']:>6} "
+                     f"{_fmt(s['discounted_reward'], '.4g'):>10} {_fmt(s['reward_per_step'], '.4g'):>12}")
+    if report.agreement:
+        a = report.agreement
+        first = a["first_disagreement_step"]
+        lines.append(f"  same action as logged at {a['same_action']} of {a['steps']} steps ({100 * a['share']:.1f}%)"
+                     + (f"; first different at step {first}" if first is not None else ""))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    report = replan(args.recording, args.output, planner=args.planner, preset=args.preset,
+                    overrides=parse_set_args(args.set_items), scenario=args.scenario)
+    if args.json:
+        print_json(report.to_json())
+    else:
+        print(format_report(report))
+    return 0
