@@ -15,8 +15,10 @@ gets, exactly to the geometry (shapely/GEOS, no rasterisation):
   layer inside the cell's square; point layers have no amount column;
 * ``<layer>_count``: the number of features that touch the cell's square.
 
-The folder is written to a temporary sibling, loaded back with
-:func:`missionlog.scenario.load_scenario` as a check, and only then renamed into place.
+An optional GeoJSON of where the target may be becomes ``truth_model.json`` (see
+:func:`truth_model`), so the built folder can drive simulations. The folder is written to a
+temporary sibling, loaded back with :func:`missionlog.scenario.load_scenario` as a check, and
+only then renamed into place.
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ class BuildSpec(BaseModel):
     starts: dict[str, tuple[float, float]] = Field(default_factory=dict)  # name -> (lon, lat)
     crs: str | None = None  # None: the local UTM zone of the bbox centre
     distance_from: DistanceFrom = "cell"
+    truth: Path | None = None  # GeoJSON of where the target may be -> truth_model.json
 
     @field_validator("layers")
     @classmethod
@@ -206,16 +209,7 @@ def _to_shapely(label: str, geom: dict) -> BaseGeometry:
 def read_geojson_layer(name: str, path: Path) -> list[tuple[str, BaseGeometry]]:
     """The geometries of one GeoJSON file, in lon/lat; InputError naming the layer and feature."""
     label = f"layers.{name}"
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{label}: file {str(path)!r} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{label}: cannot read {str(path)!r} ({exc})") from None
-    try:
-        obj = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{label}: {Path(path).name} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    obj = _read_json_file(path, label)
     if isinstance(obj, dict):
         crs = obj.get("crs")
         if crs is not None:
@@ -332,6 +326,83 @@ def layer_columns(layer: Layer, grid: Grid, *, distance_from: DistanceFrom = "ce
     return out
 
 
+# --- the truth model ----------------------------------------------------------------------
+def _read_json_file(path: Path, label: str) -> Any:
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise InputError(f"{label}: file {str(path)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{label}: cannot read {str(path)!r} ({exc})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{label}: {Path(path).name} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+
+
+def _feature_weight(feat: Any, where: str) -> float:
+    """A truth feature's mass: ``properties.weight``, 1 when absent."""
+    props = feat.get("properties")
+    if not isinstance(props, dict) or "weight" not in props:
+        return 1.0
+    w = props["weight"]
+    if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w) or w <= 0:
+        raise InputError(f"{where}.properties.weight: must be a finite number > 0, got {w!r}")
+    return float(w)
+
+
+def truth_model(path: Path, grid: Grid) -> np.ndarray:
+    """(rows, cols) target probabilities from a GeoJSON of where the target may be.
+
+    Every feature (any geometry kind) carries a mass, its ``properties.weight`` (default 1),
+    spread evenly over the cells whose squares it touches; the masses are normalised to sum to
+    1. A feature that touches no cell of the grid is an error (it would silently lose its mass).
+    """
+    label = "truth"
+    obj = _read_json_file(path, label)
+    items: list[tuple[str, dict, float]] = []
+    if isinstance(obj, dict) and obj.get("type") == "FeatureCollection":
+        feats = obj.get("features")
+        if not isinstance(feats, list):
+            raise InputError(f"{label}: features: must be a list")
+        for i, feat in enumerate(feats):
+            where = f"{label}: features[{i}]"
+            parts = _feature_geometries(feat, where)
+            w = _feature_weight(feat, where)
+            items.extend((p_where, g, w / len(parts)) for p_where, g in parts)
+    elif isinstance(obj, dict) and obj.get("type") == "Feature":
+        parts = _feature_geometries(obj, f"{label}: feature")
+        w = _feature_weight(obj, f"{label}: feature")
+        items.extend((p_where, g, w / len(parts)) for p_where, g in parts)
+    else:
+        parts = _iter_geometries(obj, label)
+        items.extend((p_where, g, 1.0 / len(parts)) for p_where, g in parts)
+    if not items:
+        raise InputError(f"{label}: {Path(path).name} holds no features")
+    boxes = cell_boxes(grid)
+    tree = shapely.STRtree(boxes)
+    mass = np.zeros(grid.n_cells)
+    geoms = _project([_to_shapely(where, g) for where, g, _ in items], grid._to_xy)
+    for (where, _, w), g in zip(items, geoms, strict=True):
+        if g.geom_type.endswith("Polygon") and not g.is_valid:
+            g = _polygonal(g) or g
+        hit = tree.query(g, predicate="intersects")
+        if len(hit) == 0:
+            raise InputError(f"{where}: lies outside the {grid.rows} x {grid.cols} grid")
+        mass[hit] += w / len(hit)
+    return (mass / mass.sum()).reshape(grid.shape)
+
+
+def _truth_json(truth: np.ndarray, source: Path) -> dict:
+    cells = [{"row": int(r), "col": int(c), "weight": round(float(truth[r, c]), 12)} for r, c in np.argwhere(truth > 0)]
+    return {
+        "description": f"Target-location truth model built by missionlog scenario build from {Path(source).name}: "
+        "each feature's weight spread evenly over the cells it touches, normalised to 1. "
+        "Simulations draw the target from it; the planner never sees it.",
+        "cells": cells,
+    }
+
+
 # --- writing ------------------------------------------------------------------------------
 def _grid_json(spec: BuildSpec, grid: Grid, layers: list[Layer], starts: list[dict]) -> dict:
     return {
@@ -396,6 +467,7 @@ def _readme(spec: BuildSpec, grid: Grid, layers: list[Layer]) -> str:
         f"Grid: {grid.rows} x {grid.cols} cells of {grid.cell_size_m:g} m in {grid.crs}, row 0 north,",
         f"covering the lon/lat box {', '.join(f'{v:g}' for v in spec.bbox)} (W, S, E, N).",
         f"Distances are measured from each cell's {'square' if spec.distance_from == 'cell' else 'centre'}.",
+        *([f"Truth model (where simulated targets are drawn): `{Path(spec.truth).name}`."] if spec.truth else []),
         "",
     ]
     return "\n".join(lines)
@@ -421,11 +493,14 @@ def build_scenario(spec: BuildSpec, output: str | Path) -> Path:
             raise InputError(f"starts.{name}: ({lon}, {lat}) is outside the {grid.rows} x {grid.cols} grid")
         slon, slat = (float(v) for v in grid.cell_to_lonlat(r, c))
         starts.append({"name": name, "row": r, "col": c, "lon": round(slon, 8), "lat": round(slat, 8)})
+    truth = truth_model(spec.truth, grid) if spec.truth is not None else None
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         (tmp / "grid.json").write_text(json.dumps(_grid_json(spec, grid, layers, starts), indent=1) + "\n", encoding="utf-8")
         _write_cells(tmp / "cells.csv", grid, columns, _crs_label(grid.crs))
+        if truth is not None and spec.truth is not None:
+            (tmp / "truth_model.json").write_text(json.dumps(_truth_json(truth, spec.truth), indent=1) + "\n", encoding="utf-8")
         (tmp / "README.md").write_text(_readme(spec, grid, layers), encoding="utf-8")
         load_scenario(tmp)  # the result must load: fail here rather than leave a broken folder
         if out.exists():

@@ -31,6 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--start", action="append", default=[], metavar="NAME=LON,LAT", help="a launch point; repeatable")
     b.add_argument("--name", default=None, help="scenario name (default: the output folder's name)")
     b.add_argument("--crs", default=None, help="projected CRS (default: the local UTM zone, WGS84)")
+    b.add_argument("--truth", default=None, metavar="FILE",
+                   help="GeoJSON of where the target may be (feature property 'weight', default 1) -> truth_model.json")
     b.add_argument("--distance-from", choices=("cell", "point"), default="cell",
                    help="measure distances from the cell's square (default, as Walker Ranch) or its centre")
     add_json_arg(b)
@@ -87,6 +89,7 @@ def run_build(args: argparse.Namespace) -> int:
         starts=starts,
         crs=args.crs,
         distance_from=args.distance_from,
+        truth=args.truth,
     )
     path = build_scenario(spec, out)
     scen = load_scenario(path)
@@ -99,6 +102,7 @@ def run_build(args: argparse.Namespace) -> int:
         "cell_size_m": scen.grid.cell_size_m,
         "layers": scen.layers,
         "starts": {k: list(v) for k, v in scen.starts.items()},
+        "truth_cells": 0 if scen.truth is None else int((scen.truth > 0).sum()),
     }
     if args.json:
         print_json(summary)

@@ -382,3 +382,70 @@ def test_point_distances_match_closed_form(tmp_path: Path, pts: list[tuple[float
     ce, cn = s.grid.cell_centers_xy()
     expected = _closed_form(px, py, ce, cn, 50.0 if mode == "cell" else 0.0)
     np.testing.assert_allclose(s.layer_distances_m["p"], expected, atol=2e-3)
+
+
+# --- truth model ----------------------------------------------------------------------------
+def test_truth_model_spreads_feature_weights_over_touched_cells(tiny: dict) -> None:
+    grid = tiny["grid"]
+    ce, cn = grid.cell_centers_xy()
+    t = _to_lonlat(UTM13)
+    pt = list(t.transform(ce[3, 5], cn[3, 5]))
+    x = ce[0, 3] + 20.0
+    line = [list(t.transform(x, cn[0, 0] + 300.0)), list(t.transform(x, cn[-1, 0] - 300.0))]
+    truth = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"weight": 3}, "geometry": {"type": "Point", "coordinates": pt}},
+        {"type": "Feature", "properties": {"name": "trail"}, "geometry": {"type": "LineString", "coordinates": line}},
+    ]}
+    path = _gj(tiny["tmp"], "truth.geojson", truth)
+    spec = make_spec(name="t", layers=tiny["files"], bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13, truth=path)
+    s = load_scenario(build_scenario(spec, tiny["tmp"] / "with-truth"))
+    assert s.truth is not None
+    expected = np.zeros((5, 7))
+    expected[:, 3] = 1.0 / 4 / 5  # the line's mass 1 of 4, over the 5 cells of col 3
+    expected[3, 5] = 3.0 / 4  # the point's mass 3 of 4
+    np.testing.assert_allclose(s.truth, expected, atol=1e-11)
+    assert "truth.geojson" in json.loads((s.root / "truth_model.json").read_text())["description"]
+
+
+@pytest.mark.parametrize(
+    ("obj", "pattern"),
+    [
+        ({"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"weight": 0},
+                                                     "geometry": {"type": "Point", "coordinates": [26.95, 60.53]}}]},
+         r"^truth: features\[0\]\.properties\.weight: must be a finite number > 0, got 0"),
+        ({"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"weight": "high"},
+                                                     "geometry": {"type": "Point", "coordinates": [26.95, 60.53]}}]},
+         r"^truth: features\[0\]\.properties\.weight: must be a finite number > 0, got 'high'"),
+        ({"type": "Point", "coordinates": [10.0, 10.0]}, r"^truth: geometry: lies outside the 12 x 11 grid"),
+        ({"type": "FeatureCollection", "features": []}, r"^truth: t\.geojson holds no features"),
+    ],
+)
+def test_truth_model_bad_input(tmp_path: Path, obj: dict, pattern: str) -> None:
+    spec = make_spec(name="t", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=200,
+                     truth=_gj(tmp_path, "t.geojson", obj))
+    with pytest.raises(InputError, match=pattern):
+        build_scenario(spec, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_truth_makes_a_simulatable_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "area"
+    argv = ["scenario", "build", "--layer", f"paths={OSM / 'paths.geojson'}", "--bbox", "26.93,60.52,26.97,60.54",
+            "--cell-size", "200", "--truth", str(OSM / "woods.geojson"), "-o", str(out), "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    s = load_scenario(out)
+    assert s.truth is not None and summary["truth_cells"] == int((s.truth > 0).sum()) > 0
+    assert s.truth.sum() == pytest.approx(1.0)
+    # every woods cell holds some truth mass, and no cell without woods does
+    assert np.array_equal(s.truth > 0, _woods_cells(s))
+
+
+def _woods_cells(s) -> np.ndarray:
+    t = Transformer.from_crs("EPSG:4326", s.grid.crs, always_xy=True)
+    feats = [shapely.transform(g, lambda xy: np.column_stack(t.transform(xy[:, 0], xy[:, 1]))) for g in _features("woods")]
+    feats = [shapely.make_valid(f) if not f.is_valid else f for f in feats]
+    ce, cn = s.grid.cell_centers_xy()
+    h = s.grid.cell_size_m / 2
+    return np.array([[any(box(ce[r, c] - h, cn[r, c] - h, ce[r, c] + h, cn[r, c] + h).intersects(f) for f in feats)
+                      for c in range(s.grid.cols)] for r in range(s.grid.rows)])
