@@ -277,9 +277,31 @@ def score_alignment(
         raise FusionInputError(
             f"feature_names: fusion gave {result.feature_names}, the rescuer rated {rescuer.feature_names}"
         )
-    cells, truth, rel = rescuer.scored_cells, rescuer.true_scores, rescuer.relevance
+    return score_result(result, rescuer.scored_cells, rescuer.true_scores, rescuer.relevance, rng,
+                        rescuer=rescuer.index, config=cfg)
+
+
+def score_result(
+    result: FusionResult,
+    cells: np.ndarray,
+    true_scores: np.ndarray,
+    relevance: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    rescuer: int = 0,
+    config: SyntheticConfig | None = None,
+) -> AlignmentScores:
+    """Table I's figures of any fusion result against scores of locations and feature relevances.
+
+    ``cells`` (K, 2) and ``true_scores`` (K,) in {-1, 0, 1, 2}; ``relevance`` (F,) Likert ratings
+    in the order of ``result.feature_names``. Works for real rescuers' scores as for synthetic ones.
+    """
+    cfg = config or SyntheticConfig()
+    truth, rel = np.asarray(true_scores), np.asarray(relevance, dtype=float)
+    if rel.shape != (len(result.feature_names),):
+        raise FusionInputError(f"relevance: {rel.shape[0] if rel.ndim else 0} ratings for {len(result.feature_names)} features")
     return AlignmentScores(
-        rescuer=rescuer.index,
+        rescuer=rescuer,
         error=total_error(result.reward_mean, result.reward_var, cells, truth),
         error_random=random_total_error(result.reward_mean.shape, cells, truth, rng, draws=cfg.error_random_draws),
         pos_mcndcg=mc_ndcg(result.weights_mean, result.weights_cov, rel, rng, sign="positive", samples=cfg.samples),

@@ -6,7 +6,14 @@ import argparse
 import json
 from pathlib import Path
 
-from fusion.synthetic import SyntheticConfig, SyntheticRescuer, average_scores, evaluate_alignment
+from fusion.synthetic import (
+    AlignmentScores,
+    SyntheticConfig,
+    SyntheticRescuer,
+    average_scores,
+    evaluate_alignment,
+)
+from missionlog.alignment import evaluate_scores_file
 from missionlog.cli._common import add_json_arg, add_scenario_arg, print_json, write_atomic
 from missionlog.errors import InputError
 from missionlog.scenario import load_scenario
@@ -29,6 +36,9 @@ def register(evaluate_subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int, default=1000, help="MCnDCG weight samples N (default 1000)")
     p.add_argument("--features", choices=("all", "geographic"), default="all",
                    help="fuse with all features (default) or the geographic layers alone")
+    p.add_argument("--scores", action="append", default=None, metavar="FILE",
+                   help="score real rescuers instead: their scores of locations and feature ratings "
+                   "(format in missionlog/alignment.py, docs/alignment.md); repeatable")
     p.add_argument("--save-inputs", metavar="DIR", default=None,
                    help="also write each synthetic rescuer's inputs to DIR/synthetic-K.json (for missionlog fuse --inputs)")
     add_json_arg(p)
@@ -45,6 +55,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--samples: must be >= 1, got {args.samples}")
     scen = load_scenario(args.scenario)
     cfg = SyntheticConfig(samples=args.samples)
+    if args.scores:
+        if args.save_inputs:
+            raise InputError("--save-inputs: only for synthetic rescuers, not with --scores")
+        real = [evaluate_scores_file(f, scen, seed=args.seed, features=args.features, config=cfg) for f in args.scores]
+        return _report(args, scen.name, real, "rescuers' own scores")
     rescuers: list[SyntheticRescuer] = []
     scores = evaluate_alignment(scen.grid, scen.layer_distances_m, seed=args.seed, n_rescuers=args.rescuers,
                                 config=cfg, features=args.features, on_rescuer=rescuers.append)
@@ -56,10 +71,16 @@ def run(args: argparse.Namespace) -> int:
         for r in rescuers:
             text = json.dumps(r.inputs, indent=1) + "\n"
             write_atomic(out / f"synthetic-{r.index}.json", lambda tmp, text=text: tmp.write_text(text, encoding="utf-8"))
+    return _report(args, scen.name, scores, "synthetic rescuers")
+
+
+def _report(args: argparse.Namespace, scenario: str, scores: list[AlignmentScores], what: str) -> int:
+    """Print the table, or one JSON object with every rescuer and the averages."""
     avg = average_scores(scores)
     if args.json:
         print_json({
-            "scenario": scen.name,
+            "scenario": scenario,
+            "source": "scores" if args.scores else "synthetic",
             "seed": args.seed,
             "features": args.features,
             "samples": args.samples,
@@ -67,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
             "average": avg,
         })
         return 0
-    print(f"Fusion alignment on {len(scores)} synthetic rescuers ({scen.name}, seed {args.seed}); random baseline in ()")
+    print(f"Fusion alignment on {len(scores)} {what} ({scenario}, seed {args.seed}); random baseline in ()")
     print(f"{'rescuer':<8} {'error (opt 0)':>18} {'pos rank (opt 1)':>18} {'neg rank (opt 1)':>18}")
     rows = [(str(s.rescuer), s.to_json()) for s in scores] + [("average", avg)]
     for label, d in rows:
