@@ -6,10 +6,10 @@ collect such scores, put them in a JSON file and ``missionlog evaluate alignment
 fuses that rescuer's inputs and scores the result exactly as the synthetic rescuers are scored:
 
 ```json
-{"rescuer": 1,
+{"rescuer": 3,
  "locations": [{"row": 12, "col": 30, "score": 2}, {"lon": -105.34, "lat": 39.94, "score": -1}],
- "relevance": {"trails": 7, "streams": 5, "structures": -6, "roads": -2, "tree_canopy": 0,
-               "water_bodies": 1, "inside(A)": 4}}
+ "relevance": {"structures": -6, "roads": -2, "trails": 7, "tree_canopy": 0, "water_bodies": 1,
+               "streams": 5, "inside(A)": 4, "inside(C)": 2, "inside(G)": 3}}
 ```
 
 ``rescuer`` names the scenario's ``rescuers/rescuer-K.json``; ``inputs`` (a path, relative to
