@@ -330,6 +330,7 @@ def test_geojson_variants_are_accepted(tmp_path: Path) -> None:
     seg2 = [list(b), list(c)]
     variants = {
         "multi": {"type": "MultiLineString", "coordinates": [seg1, seg2]},
+        "with_z": {"type": "MultiLineString", "coordinates": [[[*p, 1650.0] for p in seg] for seg in (seg1, seg2)]},
         "feature": {"type": "Feature", "properties": None, "geometry": {"type": "MultiLineString", "coordinates": [seg1, seg2]}},
         "collection": {"type": "GeometryCollection", "geometries": [{"type": "LineString", "coordinates": seg1},
                                                                     {"type": "LineString", "coordinates": seg2}]},
