@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from _mission_helpers import cli, rewrite, spec
+from _mission_helpers import cli, messages, rewrite, spec
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from missionlog import topics
 from missionlog.cli import main
@@ -157,3 +159,35 @@ def test_a_recording_of_another_scenario_version_is_flagged(tmp_path):
             w.write(e.topic, e.message, log_time_ns=e.log_time_ns)
     report = replay(tmp_path / "moved.mcap")
     assert not report.identical and report.divergences[0].field == "scenario_hash"
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    planner=st.sampled_from(["pomcp", "greedy", "lawnmower"]),
+    seed=st.integers(min_value=0, max_value=2**31),
+    arrivals=st.lists(st.tuples(st.integers(0, 14), st.integers(-5, 50), st.integers(-5, 65), st.booleans()),
+                      max_size=4),
+)
+def test_any_seeded_mission_with_any_waypoints_replays_identically(tmp_path, planner, seed, arrivals):
+    lines = [json.dumps({"at_step": t, "kind": "waypoint", "row": r, "col": c, "visit": v}) for t, r, c, v in arrivals]
+    out = tmp_path / f"h-{planner}-{seed}.mcap"
+    result = record_mission(spec(planner, steps=15, seed=seed, extra={"tree_queries": 30} if planner == "pomcp" else None),
+                            out, inputs=TimedInputs(parse_lines(lines)))
+    report = replay(out)
+    assert report.identical, [d.line() for d in report.divergences]
+    assert report.steps == result.steps
+    # A waypoint is accepted iff it is inside the 44 x 59 grid and arrived before the mission ended.
+    logged = [e.message for e in messages(out) if e.topic == topics.OPERATOR_INPUT and e.message.source == "inputs-file"]
+    for m in logged:
+        inside = 0 <= m.raw_input["row"] < 44 and 0 <= m.raw_input["col"] < 59
+        last = result.steps - 1  # arrivals of the last step count only when the mission ran out of steps
+        in_time = m.at_step < last or (m.at_step == last and result.reason == "max_steps")
+        assert m.accepted == (inside and in_time), (m, result.reason)
+    out.unlink()
+
+
+def test_a_recording_with_timing_replays_identically(tmp_path):
+    out = tmp_path / "t.mcap"
+    record_mission(spec("pomcp", steps=10, seed=3, record_timing=True), out)
+    assert any(e.topic == topics.TIMING for e in messages(out))
+    assert replay(out).identical
