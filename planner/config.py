@@ -69,6 +69,11 @@ class PomcpConfig(_Frozen):
     greedy_epsilon: float = Field(
         0.1, ge=0.0, le=1.0, description="greedy rollout: probability of a random move"
     )
+    op_credit: Literal["visit", "sensed"] = Field(
+        "visit",
+        description="planner's operator reward: on visiting a cell (the POMDP's) or on first "
+        "sensing it (visited or within d_obs; neighbours weighted by 1 - z_neg)",
+    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )

@@ -11,11 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from planner.model import SearchProblem
-from planner.pomcp import _kernels
 
 
 def solve_mdp(problem: SearchProblem, target: tuple[int, int]) -> np.ndarray:
     """int8 (battery_max + 1, rows * cols): the optimal action for each battery level and cell."""
+    from planner.pomcp import _kernels  # here: planner.pomcp imports this module
+
     cfg = problem.config
     rows, cols = problem.shape
     return _kernels.mdp_value_iteration(

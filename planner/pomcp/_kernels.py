@@ -8,7 +8,11 @@ seeds, so a search is reproducible byte for byte and independent of numba's glob
 Problem parameters are packed in two vectors to keep one compiled signature:
 ``iparams`` (int64): [rows, cols, start_row, start_col, battery_cost, home_margin, d_obs]
 ``fparams`` (float64): [z_true, z_prox, z_neg, r_time, r_target, discount]
-The visited set is a bit vector: cell ``i`` is bit ``i % 64`` of word ``i // 64``.
+The credited set (cells whose operator reward was already collected: the visited cells, or with
+``op_credit="sensed"`` every cell sensed so far) is a bit vector: cell ``i`` is bit ``i % 64`` of
+word ``i // 64``. Entering a cell credits every uncredited cell of the "ball" (offsets
+``ball_dr``, ``ball_dc`` with weights ``ball_w``; just (0, 0) with weight 1 for the POMDP's own
+reward).
 
 The search tree is flat arrays indexed by node id (node 0 is the root history):
 ``h_visits[h]``                 N(h): simulations that passed through history node h
@@ -130,12 +134,32 @@ def toward(r: int, c: int, gr: int, gc: int, rng: np.ndarray) -> int:
     return 3 if dc > 0 else 2
 
 
+@njit(cache=True, inline="always")
+def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
+           ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray) -> float:
+    """Operator reward newly credited on entering (nr, nc): every not-yet-credited cell of the ball."""
+    total = 0.0
+    for k in range(ball_dr.shape[0]):
+        r = nr + ball_dr[k]
+        c = nc + ball_dc[k]
+        if r < 0 or r >= rows or c < 0 or c >= cols:
+            continue
+        idx = r * cols + c
+        w = idx >> 6
+        bit = np.uint64(1) << np.uint64(idx & 63)
+        if not (cbuf[w] & bit):
+            cbuf[w] |= bit
+            total += ball_w[k] * op[idx]
+    return total
+
+
 @njit(cache=True)
 def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: int,
-            iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, kind: int,
+            iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, ball_dr: np.ndarray,
+            ball_dc: np.ndarray, ball_w: np.ndarray, kind: int,
             mdp_policy: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
             epsilon: float, rng: np.ndarray) -> float:
-    """Discounted return of ``steps`` rollout steps from (r, c, b) with visited bits vbuf (mutated)."""
+    """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated)."""
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
     sr = iparams[I_SR]
@@ -190,15 +214,10 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         nr, nc = move(r, c, a, rows, cols)
         b -= cost
         rew = r_time
-        idx = nr * cols + nc
         found = nr == tr and nc == tc
         if found:
             rew += r_target
-        w = idx >> 6
-        bit = np.uint64(1) << np.uint64(idx & 63)
-        if not (vbuf[w] & bit):
-            rew += op[idx]
-            vbuf[w] |= bit
+        rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
         total += disc * rew
         disc *= gamma
         r = nr
@@ -215,7 +234,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
 @njit(cache=True)
 def search(n_sims: int, root_r: int, root_c: int, root_b: int, root_bits: np.ndarray,
            target_cdf: np.ndarray, iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray,
-           ucb_c: float, max_depth: int, kind: int, mdp_policy: np.ndarray,
+           ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, ucb_c: float,
+           max_depth: int, kind: int, mdp_policy: np.ndarray,
            cand_cells: np.ndarray, cand_values: np.ndarray, epsilon: float,
            h_visits: np.ndarray, ha_visits: np.ndarray, ha_value: np.ndarray,
            ha_child: np.ndarray, counters: np.ndarray, rng: np.ndarray) -> None:
@@ -282,15 +302,10 @@ def search(n_sims: int, root_r: int, root_c: int, root_b: int, root_bits: np.nda
             nr, nc = move(r, c, act, rows, cols)
             b -= cost
             rew = r_time
-            idx = nr * cols + nc
             found = nr == tr and nc == tc
             if found:
                 rew += r_target
-            w = idx >> 6
-            bit = np.uint64(1) << np.uint64(idx & 63)
-            if not (vbuf[w] & bit):
-                rew += op[idx]
-                vbuf[w] |= bit
+            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
             path_h[npath] = h
             path_a[npath] = act
             path_r[npath] = rew
@@ -313,7 +328,8 @@ def search(n_sims: int, root_r: int, root_c: int, root_b: int, root_bits: np.nda
                     ha_child[slot] = child
                 if npath < max_depth:
                     leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
-                                   kind, mdp_policy, cand_cells, cand_values, epsilon, rng)
+                                   ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
+                                   cand_values, epsilon, rng)
                 break
             h = child
         g = leaf

@@ -60,6 +60,39 @@ def target_cdf(probs: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(cdf / cdf[-1])
 
 
+def sensor_ball(problem: SearchProblem, op_credit: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Offsets (drow, dcol) and weights of the cells credited on entering a cell."""
+    if op_credit == "visit":
+        return np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.float64)
+    d = problem.config.d_obs
+    offsets = [(dr, dc) for dr in range(-d, d + 1) for dc in range(-d, d + 1) if abs(dr) + abs(dc) <= d]
+    offsets.sort(key=lambda o: (abs(o[0]) + abs(o[1]), o))
+    dr = np.array([o[0] for o in offsets], dtype=np.int64)
+    dc = np.array([o[1] for o in offsets], dtype=np.int64)
+    w = np.where((dr == 0) & (dc == 0), 1.0, 1.0 - problem.config.z_neg)
+    return dr, dc, w.astype(np.float64)
+
+
+def credited_cells(visited: np.ndarray, ball_dr: np.ndarray, ball_dc: np.ndarray) -> np.ndarray:
+    """(rows, cols) bool: the cells credited along a flight that visited ``visited``."""
+    out = np.zeros_like(visited, dtype=bool)
+    rows, cols = visited.shape
+    for dr, dc in zip(ball_dr.tolist(), ball_dc.tolist(), strict=True):
+        src = visited[max(0, -dr) : rows - max(0, dr), max(0, -dc) : cols - max(0, dc)]
+        out[max(0, dr) : rows - max(0, -dr), max(0, dc) : cols - max(0, -dc)] |= src
+    return out
+
+
+def ball_sum(values: np.ndarray, ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray) -> np.ndarray:
+    """(rows, cols): for every cell, the weighted sum of ``values`` over its ball (inside the grid)."""
+    out = np.zeros_like(values, dtype=np.float64)
+    rows, cols = values.shape
+    for dr, dc, w in zip(ball_dr.tolist(), ball_dc.tolist(), ball_w.tolist(), strict=True):
+        src = values[max(0, dr) : rows - max(0, -dr), max(0, dc) : cols - max(0, -dc)]
+        out[max(0, -dr) : rows - max(0, dr), max(0, -dc) : cols - max(0, dc)] += w * src
+    return out
+
+
 class POMCPPlanner:
     """POMCP on one SearchProblem; satisfies :class:`planner.policy.Policy`."""
 
@@ -73,6 +106,7 @@ class POMCPPlanner:
         self._op = np.ascontiguousarray(problem.op_reward.ravel(), dtype=np.float64)
         self._op_pos = np.maximum(self._op, 0.0)
         self._kind = _ROLLOUT_KINDS[self.config.rollout]
+        self._ball = sensor_ball(problem, self.config.op_credit)
         if self.config.rollout == "mdp":
             self.mdp_target = sample_mdp_target(problem, self.config.mdp_target_seed)
             self._mdp_policy = solve_mdp(problem, self.mdp_target)
@@ -96,11 +130,13 @@ class POMCPPlanner:
         self._counters[:] = 0
         self._counters[_kernels.C_NODES] = 1  # the root
 
-    def _candidates(self, state: AgentState, probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Greedy-rollout goals: the best unvisited cells by operator reward + r_target x posterior."""
+    def _candidates(self, credited: np.ndarray, probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Greedy-rollout goals: the best uncredited cells by operator reward + r_target x posterior."""
         if self._kind != _kernels.ROLLOUT_GREEDY:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
-        value = self._op_pos * ~state.visited.ravel() + self.problem.config.r_target * probs.ravel()
+        # what entering each cell would credit (the ball's uncredited reward) plus its target mass
+        gain = np.where(credited, 0.0, self._op_pos.reshape(credited.shape)) + self.problem.config.r_target * probs
+        value = ball_sum(gain, *self._ball).ravel()
         k = min(self.config.greedy_candidates, value.size)
         idx = np.argpartition(-value, k - 1)[:k] if k < value.size else np.arange(value.size)
         idx = np.sort(idx[value[idx] > 0]).astype(np.int64)
@@ -114,15 +150,16 @@ class POMCPPlanner:
         if state.visited.shape != self.problem.shape:
             raise PlannerConfigError(f"state.visited: shape {state.visited.shape} != grid {self.problem.shape}")
         cdf = target_cdf(probs)
-        bits = pack_visited(state.visited)
-        cand_cells, cand_values = self._candidates(state, probs)
+        credited = state.visited if self.config.op_credit == "visit" else credited_cells(state.visited, *self._ball[:2])
+        bits = pack_visited(credited)
+        cand_cells, cand_values = self._candidates(credited, probs)
         rng = np.array([int(seed) & ((1 << 64) - 1)], dtype=np.uint64)
         self._reset_tree()
         cfg = self.config
         t0 = time.perf_counter()
         args = (
             int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf,
-            self._iparams, self._fparams, self._op, float(cfg.c), int(cfg.max_depth), self._kind,
+            self._iparams, self._fparams, self._op, *self._ball, float(cfg.c), int(cfg.max_depth), self._kind,
             self._mdp_policy, cand_cells, cand_values, float(cfg.greedy_epsilon),
             self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters, rng,
         )

@@ -1,0 +1,157 @@
+"""The compiled POMCP against the textbook version (naive.py), determinism, the MDP rollout, behaviour."""
+
+from __future__ import annotations
+
+import time
+
+import naive
+import numpy as np
+import pytest
+
+from planner import make_policy
+from planner.belief import DiscreteBelief, uniform_belief
+from planner.config import PomcpConfig, SearchConfig
+from planner.errors import PlannerConfigError
+from planner.mdp import solve_mdp
+from planner.model import AgentState, SearchProblem
+from planner.pomcp import POMCPPlanner
+from planner.pomcp.solver import ball_sum, credited_cells, pack_visited, sensor_ball
+
+
+def _small_problem(seed: int = 0, battery: int = 25, **cfg) -> tuple[SearchProblem, AgentState, DiscreteBelief]:
+    rng = np.random.default_rng(seed)
+    reward = rng.normal(2.0, 3.0, size=(4, 5))
+    p = SearchProblem(reward, (1, 2), SearchConfig(battery_max=battery, r_target=50.0, **cfg))
+    s = p.initial_state()
+    for a in (3, 1, 2):  # fly a little so the visited set and battery are not trivial
+        s = p.transition(s, a)
+    weights = rng.random((4, 5))
+    weights[s.visited] = 0.0
+    return p, s, DiscreteBelief.from_weights(weights)
+
+
+@pytest.mark.parametrize(
+    ("rollout", "op_credit", "extra"),
+    [
+        ("random", "visit", {}),
+        ("greedy", "visit", {"greedy_candidates": 6, "greedy_epsilon": 0.2}),
+        ("greedy", "sensed", {"greedy_candidates": 20, "greedy_epsilon": 0.0}),
+        ("mdp", "visit", {"mdp_target_seed": 3}),
+    ],
+)
+def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
+    p, s, b = _small_problem(z_neg=0.1, z_true=0.7, z_prox=0.1)
+    cfg = PomcpConfig(tree_queries=400, c=7.0, max_depth=9, rollout=rollout, op_credit=op_credit, **extra)
+    planner = POMCPPlanner(p, cfg)
+    info = planner.search(s, b, seed=42)
+    ball = planner._ball
+    credited = credited_cells(s.visited, *ball[:2]) if op_credit == "sensed" else s.visited
+    cand_cells, cand_values = planner._candidates(credited, b.probabilities())
+    ref = naive.naive_pomcp(
+        p, s.robot, s.battery, {tuple(x) for x in np.argwhere(credited)}, b.probabilities(),
+        n_sims=400, c=7.0, max_depth=9, seed=42, kind=rollout, mdp_policy=planner._mdp_policy,
+        cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(), epsilon=cfg.greedy_epsilon,
+        ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
+    )
+    assert info["action_visits"] == [ref["n_ha"].get((a,), 0) for a in range(5)]
+    np.testing.assert_allclose(info["action_values"], [ref["q_ha"].get((a,), 0.0) for a in range(5)], rtol=1e-12)
+    assert info["nodes"] == len(ref["n_h"])
+    assert info["depth"] == ref["depth"]
+    assert info["queries"] == 400
+
+
+def test_same_seed_same_plan_and_seed_matters():
+    p, s, b = _small_problem(seed=1)
+    planner = POMCPPlanner(p, PomcpConfig(tree_queries=300, c=5.0, max_depth=12, rollout="greedy"))
+    a1, i1 = planner.plan(s, b, seed=9)
+    a2, i2 = POMCPPlanner(p, planner.config).plan(s, b, seed=9)  # a fresh planner too
+    a3, i3 = planner.plan(s, b, seed=9)  # the same planner again (tree reset)
+    for info in (i2, i3):
+        assert info["action_visits"] == i1["action_visits"]
+        assert info["action_values"] == i1["action_values"]
+    assert a1 == a2 == a3
+    others = [planner.plan(s, b, seed=k)[1]["action_visits"] for k in range(10, 15)]
+    assert any(o != i1["action_visits"] for o in others)
+
+
+def test_time_budget_stops_early():
+    p, s, b = _small_problem(seed=2, battery=200)
+    planner = POMCPPlanner(p, PomcpConfig(tree_queries=5_000_000, max_time_s=0.02, max_depth=30))
+    planner.plan(s, b, seed=0)  # compile outside the timing
+    t0 = time.perf_counter()
+    _, info = planner.plan(s, b, seed=0)
+    assert time.perf_counter() - t0 < 1.0
+    assert 0 < info["queries"] < 5_000_000
+
+
+def test_follows_a_direction_observation():
+    # flat map, target certainly in the west neighbour (posterior 1): the planner must go west
+    p = SearchProblem(np.zeros((5, 5)), (2, 2))
+    s = p.initial_state()
+    w = np.zeros((5, 5))
+    w[2, 1] = 1.0
+    for rollout in ("random", "greedy"):
+        planner = POMCPPlanner(p, PomcpConfig(tree_queries=200, rollout=rollout, max_depth=10))
+        action, info = planner.plan(s, DiscreteBelief.from_weights(w), seed=3)
+        assert action == 2, (rollout, info)
+        assert info["root_value"] == pytest.approx(-1.0 + 1000.0)
+
+
+def test_prefers_the_rewarding_side():
+    reward = np.zeros((1, 9))
+    reward[0, 6:] = 10.0
+    p = SearchProblem(reward, (0, 4), SearchConfig(battery_max=40, r_target=1.0))
+    for rollout in ("random", "greedy", "mdp"):
+        planner = POMCPPlanner(p, PomcpConfig(tree_queries=2000, c=10.0, rollout=rollout, max_depth=8))
+        action, _ = planner.plan(p.initial_state(), uniform_belief(p), seed=1)
+        assert action == 3, rollout  # east
+
+
+def test_pack_visited_bit_layout():
+    rng = np.random.default_rng(0)
+    v = rng.random((7, 19)) < 0.3
+    words = pack_visited(v)
+    assert words.dtype == np.uint64 and words.shape == ((7 * 19 + 63) // 64,)
+    flat = v.ravel()
+    for i in range(flat.size):
+        assert bool((int(words[i // 64]) >> (i % 64)) & 1) == flat[i]
+
+
+def test_sensor_ball_credit_and_sum():
+    p = SearchProblem(np.zeros((3, 4)), (0, 0), SearchConfig(z_true=0.7, z_prox=0.1, z_neg=0.1))
+    dr, dc, w = sensor_ball(p, "sensed")
+    assert sorted(zip(dr.tolist(), dc.tolist(), strict=True)) == [(-1, 0), (0, -1), (0, 0), (0, 1), (1, 0)]
+    assert w.tolist() == [1.0, 0.9, 0.9, 0.9, 0.9]
+    v = np.arange(12.0).reshape(3, 4)
+    s = ball_sum(v, dr, dc, w)
+    assert s[0, 0] == pytest.approx(0 + 0.9 * (1 + 4))
+    assert s[1, 1] == pytest.approx(5 + 0.9 * (1 + 4 + 6 + 9))
+    vis = np.zeros((3, 4), dtype=bool)
+    vis[2, 3] = True
+    assert np.argwhere(credited_cells(vis, dr, dc)).tolist() == [[1, 3], [2, 2], [2, 3]]
+
+
+def test_mdp_policy_matches_naive_value_iteration():
+    p = SearchProblem(np.zeros((3, 4)), (0, 0), SearchConfig(battery_max=12))
+    target = (2, 3)
+    fast = solve_mdp(p, target)
+    policy, values = naive.naive_mdp_policy(p, target)
+    assert fast.shape == policy.shape == (13, 12)
+    np.testing.assert_array_equal(fast, policy)
+    # a hand-worked value: at battery 12 from (0, 0) the target is 5 steps away
+    g = p.config.discount
+    assert values[12, 0] == pytest.approx(sum(-g**k for k in range(4)) + g**4 * 999.0)
+    # and with too little battery to come back it only waits (stay, value -1 per step)
+    assert fast[4, p.flat((1, 1))] == 4 or values[4, p.flat((1, 1))] <= 0
+
+
+def test_make_policy_pomcp_and_errors():
+    p, s, b = _small_problem()
+    pol = make_policy("pomcp", p, overrides={"tree_queries": 50})
+    assert isinstance(pol, POMCPPlanner) and pol.config.tree_queries == 50
+    action, info = pol.plan(s, b, seed=0)
+    assert 0 <= action < 5 and set(info) >= {"queries", "action_visits", "action_values", "depth", "plan_ms"}
+    with pytest.raises(PlannerConfigError, match=r"^name:"):
+        make_policy("astar", p)
+    with pytest.raises(PlannerConfigError, match=r"^belief:"):
+        pol.plan(s, DiscreteBelief.from_weights(np.ones((2, 2))), seed=0)
