@@ -52,6 +52,7 @@ from missionlog.schemas import (
 )
 from missionlog.schemas.base import LogModel
 from planner import make_updater
+from planner.belief import BeliefImpossibleError
 from planner.config import PlannerSettings
 from planner.errors import PlannerConfigError
 from planner.model import AgentState, SearchProblem
@@ -378,8 +379,14 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
                                                      [obs_msg.robot_row, obs_msg.robot_col], "not one move away"))
                 report.steps = t
                 return report
-        adv = advance(problem, updater, state, belief, moved, obs_msg.observation,
-                      mission_seed=start.seed, step=t)
+        try:
+            adv = advance(problem, updater, state, belief, moved, obs_msg.observation,
+                          mission_seed=start.seed, step=t)
+        except BeliefImpossibleError as exc:  # an observation the replayed belief rules out
+            report.divergences.append(Divergence(t, topics.UAS_OBSERVATION, "observation", obs_msg.observation,
+                                                 f"impossible under the replayed belief ({one_line(exc)})"))
+            report.steps = t
+            return report
         divs = compare_messages(obs_msg, observation_message(sc, t, adv), step=t, topic=topics.UAS_OBSERVATION)
         bel = rec.beliefs.get(t)
         if bel is not None:

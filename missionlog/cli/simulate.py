@@ -9,6 +9,7 @@ from typing import Any
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput, read_inputs_file
+from missionlog.live import StopFlag, stop_on_signals
 from missionlog.mission import MissionResult, TimedInputs, make_spec, record_mission
 from missionlog.scenario import load_scenario
 from planner import POLICY_NAMES
@@ -79,7 +80,10 @@ def run(args: argparse.Namespace) -> int:
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     timed = read_inputs_file(args.inputs_file) if args.inputs_file else []
-    result = record_mission(spec, args.output, inputs=TimedInputs(timed, "inputs-file"), on_input=report_input)
+    stop = StopFlag()
+    with stop_on_signals(stop):  # Ctrl-C / SIGTERM: finish the step in flight, log "interrupted", close the file
+        result = record_mission(spec, args.output, inputs=TimedInputs(timed, "inputs-file"), stop=stop,
+                                on_input=report_input)
     if args.json:
         print_json(result.summary())
     else:

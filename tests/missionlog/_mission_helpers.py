@@ -11,7 +11,7 @@ from pathlib import Path
 
 from missionlog.log import MissionWriter, iter_mission
 from missionlog.log.envelope import Envelope
-from missionlog.mission import MissionSpec, make_spec
+from missionlog.mission import MissionSpec, make_spec, run_mission
 from missionlog.scenario import Scenario, load_scenario
 from missionlog.schemas import MissionStart
 
@@ -35,6 +35,16 @@ def spec(planner: str = "pomcp", *, steps: int = 30, seed: int = 0, rescuer: int
     overrides.update(extra or {})
     return make_spec(walker(), planner=planner, start=start, rescuer=rescuer, seed=seed, overrides=overrides,
                      **kwargs)
+
+
+@cache
+def long_lawnmower_seed() -> int:
+    """The first seed whose lawnmower mission from ``south`` (rescuer 1, battery 3000) flies all 1000 steps."""
+    for seed in range(20):
+        s = spec("lawnmower", steps=1000, seed=seed, start="south", extra={"battery_max": 3000})
+        if run_mission(s).steps == 1000:
+            return seed
+    raise AssertionError("no seed in 0..19 gives a 1000-step mission")
 
 
 def cli(*args: str, stdin: str | None = None, timeout: float = 120) -> subprocess.CompletedProcess:

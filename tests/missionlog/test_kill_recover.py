@@ -11,25 +11,15 @@ import time
 
 import numpy as np
 import pytest
-from _mission_helpers import ROOT, cli, messages, spec
+from _mission_helpers import ROOT, cli, long_lawnmower_seed, messages
 
 from missionlog import topics
-from missionlog.mission import run_mission
 from missionlog.schemas import PlannerStep
 
 BASE = ["simulate", "--rescuer", "1", "--start", "south", "--planner", "lawnmower",
         "--set", "max_steps=1000", "--set", "battery_max=3000"]
 STEP_TOPICS = (topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.UAS_LOCATION,
                topics.PLANNER_BELIEF_GRID)
-
-
-def _long_seed() -> int:
-    """The first seed whose mission flies all 1000 steps (so that there is time to kill it)."""
-    for seed in range(20):
-        s = spec("lawnmower", steps=1000, seed=seed, start="south", extra={"battery_max": 3000})
-        if run_mission(s).steps == 1000:
-            return seed
-    raise AssertionError("no seed in 0..19 gives a 1000-step mission")
 
 
 def _kill_during_recording(args: list[str], out, kill_at_bytes: int) -> None:
@@ -56,7 +46,7 @@ def _kill_during_recording(args: list[str], out, kill_at_bytes: int) -> None:
 @pytest.fixture(scope="module")
 def full_run(tmp_path_factory):
     """The mission's arguments, its full recording's messages and size (recordings are deterministic)."""
-    args = [*BASE, "--seed", str(_long_seed())]
+    args = [*BASE, "--seed", str(long_lawnmower_seed())]
     out = tmp_path_factory.mktemp("full") / "full.mcap"
     done = cli(*args, "-o", str(out))
     assert done.returncode == 0, done.stderr

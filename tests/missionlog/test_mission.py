@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
-from _mission_helpers import messages, spec, walker
+from _mission_helpers import ROOT, long_lawnmower_seed, messages, spec, walker
 
 from fusion import fuse, load_rescuer_inputs
 from missionlog import topics
@@ -257,3 +261,28 @@ def test_cli_simulate_smoke_and_bad_flags(tmp_path, capsys):
                "-o", str(tmp_path / "x.mcap")])
     assert rc == 2 and "--inputs-file" in capsys.readouterr().err
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_simulate_ends_cleanly_on_sigterm(tmp_path):
+    out = tmp_path / "term.mcap"
+    part = out.with_name(out.name + ".part")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "missionlog", "simulate", "--rescuer", "1", "--start", "south", "--planner",
+         "lawnmower", "--seed", str(long_lawnmower_seed()), "--set", "max_steps=1000", "--set", "battery_max=3000",
+         "-o", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while (not part.exists() or part.stat().st_size < 100_000) and proc.poll() is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.002)
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    envs = messages(out)  # finished and indexed
+    oc = envs[-1].message
+    assert isinstance(oc, MissionOutcome) and oc.reason == "interrupted" and 0 < oc.steps < 1000
+    assert "interrupted" in stdout

@@ -191,3 +191,25 @@ def test_a_recording_with_timing_replays_identically(tmp_path):
     record_mission(spec("pomcp", steps=10, seed=3, record_timing=True), out)
     assert any(e.topic == topics.TIMING for e in messages(out))
     assert replay(out).identical
+
+
+def test_an_observation_the_belief_rules_out_is_a_divergence_not_a_crash(tmp_path):
+    src = tmp_path / "lawn.mcap"
+    record_mission(spec("lawnmower", steps=300, seed=0, extra={"battery_max": 3000}), src)
+    obs = [e.message for e in messages(src) if e.topic == topics.UAS_OBSERVATION]
+    start = messages(src)[0].message
+    seen = {(start.start_row, start.start_col)}
+    revisit = None
+    for msg in obs:
+        cell = (msg.robot_row, msg.robot_col)
+        if cell in seen and msg.observation == 0:
+            revisit = msg.step
+            break
+        seen.add(cell)
+    assert revisit is not None, "the lawnmower never flies over a searched cell again"
+    bad = rewrite(src, tmp_path / "bad.mcap", _edit(topics.UAS_OBSERVATION, revisit, lambda m: m.model_copy(
+        update={"observation": 1, "observation_name": "found"})))
+    report = replay(bad)
+    d = report.divergences[0]
+    assert (d.step, d.topic, d.field) == (revisit, topics.UAS_OBSERVATION, "observation")
+    assert "impossible" in d.replayed
