@@ -24,7 +24,7 @@ from typing import IO, Any
 
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput, parse_line
-from missionlog.mission import MissionResult, MissionSpec, record_mission
+from missionlog.mission import InputObserver, MissionResult, MissionSpec, record_mission
 
 
 class LineFeed:
@@ -158,7 +158,7 @@ class LiveInputs:
 
 
 def run_live(spec: MissionSpec, output: str | Path, *, stream: IO[str] | None = None,
-             on_input: Any = None, stop: StopFlag | None = None) -> MissionResult:
+             on_input: InputObserver | None = None, stop: StopFlag | None = None) -> MissionResult:
     """Fly ``spec`` in real time (``spec.step_seconds`` a step), reading inputs from ``stream`` (stdin).
 
     SIGINT/SIGTERM (or ``stop``) end the mission after the step in flight with the outcome

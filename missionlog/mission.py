@@ -37,6 +37,7 @@ from missionlog.log import MissionWriter
 from missionlog.scenario import Scenario
 from missionlog.schemas import (
     FusionMap,
+    GeoJSON,
     Grid2D,
     GridInfo,
     MissionOutcome,
@@ -435,7 +436,7 @@ def belief_message(step: int, belief: Belief, prior: np.ndarray, visited: np.nda
     return PlannerBelief(step=step, probabilities=Grid2D.from_numpy(p), entropy_nats=entropy, searched_mass=searched)
 
 
-def geojson_message(scenario: Scenario, rev: MapRevision):  # -> GeoJSON
+def geojson_message(scenario: Scenario, rev: MapRevision) -> GeoJSON:
     """The operator's sketches and waypoints of a revision as a GeoJSON FeatureCollection (lon/lat)."""
     feats = []
     res = rev.result
@@ -491,7 +492,15 @@ class TimedInputs:
 
 
 class StopCheck(Protocol):
+    """Anything that says whether the mission must stop (``live.StopFlag``, ``threading.Event``)."""
+
     def is_set(self) -> bool: ...
+
+
+class InputObserver(Protocol):
+    """Told of every operator input as it is logged (the CLI prints the rejected ones)."""
+
+    def __call__(self, *, index: int, item: TimedInput, accepted: bool, reason: str | None) -> None: ...
 
 
 # --------------------------------------------------------------------------------------------
@@ -649,13 +658,13 @@ def run_mission(
     writer: MissionWriter | None = None,
     inputs: InputSource | None = None,
     stop: StopCheck | None = None,
-    on_input: Any = None,
+    on_input: InputObserver | None = None,
 ) -> MissionResult:
     """Fly one mission of ``spec``, logging to ``writer`` (None: no recording); see the module docstring.
 
     ``inputs`` yields the operator inputs arriving during each step; ``stop.is_set()`` ends the
     mission after the step in flight (outcome "interrupted"); ``on_input(msg_fields)`` is told of
-    every input as it is logged (the CLI prints rejections).
+    every input as it is logged (the CLI prints rejections). Returns how the mission ended.
     """
     scenario = spec.scenario
     settings = spec.settings
@@ -762,9 +771,6 @@ def run_mission(
         if stop is not None and stop.is_set():
             reason = "interrupted"
             break
-    else:
-        if limit == 0 and stop is not None and stop.is_set():
-            reason = "interrupted"
 
     # Inputs that came too late are logged as rejected: nothing is lost.
     end_step = max(steps - 1, 0)
@@ -794,7 +800,7 @@ def run_mission(
 
 
 def record_mission(spec: MissionSpec, output: str | Path, *, inputs: InputSource | None = None,
-                   stop: StopCheck | None = None, on_input: Any = None) -> MissionResult:
+                   stop: StopCheck | None = None, on_input: InputObserver | None = None) -> MissionResult:
     """Run ``spec`` recording to ``output`` (written as ``output.part``, renamed on a clean finish)."""
     out = Path(output)
     if out.suffix != ".mcap":
