@@ -1,9 +1,11 @@
 """Bench suite ``mission``: what recording costs a mission, and how fast missions and replays run.
 
 The mission is a realistic one: Walker Ranch, rescuer 1, launch point ``north``, POMCP with the
-``default`` preset, seed 0, cut to 120 steps (40 with ``quick``) so that the bench stays short.
-It runs alternately with and without recording (the same mission, so the same decisions); the
-ratio of the medians is ``recording_overhead_ratio`` (issue 4: must be < 1.10).
+``default`` preset, seed 0, cut to 160 steps (40 with ``quick``) so that the bench stays short.
+It runs in back-to-back pairs with and without recording (the same mission, so the same
+decisions); ``recording_overhead_ratio`` is the median of the pairs' ratios (issue 4: must be
+< 1.10), ``recording_overhead_ratio_of_medians`` the ratio of the two medians (more exposed to
+load from other processes on the machine).
 """
 
 from __future__ import annotations
@@ -32,29 +34,41 @@ def _timed(fn: Callable[[], object]) -> float:
 
 
 def run(quick: bool) -> dict[str, float]:
-    """``recording_overhead_ratio``, ``mission_steps_per_s`` (POMCP default), lawnmower and replay rates."""
-    steps = 40 if quick else 120
-    repeats = 3 if quick else 7
+    """``recording_overhead_ratio`` (< 1.10), ``mission_steps_per_s`` (POMCP default), lawnmower and replay rates."""
+    steps = 40 if quick else 160
+    pairs = 3 if quick else 7
     spec = _spec("pomcp", steps)
     lawn = _spec("lawnmower", 1000)
     with tempfile.TemporaryDirectory(prefix="missionlog-bench-") as tmp:
         out = Path(tmp) / "bench.mcap"
         run_mission(spec)  # warm-up: numba compilation, caches
         record_mission(spec, out)
-        bare, recorded = [], []
-        for _ in range(repeats):  # alternate, so that drifts in machine load hit both alike
-            bare.append(_timed(lambda: run_mission(spec)))
-            recorded.append(_timed(lambda: record_mission(spec, out)))
+        bare, recorded, ratios = [], [], []
+        for i in range(pairs):
+            # Pairs run back to back, in alternating order, so that the machine's load (2 shared
+            # cores) hits both runs of a pair alike; the figure is the median of the pair ratios.
+            first_bare = i % 2 == 0
+            if first_bare:
+                b = _timed(lambda: run_mission(spec))
+                r = _timed(lambda: record_mission(spec, out))
+            else:
+                r = _timed(lambda: record_mission(spec, out))
+                b = _timed(lambda: run_mission(spec))
+            bare.append(b)
+            recorded.append(r)
+            ratios.append(r / b)
         n = run_mission(spec).steps
-        replay_s = statistics.median(_timed(lambda: replay(out)) for _ in range(max(1, repeats // 2)))
+        few = max(1, pairs // 2)
+        replay_s = statistics.median(_timed(lambda: replay(out)) for _ in range(few))
         lawn_out = Path(tmp) / "lawn.mcap"
         lawn_steps = record_mission(lawn, lawn_out).steps
-        lawn_bare = statistics.median(_timed(lambda: run_mission(lawn)) for _ in range(max(1, repeats // 2)))
-        lawn_rec = statistics.median(_timed(lambda: record_mission(lawn, lawn_out)) for _ in range(max(1, repeats // 2)))
-        lawn_replay = statistics.median(_timed(lambda: replay(lawn_out)) for _ in range(max(1, repeats // 2)))
+        lawn_bare = statistics.median(_timed(lambda: run_mission(lawn)) for _ in range(few))
+        lawn_rec = statistics.median(_timed(lambda: record_mission(lawn, lawn_out)) for _ in range(few))
+        lawn_replay = statistics.median(_timed(lambda: replay(lawn_out)) for _ in range(few))
     b, r = statistics.median(bare), statistics.median(recorded)
     return {
-        "recording_overhead_ratio": r / b,
+        "recording_overhead_ratio": statistics.median(ratios),
+        "recording_overhead_ratio_of_medians": r / b,
         "mission_steps_per_s": n / b,
         "mission_recorded_steps_per_s": n / r,
         "replay_steps_per_s": n / replay_s,
