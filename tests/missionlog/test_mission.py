@@ -211,9 +211,28 @@ def test_record_timing_only_adds_the_timing_topic(tmp_path):
     assert sum(1 for e in messages(b) if e.topic == topics.TIMING) >= 12
 
 
-def test_a_mission_without_rescuer_inputs_flies_on_an_empty_map():
-    result = run_mission(spec("greedy", steps=10, rescuer=None))
-    assert result.map_revisions == 1 and result.steps >= 1
+def test_a_mission_without_rescuer_inputs_starts_on_an_empty_map(tmp_path):
+    out = tmp_path / "empty.mcap"
+    lines = ['{"at_step": 2, "kind": "priority", "name": "trails"}']
+    result = record_mission(spec("lawnmower", steps=10, rescuer=None), out, inputs=TimedInputs(parse_lines(lines)))
+    assert result.map_revisions == 2 and result.steps == 10
+    maps = [e.message for e in messages(out) if isinstance(e.message, FusionMap)]
+    assert maps[0].input_indices == [] and not maps[0].reward_mean.to_numpy().any()
+    sc = walker()
+    want = fuse([_parse({"kind": "priority", "name": "trails"})], sc.grid, sc.layer_distances_m)
+    np.testing.assert_array_equal(maps[1].reward_mean.to_numpy(), want.reward_mean.astype(np.float32))
+    assert maps[1].input_indices == [0] and maps[1].applies_from_step == 3
+
+
+def test_geographic_features_only(tmp_path):
+    out = tmp_path / "geo.mcap"
+    record_mission(spec("lawnmower", steps=5, features="geographic"), out)
+    start = messages(out)[0].message
+    assert start.fusion_features == "geographic"
+    fm = next(e.message for e in messages(out) if isinstance(e.message, FusionMap))
+    reward, res = _shipped_reward("geographic")
+    np.testing.assert_array_equal(fm.reward_mean.to_numpy(), reward.astype(np.float32))
+    assert fm.feature_names == list(res.feature_names) == walker().layers
 
 
 def test_stop_ends_the_mission_as_interrupted(tmp_path):
