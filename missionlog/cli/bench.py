@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from missionlog.bench import SUITES, available_suites, run_suites
-from missionlog.cli._common import add_json_arg, print_json, parse_name_list
+from missionlog.cli._common import add_json_arg, parse_name_list, print_json
 from missionlog.errors import InputError
 
 
