@@ -13,7 +13,7 @@ source (the sha256 of the source file) and the comparison summary is returned.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -156,8 +156,8 @@ def replan(source: str | Path, output: str | Path, *, planner: str | None = None
         initial_inputs=tuple(dict(m.raw_input) for m in rec.inputs if m.source == "rescuer-file"),
     )
     if truth is not None:
-        spec = MissionSpec(**{**spec.__dict__, "target": (truth.target_row, truth.target_col),
-                              "target_drawn_from": f"source:{truth.drawn_from}", "target_seed": truth.target_seed})
+        spec = replace(spec, target=(truth.target_row, truth.target_col),
+                       target_drawn_from=f"source:{truth.drawn_from}", target_seed=truth.target_seed)
         items, kind = timed_inputs_of(rec)
         result = record_mission(spec, out, inputs=TimedInputs(items, kind))  # type: ignore[arg-type]
         return ReplanReport(source=src, source_hash=digest, output=out, mode="resimulated",
@@ -189,8 +189,7 @@ def _counterfactual(rec: LoggedMission, sc: Scenario, spec: MissionSpec, out: Pa
     first_disagreement: int | None = None
     counts = [0] * 5
     disc, discounted, undiscounted, found = 1.0, 0.0, 0.0, False
-    cf_spec = MissionSpec(**{**spec.__dict__, "mode": "replan"})
-    start_msg = mission_start_message(cf_spec)
+    start_msg = mission_start_message(spec)
     start_msg = start_msg.model_copy(update={"settings": {
         **start_msg.settings, "replan": COUNTERFACTUAL, "source_planner": start.planner,
         "source_planner_config": source_settings.model_dump(mode="json")}})
