@@ -74,6 +74,9 @@ class PomcpConfig(_Frozen):
         description="planner's operator reward: on visiting a cell (the POMDP's) or on first "
         "sensing it (visited or within d_obs; neighbours weighted by 1 - z_neg)",
     )
+    op_clip_negative: bool = Field(
+        False, description="planner's operator reward ignores negative values (max(r, 0))"
+    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )

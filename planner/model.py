@@ -177,30 +177,30 @@ class SearchProblem:
         return (target is not None and state.robot == tuple(target)) or self.battery_terminal(state)
 
     # --- sensor -------------------------------------------------------------------------------
-    def observation_probabilities(self, robot: tuple[int, int], target: tuple[int, int]) -> np.ndarray:
-        """P(obs | robot, target) as a (6,) vector (sums to 1)."""
-        lik = self._likelihood_table(robot)
-        return lik[:, int(target[0]), int(target[1])].copy()
-
-    def observation_likelihood(self, robot: tuple[int, int], obs: int) -> np.ndarray:
-        """P(obs | robot, target) for every target cell, as (rows, cols) float64."""
-        if not 0 <= int(obs) < N_OBS:
-            raise PlannerConfigError(f"obs: must be 0..5, got {obs!r}")
-        return self._likelihood_table(robot)[int(obs)]
-
     def _likelihood_table(self, robot: tuple[int, int]) -> np.ndarray:
         """(6, rows, cols): P(obs | robot, target) for every obs and target cell."""
-        cfg = self.config
         rows, cols = self.shape
-        rr, cc = np.indices((rows, cols))
-        dr = rr - int(robot[0])
-        dc = cc - int(robot[1])
-        m = np.abs(dr) + np.abs(dc)
         table = np.zeros((N_OBS, rows, cols), dtype=np.float64)
+        table[Obs.NONE] = 1.0
+        d = self.config.d_obs
+        r0, c0 = int(robot[0]), int(robot[1])
+        rlo, rhi = max(0, r0 - d), min(rows, r0 + d + 1)
+        clo, chi = max(0, c0 - d), min(cols, c0 + d + 1)
+        # only the window of cells within d_obs differs from "none with probability 1"
+        table[:, rlo:rhi, clo:chi] = self._window_table(r0 - rlo, c0 - clo, rhi - rlo, chi - clo)
+        return table
+
+    def _window_table(self, r0: int, c0: int, h: int, w: int) -> np.ndarray:
+        """(6, h, w) sensor table of a window with the robot at (r0, c0) inside it."""
+        cfg = self.config
+        rr, cc = np.indices((h, w))
+        dr = rr - r0
+        dc = cc - c0
+        m = np.abs(dr) + np.abs(dc)
+        table = np.zeros((N_OBS, h, w), dtype=np.float64)
         same = m == 0
         near = (m > 0) & (m <= cfg.d_obs)
-        far = m > cfg.d_obs
-        table[Obs.NONE][far] = 1.0
+        table[Obs.NONE][m > cfg.d_obs] = 1.0
         table[Obs.FOUND][same] = 1.0
         table[Obs.NONE][near] = cfg.z_neg
         vert = np.abs(dr) > np.abs(dc)
@@ -222,6 +222,22 @@ class SearchProblem:
         table[Obs.NORTH] += w_horiz * cfg.z_prox
         table[Obs.SOUTH] += w_horiz * cfg.z_prox
         return table
+
+    def observation_probabilities(self, robot: tuple[int, int], target: tuple[int, int]) -> np.ndarray:
+        """P(obs | robot, target) as a (6,) vector (sums to 1)."""
+        d = self.config.d_obs
+        dr, dc = int(target[0]) - int(robot[0]), int(target[1]) - int(robot[1])
+        if abs(dr) + abs(dc) > d:
+            out = np.zeros(N_OBS)
+            out[Obs.NONE] = 1.0
+            return out
+        return self._window_table(d, d, 2 * d + 1, 2 * d + 1)[:, d + dr, d + dc].copy()
+
+    def observation_likelihood(self, robot: tuple[int, int], obs: int) -> np.ndarray:
+        """P(obs | robot, target) for every target cell, as (rows, cols) float64."""
+        if not 0 <= int(obs) < N_OBS:
+            raise PlannerConfigError(f"obs: must be 0..5, got {obs!r}")
+        return self._likelihood_table(robot)[int(obs)]
 
     def sample_observation(self, robot: tuple[int, int], target: tuple[int, int], rng: np.random.Generator) -> int:
         """Draw an observation from the sensor model."""

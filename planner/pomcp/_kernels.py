@@ -196,6 +196,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                 if goal < 0:
                     best = -1.0
                     for k in range(n_cand):
+                        if cand_values[k] <= best:
+                            break  # sorted by value: no later candidate can score higher
                         ci = cand_cells[k]
                         if (vbuf[ci >> 6] >> np.uint64(ci & 63)) & np.uint64(1):
                             continue

@@ -103,7 +103,8 @@ class POMCPPlanner:
         if not isinstance(self.config, PomcpConfig):
             raise PlannerConfigError(f"config: must be a PomcpConfig, got {type(config).__name__}")
         self._iparams, self._fparams = problem_params(problem)
-        self._op = np.ascontiguousarray(problem.op_reward.ravel(), dtype=np.float64)
+        op = problem.op_reward.ravel()
+        self._op = np.ascontiguousarray(np.maximum(op, 0.0) if self.config.op_clip_negative else op, dtype=np.float64)
         self._op_pos = np.maximum(self._op, 0.0)
         self._kind = _ROLLOUT_KINDS[self.config.rollout]
         self._ball = sensor_ball(problem, self.config.op_credit)
@@ -131,7 +132,7 @@ class POMCPPlanner:
         self._counters[_kernels.C_NODES] = 1  # the root
 
     def _candidates(self, credited: np.ndarray, probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Greedy-rollout goals: the best uncredited cells by operator reward + r_target x posterior."""
+        """Greedy-rollout goals, best first: the cells of highest uncredited ball reward + r_target x posterior."""
         if self._kind != _kernels.ROLLOUT_GREEDY:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
         # what entering each cell would credit (the ball's uncredited reward) plus its target mass
@@ -139,7 +140,8 @@ class POMCPPlanner:
         value = ball_sum(gain, *self._ball).ravel()
         k = min(self.config.greedy_candidates, value.size)
         idx = np.argpartition(-value, k - 1)[:k] if k < value.size else np.arange(value.size)
-        idx = np.sort(idx[value[idx] > 0]).astype(np.int64)
+        idx = idx[value[idx] > 0]
+        idx = idx[np.lexsort((idx, -value[idx]))].astype(np.int64)  # best first, ties by cell
         return np.ascontiguousarray(idx), np.ascontiguousarray(value[idx])
 
     def search(self, state: AgentState, belief: object, *, seed: int) -> dict[str, Any]:

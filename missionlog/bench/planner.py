@@ -1,0 +1,101 @@
+"""Planner speed: POMCP simulations per second, one planning step, the belief update; ratio to naive POMCP.
+
+Setting (issue 3): Walker Ranch, rescuer 1's fused map, north start, uniform belief, one core.
+``pomcp_sims_per_s`` runs random rollouts at depth 20 (the paper's solver settings, with a query
+budget instead of the 0.2 s cap); ``pomcp_step_ms`` is one step of the ``default`` preset. The
+same-run baseline is the textbook pure-Python POMCP of ``tests/planner/naive.py`` (drawing the
+same random numbers) on the same problem, when the test tree is present.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from functools import lru_cache
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+from missionlog.bench import median_time_s
+from missionlog.scenario import load_scenario
+from planner import make_policy, make_problem, make_updater
+from planner.belief import uniform_belief
+from planner.config import PomcpConfig
+from planner.model import SearchProblem
+from planner.pomcp import POMCPPlanner
+
+SIM_QUERIES = 20_000
+NAIVE_QUERIES = 200
+
+
+@lru_cache(maxsize=1)
+def _reward_map() -> tuple[np.ndarray, tuple[int, int]]:
+    """Rescuer 1's fused reward map on Walker Ranch and the north start."""
+    from fusion import fuse
+    from fusion.inputs import load_rescuer_inputs
+
+    sc = load_scenario("walker-ranch")
+    result = fuse(load_rescuer_inputs(sc.load_rescuer(1)), sc.grid, sc.layer_distances_m)
+    return np.asarray(result.reward_mean, dtype=np.float64), sc.start("north")
+
+
+def _naive_module() -> ModuleType | None:
+    """tests/planner/naive.py of this checkout, or None when the tests are not shipped."""
+    path = Path(__file__).resolve().parents[2] / "tests" / "planner" / "naive.py"
+    if not path.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location("_missionlog_bench_naive", path)
+    if spec is None or spec.loader is None:
+        return None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def run(quick: bool = False) -> dict[str, float]:
+    """The planner's speed figures (medians of warm runs)."""
+    repeats = 3 if quick else 7
+    reward, start = _reward_map()
+    problem = make_problem(reward, start, preset="paper")
+    state = problem.initial_state()
+    belief = uniform_belief(problem)
+    queries = SIM_QUERIES // 4 if quick else SIM_QUERIES
+    cfg = PomcpConfig(tree_queries=queries, max_time_s=0.0, c=5.0, max_depth=20, rollout="random")
+    planner = POMCPPlanner(problem, cfg)
+    seeds = iter(range(10**6))
+    t_sims = median_time_s(lambda: planner.plan(state, belief, seed=next(seeds)), repeats=repeats)
+    out: dict[str, float] = {"pomcp_sims_per_s": queries / t_sims}
+
+    dproblem = make_problem(reward, start, preset="default")
+    dpolicy = make_policy("pomcp", dproblem, preset="default")
+    dstate = dproblem.initial_state()
+    dbelief = make_updater("default").initial(dproblem)
+    out["pomcp_step_ms"] = 1e3 * median_time_s(lambda: dpolicy.plan(dstate, dbelief, seed=next(seeds)), repeats=repeats)
+
+    updater = make_updater("default")
+    b0 = updater.initial(dproblem)
+    s1 = dproblem.transition(dstate, 1)
+    out["bayes_update_ms"] = 1e3 * median_time_s(lambda: updater.update(b0, s1, 1, 0, seed=0), repeats=repeats)
+    pf = make_updater("paper")
+    p0 = pf.initial(problem)
+    out["particle_update_ms"] = 1e3 * median_time_s(lambda: pf.update(p0, s1, 1, 0, seed=0), repeats=repeats)
+
+    naive = _naive_module()
+    if naive is not None:
+        out.update(_naive_ratio(naive, problem, out["pomcp_sims_per_s"], quick=quick))
+    return out
+
+
+def _naive_ratio(naive: ModuleType, problem: SearchProblem, fast_sims_per_s: float, *, quick: bool) -> dict[str, float]:
+    """Pure-Python POMCP on the same problem and settings: its sims/s and the compiled one's speed-up."""
+    s = problem.initial_state()
+    visited = {tuple(x) for x in np.argwhere(s.visited).tolist()}
+    probs = uniform_belief(problem).probabilities()
+    n = NAIVE_QUERIES // 4 if quick else NAIVE_QUERIES
+    t = median_time_s(
+        lambda: naive.naive_pomcp(problem, s.robot, s.battery, visited, probs, n_sims=n, c=5.0, max_depth=20, seed=1),
+        repeats=1 if quick else 3,
+        warmup=0,
+    )
+    naive_rate = n / t
+    return {"pomcp_naive_sims_per_s": naive_rate, "pomcp_speedup_vs_naive": fast_sims_per_s / naive_rate}
