@@ -50,6 +50,8 @@ from missionlog.schemas import (
     UasObservation,
 )
 from missionlog.schemas.foxglove import (
+    FoxgloveGrid,
+    LocationFix,
     geojson,
     grid_message,
     location_fix,
@@ -454,6 +456,28 @@ def geojson_message(scenario: Scenario, rev: MapRevision) -> GeoJSON:
     return geojson(feats)
 
 
+def step_views(scenario: Scenario, obs: UasObservation, belief: PlannerBelief, time_ns: int
+               ) -> tuple[LocationFix, FoxgloveGrid]:
+    """The Foxglove views of a step: the UAS position and the belief as a grid, stamped ``time_ns``."""
+    g = scenario.grid
+    fix = location_fix(log_time_ns=time_ns, lat_deg=obs.lat_deg, lon_deg=obs.lon_deg)
+    grid = grid_message(belief.probabilities.to_numpy(), log_time_ns=time_ns, cell_size_m=g.cell_size_m,
+                        row_0_is=g.row_0_is)
+    return fix, grid
+
+
+def revision_views(scenario: Scenario, rev: MapRevision, time_ns: int) -> tuple[FoxgloveGrid, GeoJSON]:
+    """The Foxglove views of a map revision: the reward as a grid, sketches and waypoints as GeoJSON."""
+    g = scenario.grid
+    grid = grid_message(rev.reward, log_time_ns=time_ns, cell_size_m=g.cell_size_m, row_0_is=g.row_0_is)
+    return grid, geojson_message(scenario, rev)
+
+
+def step_time_ns(start_ns: int, step_seconds: float, step: int) -> int:
+    """Mission-clock time of ``step`` (as ``MissionWriter.step_time_ns`` computes it)."""
+    return int(start_ns) + round(step * (step_seconds * 1e9))
+
+
 # --------------------------------------------------------------------------------------------
 # Inputs that arrive during the mission
 # --------------------------------------------------------------------------------------------
@@ -550,10 +574,9 @@ class Recorder:
             return
         msg = fusion_map_message(rev)
         self._w(topics.FUSION_MAP, msg, step)
-        self._w(topics.FUSION_REWARD_GRID, grid_message(rev.reward, log_time_ns=self.writer.step_time_ns(step),
-                                                        cell_size_m=self.scenario.grid.cell_size_m,
-                                                        row_0_is=self.scenario.grid.row_0_is), step)
-        self._w(topics.OPERATOR_GEOJSON, geojson_message(self.scenario, rev), step)
+        grid, geo = revision_views(self.scenario, rev, self.writer.step_time_ns(step))
+        self._w(topics.FUSION_REWARD_GRID, grid, step)
+        self._w(topics.OPERATOR_GEOJSON, geo, step)
         if self.record_timing and fusion_ms is not None:
             self._w(topics.TIMING, Timing(step=step, fusion_ms=max(0.0, fusion_ms)), step)
 
@@ -567,11 +590,9 @@ class Recorder:
         self._w(topics.UAS_OBSERVATION, obs_msg, t)
         bel = belief_message(t, adv.belief, prior, adv.state.visited)
         self._w(topics.PLANNER_BELIEF, bel, t)
-        now = self.writer.step_time_ns(t)
-        self._w(topics.UAS_LOCATION, location_fix(log_time_ns=now, lat_deg=obs_msg.lat_deg, lon_deg=obs_msg.lon_deg), t)
-        self._w(topics.PLANNER_BELIEF_GRID, grid_message(bel.probabilities.to_numpy(), log_time_ns=now,
-                                                         cell_size_m=self.scenario.grid.cell_size_m,
-                                                         row_0_is=self.scenario.grid.row_0_is), t)
+        fix, grid = step_views(self.scenario, obs_msg, bel, self.writer.step_time_ns(t))
+        self._w(topics.UAS_LOCATION, fix, t)
+        self._w(topics.PLANNER_BELIEF_GRID, grid, t)
         if self.record_timing and timing is not None:
             self._w(topics.TIMING, Timing(step=t, plan_ms=timing["plan_ms"], update_ms=timing["update_ms"],
                                           write_ms=timing.get("write_ms"), step_ms=timing.get("step_ms")), t)

@@ -38,11 +38,17 @@ from missionlog.mission import (
     judge_logged_input,
     observation_message,
     planner_step_message,
+    revision_views,
+    step_time_ns,
+    step_views,
 )
 from missionlog.scenario import Scenario, load_scenario
 from missionlog.schemas import (
+    FoxgloveGrid,
     FusionMap,
+    GeoJSON,
     Grid2D,
+    LocationFix,
     MissionOutcome,
     MissionStart,
     OperatorInputMsg,
@@ -69,6 +75,10 @@ REPLAY_TOPICS: tuple[str, ...] = (
     topics.UAS_OBSERVATION,
     topics.PLANNER_BELIEF,
     topics.MISSION_OUTCOME,
+    topics.UAS_LOCATION,
+    topics.PLANNER_BELIEF_GRID,
+    topics.FUSION_REWARD_GRID,
+    topics.OPERATOR_GEOJSON,
 )
 
 
@@ -84,6 +94,12 @@ class LoggedMission:
     observations: dict[int, UasObservation] = field(default_factory=dict)
     beliefs: dict[int, PlannerBelief] = field(default_factory=dict)
     outcome: MissionOutcome | None = None
+    # Foxglove views, in logging order: one location and belief grid a step, one reward grid and
+    # GeoJSON a revision (absent from recordings that were written without them).
+    locations: list[LocationFix] = field(default_factory=list)
+    belief_grids: list[FoxgloveGrid] = field(default_factory=list)
+    reward_grids: list[FoxgloveGrid] = field(default_factory=list)
+    geojsons: list[GeoJSON] = field(default_factory=list)
 
     @property
     def n_steps(self) -> int:
@@ -120,6 +136,12 @@ def load_recording(path: str | Path, *, allow_incomplete: bool = False) -> Logge
             rec.beliefs[msg.step] = msg
         elif isinstance(msg, MissionOutcome):
             rec.outcome = msg
+        elif isinstance(msg, LocationFix):
+            rec.locations.append(msg)
+        elif isinstance(msg, GeoJSON):
+            rec.geojsons.append(msg)
+        elif isinstance(msg, FoxgloveGrid):
+            (rec.belief_grids if env.topic == topics.PLANNER_BELIEF_GRID else rec.reward_grids).append(msg)
     if rec is None:
         raise RecordingError(f"{p}: no {topics.MISSION_START} message")
     rec.inputs.sort(key=lambda m: m.input_index)
@@ -230,7 +252,12 @@ def compare_messages(logged: LogModel, replayed: LogModel, *, step: int | None, 
 
 
 def _plain(v: Any) -> Any:
-    return v.model_dump(mode="json") if isinstance(v, LogModel) else v
+    """A JSON-ready, short form of a field value for a divergence report."""
+    if isinstance(v, LogModel):
+        return v.model_dump(mode="json")
+    if isinstance(v, str) and len(v) > 120:
+        return f"{v[:60]}... ({len(v)} characters)"
+    return v
 
 
 # --------------------------------------------------------------------------------------------
@@ -304,6 +331,13 @@ def replay_maps(rec: LoggedMission, scenario: Scenario, report: ReplayReport | N
         for logged, rev in zip(rec.maps, book.revisions, strict=False):
             report.divergences.extend(compare_messages(logged, fusion_map_message(rev), step=rev.applies_from_step,
                                                        topic=f"{topics.FUSION_MAP}[{rev.revision}]"))
+            if rev.revision < min(len(rec.reward_grids), len(rec.geojsons)):
+                at = step_time_ns(start.start_ns, start.step_seconds, max(rev.applies_from_step - 1, 0))
+                grid, geo = revision_views(scenario, rev, at)
+                report.divergences.extend(compare_messages(rec.reward_grids[rev.revision], grid, step=rev.applies_from_step,
+                                                           topic=f"{topics.FUSION_REWARD_GRID}[{rev.revision}]"))
+                report.divergences.extend(compare_messages(rec.geojsons[rev.revision], geo, step=rev.applies_from_step,
+                                                           topic=f"{topics.OPERATOR_GEOJSON}[{rev.revision}]"))
     return book
 
 
@@ -389,9 +423,14 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
             return report
         divs = compare_messages(obs_msg, observation_message(sc, t, adv), step=t, topic=topics.UAS_OBSERVATION)
         bel = rec.beliefs.get(t)
+        replayed_bel = belief_message(t, adv.belief, prior, adv.state.visited)
         if bel is not None:
-            divs += compare_messages(bel, belief_message(t, adv.belief, prior, adv.state.visited), step=t,
-                                     topic=topics.PLANNER_BELIEF)
+            divs += compare_messages(bel, replayed_bel, step=t, topic=topics.PLANNER_BELIEF)
+        if t < min(len(rec.locations), len(rec.belief_grids)):
+            fix, grid = step_views(sc, observation_message(sc, t, adv), replayed_bel,
+                                   step_time_ns(start.start_ns, start.step_seconds, t))
+            divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
+            divs += compare_messages(rec.belief_grids[t], grid, step=t, topic=topics.PLANNER_BELIEF_GRID)
         if divs:
             report.divergences.extend(divs)
             report.steps = t

@@ -213,3 +213,27 @@ def test_an_observation_the_belief_rules_out_is_a_divergence_not_a_crash(tmp_pat
     d = report.divergences[0]
     assert (d.step, d.topic, d.field) == (revisit, topics.UAS_OBSERVATION, "observation")
     assert "impossible" in d.replayed
+
+
+def test_the_foxglove_views_are_checked_too(tmp_path):
+    src = _recording(tmp_path, steps=12)
+    count = {"n": 0}
+
+    def shift_fifth_fix(env: Envelope) -> Envelope:
+        if env.topic != topics.UAS_LOCATION:
+            return env
+        count["n"] += 1
+        if count["n"] != 6:
+            return env
+        return Envelope(env.topic, env.log_time_ns, env.sequence,
+                        env.message.model_copy(update={"latitude": env.message.latitude + 1e-7}))
+
+    bad = rewrite(src, tmp_path / "fix.mcap", shift_fifth_fix)
+    d = replay(bad).divergences
+    assert d and (d[0].step, d[0].topic, d[0].field) == (5, topics.UAS_LOCATION, "latitude")
+    geo = rewrite(src, tmp_path / "geo.mcap", lambda e: Envelope(e.topic, e.log_time_ns, e.sequence, e.message.model_copy(
+        update={"geojson": e.message.geojson.replace('"visit":true', '"visit":false', 1)}))
+        if e.topic == topics.OPERATOR_GEOJSON else e)
+    d = replay(geo).divergences
+    assert d and d[0].topic == f"{topics.OPERATOR_GEOJSON}[0]" and d[0].field == "geojson"
+    assert "characters" in d[0].logged  # long values are shortened in the report
