@@ -1,11 +1,13 @@
 """Bench suite ``mission``: what recording costs a mission, and how fast missions and replays run.
 
 The mission is a realistic one: Walker Ranch, rescuer 1, launch point ``north``, POMCP with the
-``default`` preset, seed 0, cut to 160 steps (40 with ``quick``) so that the bench stays short.
+``default`` preset, seed 0, cut to 300 steps (40 with ``quick``; the shipped missions run a few
+hundred steps).
 It runs in back-to-back pairs with and without recording (the same mission, so the same
 decisions); ``recording_overhead_ratio`` is the median of the pairs' ratios (issue 4: must be
 < 1.10), ``recording_overhead_ratio_of_medians`` the ratio of the two medians (more exposed to
-load from other processes on the machine).
+load from other processes on the machine), ``recording_overhead_cpu_ratio`` the same pairs in
+CPU time of this process (least exposed to that load; blind to I/O waits such as the final fsync).
 """
 
 from __future__ import annotations
@@ -33,30 +35,37 @@ def _timed(fn: Callable[[], object]) -> float:
     return time.perf_counter() - t0
 
 
+def _timed_both(fn: Callable[[], object]) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of this process) of one call."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
 def run(quick: bool) -> dict[str, float]:
     """``recording_overhead_ratio`` (< 1.10), ``mission_steps_per_s`` (POMCP default), lawnmower and replay rates."""
-    steps = 40 if quick else 160
-    pairs = 3 if quick else 7
+    steps = 40 if quick else 300
+    pairs = 3 if quick else 5
     spec = _spec("pomcp", steps)
     lawn = _spec("lawnmower", 1000)
     with tempfile.TemporaryDirectory(prefix="missionlog-bench-") as tmp:
         out = Path(tmp) / "bench.mcap"
         run_mission(spec)  # warm-up: numba compilation, caches
         record_mission(spec, out)
-        bare, recorded, ratios = [], [], []
+        bare, recorded, ratios, cpu_ratios = [], [], [], []
         for i in range(pairs):
             # Pairs run back to back, in alternating order, so that the machine's load (2 shared
             # cores) hits both runs of a pair alike; the figure is the median of the pair ratios.
-            first_bare = i % 2 == 0
-            if first_bare:
-                b = _timed(lambda: run_mission(spec))
-                r = _timed(lambda: record_mission(spec, out))
+            if i % 2 == 0:
+                b, bc = _timed_both(lambda: run_mission(spec))
+                r, rc = _timed_both(lambda: record_mission(spec, out))
             else:
-                r = _timed(lambda: record_mission(spec, out))
-                b = _timed(lambda: run_mission(spec))
+                r, rc = _timed_both(lambda: record_mission(spec, out))
+                b, bc = _timed_both(lambda: run_mission(spec))
             bare.append(b)
             recorded.append(r)
             ratios.append(r / b)
+            cpu_ratios.append(rc / bc)
         n = run_mission(spec).steps
         few = max(1, pairs // 2)
         replay_s = statistics.median(_timed(lambda: replay(out)) for _ in range(few))
@@ -69,6 +78,7 @@ def run(quick: bool) -> dict[str, float]:
     return {
         "recording_overhead_ratio": statistics.median(ratios),
         "recording_overhead_ratio_of_medians": r / b,
+        "recording_overhead_cpu_ratio": statistics.median(cpu_ratios),
         "mission_steps_per_s": n / b,
         "mission_recorded_steps_per_s": n / r,
         "replay_steps_per_s": n / replay_s,
