@@ -2,25 +2,26 @@
 
 Each step it picks a goal among the cells the belief still allows (posterior > 0: a cell the
 sensor has seen without a detection has posterior zero under the exact Bayes filter) and that it
-can reach and still fly home from (``manhattan(robot, c) + manhattan(c, start) <= battery -
-home_margin``; with the simulator's rule "terminal when battery - manhattan(robot, start) <= config.home_margin"
-a margin of ``config.home_margin + 1`` (the default) guarantees that no cell on the way, nor the
-goal, ends the flight early):
+can reach and still fly home from: ``manhattan(robot, c) + manhattan(c, start) <= battery -
+home_margin``. The simulator ends a flight when ``battery - manhattan(robot, start) <=
+config.home_margin``; the default margin ``config.home_margin + 1`` guarantees that no cell on
+the way, nor the goal, ends it early.
 
 - *follow*: when the belief singles out a cell (a direction observation points at a
   neighbour): its largest posterior is at least ``follow_threshold`` and at least
   ``follow_factor`` times the mean posterior of the cells still allowed; the goal is then the
   cell with the best posterior / distance;
 - *explore*: otherwise the cell with the best operator reward (``problem.op_reward``, the reward
-  the POMDP pays) / distance ** ``distance_power``,
-  the reward clipped at zero plus a floor (``reward_floor`` times the largest reward) so that
-  unrewarded cells are still searched, nearest first, once the rewarded ones are exhausted.
+  the POMDP pays) / distance ** ``distance_power``, the reward clipped at zero plus a floor
+  (``reward_floor`` times the largest reward) so that unrewarded cells are still searched,
+  nearest first, once the rewarded ones are exhausted.
 
 It moves one cell toward the goal; of the (at most two) moves that shorten the distance it takes
 the one that newly sees the most reward (its next cell and that cell's neighbours that the belief
 still allows), x first on ties. With no reachable cell left it heads home. ``plan`` is a pure
-function of (state, belief): the seed is unused. The goal can only switch to a cell nearer than
-the current one (a cell whose distance grew cannot overtake), so it never oscillates.
+function of (state, belief): the seed is unused. In explore mode the goal can only switch to a
+cell nearer than the current goal (a cell whose distance grew cannot overtake it), so it does
+not oscillate between goals.
 """
 
 from __future__ import annotations
