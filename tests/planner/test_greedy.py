@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.baselines._moves import EAST, NORTH, SOUTH, STAY, WEST
 from planner.baselines.greedy import (
@@ -137,3 +139,25 @@ def test_bad_settings_name_the_field() -> None:
     ]:
         with pytest.raises(PlannerConfigError, match=f"^{field}"):
             GreedyPolicy(problem, **kw)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.integers(1, 5), st.integers(1, 5), st.integers(0, 10_000), st.floats(0.0, 0.2)
+)
+def test_always_finds_the_target_with_battery_to_spare(rows, cols, seed, z_neg) -> None:
+    # with a false-negative rate a seen cell keeps some mass, so greedy must come back to it
+    rng = np.random.default_rng(seed)
+    start = (int(rng.integers(rows)), int(rng.integers(cols)))
+    target = (int(rng.integers(rows)), int(rng.integers(cols)))
+    if target == start:
+        return
+    cfg = SearchConfig(battery_max=400, max_steps=400, z_true=0.8 - z_neg, z_prox=0.1, z_neg=z_neg)
+    problem = SearchProblem(rng.normal(size=(rows, cols)), start, cfg)
+    policy = GreedyPolicy(problem)
+    states = []
+    res = run_episode(problem, policy, BayesUpdater(), target, seed=seed, on_step=states.append)
+    assert res.found
+    for rec in states:
+        # the way home plus the margin is kept at every step
+        assert rec.next_state.battery - problem.home_distance[rec.next_state.robot] >= 1
