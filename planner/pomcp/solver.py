@@ -93,6 +93,15 @@ def ball_sum(values: np.ndarray, ball_dr: np.ndarray, ball_dc: np.ndarray, ball_
     return out
 
 
+def _top(score: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the k largest scores (any order; all of them when k >= size)."""
+    if k <= 0:
+        return np.zeros(0, dtype=np.int64)
+    if k >= score.size:
+        return np.arange(score.size)
+    return np.argpartition(-score, k - 1)[:k]
+
+
 class POMCPPlanner:
     """POMCP on one SearchProblem; satisfies :class:`planner.policy.Policy`."""
 
@@ -131,15 +140,24 @@ class POMCPPlanner:
         self._counters[:] = 0
         self._counters[_kernels.C_NODES] = 1  # the root
 
-    def _candidates(self, credited: np.ndarray, probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Greedy-rollout goals, best first: the cells of highest uncredited ball reward + r_target x posterior."""
+    def _candidates(
+        self, credited: np.ndarray, probs: np.ndarray, robot: tuple[int, int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Greedy-rollout goals, best value first: half the best cells of the grid, half the best near the robot.
+
+        A cell's value is what entering it would credit (its ball's uncredited operator reward)
+        plus r_target times its ball's posterior mass; "near" ranks by value / (distance + 1).
+        """
         if self._kind != _kernels.ROLLOUT_GREEDY:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
-        # what entering each cell would credit (the ball's uncredited reward) plus its target mass
         gain = np.where(credited, 0.0, self._op_pos.reshape(credited.shape)) + self.problem.config.r_target * probs
         value = ball_sum(gain, *self._ball).ravel()
-        k = min(self.config.greedy_candidates, value.size)
-        idx = np.argpartition(-value, k - 1)[:k] if k < value.size else np.arange(value.size)
+        rows, cols = credited.shape
+        rr, cc = np.divmod(np.arange(value.size), cols)
+        near = value / (np.abs(rr - robot[0]) + np.abs(cc - robot[1]) + 1.0)
+        k = self.config.greedy_candidates
+        picks = [_top(value, k - k // 2), _top(near, k // 2)]
+        idx = np.unique(np.concatenate(picks))
         idx = idx[value[idx] > 0]
         idx = idx[np.lexsort((idx, -value[idx]))].astype(np.int64)  # best first, ties by cell
         return np.ascontiguousarray(idx), np.ascontiguousarray(value[idx])
@@ -154,7 +172,7 @@ class POMCPPlanner:
         cdf = target_cdf(probs)
         credited = state.visited if self.config.op_credit == "visit" else credited_cells(state.visited, *self._ball[:2])
         bits = pack_visited(credited)
-        cand_cells, cand_values = self._candidates(credited, probs)
+        cand_cells, cand_values = self._candidates(credited, probs, state.robot)
         rng = np.array([int(seed) & ((1 << 64) - 1)], dtype=np.uint64)
         self._reset_tree()
         cfg = self.config

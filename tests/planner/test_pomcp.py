@@ -46,7 +46,7 @@ def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
     info = planner.search(s, b, seed=42)
     ball = planner._ball
     credited = credited_cells(s.visited, *ball[:2]) if op_credit == "sensed" else s.visited
-    cand_cells, cand_values = planner._candidates(credited, b.probabilities())
+    cand_cells, cand_values = planner._candidates(credited, b.probabilities(), s.robot)
     ref = naive.naive_pomcp(
         p, s.robot, s.battery, {tuple(x) for x in np.argwhere(credited)}, b.probabilities(),
         n_sims=400, c=7.0, max_depth=9, seed=42, kind=rollout, mdp_policy=planner._mdp_policy,
