@@ -69,6 +69,11 @@ class PomcpConfig(_Frozen):
     greedy_epsilon: float = Field(
         0.1, ge=0.0, le=1.0, description="greedy rollout: probability of a random move"
     )
+    greedy_tail: bool = Field(
+        False,
+        description="greedy rollout: when the depth runs out, add gamma**d x value of the best "
+        "goal still reachable (so distant goals pull the search)",
+    )
     op_credit: Literal["visit", "sensed"] = Field(
         "visit",
         description="planner's operator reward: on visiting a cell (the POMDP's) or on first "

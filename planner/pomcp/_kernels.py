@@ -158,7 +158,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, ball_dr: np.ndarray,
             ball_dc: np.ndarray, ball_w: np.ndarray, kind: int,
             mdp_policy: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
-            epsilon: float, rng: np.ndarray) -> float:
+            epsilon: float, tail: bool, rng: np.ndarray) -> float:
     """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated)."""
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
@@ -196,8 +196,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                 if goal < 0:
                     best = -1.0
                     for k in range(n_cand):
-                        if cand_values[k] <= best:
-                            break  # sorted by value: no later candidate can score higher
+                        if cand_values[k] <= 2.0 * best:
+                            break  # sorted by value, and d >= 1 (the robot's cell is credited)
                         ci = cand_cells[k]
                         if (vbuf[ci >> 6] >> np.uint64(ci & 63)) & np.uint64(1):
                             continue
@@ -225,11 +225,31 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         r = nr
         c = nc
         if found:
-            break
+            return total
         hr = r - sr if r >= sr else sr - r
         hc = c - sc if c >= sc else sc - c
         if b - (hr + hc) <= margin:
-            break
+            return total
+    if tail and kind == ROLLOUT_GREEDY:
+        # the depth ran out before a terminal: add the discounted value of the best goal that
+        # can still be reached and flown home from (gamma ** distance * value)
+        best = 0.0
+        for k in range(n_cand):
+            if cand_values[k] * gamma <= best:
+                break  # sorted by value, and d >= 1
+            ci = cand_cells[k]
+            if (vbuf[ci >> 6] >> np.uint64(ci & 63)) & np.uint64(1):
+                continue
+            gr = ci // cols
+            gc = ci - gr * cols
+            d = (gr - r if gr >= r else r - gr) + (gc - c if gc >= c else c - gc)
+            home = (gr - sr if gr >= sr else sr - gr) + (gc - sc if gc >= sc else sc - gc)
+            if b - cost * d - home <= margin:
+                continue
+            v = cand_values[k] * gamma ** d
+            if v > best:
+                best = v
+        total += disc * best
     return total
 
 
@@ -238,7 +258,7 @@ def search(n_sims: int, root_r: int, root_c: int, root_b: int, root_bits: np.nda
            target_cdf: np.ndarray, iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray,
            ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, ucb_c: float,
            max_depth: int, kind: int, mdp_policy: np.ndarray,
-           cand_cells: np.ndarray, cand_values: np.ndarray, epsilon: float,
+           cand_cells: np.ndarray, cand_values: np.ndarray, epsilon: float, tail: bool,
            h_visits: np.ndarray, ha_visits: np.ndarray, ha_value: np.ndarray,
            ha_child: np.ndarray, counters: np.ndarray, rng: np.ndarray) -> None:
     """Run ``n_sims`` POMCP simulations from the root, growing the tree in place."""
@@ -331,7 +351,7 @@ def search(n_sims: int, root_r: int, root_c: int, root_b: int, root_bits: np.nda
                 if npath < max_depth:
                     leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
                                    ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
-                                   cand_values, epsilon, rng)
+                                   cand_values, epsilon, tail, rng)
                 break
             h = child
         g = leaf

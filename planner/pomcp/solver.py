@@ -180,7 +180,7 @@ class POMCPPlanner:
         args = (
             int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf,
             self._iparams, self._fparams, self._op, *self._ball, float(cfg.c), int(cfg.max_depth), self._kind,
-            self._mdp_policy, cand_cells, cand_values, float(cfg.greedy_epsilon),
+            self._mdp_policy, cand_cells, cand_values, float(cfg.greedy_epsilon), bool(cfg.greedy_tail),
             self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters, rng,
         )
         if cfg.max_time_s <= 0:

@@ -88,7 +88,7 @@ VISIT_BALL = ((0, 0, 1.0),)
 
 
 def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
-            mdp_policy=None, cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL) -> float:
+            mdp_policy=None, cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False) -> float:
     """Discounted return of a rollout; ``visited`` (the set of credited cells) is mutated."""
     cfg = problem.config
     total, disc, goal = 0.0, 1.0, None
@@ -129,13 +129,24 @@ def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
         disc *= cfg.discount
         robot = nxt
         if found or battery - int(problem.home_distance[robot]) <= cfg.home_margin:
-            break
+            return total
+    if tail and kind == "greedy":
+        best = 0.0
+        for k, ci in enumerate(cand_cells):
+            cell = divmod(int(ci), cols)
+            if cell in visited:
+                continue
+            d = abs(cell[0] - robot[0]) + abs(cell[1] - robot[1])
+            if battery - cfg.battery_cost * d - int(problem.home_distance[cell]) <= cfg.home_margin:
+                continue
+            best = max(best, cand_values[k] * cfg.discount**d)
+        total += disc * best
     return total
 
 
 def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np.ndarray, *, n_sims: int,
                 c: float, max_depth: int, seed: int, kind: str = "random", mdp_policy=None,
-                cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL) -> dict:
+                cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False) -> dict:
     """Textbook POMCP with root sampling; returns N(h), N(h,a), Q(h,a) keyed by history tuples."""
     cfg = problem.config
     rng = SplitMix64(seed)
@@ -178,7 +189,7 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
                 if len(path) < max_depth:
                     leaf = rollout(problem, r, b, visited, target, max_depth - len(path), kind, rng,
                                    mdp_policy=mdp_policy, cand_cells=cand_cells, cand_values=cand_values,
-                                   epsilon=epsilon, ball=ball)
+                                   epsilon=epsilon, ball=ball, tail=tail)
                 break
             h = child
         g = leaf

@@ -36,6 +36,7 @@ def _small_problem(seed: int = 0, battery: int = 25, **cfg) -> tuple[SearchProbl
         ("random", "visit", {}),
         ("greedy", "visit", {"greedy_candidates": 6, "greedy_epsilon": 0.2}),
         ("greedy", "sensed", {"greedy_candidates": 20, "greedy_epsilon": 0.0}),
+        ("greedy", "sensed", {"greedy_candidates": 9, "greedy_epsilon": 0.1, "greedy_tail": True}),
         ("mdp", "visit", {"mdp_target_seed": 3}),
     ],
 )
@@ -52,6 +53,7 @@ def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
         n_sims=400, c=7.0, max_depth=9, seed=42, kind=rollout, mdp_policy=planner._mdp_policy,
         cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(), epsilon=cfg.greedy_epsilon,
         ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
+        tail=cfg.greedy_tail,
     )
     assert info["action_visits"] == [ref["n_ha"].get((a,), 0) for a in range(5)]
     np.testing.assert_allclose(info["action_values"], [ref["q_ha"].get((a,), 0.0) for a in range(5)], rtol=1e-12)
