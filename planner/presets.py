@@ -20,12 +20,14 @@ PRESETS: dict[str, PlannerSettings] = {
         pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.2, c=5.0, max_depth=20, rollout="random"),
         belief=BeliefConfig(kind="particle", n_particles=10000),
     ),
-    # Ours: exact Bayes posterior, greedy belief- and reward-aware rollouts, a fixed query
-    # budget (reproducible, cheap), signed map.
+    # Ours (docs/planner.md): exact Bayes posterior; operator reward credited when a cell is first
+    # sensed, negatives ignored by the planner; greedy belief- and reward-aware rollouts; c of
+    # the order of the returns' spread; a fixed query budget (reproducible, cheap); signed map.
     "default": PlannerSettings(
         search=SearchConfig(abs_reward=False),
-        pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=20.0, max_depth=40, rollout="greedy",
-                          greedy_candidates=128, greedy_epsilon=0.1),
+        pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=50.0, max_depth=30, rollout="greedy",
+                          greedy_candidates=128, greedy_epsilon=0.1, op_credit="sensed",
+                          op_clip_negative=True),
         belief=BeliefConfig(kind="exact"),
     ),
 }
