@@ -78,12 +78,12 @@ def test_same_seed_same_plan_and_seed_matters():
 
 def test_time_budget_stops_early():
     p, s, b = _small_problem(seed=2, battery=200)
-    planner = POMCPPlanner(p, PomcpConfig(tree_queries=5_000_000, max_time_s=0.02, max_depth=30))
+    planner = POMCPPlanner(p, PomcpConfig(tree_queries=300_000, max_time_s=0.005, max_depth=30))
     planner.plan(s, b, seed=0)  # compile outside the timing
     t0 = time.perf_counter()
     _, info = planner.plan(s, b, seed=0)
     assert time.perf_counter() - t0 < 1.0
-    assert 0 < info["queries"] < 5_000_000
+    assert 0 < info["queries"] < 300_000
 
 
 def test_follows_a_direction_observation():
