@@ -174,6 +174,14 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
     disc = 1.0
     goal = -1
     n_cand = cand_cells.shape[0]
+    # an uncredited cell is farther than the ball's radius (entering a cell credits its ball),
+    # so score = value / (d + 1) <= value / bound_div
+    radius = 0
+    for k in range(ball_dr.shape[0]):
+        m = abs(ball_dr[k]) + abs(ball_dc[k])
+        if m > radius:
+            radius = m
+    bound_div = radius + 2.0
     b_rows = mdp_policy.shape[0]
     for _ in range(steps):
         if kind == ROLLOUT_RANDOM:
@@ -196,8 +204,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                 if goal < 0:
                     best = -1.0
                     for k in range(n_cand):
-                        if cand_values[k] <= 2.0 * best:
-                            break  # sorted by value, and d >= 1 (the robot's cell is credited)
+                        if cand_values[k] <= bound_div * best:
+                            break  # sorted by value: no later candidate can score higher
                         ci = cand_cells[k]
                         if (vbuf[ci >> 6] >> np.uint64(ci & 63)) & np.uint64(1):
                             continue
