@@ -1,13 +1,16 @@
-"""POMCP planner: the settings-only :class:`PomcpConfig`, and :class:`POMCPPlanner` that owns the tree.
+"""POMCP planner: :class:`POMCPPlanner` holds a problem and a :class:`PomcpConfig` and owns the tree.
 
 Each call of ``plan`` rebuilds the tree (as the paper's runs did), samples the target of every
 simulation from the belief's probabilities (root sampling), and runs the compiled simulations
 of ``planner.pomcp._kernels``. With ``max_time_s == 0`` the number of simulations is exactly
 ``tree_queries`` and the same (problem, state, belief, seed) gives the same action and tree.
 Rollouts: ``random`` (uniform moves), ``mdp`` (the paper's value-iteration abstraction with a
-target sampled at problem start) or ``greedy`` (toward the unvisited cell of best
-value/distance among the best ``greedy_candidates`` cells by operator reward + r_target x
-posterior, following the sensor when the simulated target is in range).
+target sampled at problem start) or ``greedy`` (toward the uncredited goal of best
+value/(distance + 1) among ``greedy_candidates`` cells ranked by credited operator reward +
+r_target x posterior, following the sensor when the simulated target is in range).
+The planner's operator reward is the POMDP's (``op_credit="visit"``) or credited when a cell is
+first sensed (``"sensed"``), optionally with negative values ignored (``op_clip_negative``);
+episodes are always scored by ``planner.model`` with the POMDP's own reward.
 """
 
 from __future__ import annotations
