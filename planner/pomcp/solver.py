@@ -127,11 +127,12 @@ class POMCPPlanner:
             self.mdp_target = None
             self._mdp_policy = np.full((1, 1), 4, dtype=np.int8)
         cap = self.config.tree_queries + 1  # one new node per simulation at most, plus the root
-        self._h_visits = np.zeros(cap, dtype=np.int64)
-        self._ha_visits = np.zeros(cap * N_ACTIONS, dtype=np.int64)
-        self._ha_value = np.zeros(cap * N_ACTIONS, dtype=np.float64)
-        self._ha_child = np.full(cap * N_ACTIONS * 6, -1, dtype=np.int32)
-        self._counters = np.zeros(3, dtype=np.int64)
+        # the tree, flat arrays indexed by node id h (0 = root), see planner.pomcp._kernels
+        self._h_visits = np.zeros(cap, dtype=np.int64)  # N(h)
+        self._ha_visits = np.zeros(cap * N_ACTIONS, dtype=np.int64)  # N(h, a) at h * 5 + a
+        self._ha_value = np.zeros(cap * N_ACTIONS, dtype=np.float64)  # Q(h, a) at h * 5 + a
+        self._ha_child = np.full(cap * N_ACTIONS * 6, -1, dtype=np.int32)  # node of (h, a, o) or -1
+        self._counters = np.zeros(3, dtype=np.int64)  # nodes used, simulations done, deepest level
 
     def _reset_tree(self) -> None:
         """Clear the nodes used by the previous search."""
