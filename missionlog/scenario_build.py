@@ -503,6 +503,9 @@ def build_scenario(spec: BuildSpec, output: str | Path) -> Path:
             (tmp / "truth_model.json").write_text(json.dumps(_truth_json(truth, spec.truth), indent=1) + "\n", encoding="utf-8")
         (tmp / "README.md").write_text(_readme(spec, grid, layers), encoding="utf-8")
         load_scenario(tmp)  # the result must load: fail here rather than leave a broken folder
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp creates 0700; give the folder an ordinary mode
         if out.exists():
             out.rmdir()  # empty, checked above
         os.replace(tmp, out)
