@@ -82,6 +82,14 @@ class PomcpConfig(_Frozen):
     op_clip_negative: bool = Field(
         False, description="planner's operator reward ignores negative values (max(r, 0))"
     )
+    greedy_fallback_margin: float | None = Field(
+        None,
+        ge=0.0,
+        allow_inf_nan=False,
+        description="root decision: take the greedy baseline's action (planner.baselines.greedy) "
+        "unless the best root action's value exceeds its value by more than this margin; None = "
+        "always the best value",
+    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.baselines.greedy import GreedyPolicy
 from planner.config import PomcpConfig
 from planner.errors import PlannerConfigError
 from planner.mdp import sample_mdp_target, solve_mdp
@@ -126,6 +127,7 @@ class POMCPPlanner:
         else:
             self.mdp_target = None
             self._mdp_policy = np.full((1, 1), 4, dtype=np.int8)
+        self._greedy = GreedyPolicy(problem) if self.config.greedy_fallback_margin is not None else None
         cap = self.config.tree_queries + 1  # one new node per simulation at most, plus the root
         # the tree, flat arrays indexed by node id h (0 = root), see planner.pomcp._kernels
         self._h_visits = np.zeros(cap, dtype=np.int64)  # N(h)
@@ -211,10 +213,21 @@ class POMCPPlanner:
         }
 
     def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict[str, Any]]:
-        """The root action of best value (ties: lowest index) and the search's info dict."""
+        """The root action of best value (ties: lowest index) and the search's info dict.
+
+        With ``greedy_fallback_margin`` set, the greedy baseline's action is taken instead unless
+        the best action's value exceeds it by more than the margin (``info["fallback"]``).
+        """
         info = self.search(state, belief, seed=seed)
         visits = np.asarray(info["action_visits"])
         values = np.where(visits > 0, np.asarray(info["action_values"]), -np.inf)
         action = int(np.argmax(values))
         info["root_value"] = float(values[action])
+        margin = self.config.greedy_fallback_margin
+        if margin is not None:
+            g_action, _ = self._greedy.plan(state, belief)
+            fallback = bool(np.isfinite(values[g_action]) and values[action] - values[g_action] <= margin)
+            info["fallback"] = fallback
+            if fallback:
+                action = int(g_action)
         return action, info

@@ -109,6 +109,26 @@ def test_prefers_the_rewarding_side():
         assert action == 3, rollout  # east
 
 
+def test_greedy_fallback_margin():
+    # margin 0 keeps POMCP's choice unless greedy's action is as good; a huge margin is greedy
+    from planner.baselines.greedy import GreedyPolicy
+
+    p, s, b = _small_problem(seed=3, battery=40)
+    base = PomcpConfig(tree_queries=300, c=5.0, max_depth=12, rollout="greedy")
+    a0, i0 = POMCPPlanner(p, base).plan(s, b, seed=4)
+    assert "fallback" not in i0
+    g, _ = GreedyPolicy(p).plan(s, b)
+    a_big, i_big = POMCPPlanner(p, base.model_copy(update={"greedy_fallback_margin": 1e9})).plan(s, b, seed=4)
+    assert (a_big, i_big["fallback"]) == (g, True)
+    assert i_big["action_visits"] == i0["action_visits"]  # the search itself is unchanged
+    a_zero, i_zero = POMCPPlanner(p, base.model_copy(update={"greedy_fallback_margin": 0.0})).plan(s, b, seed=4)
+    values = i0["action_values"]
+    assert a_zero == (g if values[a0] - values[g] <= 0.0 else a0)
+    assert a_zero == a0 or i_zero["fallback"]
+    with pytest.raises(PlannerConfigError, match="greedy_fallback_margin"):
+        make_policy("pomcp", p, overrides={"greedy_fallback_margin": -1.0})
+
+
 def test_pack_visited_bit_layout():
     rng = np.random.default_rng(0)
     v = rng.random((7, 19)) < 0.3
