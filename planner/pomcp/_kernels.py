@@ -261,7 +261,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
     return total
 
 
-@njit(cache=True, nogil=True)  # releases the GIL: a recording thread can run beside it
+@njit(cache=True)
 def search(n_sims: int, root_r: int, root_c: int, root_b: int, root_bits: np.ndarray,
            target_cdf: np.ndarray, iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray,
            ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, ucb_c: float,
