@@ -90,6 +90,29 @@ class PomcpConfig(_Frozen):
         "unless the best root action's value exceeds its value by more than this margin; None = "
         "always the best value",
     )
+    planning_discount: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        allow_inf_nan=False,
+        description="discount the planner optimises with (tree, rollouts, backups); None = the "
+        "problem's search.discount, which always scores the episodes",
+    )
+    target_weight: float = Field(
+        1.0,
+        gt=0.0,
+        allow_inf_nan=False,
+        description="planner's reward for finding the target = target_weight x search.r_target "
+        "(tree, rollouts, greedy goals); episodes are scored with search.r_target",
+    )
+    map_prior_floor: float | None = Field(
+        None,
+        gt=0.0,
+        allow_inf_nan=False,
+        description="planner's target distribution for root sampling and greedy goals: belief x "
+        "(max(op_reward, 0) + floor x max(op_reward)), renormalised (the operator's map as a "
+        "prior); None = the belief alone",
+    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )

@@ -64,6 +64,21 @@ def target_cdf(probs: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(cdf / cdf[-1])
 
 
+def map_prior(op_reward: np.ndarray, floor: float) -> np.ndarray:
+    """(rows, cols) weights ``max(r, 0) + floor * max(max(r), eps)``: the map as a prior (> 0 everywhere)."""
+    r = np.asarray(op_reward, dtype=np.float64)
+    return np.maximum(r, 0.0) + float(floor) * max(float(r.max()), 1e-12)
+
+
+def planning_probabilities(probs: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """The planner's target distribution: ``probs * prior`` renormalised (``probs`` if that is all zero)."""
+    p = np.asarray(probs, dtype=np.float64) * prior
+    total = float(p.sum())
+    if not np.isfinite(total) or total <= 0.0:
+        return np.asarray(probs, dtype=np.float64)
+    return p / total
+
+
 def sensor_ball(problem: SearchProblem, op_credit: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offsets (drow, dcol) and weights of the cells credited on entering a cell."""
     if op_credit == "visit":
@@ -116,8 +131,14 @@ class POMCPPlanner:
         if not isinstance(self.config, PomcpConfig):
             raise PlannerConfigError(f"config: must be a PomcpConfig, got {type(config).__name__}")
         self._iparams, self._fparams = problem_params(problem)
+        cfg = self.config
+        if cfg.planning_discount is not None:
+            self._fparams[_kernels.F_DISCOUNT] = cfg.planning_discount
+        self._fparams[_kernels.F_RTARGET] *= cfg.target_weight
+        self._r_target = float(self._fparams[_kernels.F_RTARGET])
         op = problem.op_reward.ravel()
-        self._op = np.ascontiguousarray(np.maximum(op, 0.0) if self.config.op_clip_negative else op, dtype=np.float64)
+        self._op = np.ascontiguousarray(np.maximum(op, 0.0) if cfg.op_clip_negative else op, dtype=np.float64)
+        self._prior = None if cfg.map_prior_floor is None else map_prior(problem.op_reward, cfg.map_prior_floor)
         self._op_pos = np.maximum(self._op, 0.0)
         self._kind = _ROLLOUT_KINDS[self.config.rollout]
         self._ball = sensor_ball(problem, self.config.op_credit)
@@ -156,7 +177,7 @@ class POMCPPlanner:
         """
         if self._kind != _kernels.ROLLOUT_GREEDY:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
-        gain = np.where(credited, 0.0, self._op_pos.reshape(credited.shape)) + self.problem.config.r_target * probs
+        gain = np.where(credited, 0.0, self._op_pos.reshape(credited.shape)) + self._r_target * probs
         value = ball_sum(gain, *self._ball).ravel()
         rows, cols = credited.shape
         rr, cc = np.divmod(np.arange(value.size), cols)
@@ -175,6 +196,8 @@ class POMCPPlanner:
             raise PlannerConfigError(f"belief: shape {probs.shape} != grid {self.problem.shape}")
         if state.visited.shape != self.problem.shape:
             raise PlannerConfigError(f"state.visited: shape {state.visited.shape} != grid {self.problem.shape}")
+        if self._prior is not None:
+            probs = planning_probabilities(probs, self._prior)
         cdf = target_cdf(probs)
         credited = state.visited if self.config.op_credit == "visit" else credited_cells(state.visited, *self._ball[:2])
         bits = pack_visited(credited)

@@ -177,3 +177,90 @@ def test_make_policy_pomcp_and_errors():
         make_policy("astar", p)
     with pytest.raises(PlannerConfigError, match=r"^belief:"):
         pol.plan(s, DiscreteBelief.from_weights(np.ones((2, 2))), seed=0)
+
+
+def _search_stats(planner: POMCPPlanner, s: AgentState, b: DiscreteBelief, seed: int = 11) -> tuple:
+    info = planner.search(s, b, seed=seed)
+    return info["action_visits"], info["action_values"], info["nodes"], info["depth"]
+
+
+def test_planning_discount_is_the_problem_discount_for_the_planner_only():
+    # the planner with planning_discount g on a problem discounted at 0.95 builds exactly the tree
+    # of the plain planner on the same problem discounted at g; None keeps the problem's discount
+    p, s, b = _small_problem(seed=4, battery=30)
+    p_low, _, _ = _small_problem(seed=4, battery=30, discount=0.6)
+    cfg = PomcpConfig(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
+    assert _search_stats(POMCPPlanner(p, cfg.model_copy(update={"planning_discount": 0.6})), s, b) == _search_stats(
+        POMCPPlanner(p_low, cfg), s, b
+    )
+    assert _search_stats(POMCPPlanner(p, cfg.model_copy(update={"planning_discount": 0.95})), s, b) == _search_stats(
+        POMCPPlanner(p, cfg), s, b
+    )
+    assert _search_stats(POMCPPlanner(p, cfg.model_copy(update={"planning_discount": 0.6})), s, b) != _search_stats(
+        POMCPPlanner(p, cfg), s, b
+    )
+    assert p.config.discount == 0.95  # the problem (which scores episodes) is untouched
+
+
+def test_steep_planning_discount_prefers_the_near_reward():
+    # 10 one step west, 100 five steps east; the battery (10) allows one side only: with the
+    # problem's discount the far reward is worth more (100 * 0.95**4 = 81 > 10), with 0.3 the near one
+    reward = np.zeros((1, 11))
+    reward[0, 4] = 10.0
+    reward[0, 10] = 100.0
+    p = SearchProblem(reward, (0, 5), SearchConfig(battery_max=10, r_target=1.0))
+    base = PomcpConfig(tree_queries=3000, c=20.0, rollout="greedy", greedy_epsilon=0.0, max_depth=8)
+    far, _ = POMCPPlanner(p, base).plan(p.initial_state(), uniform_belief(p), seed=2)
+    near, _ = POMCPPlanner(p, base.model_copy(update={"planning_discount": 0.3})).plan(
+        p.initial_state(), uniform_belief(p), seed=2
+    )
+    assert (far, near) == (3, 2)  # east, west
+
+
+def test_target_weight_scales_the_planners_r_target_only():
+    p, s, b = _small_problem(seed=5, battery=30)  # r_target 50
+    p4 = SearchProblem(p.op_reward, p.start, p.config.model_copy(update={"r_target": 200.0}))
+    cfg = PomcpConfig(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
+    weighted = POMCPPlanner(p, cfg.model_copy(update={"target_weight": 4.0}))
+    assert _search_stats(weighted, s, b) == _search_stats(POMCPPlanner(p4, cfg), s, b)
+    assert _search_stats(weighted, s, b) != _search_stats(POMCPPlanner(p, cfg), s, b)
+    credited = credited_cells(s.visited, *weighted._ball[:2])
+    cells, values = weighted._candidates(credited, b.probabilities(), s.robot)
+    cells4, values4 = POMCPPlanner(p4, cfg)._candidates(credited, b.probabilities(), s.robot)
+    np.testing.assert_array_equal(cells, cells4)
+    np.testing.assert_allclose(values, values4)
+    assert p.config.r_target == 50.0
+
+
+def test_map_prior_samples_targets_from_belief_times_map():
+    from planner.pomcp.solver import map_prior, planning_probabilities
+
+    p, s, b = _small_problem(seed=6, battery=30)
+    floor = 0.2
+    prior = map_prior(p.op_reward, floor)
+    r = np.asarray(p.op_reward)
+    np.testing.assert_allclose(prior, np.maximum(r, 0.0) + floor * r.max())
+    assert prior.min() > 0.0
+    cfg = PomcpConfig(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
+    with_prior = POMCPPlanner(p, cfg.model_copy(update={"map_prior_floor": floor}))
+    reweighted = DiscreteBelief.from_weights(b.probabilities() * prior)
+    assert _search_stats(with_prior, s, b) == _search_stats(POMCPPlanner(p, cfg), s, reweighted)
+    assert _search_stats(with_prior, s, b) != _search_stats(POMCPPlanner(p, cfg), s, b)
+    q = planning_probabilities(b.probabilities(), prior)
+    assert q.sum() == pytest.approx(1.0)
+    assert np.all((q > 0) == (b.probabilities() > 0))  # the prior never revives an excluded cell
+    # a belief singling out one cell stays certain whatever the map says
+    one = np.zeros(p.shape)
+    one[0, 0] = 1.0
+    np.testing.assert_allclose(planning_probabilities(one, prior), one)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("planning_discount", 0.0), ("planning_discount", 1.5), ("target_weight", 0.0), ("target_weight", -2.0),
+     ("map_prior_floor", 0.0), ("map_prior_floor", float("nan"))],
+)
+def test_planner_only_knobs_are_validated(key, value):
+    p, _, _ = _small_problem()
+    with pytest.raises(PlannerConfigError, match=key):
+        make_policy("pomcp", p, overrides={key: value})
