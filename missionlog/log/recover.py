@@ -13,13 +13,12 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.writer import CompressionType, IndexType, Writer
-
 from missionlog.errors import InputError, RecordingError
 from missionlog.log import _mcap
+from missionlog.log._mcap_write import Compression, McapWriter
 from missionlog.log.writer import LIBRARY
 
-_BY_NAME = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}
+_BY_NAME: dict[str, Compression] = {"zstd": "zstd", "lz4": "lz4", "": "none"}
 
 
 @dataclass
@@ -44,9 +43,9 @@ class RecoverReport:
 
 
 class _Copier:
-    """Re-emits schemas, channels and messages into an mcap Writer, mapping ids."""
+    """Re-emits schemas, channels and messages into an McapWriter, mapping ids."""
 
-    def __init__(self, writer: Writer, report: RecoverReport) -> None:
+    def __init__(self, writer: McapWriter, report: RecoverReport) -> None:
         self.writer = writer
         self.report = report
         self.schemas: dict[int, int] = {}
@@ -123,20 +122,19 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
         raise RecordingError(f"{src}: not an MCAP file ({exc}); nothing to recover") from None
 
     report = RecoverReport(bytes_read=len(buf))
-    compression: CompressionType | None = None
+    compression: Compression | None = None
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_name(dst.name + ".recovering")
     try:
         with open(tmp, "wb") as stream:
-            writer: Writer | None = None
+            writer: McapWriter | None = None
             copier: _Copier | None = None
             metadata: list[tuple[str, dict[str, str]]] = []
 
-            def ensure_writer(comp: CompressionType) -> _Copier:
+            def ensure_writer(comp: Compression) -> _Copier:
                 nonlocal writer, copier
                 if writer is None:
-                    writer = Writer(stream, chunk_size=1 << 62, compression=comp, index_types=IndexType.ALL,
-                                    enable_crcs=True)
+                    writer = McapWriter(stream, chunk_size=1 << 62, compression=comp)
                     writer.start(profile=profile, library=LIBRARY)
                     for name, values in metadata:
                         writer.add_metadata(name, values)
@@ -154,7 +152,7 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
                             report.damaged_chunks += 1
                         else:
                             if compression is None:
-                                compression = _BY_NAME.get(chunk.compression, CompressionType.ZSTD)
+                                compression = _BY_NAME.get(chunk.compression, "zstd")
                             cp = ensure_writer(compression)
                             cp.records(data, 0, len(data))
                             assert writer is not None
@@ -167,7 +165,7 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
                         else:
                             writer.add_metadata(*item)
                     elif op in (_mcap.OP_SCHEMA, _mcap.OP_CHANNEL, _mcap.OP_MESSAGE):
-                        ensure_writer(compression or CompressionType.ZSTD).records(buf, good_end, stop)
+                        ensure_writer(compression or "zstd").records(buf, good_end, stop)
                     elif op == _mcap.OP_DATA_END:
                         report.input_finished = True
                         good_end = stop
@@ -176,7 +174,7 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
             except _mcap.McapFormatError:
                 pass  # the cut: nothing after it is trusted
             report.bytes_discarded = 0 if report.input_finished else len(buf) - good_end
-            ensure_writer(compression or CompressionType.ZSTD)
+            ensure_writer(compression or "zstd")
             assert writer is not None
             writer.finish()
             stream.flush()

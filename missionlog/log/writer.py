@@ -16,9 +16,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Literal
 
-from mcap.writer import CompressionType, IndexType, Writer
-
 from missionlog.errors import InputError, RecordingError
+from missionlog.log._mcap_write import McapWriter
 from missionlog.log.envelope import Envelope
 from missionlog.schemas import MODELS, MissionStart, schema_bytes, schema_name, schema_version
 from missionlog.schemas.base import LogModel
@@ -27,7 +26,7 @@ from missionlog.topics import MISSION_START, TOPIC_MODELS
 LIBRARY = "missionlog"  # MCAP header library string: fixed, so files do not depend on versions
 METADATA_NAME = "missionlog"  # MCAP metadata record holding the mission start
 PART_SUFFIX = ".part"
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+_COMPRESSION = ("lz4", "none", "zstd")
 
 
 def part_path(path: str | Path) -> Path:
@@ -76,14 +75,14 @@ class MissionWriter:
         chunk_size: int = 64 * 1024 * 1024,
     ) -> None:
         if compression not in _COMPRESSION:
-            raise InputError(f"compression: {compression!r} is not one of {sorted(_COMPRESSION)}")
+            raise InputError(f"compression: {compression!r} is not one of {list(_COMPRESSION)}")
         self.path = Path(path)
         self.part_path = part_path(self.path)
-        self._compression = _COMPRESSION[compression]
+        self._compression: Literal["zstd", "lz4", "none"] = compression
         self._fsync = fsync
         self._chunk_size = chunk_size  # large: chunks close at flush_step, not mid-step
         self._stream = None
-        self._writer: Writer | None = None
+        self._writer: McapWriter | None = None
         self._channels: dict[str, tuple[int, type[LogModel]]] = {}
         self._schemas: dict[type[LogModel], int] = {}
         self._sequence = 0
@@ -102,21 +101,11 @@ class MissionWriter:
             raise InputError(f"mission_start: expected MissionStart, got {type(mission_start).__name__}")
         try:
             self.part_path.parent.mkdir(parents=True, exist_ok=True)
-            self._stream = open(self.part_path, "wb")  # noqa: SIM115 - closed in finish/abort
+            # Unbuffered: the writer hands each step's bytes to the OS in one write.
+            self._stream = open(self.part_path, "wb", buffering=0)  # noqa: SIM115 - closed in finish/abort
         except OSError as exc:
             raise RecordingError(f"{self.path}: cannot write ({exc.strerror})") from None
-        self._writer = Writer(
-            self._stream,
-            chunk_size=self._chunk_size,
-            compression=self._compression,
-            index_types=IndexType.ALL,
-            repeat_channels=True,
-            repeat_schemas=True,
-            use_chunking=True,
-            use_statistics=True,
-            use_summary_offsets=True,
-            enable_crcs=True,
-        )
+        self._writer = McapWriter(self._stream, compression=self._compression, chunk_size=self._chunk_size)
         self._writer.start(profile="", library=LIBRARY)
         self._writer.add_metadata(METADATA_NAME, mission_metadata(mission_start))
         self._start_ns = mission_start.start_ns
@@ -133,7 +122,6 @@ class MissionWriter:
         self._require_open()
         assert self._writer is not None and self._stream is not None
         self._writer.finish()
-        self._stream.flush()
         os.fsync(self._stream.fileno())
         self._stream.close()
         os.replace(self.part_path, self.path)
@@ -145,7 +133,7 @@ class MissionWriter:
         if self._state != "open":
             return
         assert self._stream is not None
-        self._stream.close()  # writes out buffered complete records only
+        self._stream.close()  # unbuffered: only what flush_step wrote is on disk
         self._state = "aborted"
 
     def __enter__(self) -> MissionWriter:
