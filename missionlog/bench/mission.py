@@ -45,7 +45,7 @@ def _timed_both(fn: Callable[[], object]) -> tuple[float, float]:
 def run(quick: bool) -> dict[str, float]:
     """``recording_overhead_ratio`` (< 1.10), ``mission_steps_per_s`` (POMCP default), lawnmower and replay rates."""
     steps = 40 if quick else 300
-    pairs = 3 if quick else 5
+    pairs = 3 if quick else 9
     spec = _spec("pomcp", steps)
     lawn = _spec("lawnmower", 1000)
     with tempfile.TemporaryDirectory(prefix="missionlog-bench-") as tmp:

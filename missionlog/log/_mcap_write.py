@@ -260,8 +260,8 @@ class McapWriter:
         """Append the Chunk record and its Message Index records to the pending bytes."""
         if self._chunk_messages == 0:
             return  # like mcap's writer: schema/channel records wait for the first message
-        records = bytes(self._chunk)
-        compressed = self._compress(records)
+        records = self._chunk
+        compressed = self._compress(records)  # zstd and lz4 read the bytearray in place
         comp = self._compression_field
         chunk_offset = self._position + len(self._pending)
         body_length = 8 + 8 + 8 + 4 + len(comp) + 8 + len(compressed)

@@ -197,7 +197,7 @@ class MissionWriter:
             t = self._last_ns + 1
         if t < 0:
             raise InputError(f"log_time_ns: {t} is negative")
-        data = message.model_dump_json().encode()
+        data = message.__pydantic_serializer__.to_json(message)  # = model_dump_json().encode(), one copy less
         if b"NaN" in data or b"Infinity" in data:
             _reject_non_finite(topic, data)
         channel_id = self._channel(topic, message)

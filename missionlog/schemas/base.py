@@ -8,12 +8,12 @@ demand so that reading a recording stays cheap.
 
 from __future__ import annotations
 
-import base64
 import binascii
 import math
 from typing import Annotated, Any, ClassVar, Literal, Self
 
 import numpy as np
+import pybase64
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -110,7 +110,7 @@ class Grid2D(LogModel):
         if not np.isfinite(enc).all():
             bad = np.argwhere(~np.isfinite(enc))[0]
             raise ValueError(f"data: non-finite value at cell ({bad[0]}, {bad[1]}) (as {dtype})")
-        data = base64.b64encode(enc.tobytes()).decode("ascii")
+        data = pybase64.b64encode_as_string(enc)
         grid = cls(shape=(int(arr.shape[0]), int(arr.shape[1])), dtype=dtype, data_b64=data)
         enc.flags.writeable = False
         grid._array = enc
@@ -121,7 +121,7 @@ class Grid2D(LogModel):
         cached = self._array
         if cached is None:
             try:
-                raw = base64.b64decode(self.data_b64, validate=True)
+                raw = pybase64.b64decode(self.data_b64, validate=True)
             except binascii.Error as exc:
                 raise ValueError(f"data_b64: not valid base64 ({exc})") from None
             cached = np.frombuffer(raw, dtype=_DTYPES[self.dtype]).reshape(self.shape)

@@ -13,12 +13,12 @@ rows are flipped when row 0 is north.
 
 from __future__ import annotations
 
-import base64
 import json
 from collections.abc import Iterable, Sequence
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
+import pybase64
 from pydantic import Field
 
 from missionlog.schemas.base import LogModel
@@ -245,7 +245,7 @@ class FoxgloveGrid(LogModel):
         """The single float32 field as a (rows, cols) array, row 0 north unless told otherwise."""
         if len(self.fields) != 1 or self.fields[0].type != 7 or self.cell_stride != 4:
             raise ValueError("fields: only single-float32-field grids can be decoded")
-        raw = np.frombuffer(base64.b64decode(self.data), dtype="<f4")
+        raw = np.frombuffer(pybase64.b64decode(self.data), dtype="<f4")
         arr = raw.reshape(-1, self.column_count)  # y-major: row 0 is the southern edge
         return arr[::-1] if row_0_is == "north" else arr
 
@@ -322,5 +322,5 @@ def grid_message(values: np.ndarray, *, log_time_ns: int, cell_size_m: float,
         row_stride=4 * cols,
         cell_stride=4,
         fields=[PackedElementField(name="value", offset=0, type=7)],
-        data=base64.b64encode(enc.tobytes()).decode("ascii"),
+        data=pybase64.b64encode_as_string(enc),
     )
