@@ -50,6 +50,25 @@ def mission_metadata(start: MissionStart) -> dict[str, str]:
     return dict(sorted(meta.items()))
 
 
+_N, _I, _MINUS = ord("N"), ord("I"), ord("-")
+
+
+def _may_hold_non_finite(data: bytes) -> bool:
+    """True when compact JSON ``data`` may hold a bare NaN/Infinity/-Infinity (confirm by parsing).
+
+    Such a token always follows ``:``, ``,`` or ``[``; those bytes are found with memchr, while
+    a plain search for "NaN" crawls through base64 grids (13 us for one 44 x 59 grid)."""
+    end = len(data) - 1
+    for sep in b":,[":
+        i = data.find(sep)
+        while i != -1 and i < end:
+            c = data[i + 1]
+            if c == _N or c == _I or (c == _MINUS and data[i + 2: i + 3] == b"I"):
+                return True
+            i = data.find(sep, i + 1)
+    return False
+
+
 def _reject_non_finite(topic: str, data: bytes) -> None:
     """InputError when the JSON holds a bare NaN/Infinity (text that merely says so is fine)."""
 
@@ -198,7 +217,7 @@ class MissionWriter:
         if t < 0:
             raise InputError(f"log_time_ns: {t} is negative")
         data = message.__pydantic_serializer__.to_json(message)  # = model_dump_json().encode(), one copy less
-        if b"NaN" in data or b"Infinity" in data:
+        if _may_hold_non_finite(data):
             _reject_non_finite(topic, data)
         channel_id = self._channel(topic, message)
         seq = self._sequence

@@ -402,3 +402,32 @@ def test_non_finite_numbers_are_never_written(tmp_path: Path) -> None:
     got = list(iter_mission(path))
     assert [e.topic for e in got] == [topics.MISSION_START, topics.TIMING]
     assert got[1].message.other_ms == {"NaN": 1.0, "Infinity": 2.0}
+
+
+_json_leaf = st.one_of(st.sampled_from([float("nan"), float("inf"), float("-inf")]),
+                       st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6),
+                       st.text(alphabet="NaInfity:,[-\"\\ab", max_size=12), st.booleans(), st.none())
+_json_doc = st.recursive(_json_leaf, lambda kids: st.one_of(st.lists(kids, max_size=5),
+                                                            st.dictionaries(st.text(max_size=6), kids, max_size=4)),
+                         max_leaves=25)
+
+
+def _holds_non_finite(doc: object) -> bool:
+    if isinstance(doc, float):
+        return doc != doc or doc in (float("inf"), float("-inf"))
+    if isinstance(doc, list):
+        return any(_holds_non_finite(x) for x in doc)
+    if isinstance(doc, dict):
+        return any(_holds_non_finite(x) for x in doc.values())
+    return False
+
+
+@settings(max_examples=400, deadline=None)
+@given(doc=_json_doc)
+def test_non_finite_prefilter_never_misses_one(doc: object) -> None:
+    """The writer's fast pre-check flags every compact JSON document holding NaN or +-Infinity."""
+    from missionlog.log.writer import _may_hold_non_finite
+
+    data = json.dumps({"m": doc}, separators=(",", ":")).encode()
+    if _holds_non_finite(doc):
+        assert _may_hold_non_finite(data)
