@@ -18,22 +18,23 @@ import zlib
 from collections.abc import Callable, Mapping
 from typing import BinaryIO, Literal
 
-MAGIC = b"\x89MCAP0\r\n"
-
-OP_HEADER = 0x01
-OP_FOOTER = 0x02
-OP_SCHEMA = 0x03
-OP_CHANNEL = 0x04
-OP_MESSAGE = 0x05
-OP_CHUNK = 0x06
-OP_MESSAGE_INDEX = 0x07
-OP_CHUNK_INDEX = 0x08
-OP_ATTACHMENT_INDEX = 0x0A
-OP_STATISTICS = 0x0B
-OP_METADATA = 0x0C
-OP_METADATA_INDEX = 0x0D
-OP_SUMMARY_OFFSET = 0x0E
-OP_DATA_END = 0x0F
+from missionlog.log._mcap import (
+    MAGIC,
+    OP_ATTACHMENT_INDEX,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_HEADER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    OP_SUMMARY_OFFSET,
+)
 
 Compression = Literal["zstd", "lz4", "none"]
 
@@ -175,22 +176,11 @@ class McapWriter:
                     sequence: int = 0) -> None:
         """A Message record in the open chunk (indexed by channel in the chunk's message indexes)."""
         chunk = self._chunk
-        if self._chunk_messages == 0:
-            self._chunk_start = log_time
-            self._chunk_end = log_time
-        else:
-            if log_time < self._chunk_start:
-                self._chunk_start = log_time
-            if log_time > self._chunk_end:
-                self._chunk_end = log_time
-        if self._message_count == 0:
-            self._start_time = log_time
-            self._end_time = log_time
-        else:
-            if log_time < self._start_time:
-                self._start_time = log_time
-            if log_time > self._end_time:
-                self._end_time = log_time
+        first_in_chunk, first_in_file = self._chunk_messages == 0, self._message_count == 0
+        self._chunk_start = log_time if first_in_chunk else min(self._chunk_start, log_time)
+        self._chunk_end = log_time if first_in_chunk else max(self._chunk_end, log_time)
+        self._start_time = log_time if first_in_file else min(self._start_time, log_time)
+        self._end_time = log_time if first_in_file else max(self._end_time, log_time)
         index = self._chunk_index.get(channel_id)
         if index is None:
             index = self._chunk_index[channel_id] = []
