@@ -9,8 +9,12 @@ target sampled at problem start) or ``greedy`` (toward the uncredited goal of be
 value/(distance + 1) among ``greedy_candidates`` cells ranked by credited operator reward +
 r_target x posterior, following the sensor when the simulated target is in range).
 The planner's operator reward is the POMDP's (``op_credit="visit"``) or credited when a cell is
-first sensed (``"sensed"``), optionally with negative values ignored (``op_clip_negative``);
-episodes are always scored by ``planner.model`` with the POMDP's own reward.
+first sensed (``"sensed"``), optionally with negative values ignored (``op_clip_negative``).
+Three more planner-only settings change what the planner optimises, never the scoring:
+``planning_discount`` (the discount of the tree, rollouts and backups), ``target_weight`` (its
+reward for finding the target, x ``r_target``) and ``map_prior_floor`` (root sampling and the
+greedy goals use belief x (clipped map + floor), renormalised, instead of the belief alone).
+Episodes are always scored by ``planner.model`` with the POMDP's own reward.
 """
 
 from __future__ import annotations
