@@ -7,7 +7,8 @@ It runs in back-to-back pairs with and without recording (the same mission, so t
 decisions); ``recording_overhead_ratio`` is the median of the pairs' ratios (issue 4: must be
 < 1.10), ``recording_overhead_ratio_of_medians`` the ratio of the two medians (more exposed to
 load from other processes on the machine), ``recording_overhead_cpu_ratio`` the same pairs in
-CPU time of this process (least exposed to that load; blind to I/O waits such as the final fsync).
+CPU time of this process (least exposed to that load; blind to I/O waits such as the final fsync);
+``recording_ms_per_step`` what recording adds to a step in place (median over the pairs).
 """
 
 from __future__ import annotations
@@ -75,8 +76,10 @@ def run(quick: bool) -> dict[str, float]:
         lawn_rec = statistics.median(_timed(lambda: record_mission(lawn, lawn_out)) for _ in range(few))
         lawn_replay = statistics.median(_timed(lambda: replay(lawn_out)) for _ in range(few))
     b, r = statistics.median(bare), statistics.median(recorded)
+    per_step_ms = statistics.median((rr - bb) / n * 1e3 for rr, bb in zip(recorded, bare, strict=True))
     return {
         "recording_overhead_ratio": statistics.median(ratios),
+        "recording_ms_per_step": per_step_ms,
         "recording_overhead_ratio_of_medians": r / b,
         "recording_overhead_cpu_ratio": statistics.median(cpu_ratios),
         "mission_steps_per_s": n / b,

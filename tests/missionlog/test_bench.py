@@ -1,0 +1,44 @@
+"""``missionlog bench``: the JSON keys of the log and mission suites (a contract), no timing asserted."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+
+import pytest
+from _mission_helpers import cli
+
+LOG_KEYS = {"mcap_read_msgs_per_s", "mcap_read_step_msgs_per_s", "mcap_write_msgs_per_s", "mcap_recover_msgs_per_s"}
+MISSION_KEYS = {
+    "recording_overhead_ratio", "recording_ms_per_step", "recording_overhead_ratio_of_medians",
+    "recording_overhead_cpu_ratio", "mission_steps_per_s", "mission_recorded_steps_per_s", "replay_steps_per_s",
+    "lawnmower_mission_steps_per_s", "lawnmower_recording_ms_per_step", "lawnmower_replay_steps_per_s",
+}
+
+
+def _bench(*args: str) -> subprocess.CompletedProcess:
+    return cli("bench", *args, timeout=600)
+
+
+def test_log_and_mission_suites_print_their_keys() -> None:
+    """One JSON object with every key of the two suites; rates positive, the ratio a plausible one."""
+    proc = _bench("--suites", "log,mission", "--quick", "--json")
+    assert proc.returncode == 0, proc.stderr
+    figures = json.loads(proc.stdout)
+    assert LOG_KEYS | MISSION_KEYS <= set(figures)
+    for key in LOG_KEYS | MISSION_KEYS:
+        assert isinstance(figures[key], float) and math.isfinite(figures[key]), key
+    for key in LOG_KEYS | {"mission_steps_per_s", "mission_recorded_steps_per_s", "replay_steps_per_s"}:
+        assert figures[key] > 0, key
+    # Recording does work, so a recorded mission cannot be many times faster or slower than a bare one.
+    assert 0.5 < figures["recording_overhead_ratio"] < 3.0
+
+
+@pytest.mark.parametrize("suites", ["nope", "log,nope"])
+def test_unknown_suite_exits_2_naming_the_flag(suites: str) -> None:
+    proc = _bench("--suites", suites, "--json")
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert "--suites: unknown suite 'nope'" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
