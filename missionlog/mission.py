@@ -58,6 +58,7 @@ from missionlog.schemas.foxglove import (
     sketch_feature,
     waypoint_feature,
 )
+from missionlog.step_json import StepEncoder
 from planner import POLICY_NAMES, make_policy, make_updater
 from planner.belief import Belief, Updater
 from planner.config import PlannerSettings
@@ -540,6 +541,7 @@ class Recorder:
         self.scenario = scenario
         self.record_timing = record_timing and writer is not None
         self.n_inputs = 0
+        self._steps = StepEncoder(scenario) if writer is not None else None
 
     @property
     def active(self) -> bool:
@@ -585,14 +587,11 @@ class Recorder:
         if self.writer is None:
             return
         t = decision.step
-        self._w(topics.PLANNER_STEP, planner_step_message(decision, state), t)
-        obs_msg = observation_message(self.scenario, t, adv)
-        self._w(topics.UAS_OBSERVATION, obs_msg, t)
-        bel = belief_message(t, adv.belief, prior, adv.state.visited)
-        self._w(topics.PLANNER_BELIEF, bel, t)
-        fix, grid = step_views(self.scenario, obs_msg, bel, self.writer.step_time_ns(t))
-        self._w(topics.UAS_LOCATION, fix, t)
-        self._w(topics.PLANNER_BELIEF_GRID, grid, t)
+        # The same bytes as planner_step_message, observation_message, belief_message and
+        # step_views serialized, without building the models (missionlog/step_json.py).
+        assert self._steps is not None
+        for topic, model, data in self._steps.encode(state, decision, adv, prior, self.writer.step_time_ns(t)):
+            self.writer.write_json(topic, model, data, step=t)
         if self.record_timing and timing is not None:
             self._w(topics.TIMING, Timing(step=t, plan_ms=timing["plan_ms"], update_ms=timing["update_ms"],
                                           write_ms=timing.get("write_ms"), step_ms=timing.get("step_ms")), t)

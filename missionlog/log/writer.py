@@ -199,7 +199,24 @@ class MissionWriter:
         after the last one, is an InputError.
         """
         self._require_open()
-        assert self._writer is not None
+        t, last_step = self._next_time(step, log_time_ns)
+        data = message.__pydantic_serializer__.to_json(message)  # = model_dump_json().encode(), one copy less
+        seq = self._append(topic, type(message), data, t, last_step)
+        return Envelope(topic, t, seq, message)
+
+    def write_json(self, topic: str, model: type[LogModel], data: bytes, *, step: int) -> None:
+        """Append ``data``, the JSON of one ``model`` message, on ``topic`` at the clock of ``step``.
+
+        For encoders that produce exactly the model's JSON without building it
+        (:class:`missionlog.step_json.StepEncoder`); the same checks as :meth:`write` apply to
+        the topic, the time and non-finite numbers.
+        """
+        self._require_open()
+        t, last_step = self._next_time(step, None)
+        self._append(topic, model, data, t, last_step)
+
+    def _next_time(self, step: int | None, log_time_ns: int | None) -> tuple[int, int]:
+        """(log time of the next message, the step it belongs to); InputError on a step or time going back."""
         last_step = self._last_step
         if log_time_ns is not None:
             if step is not None:
@@ -216,16 +233,20 @@ class MissionWriter:
             t = self._last_ns + 1
         if t < 0:
             raise InputError(f"log_time_ns: {t} is negative")
-        data = message.__pydantic_serializer__.to_json(message)  # = model_dump_json().encode(), one copy less
+        return t, last_step
+
+    def _append(self, topic: str, model: type[LogModel], data: bytes, t: int, last_step: int) -> int:
+        """Check ``data`` for non-finite numbers, add it to the chunk; returns its sequence number."""
+        assert self._writer is not None
         if _may_hold_non_finite(data):
             _reject_non_finite(topic, data)
-        channel_id = self._channel(topic, message)
+        channel_id = self._channel(topic, model)
         seq = self._sequence
         self._writer.add_message(channel_id=channel_id, log_time=t, data=data, publish_time=t, sequence=seq)
         self._sequence += 1
         self._last_ns = t
         self._last_step = last_step
-        return Envelope(topic, t, seq, message)
+        return seq
 
     def flush_step(self) -> None:
         """Close the chunk in progress and hand it to the OS (fsync too when asked): call per step."""
@@ -240,10 +261,9 @@ class MissionWriter:
         if self._state != "open":
             raise RecordingError(f"{self.path}: writer is {self._state}, not open (call start() first)")
 
-    def _channel(self, topic: str, message: LogModel) -> int:
-        """Channel id of ``topic``, registering schema and channel on first use."""
+    def _channel(self, topic: str, model: type[LogModel]) -> int:
+        """Channel id of ``topic`` (carrying ``model``), registering schema and channel on first use."""
         known = self._channels.get(topic)
-        model = type(message)
         if known is not None:
             if known[1] is not model:
                 raise InputError(f"topic: {topic} carries {known[1].__name__}, not {model.__name__}")
