@@ -69,6 +69,20 @@ def randint(rng: np.ndarray, n: int) -> int:
 
 
 @njit(cache=True, inline="always")
+def is_set(bits: np.ndarray, i: int) -> bool:
+    """Bit ``i`` of a packed uint64 bit set (the visited/credited cells)."""
+    return bool((bits[i >> 6] >> np.uint64(i & 63)) & np.uint64(1))
+
+
+@njit(cache=True, inline="always")
+def manhattan(i: int, cols: int, r: int, c: int) -> int:
+    """Manhattan distance from flat cell ``i`` of a ``cols``-wide grid to (r, c)."""
+    gr = i // cols
+    gc = i - gr * cols
+    return (gr - r if gr >= r else r - gr) + (gc - c if gc >= c else c - gc)
+
+
+@njit(cache=True, inline="always")
 def sample_obs(r: int, c: int, tr: int, tc: int, d_obs: int, z_true: float, z_prox: float,
                z_neg: float, rng: np.ndarray) -> int:
     """Draw the sensor's observation for robot (r, c) and target (tr, tc); see planner.model."""
@@ -199,7 +213,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             else:
                 if goal >= 0:
                     gi = cand_cells[goal]
-                    if (vbuf[gi >> 6] >> np.uint64(gi & 63)) & np.uint64(1):
+                    if is_set(vbuf, gi):
                         goal = -1
                 if goal < 0:
                     best = -1.0
@@ -207,11 +221,9 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                         if cand_values[k] <= bound_div * best:
                             break  # sorted by value: no later candidate can score higher
                         ci = cand_cells[k]
-                        if (vbuf[ci >> 6] >> np.uint64(ci & 63)) & np.uint64(1):
+                        if is_set(vbuf, ci):
                             continue
-                        gr = ci // cols
-                        gc = ci - gr * cols
-                        d = (gr - r if gr >= r else r - gr) + (gc - c if gc >= c else c - gc)
+                        d = manhattan(ci, cols, r, c)
                         score = cand_values[k] / (d + 1.0)
                         if score > best:
                             best = score
@@ -246,12 +258,10 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             if cand_values[k] * gamma <= best:
                 break  # sorted by value, and d >= 1
             ci = cand_cells[k]
-            if (vbuf[ci >> 6] >> np.uint64(ci & 63)) & np.uint64(1):
+            if is_set(vbuf, ci):
                 continue
-            gr = ci // cols
-            gc = ci - gr * cols
-            d = (gr - r if gr >= r else r - gr) + (gc - c if gc >= c else c - gc)
-            home = (gr - sr if gr >= sr else sr - gr) + (gc - sc if gc >= sc else sc - gc)
+            d = manhattan(ci, cols, r, c)
+            home = manhattan(ci, cols, sr, sc)
             if b - cost * d - home <= margin:
                 continue
             v = cand_values[k] * gamma ** d
