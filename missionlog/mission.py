@@ -474,11 +474,6 @@ def revision_views(scenario: Scenario, rev: MapRevision, time_ns: int) -> tuple[
     return grid, geojson_message(scenario, rev)
 
 
-def step_time_ns(start_ns: int, step_seconds: float, step: int) -> int:
-    """Mission-clock time of ``step`` (as ``MissionWriter.step_time_ns`` computes it)."""
-    return int(start_ns) + round(step * (step_seconds * 1e9))
-
-
 # --------------------------------------------------------------------------------------------
 # Inputs that arrive during the mission
 # --------------------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from missionlog import topics
 from missionlog.errors import RecordingError, one_line
 from missionlog.inputs_file import parse_input_object
 from missionlog.log import iter_mission
+from missionlog.log.writer import step_time_ns
 from missionlog.mission import (
     LATE_REASON,
     UNPARSED_KEY,
@@ -39,7 +40,6 @@ from missionlog.mission import (
     observation_message,
     planner_step_message,
     revision_views,
-    step_time_ns,
     step_views,
 )
 from missionlog.scenario import Scenario, load_scenario

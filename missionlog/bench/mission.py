@@ -1,8 +1,8 @@
 """Bench suite ``mission``: what recording costs a mission, and how fast missions and replays run.
 
 The mission is a realistic one: Walker Ranch, rescuer 1, launch point ``north``, POMCP with the
-``default`` preset, seed 0, cut to 300 steps (40 with ``quick``; the shipped missions run a few
-hundred steps).
+``default`` preset, seed 0, at most 300 steps (40 with ``quick``); it finds its target after
+105 steps.
 It runs in back-to-back pairs with and without recording (the same mission, so the same
 decisions); ``recording_overhead_ratio`` is the median of the pairs' ratios (issue 4: must be
 < 1.10), ``recording_overhead_ratio_of_medians`` the ratio of the two medians (more exposed to

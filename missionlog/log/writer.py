@@ -69,6 +69,11 @@ def _may_hold_non_finite(data: bytes) -> bool:
     return False
 
 
+def step_time_ns(start_ns: int, step_seconds: float, step: int) -> int:
+    """Mission-clock time of the start of ``step``: ``start_ns + step * step_seconds * 1e9`` (rounded)."""
+    return int(start_ns) + round(step * (step_seconds * 1e9))
+
+
 def _reject_non_finite(topic: str, data: bytes) -> None:
     """InputError when the JSON holds a bare NaN/Infinity (text that merely says so is fine)."""
 
@@ -108,7 +113,7 @@ class MissionWriter:
         self._last_ns = -1
         self._last_step = 0
         self._start_ns = 0
-        self._step_ns = 1_000_000_000.0
+        self._step_seconds = 1.0
         self._state: Literal["new", "open", "finished", "aborted"] = "new"
 
     # --- lifecycle ---------------------------------------------------------------------------
@@ -128,7 +133,7 @@ class MissionWriter:
         self._writer.start(profile="", library=LIBRARY)
         self._writer.add_metadata(METADATA_NAME, mission_metadata(mission_start))
         self._start_ns = mission_start.start_ns
-        self._step_ns = mission_start.step_seconds * 1e9
+        self._step_seconds = mission_start.step_seconds
         self._state = "open"
         env = self.write(MISSION_START, mission_start, step=0)
         self.flush_step()
@@ -182,7 +187,7 @@ class MissionWriter:
 
     def step_time_ns(self, step: int) -> int:
         """Mission-clock time of the start of ``step``: ``start_ns + step * step_seconds * 1e9``."""
-        return self._start_ns + round(step * self._step_ns)
+        return step_time_ns(self._start_ns, self._step_seconds, step)
 
     def write(
         self,
