@@ -113,6 +113,14 @@ class PomcpConfig(_Frozen):
         "(max(op_reward, 0) + floor x max(op_reward)), renormalised (the operator's map as a "
         "prior); None = the belief alone",
     )
+    opening_steps: int = Field(
+        0,
+        ge=0,
+        description="launch opening: fly up to this many first steps along a path planned at launch "
+        "for the earliest expected finds under belief x max(op_reward, 0) (planner.opening), as "
+        "long as nothing was sensed; needs the exact belief from a uniform prior; 0 = none",
+    )
+    opening_width: int = Field(256, ge=1, description="launch opening: beam width of its path search")
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )
