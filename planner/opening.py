@@ -120,21 +120,19 @@ def plan_opening(
 
 
 def predicted_beliefs(problem: SearchProblem, path: np.ndarray) -> np.ndarray:
-    """(len(path), rows, cols): the exact posterior after "none" at every step of ``path``.
+    """(n, rows, cols): the exact posterior after "none" at every step of ``path`` that allows it.
 
     Entry t is the uniform prior times the likelihood of "none" from path[1], ..., path[t],
-    renormalised: the Bayes filter's belief when the flight so far sensed nothing.
+    renormalised: the Bayes filter's belief when the flight so far sensed nothing. It stops
+    before the first step after which "none" is impossible (the path has sensed every cell).
     """
     cells = np.asarray(path, dtype=np.int64).reshape(-1, 2)
     rows, cols = problem.shape
-    out = np.empty((cells.shape[0], rows, cols), dtype=np.float64)
-    b = np.full((rows, cols), 1.0 / (rows * cols))
-    out[0] = b
+    out = [np.full((rows, cols), 1.0 / (rows * cols))]
     for t in range(1, cells.shape[0]):
-        b = b * problem.observation_likelihood((int(cells[t, 0]), int(cells[t, 1])), int(Obs.NONE))
+        b = out[-1] * problem.observation_likelihood((int(cells[t, 0]), int(cells[t, 1])), int(Obs.NONE))
         s = float(b.sum())
         if s <= 0.0:
-            raise PlannerConfigError("path: 'none' along it leaves no cell possible")
-        b = b / s
-        out[t] = b
-    return out
+            break
+        out.append(b / s)
+    return np.stack(out)

@@ -23,12 +23,13 @@ PRESETS: dict[str, PlannerSettings] = {
     # Ours (docs/planner.md): exact Bayes posterior; operator reward credited when a cell is first
     # sensed, negatives ignored by the planner; greedy belief- and reward-aware rollouts; c of
     # the order of the returns' spread; a fixed query budget (reproducible, cheap); signed map;
-    # the greedy baseline's action unless the tree's best action is worth more than 10 more.
+    # the greedy baseline's action unless the tree's best action is worth more than 10 more;
+    # the first 20 steps along the launch opening (planner.opening) while nothing is sensed.
     "default": PlannerSettings(
         search=SearchConfig(abs_reward=False),
         pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=50.0, max_depth=30, rollout="greedy",
                           greedy_candidates=128, greedy_epsilon=0.1, op_credit="sensed",
-                          op_clip_negative=True, greedy_fallback_margin=10.0),
+                          op_clip_negative=True, greedy_fallback_margin=10.0, opening_steps=20),
         belief=BeliefConfig(kind="exact"),
     ),
 }

@@ -276,12 +276,14 @@ class POMCPPlanner:
                 self._op_pos.reshape(problem.shape), problem.start, horizon=cfg.opening_steps,
                 width=cfg.opening_width, d_obs=problem.config.d_obs, discount=problem.config.discount,
             )
+            beliefs = predicted_beliefs(problem, path)
+            path = path[: beliefs.shape[0]]  # beyond, "none" is impossible: the target was sensed
             visited = np.zeros((path.shape[0], *problem.shape), dtype=bool)
             for t, (r, c) in enumerate(path.tolist()):
                 if t:
                     visited[t] = visited[t - 1]
                 visited[t, r, c] = True
-            self._opening = (path, visited, predicted_beliefs(problem, path))
+            self._opening = (path, visited, beliefs)
         return self._opening[0]
 
     def _opening_action(self, state: AgentState, belief: object) -> int | None:

@@ -114,6 +114,9 @@ def test_predicted_beliefs_are_the_bayes_filter_after_none(z_neg):
         s = p.transition(s, a)
         b = up.update(b, s, a, int(Obs.NONE))
         np.testing.assert_allclose(want[t], b.probabilities(), rtol=1e-12, atol=1e-15)
+    # a path that senses every cell of a 1 x 3 grid: "none" is impossible after its first move
+    tiny = SearchProblem(np.zeros((1, 3)), (0, 0))
+    assert predicted_beliefs(tiny, np.array([[0, 0], [0, 1], [0, 2]])).shape == (1, 1, 3)
 
 
 def _corridor_problem() -> SearchProblem:
