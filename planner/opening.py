@@ -109,6 +109,8 @@ def plan_opening(
                     order.append(key)
                 elif entry[0] > old[0]:
                     best[key] = entry
+        if not order:
+            break  # a 1-cell-wide grid in both directions: no move leaves the launch cell
         ranked = sorted(range(len(order)), key=lambda i: -best[order[i]][0])  # stable: ties keep order
         beams = [best[order[i]] for i in ranked[:width]]
     moves = beams[0][3]

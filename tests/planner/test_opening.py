@@ -81,6 +81,8 @@ def test_opening_by_hand_heads_for_the_mass():
     # mass split east 1 : west 3 -> west first
     prob[0, 0] = 3.0
     assert tuple(plan_opening(prob, (0, 3), horizon=2)[1]) == (0, 2)
+    # a 1 x 1 grid has no moves
+    np.testing.assert_array_equal(plan_opening(np.ones((1, 1)), (0, 0), horizon=3), [[0, 0]])
     # no mass: no opening
     np.testing.assert_array_equal(plan_opening(np.zeros((3, 3)), (1, 1), horizon=4), [[1, 1]])
 
