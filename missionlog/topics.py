@@ -13,6 +13,7 @@ from missionlog.schemas import (
     GeoJSON,
     LocationFix,
     LogModel,
+    MavlinkFrame,
     MissionOutcome,
     MissionStart,
     OperatorInputMsg,
@@ -21,6 +22,7 @@ from missionlog.schemas import (
     SimTruth,
     Timing,
     UasObservation,
+    UasState,
 )
 
 MISSION_START = "/mission/start"
@@ -32,6 +34,10 @@ PLANNER_BELIEF = "/planner/belief"
 SIM_TRUTH = "/sim/truth"
 MISSION_OUTCOME = "/mission/outcome"
 TIMING = "/timing"
+# a flown vehicle (live missions with --vehicle mavlink:URL); wall-clock times inside
+UAS_STATE = "/uas/state"
+MAVLINK_IN = "/mavlink/in"
+MAVLINK_OUT = "/mavlink/out"
 
 # Foxglove well-known views of the same data
 UAS_LOCATION = "/uas/location"
@@ -49,6 +55,9 @@ TOPIC_MODELS: dict[str, type[LogModel]] = {
     SIM_TRUTH: SimTruth,
     MISSION_OUTCOME: MissionOutcome,
     TIMING: Timing,
+    UAS_STATE: UasState,
+    MAVLINK_IN: MavlinkFrame,
+    MAVLINK_OUT: MavlinkFrame,
     UAS_LOCATION: LocationFix,
     OPERATOR_GEOJSON: GeoJSON,
     FUSION_REWARD_GRID: FoxgloveGrid,
@@ -59,5 +68,5 @@ TOPIC_MODELS: dict[str, type[LogModel]] = {
 FOXGLOVE_TOPICS: frozenset[str] = frozenset(
     {UAS_LOCATION, OPERATOR_GEOJSON, FUSION_REWARD_GRID, PLANNER_BELIEF_GRID}
 )
-WALL_CLOCK_TOPICS: frozenset[str] = frozenset({TIMING})
+WALL_CLOCK_TOPICS: frozenset[str] = frozenset({TIMING, UAS_STATE, MAVLINK_IN, MAVLINK_OUT})
 REPRODUCIBLE_TOPICS: frozenset[str] = frozenset(TOPIC_MODELS) - WALL_CLOCK_TOPICS

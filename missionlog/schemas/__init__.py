@@ -20,6 +20,7 @@ from missionlog.schemas.planner import ACTION_NAMES, PlannerBelief, PlannerStep
 from missionlog.schemas.sim import SimTruth
 from missionlog.schemas.timing import Timing
 from missionlog.schemas.uas import OBSERVATION_NAMES, UasObservation
+from missionlog.schemas.vehicle import DetectionRecord, MavlinkFrame, UasState
 
 MESSAGE_MODELS: tuple[type[Message], ...] = (
     MissionStart,
@@ -31,6 +32,8 @@ MESSAGE_MODELS: tuple[type[Message], ...] = (
     SimTruth,
     MissionOutcome,
     Timing,
+    UasState,
+    MavlinkFrame,
 )
 
 
@@ -77,6 +80,9 @@ __all__ = [
     "SimTruth",
     "Timing",
     "UasObservation",
+    "DetectionRecord",
+    "MavlinkFrame",
+    "UasState",
     "schema_bytes",
     "schema_name",
     "schema_version",

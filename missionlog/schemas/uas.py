@@ -7,6 +7,7 @@ from typing import Annotated, Self
 from pydantic import Field, model_validator
 
 from missionlog.schemas.base import Message
+from missionlog.schemas.vehicle import DetectionRecord
 
 OBSERVATION_NAMES: tuple[str, ...] = ("none", "found", "west", "east", "south", "north")
 """Observation codes of planner.model: 0 none, 1 same cell (found), 2 target west, 3 east,
@@ -24,6 +25,9 @@ class UasObservation(Message):
     observation: Annotated[int, Field(ge=0, le=5)]
     observation_name: str
     battery: int | None = None  # battery after the move
+    # A live sensor's reports behind the observation (absent, and not serialized, for the simulated sensor)
+    source: str | None = Field(None, exclude_if=lambda v: v is None)  # "detections", "sim", ...
+    reports: list[DetectionRecord] | None = Field(None, exclude_if=lambda v: v is None)
 
     @model_validator(mode="after")
     def _name_matches_code(self) -> Self:
