@@ -23,8 +23,10 @@ from pathlib import Path
 from typing import IO, Any
 
 from missionlog.errors import InputError
+from missionlog.input_sources import InputObserver
 from missionlog.inputs_file import TimedInput, parse_line
-from missionlog.mission import InputObserver, MissionResult, MissionSpec, record_mission
+from missionlog.mission import MissionResult, record_mission
+from missionlog.mission_spec import MissionSpec
 
 
 class LineFeed:

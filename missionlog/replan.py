@@ -21,23 +21,14 @@ import numpy as np
 
 from missionlog import topics
 from missionlog.errors import InputError, RecordingError
+from missionlog.input_sources import TimedInputs
 from missionlog.inputs_file import TimedInput, parse_input_object
 from missionlog.log import MissionWriter, iter_mission
-from missionlog.mission import (
-    UNPARSED_KEY,
-    MissionResult,
-    MissionSpec,
-    Recorder,
-    TimedInputs,
-    action_to,
-    advance,
-    build_policy,
-    decide,
-    flat_overrides,
-    mission_start_message,
-    record_mission,
-    resolve_settings,
-)
+from missionlog.map_revisions import UNPARSED_KEY
+from missionlog.messages import mission_start_message
+from missionlog.mission import MissionResult, build_policy, record_mission
+from missionlog.mission_spec import MissionSpec, flat_overrides, resolve_settings
+from missionlog.recorder import Recorder
 from missionlog.replay import (
     COUNTERFACTUAL,
     LoggedMission,
@@ -50,6 +41,7 @@ from missionlog.replay import (
 from missionlog.scenario import Scenario
 from missionlog.schemas import MissionOutcome, SimTruth
 from planner import POLICY_NAMES, make_updater
+from planner.engine import action_to, advance, decide
 from planner.model import SearchProblem
 
 

@@ -22,26 +22,20 @@ from pydantic import ValidationError
 
 from missionlog import topics
 from missionlog.errors import RecordingError, one_line
+from missionlog.input_sources import LATE_REASON
 from missionlog.inputs_file import parse_input_object
 from missionlog.log import iter_mission
 from missionlog.log.writer import step_time_ns
-from missionlog.mission import (
-    LATE_REASON,
-    UNPARSED_KEY,
-    MapBook,
-    MapRevision,
-    action_to,
-    advance,
+from missionlog.map_revisions import UNPARSED_KEY, MapBook, MapRevision, judge_logged_input
+from missionlog.messages import (
     belief_message,
-    build_policy,
-    decide,
     fusion_map_message,
-    judge_logged_input,
     observation_message,
     planner_step_message,
     revision_views,
     step_views,
 )
+from missionlog.mission import build_policy
 from missionlog.scenario import Scenario, load_scenario
 from missionlog.schemas import (
     FoxgloveGrid,
@@ -60,6 +54,7 @@ from missionlog.schemas.base import LogModel
 from planner import make_updater
 from planner.belief import BeliefImpossibleError
 from planner.config import PlannerSettings
+from planner.engine import action_to, advance, decide
 from planner.errors import PlannerConfigError
 from planner.model import AgentState, SearchProblem
 from planner.policy import Policy

@@ -160,9 +160,17 @@ class SearchProblem:
 
     def reward(self, state: AgentState, next_state: AgentState, target: tuple[int, int]) -> float:
         """R(s, a, s') = r_time + r_target [found] + operator reward [new cell not yet visited]."""
+        return self.step_reward(state, next_state, found=next_state.robot == tuple(target))
+
+    def step_reward(self, state: AgentState, next_state: AgentState, *, found: bool) -> float:
+        """R(s, a, s') when all that is known of the target is whether it was found in s' (the sensor says).
+
+        The one reward formula: :meth:`reward` and the mission engine (which never sees the
+        target of a real mission) both use it.
+        """
         cfg = self.config
         r = cfg.r_time
-        if next_state.robot == tuple(target):
+        if found:
             r += cfg.r_target
         if not state.visited[next_state.robot]:
             r += float(self.op_reward[next_state.robot])

@@ -1,5 +1,8 @@
 """Episode runner: fly any Policy with any belief Updater against a fixed hidden target.
 
+A thin adapter over :class:`planner.engine.Engine` (the one place the rules of a step live):
+the policy decides, the simulated grid carries the move out, the simulated sensor observes.
+
 One episode starts at ``problem.initial_state()`` with ``updater.initial(problem)`` and
 repeats plan -> step -> update until the target is found, the battery only just suffices to
 fly home, or ``max_steps`` steps were flown. Per step the planner, the sensor and the belief
@@ -17,10 +20,11 @@ from typing import Any, Literal
 import numpy as np
 
 from planner.belief import Belief, Updater
+from planner.engine import Engine, FixedMap, GridVehicle, Listener, PolicyMoves, SimulatedSensor
+from planner.engine import StepRecord as EngineStep
 from planner.errors import PlannerConfigError
 from planner.model import AgentState, SearchProblem
 from planner.policy import Policy
-from planner.seeding import rng_for, step_seed
 
 EndReason = Literal["found", "battery", "max_steps"]
 
@@ -60,6 +64,18 @@ class EpisodeResult:
         return self.discounted_reward / self.steps if self.steps else 0.0
 
 
+class _OnStep(Listener):
+    """Hands each engine step to an ``on_step`` callback in this module's :class:`StepRecord` form."""
+
+    def __init__(self, on_step: Callable[[StepRecord], None]) -> None:
+        self.on_step_cb = on_step
+
+    def on_step(self, record: EngineStep) -> None:
+        a = record.advance
+        self.on_step_cb(StepRecord(record.step, record.state, record.moved, record.decision.info, a.obs, a.reward,
+                                   a.state, a.belief))
+
+
 def run_episode(
     problem: SearchProblem,
     policy: Policy,
@@ -81,48 +97,19 @@ def run_episode(
     limit = problem.config.max_steps if max_steps is None else int(max_steps)
     if limit < 0:
         raise PlannerConfigError(f"max_steps: must be >= 0, got {max_steps}")
-    gamma = problem.config.discount
-    state = problem.initial_state()
-    belief = updater.initial(problem)
-    path = [state.robot]
-    actions: list[int] = []
-    observations: list[int] = []
-    rewards: list[float] = []
-    discounted = 0.0
-    disc = 1.0
-    reason: EndReason = "max_steps"
-    found = False
-    if problem.battery_terminal(state):
-        reason = "battery"
-        limit = 0
-    for t in range(limit):
-        action, info = policy.plan(state, belief, seed=step_seed(seed, t, "plan"))
-        out = problem.step(state, tgt, int(action), rng_for(seed, t, "observe"))
-        belief = updater.update(belief, out.state, int(action), out.obs, seed=step_seed(seed, t, "belief"))
-        if on_step is not None:
-            on_step(StepRecord(t, state, int(action), info, out.obs, out.reward, out.state, belief))
-        actions.append(int(action))
-        observations.append(out.obs)
-        rewards.append(out.reward)
-        discounted += disc * out.reward
-        disc *= gamma
-        state = out.state
-        path.append(state.robot)
-        if out.found:
-            found, reason = True, "found"
-            break
-        if out.terminal:
-            reason = "battery"
-            break
+    engine = Engine(build=lambda _rev: (problem, policy), updater=updater, moves=PolicyMoves(seed),
+                    vehicle=GridVehicle(), sensor=SimulatedSensor(tgt, seed), mission_seed=seed,
+                    listeners=[_OnStep(on_step)] if on_step is not None else ())
+    res = engine.run(FixedMap(), limit)
     return EpisodeResult(
-        found=found,
-        steps=len(actions),
-        end_reason=reason,
-        total_reward=float(np.sum(rewards)) if rewards else 0.0,
-        discounted_reward=float(discounted),
+        found=res.found,
+        steps=res.steps,
+        end_reason=res.reason,  # type: ignore[arg-type]
+        total_reward=float(np.sum(res.rewards)) if res.steps else 0.0,
+        discounted_reward=res.discounted_reward,
         target=tgt,
-        path=np.asarray(path, dtype=np.int64).reshape(-1, 2),
-        actions=np.asarray(actions, dtype=np.int64),
-        observations=np.asarray(observations, dtype=np.int64),
-        rewards=np.asarray(rewards, dtype=np.float64),
+        path=res.path,
+        actions=res.actions,
+        observations=res.observations,
+        rewards=res.rewards,
     )

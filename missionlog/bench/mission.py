@@ -19,7 +19,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from missionlog.mission import MissionSpec, make_spec, record_mission, run_mission
+from missionlog.mission import record_mission, run_mission
+from missionlog.mission_spec import MissionSpec, make_spec
 from missionlog.replay import replay
 from missionlog.scenario import load_scenario
 

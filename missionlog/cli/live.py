@@ -11,7 +11,7 @@ from missionlog.cli.simulate import add_planner_args, add_seed_arg, format_resul
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput
 from missionlog.live import run_live
-from missionlog.mission import make_spec
+from missionlog.mission_spec import make_spec
 from missionlog.scenario import load_scenario
 
 

@@ -8,9 +8,11 @@ from typing import Any
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
 from missionlog.errors import InputError
+from missionlog.input_sources import TimedInputs
 from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.live import StopFlag, stop_on_signals
-from missionlog.mission import MissionResult, TimedInputs, make_spec, record_mission
+from missionlog.mission import MissionResult, record_mission
+from missionlog.mission_spec import make_spec
 from missionlog.scenario import load_scenario
 from planner import POLICY_NAMES
 from planner.presets import preset_names

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from missionlog.log import MissionWriter, iter_mission
 from missionlog.log.envelope import Envelope
-from missionlog.mission import MissionSpec, make_spec, run_mission
+from missionlog.mission import run_mission
+from missionlog.mission_spec import MissionSpec, make_spec
 from missionlog.scenario import Scenario, load_scenario
 from missionlog.schemas import MissionStart
 

@@ -16,15 +16,10 @@ from fusion import fuse, load_rescuer_inputs
 from missionlog import topics
 from missionlog.cli import main
 from missionlog.inputs_file import parse_lines
-from missionlog.mission import (
-    LATE_REASON,
-    TimedInputs,
-    advance,
-    draw_target,
-    make_spec,
-    record_mission,
-    run_mission,
-)
+from missionlog.input_sources import LATE_REASON, TimedInputs
+from missionlog.mission import draw_target, record_mission, run_mission
+from missionlog.mission_spec import make_spec
+from planner.engine import advance
 from missionlog.schemas import FusionMap, MissionOutcome, OperatorInputMsg, PlannerStep, SimTruth
 from planner import make_policy, make_updater
 from planner.belief import BayesUpdater

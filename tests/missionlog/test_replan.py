@@ -12,7 +12,8 @@ from missionlog import topics
 from missionlog.cli import main
 from missionlog.inputs_file import parse_lines
 from missionlog.log import read_metadata
-from missionlog.mission import TimedInputs, record_mission
+from missionlog.input_sources import TimedInputs
+from missionlog.mission import record_mission
 from missionlog.replan import replan
 from missionlog.replay import replay
 from missionlog.schemas import MissionOutcome, MissionStart, OperatorInputMsg, PlannerStep, SimTruth

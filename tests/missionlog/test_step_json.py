@@ -10,10 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import missionlog.mission as M
+import missionlog.messages as M
 from missionlog import topics
 from missionlog.errors import InputError
-from missionlog.mission import make_spec, record_mission
+from missionlog.mission import record_mission
+from missionlog.mission_spec import make_spec
+from missionlog.recorder import Recorder
 from missionlog.scenario import load_scenario
 from missionlog.step_json import StepEncoder
 
@@ -39,13 +41,13 @@ def test_every_step_of_real_missions_matches_pydantic(tmp_path: Path, planner: s
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     """Byte for byte, for each step the mission loop recorded (POMCP with visits/values, lawnmower without)."""
     captured = []
-    original = M.Recorder.step
+    original = Recorder.step
 
     def grab(self, *args):  # noqa: ANN001, ANN202
         captured.append(args)
         return original(self, *args)
 
-    monkeypatch.setattr(M.Recorder, "step", grab)
+    monkeypatch.setattr(Recorder, "step", grab)
     spec = make_spec(SC, planner=planner, start=start, rescuer=1, seed=seed, overrides={"max_steps": 60})
     record_mission(spec, tmp_path / "m.mcap")
     assert len(captured) >= 30
