@@ -1,4 +1,10 @@
-"""``missionlog live``: a mission in real time; operator inputs arrive as JSON lines on stdin while the UAS flies."""
+"""``missionlog live``: a mission in real time, simulated or flown by a MAVLink vehicle, watched live.
+
+Operator inputs arrive as JSON lines (``--inputs``: stdin, a FIFO or a UDP port) and from
+Foxglove's Publish panel; with ``--vehicle mavlink:URL`` the planned cells are flown by an
+ArduPilot Copter or PX4 vehicle and the observations come from a detector or an operator
+(``--detections``). See README "Flying a real or SITL vehicle" for the safety notes.
+"""
 
 from __future__ import annotations
 
@@ -8,23 +14,57 @@ import time
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
 from missionlog.cli.simulate import add_planner_args, add_seed_arg, format_result
+from missionlog.detections import load_calibration
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput
-from missionlog.live import run_live
+from missionlog.live_flight import LiveOptions, fly_live
 from missionlog.mission_spec import make_spec
 from missionlog.scenario import load_scenario
+from missionlog.vehicle import FlightSettings, parse_vehicle
+from missionlog.viewers.foxglove_live import parse_host_port
+
+RERUN_DEFAULT = "127.0.0.1:9876"  # Rerun's usual gRPC port
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("live", help="fly a mission in real time, reading operator inputs (JSON lines) from stdin")
+    p = sub.add_parser("live", help="fly a mission in real time (simulated or a MAVLink vehicle), inputs and "
+                                    "detections as JSON lines, live Foxglove/Rerun views")
     add_scenario_arg(p)
     p.add_argument("--rescuer", type=int, default=None, help="a rescuer whose shipped inputs are fused before step 0")
     p.add_argument("--start", default=None, help="named launch point (default: the scenario's first)")
     add_planner_args(p)
     add_seed_arg(p)
-    p.add_argument("--step-seconds", type=float, default=1.0, help="wall-clock seconds per planner step (default 1)")
+    p.add_argument("--step-seconds", type=float, default=1.0,
+                   help="wall-clock seconds per planner step of the simulated vehicle (default 1)")
     p.add_argument("--features", choices=("all", "geographic"), default="all", help="fusion features")
     p.add_argument("--record-timing", action="store_true", help="also log wall-clock timings on /timing")
+    v = p.add_argument_group("vehicle")
+    v.add_argument("--vehicle", default="sim", help="sim (default) or mavlink:URL with a pymavlink connection "
+                   "string: udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:127.0.0.1:5760, /dev/ttyUSB0,57600")
+    v.add_argument("--link-timeout", type=float, default=30.0, help="seconds to wait for the first HEARTBEAT (30)")
+    v.add_argument("--link-lost", type=float, default=5.0,
+                   help="seconds without a HEARTBEAT mid-flight that count as a lost link (5)")
+    v.add_argument("--takeoff", action="store_true", help="arm and climb to --agl (else expect an airborne vehicle)")
+    v.add_argument("--agl", type=float, default=60.0, help="mission height above the ground, metres (60)")
+    v.add_argument("--tolerance", type=float, default=None,
+                   help="arrival tolerance in ground metres (default: a quarter of the cell)")
+    v.add_argument("--leg-timeout", type=float, default=60.0, help="seconds before a leg ends as a timeout (60)")
+    v.add_argument("--min-battery", type=float, default=25.0, help="stop below this battery percentage (25)")
+    v.add_argument("--speed", type=float, default=None, help="ground speed m/s asked of the vehicle (its own)")
+    s = p.add_argument_group("sensor and inputs")
+    s.add_argument("--sensor", choices=("sim", "detections"), default=None,
+                   help="sim (default with --vehicle sim) or detections (default with a MAVLink vehicle)")
+    s.add_argument("--detections", default="stdin", help="stdin, FILE (one line a step), a FIFO or udp:[HOST:]PORT")
+    s.add_argument("--calibration", default=None,
+                   help="JSON file: confidence bins and what each bin means (see docs/live.md)")
+    s.add_argument("--clear-after", type=float, default=2.0,
+                   help="seconds after arriving with no report before the step counts as clear (2)")
+    s.add_argument("--inputs", default="stdin", help="operator inputs: stdin (default), a FIFO or udp:[HOST:]PORT")
+    w = p.add_argument_group("live viewers")
+    w.add_argument("--foxglove", default=None, metavar="[HOST:]PORT", help="serve a Foxglove WebSocket (127.0.0.1)")
+    w.add_argument("--rerun", nargs="?", const=RERUN_DEFAULT, default=None, metavar="[HOST:]PORT",
+                   help=f"serve the live Rerun view over gRPC (default {RERUN_DEFAULT})")
+    w.add_argument("--rerun-memory", default="512MiB", help="memory the Rerun server keeps for late viewers")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
     add_json_arg(p)
     p.set_defaults(func=run)
@@ -36,7 +76,35 @@ def _report(*, index: int, item: TimedInput, accepted: bool, reason: str | None)
         print(f"missionlog live: input {index} accepted at step {item.at_step} (applies from step {item.at_step + 1})",
               file=sys.stderr, flush=True)
     else:
-        print(f"missionlog live: input {index} (stdin line {item.line}) rejected: {reason}", file=sys.stderr, flush=True)
+        print(f"missionlog live: input {index} (line {item.line}) rejected: {reason}", file=sys.stderr, flush=True)
+
+
+def _report_detection(step: int, record: object) -> None:
+    """One stderr line per rejected report, and per report that changed the observation."""
+    if not getattr(record, "accepted", True):
+        print(f"missionlog live: report ({getattr(record, 'source', '?')} line {getattr(record, 'line', 0)}) at "
+              f"step {step} rejected: {getattr(record, 'rejection_reason', '')}", file=sys.stderr, flush=True)
+
+
+def _ready(urls: dict[str, str]) -> None:
+    for name, url in urls.items():
+        print(f"missionlog live: {name} at {url}", file=sys.stderr, flush=True)
+
+
+def options_from(args: argparse.Namespace) -> LiveOptions:
+    """The live options of the parsed flags (InputError naming the flag when bad)."""
+    flight = FlightSettings(agl_m=args.agl, takeoff=args.takeoff, tolerance_m=args.tolerance,
+                            leg_timeout_s=args.leg_timeout, link_timeout_s=args.link_timeout,
+                            link_lost_s=args.link_lost, min_battery_pct=args.min_battery, speed_mps=args.speed)
+    opts = LiveOptions(
+        vehicle=parse_vehicle(args.vehicle), flight=flight, sensor=args.sensor, detections=args.detections,
+        calibration=load_calibration(args.calibration), clear_after_s=args.clear_after, inputs=args.inputs,
+        foxglove=parse_host_port(args.foxglove, "--foxglove") if args.foxglove is not None else None,
+        rerun=parse_host_port(args.rerun, "--rerun") if args.rerun is not None else None,
+        rerun_memory=args.rerun_memory,
+    )
+    opts.check()
+    return opts
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,15 +117,22 @@ def run(args: argparse.Namespace) -> int:
         start = args.start
     if not args.step_seconds > 0:
         raise InputError(f"--step-seconds: must be > 0, got {args.step_seconds}")
+    if not str(args.output).endswith(".mcap"):
+        raise InputError(f"-o: {args.output!r} must end in .mcap")
+    opts = options_from(args)
     spec = make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,
                      preset=args.preset or "default", overrides=parse_set_args(args.set_items), seed=args.seed,
                      features=args.features, mode="live", step_seconds=args.step_seconds,
                      start_ns=time.time_ns(), record_timing=args.record_timing)
-    if not str(args.output).endswith(".mcap"):
-        raise InputError(f"-o: {args.output!r} must end in .mcap")
-    result = run_live(spec, args.output, on_input=_report)
+    result = fly_live(spec, args.output, opts, on_input=_report, on_report=_report_detection, on_ready=_ready)
+    if result.interruption:
+        print(f"missionlog live: mission interrupted: {result.interruption}", file=sys.stderr, flush=True)
     if args.json:
         print_json(result.summary())
     else:
-        print(format_result(result))
+        print(format_result(result.mission))
+        if result.legs:
+            print(f"  flight: {result.legs} legs, {result.timeouts} timed out")
+        if result.reports:
+            print(f"  reports: {result.reports} ({result.reports_rejected} rejected)")
     return 0
