@@ -123,7 +123,10 @@ def load_calibration(path: str | Path | None) -> Calibration:
     try:
         return Calibration.model_validate(obj)
     except ValidationError as exc:
-        raise InputError(f"--calibration: {one_line(exc)}") from None
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err.get("loc", ()))
+        msg = str(err.get("msg", "invalid")).removeprefix("Value error, ")
+        raise InputError(f"--calibration: {loc + ': ' if loc else ''}{msg}") from None
 
 
 @dataclass(frozen=True)

@@ -160,6 +160,12 @@ class UdpFeed(_QueueFeed):
     def port(self) -> int:
         return int(self._sock.getsockname()[1])
 
+    @property
+    def address(self) -> str:
+        """Where to send: ``udp:HOST:PORT`` (the real port when 0 was asked)."""
+        host, port = self._sock.getsockname()[:2]
+        return f"udp:{host}:{port}"
+
     def _read(self) -> None:
         while not self._halt.is_set():
             try:

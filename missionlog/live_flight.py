@@ -47,6 +47,18 @@ from planner import make_updater
 from planner.engine import Engine, GridVehicle, PolicyMoves, SimulatedSensor
 
 Sensor = Literal["sim", "detections"]
+DETECTOR_SENSOR_MODEL: dict[str, float] = {"z_true": 0.6, "z_prox": 0.1, "z_neg": 0.2}
+"""The planner's sensor model for live detections unless ``--set`` gives one: a real detector misses
+(z_neg = 0.2: "clear" next to the target), so a detection next to a cell reported clear stays possible;
+the paper's simulated sensor (z_neg = 0) would rule it out."""
+
+
+def live_overrides(overrides: dict[str, Any] | None, sensor: Sensor) -> dict[str, Any]:
+    """``overrides`` with :data:`DETECTOR_SENSOR_MODEL` added for live detections when none of its keys is set."""
+    out = dict(overrides or {})
+    if sensor == "detections" and not any(k.rsplit(".", 1)[-1] in DETECTOR_SENSOR_MODEL for k in out):
+        out.update(DETECTOR_SENSOR_MODEL)
+    return out
 
 
 @dataclass(frozen=True)
@@ -175,9 +187,13 @@ def open_session(spec: MissionSpec, opts: LiveOptions, stop: StopFlag, stack: Ex
     opts.check()
     inputs, detections, pushed_inputs, pushed_reports = _open_feeds(opts, stdin, stack)
     listeners, urls = _open_viewers(opts, pushed_inputs, pushed_reports, stack)
-    if on_ready is not None:
-        on_ready(urls)
+    for name, feed in (("inputs", inputs), ("detections", detections)):
+        address = getattr(feed, "address", None)
+        if address is not None:
+            urls[name] = address
     flight = _open_flight(spec, opts, stop, stack)
+    if on_ready is not None:  # told once everything is open (bad input stays one line)
+        on_ready(urls)
     merged_inputs = MergedFeed(inputs, pushed_inputs) if opts.foxglove else inputs
     merged_reports = (MergedFeed(detections, pushed_reports) if opts.foxglove else detections) if detections else None
     return _Session(merged_inputs, merged_reports, flight, listeners, urls)

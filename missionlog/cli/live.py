@@ -17,7 +17,7 @@ from missionlog.cli.simulate import add_planner_args, add_seed_arg, format_resul
 from missionlog.detections import load_calibration
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput
-from missionlog.live_flight import LiveOptions, fly_live
+from missionlog.live_flight import LiveOptions, fly_live, live_overrides
 from missionlog.mission_spec import make_spec
 from missionlog.scenario import load_scenario
 from missionlog.vehicle import FlightSettings, parse_vehicle
@@ -121,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     opts = options_from(args)
     spec = make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,
-                     preset=args.preset or "default", overrides=parse_set_args(args.set_items), seed=args.seed,
+                     preset=args.preset or "default", seed=args.seed,
+                     overrides=live_overrides(parse_set_args(args.set_items), opts.sensor_kind),
                      features=args.features, mode="live", step_seconds=args.step_seconds,
                      start_ns=time.time_ns(), record_timing=args.record_timing)
     result = fly_live(spec, args.output, opts, on_input=_report, on_report=_report_detection, on_ready=_ready)

@@ -148,8 +148,8 @@ class KinematicVehicle:
         if tick % every == 0:
             base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if s.armed else 0)
             self.conn.mav.heartbeat_send(2, self.autopilot, base, s.custom_mode, 4)
-            self.conn.mav.sys_status_send(0, 0, 0, 0, 15800, 1000, int(s.battery_pct), 0, 0, 0, 0, 0, 0)
-            self.conn.mav.battery_status_send(0, 0, 0, 2500, [3950] * 4 + [65535] * 6, 1000, -1, -1, int(s.battery_pct))
+            self.conn.mav.sys_status_send(0, 0, 0, 0, 15800, 1000, round(s.battery_pct), 0, 0, 0, 0, 0, 0)
+            self.conn.mav.battery_status_send(0, 0, 0, 2500, [3950] * 4 + [65535] * 6, 1000, -1, -1, round(s.battery_pct))
         self._position(s)
 
     def _position(self, s: KinematicState) -> None:

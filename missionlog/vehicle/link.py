@@ -54,7 +54,8 @@ def _frame(direction: str, msg: Any) -> Frame:
     name = msg.get_type()
     if name == "BAD_DATA":
         return Frame(direction, time.time_ns(), bytes(msg.data), None, name, None, None)
-    return Frame(direction, time.time_ns(), bytes(msg.get_msgbuf()), int(msg.get_msgId()), name,
+    msg_id = int(msg.get_msgId())  # pymavlink's own negative ids mark frames it could not decode
+    return Frame(direction, time.time_ns(), bytes(msg.get_msgbuf()), msg_id if msg_id >= 0 else None, name,
                  int(msg.get_srcSystem()), int(msg.get_srcComponent()))
 
 
