@@ -155,7 +155,8 @@ def _open_viewers(opts: LiveOptions, pushed_inputs: PushFeed, pushed_reports: Pu
     if opts.foxglove is not None:
         from missionlog.viewers.foxglove_live import FoxgloveLive
 
-        fox = FoxgloveLive(*opts.foxglove, on_input=pushed_inputs.push, on_detection=pushed_reports.push)
+        fox = FoxgloveLive(*opts.foxglove, on_input=pushed_inputs.push,
+                           on_detection=pushed_reports.push if opts.sensor_kind == "detections" else None)
         stack.callback(fox.close)
         listeners.append(fox)
         urls["foxglove"] = f"ws://{fox.host}:{fox.port}"

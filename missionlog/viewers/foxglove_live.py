@@ -7,7 +7,8 @@ advertises the Client Publish capability: what Foxglove's Publish panel sends on
 ``/uas/detection`` to its detections, each validated and logged accepted or rejected like a
 line on stdin; anything published on another topic is refused with a status message. The last
 message of the map and mission-start topics is re-sent when a client subscribes, so a viewer
-that connects mid-flight sees the current map.
+that connects mid-flight sees the current map. Every topic of a recording is advertised from the
+start, so that a client is subscribed before the first message of a topic is sent.
 """
 
 from __future__ import annotations
@@ -82,6 +83,8 @@ class FoxgloveLive:
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types on bind failures
             raise InputError(f"--foxglove: cannot serve on {host}:{port} ({' '.join(str(exc).split())})") from None
         self.host = host
+        for topic, model in topics.TOPIC_MODELS.items():  # advertised from the start: a client subscribes before data flows
+            self._channel(topic, model)
 
     @property
     def port(self) -> int:
