@@ -34,6 +34,7 @@ from planner.engine import Executed, Listener, StartRecord, StepRecord
 from planner.model import N_ACTIONS, AgentState, SearchProblem
 
 CLEAR_AFTER_SOURCE = "clear-after"
+FALLBACK_SOURCE = "belief"  # the likeliest observation, when even "none" is ruled out
 
 
 class BeliefTracker(Listener):
@@ -126,9 +127,9 @@ class LiveDetections:
                    "(the planner's sensor rules it out)")
             if code == 0:  # every cell the belief allows lies in the sensed footprint: take the likeliest
                 code = self._likeliest(problem, state.robot)
-                records.append(DetectionRecord(source=CLEAR_AFTER_SOURCE, wall_time_ns=time.time_ns(),
-                                               raw={"kind": "none-impossible"}, accepted=False,
-                                               rejection_reason=f"{why}; taken as {code}"))
+                records.append(DetectionRecord(source=FALLBACK_SOURCE, wall_time_ns=time.time_ns(),
+                                               raw={"kind": "fallback", "why": why}, accepted=True,
+                                               observation=code))
                 break
             records = [r.model_copy(update={"accepted": False, "rejection_reason": why, "observation": None})
                        if r.accepted and r.observation == code else r for r in records]

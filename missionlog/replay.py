@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from missionlog import topics
+from missionlog.detections import combine
 from missionlog.errors import RecordingError, one_line
 from missionlog.input_sources import LATE_REASON
 from missionlog.inputs_file import parse_input_object
@@ -361,6 +362,9 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     # flew the source's mission); its policy is the new one.
     follow_log = start.mode == "replan" and start.settings.get("replan") == COUNTERFACTUAL
     score_settings = settings_of_source(start) if follow_log else settings
+    # A flown vehicle (live --vehicle mavlink:URL) went where it got, not always where it was sent;
+    # its /uas/location is the fix it reported, and its observations carry the reports behind them.
+    flown = str(dict(start.settings.get("live") or {}).get("vehicle", "sim")) != "sim"
     book = replay_maps(rec, sc, report)
     if report.divergences:
         return report
@@ -401,7 +405,7 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
             return report
         obs_msg = rec.observations[t]
         moved = decision.action
-        if follow_log:  # a counterfactual replan: the UAS flew the source's path, not these decisions
+        if follow_log or flown:  # a counterfactual replan, or a flown vehicle: the logged path, not the decisions
             moved = action_to(problem, state.robot, (obs_msg.robot_row, obs_msg.robot_col))
             if moved is None:
                 report.divergences.append(Divergence(t, topics.UAS_OBSERVATION, "robot_cell",
@@ -416,7 +420,13 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
                                                  f"impossible under the replayed belief ({one_line(exc)})"))
             report.steps = t
             return report
-        divs = compare_messages(obs_msg, observation_message(sc, t, adv), step=t, topic=topics.UAS_OBSERVATION)
+        replayed_obs = observation_message(sc, t, adv)
+        if obs_msg.reports is not None:  # live reports are inputs: the observation must follow from them
+            replayed_obs = replayed_obs.model_copy(update={"source": obs_msg.source, "reports": obs_msg.reports})
+        divs = compare_messages(obs_msg, replayed_obs, step=t, topic=topics.UAS_OBSERVATION)
+        if obs_msg.reports is not None and combine(obs_msg.reports) != obs_msg.observation:
+            divs.append(Divergence(t, topics.UAS_OBSERVATION, "reports", obs_msg.observation,
+                                   f"the logged reports make observation {combine(obs_msg.reports)}"))
         bel = rec.beliefs.get(t)
         replayed_bel = belief_message(t, adv.belief, prior, adv.state.visited)
         if bel is not None:
@@ -424,7 +434,8 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
         if t < min(len(rec.locations), len(rec.belief_grids)):
             fix, grid = step_views(sc, observation_message(sc, t, adv), replayed_bel,
                                    step_time_ns(start.start_ns, start.step_seconds, t))
-            divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
+            if not flown:  # a flown vehicle's fix is its own report, not derived from the step
+                divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
             divs += compare_messages(rec.belief_grids[t], grid, step=t, topic=topics.PLANNER_BELIEF_GRID)
         if divs:
             report.divergences.extend(divs)

@@ -25,6 +25,8 @@ from missionlog.live import StopFlag
 from missionlog.live_flight import LiveOptions, fly_live, live_overrides
 from missionlog.log import iter_mission
 from missionlog.mission_spec import make_spec
+from missionlog.replan import replan
+from missionlog.replay import replay
 from missionlog.scenario import load_scenario
 from missionlog.schemas import LocationFix, MavlinkFrame, MissionOutcome, UasObservation, UasState
 from missionlog.vehicle import FlightSettings, Terrain, parse_vehicle
@@ -146,6 +148,26 @@ def test_takeoff_and_a_30_step_flight_at_the_mission_height_above_the_ground(tmp
     start = got[topics.MISSION_START][0]
     assert start.settings["live"]["vehicle"].startswith("mavlink:udpout:127.0.0.1:")
     assert start.settings["live"]["autopilot"] == "ardupilot-copter" and start.settings["live"]["agl_m"] == 60.0
+    # Replay with no vehicle attached rebuilds every map, step and belief from the log.
+    report = replay(out)
+    assert report.identical and report.steps == 30 and report.outcome_checked
+
+
+def test_a_leg_that_times_out_is_logged_and_the_flight_goes_on_from_where_the_vehicle_is(tmp_path):
+    out = tmp_path / "slow.mcap"
+    flight = FlightSettings(takeoff=True, link_timeout_s=5.0, leg_timeout_s=0.4, link_lost_s=1.5)
+    with vehicle(speed_mps=60.0) as v:  # 77 m cells: a leg takes about 1.3 s, more than the 0.4 s allowed
+        res = fly_live(spec(4), out, opts(v, flight=flight))
+    assert res.mission.reason == "max_steps" and res.mission.steps == 4 and res.timeouts >= 3
+    got = by_topic(out)
+    legs = [s for s in got[topics.UAS_STATE] if s.target_row is not None and s.step >= 0]
+    assert all(s.timed_out and not s.arrived and s.distance_m > 10 for s in legs[:3])
+    assert any("timeout after" in (s.event or "") for s in got[topics.UAS_STATE])
+    # Each step's cell is where the vehicle was (one grid move at most), not where it was sent.
+    steps, obs = got[topics.PLANNER_STEP], got[topics.UAS_OBSERVATION]
+    cells = [(steps[0].robot_row, steps[0].robot_col)] + [(o.robot_row, o.robot_col) for o in obs]
+    assert all(abs(a[0] - b[0]) + abs(a[1] - b[1]) <= 1 for a, b in zip(cells, cells[1:], strict=False))
+    assert replay(out).identical
 
 
 def test_px4_offboard_streams_setpoints_and_flies(tmp_path):
@@ -257,6 +279,11 @@ def test_detections_over_udp_end_the_search_and_bad_reports_are_logged_rejected(
     # Steps without a report count as clear after --clear-after.
     assert all(o.observation == 0 for o in observations[:-1])
     assert any(r.source == "clear-after" for o in observations[:-1] for r in o.reports)
+    # Replay and a counterfactual re-plan need no vehicle: the log holds the path and the reports.
+    assert replay(out).identical
+    rp = replan(out, tmp_path / "greedy.mcap", planner="greedy")
+    assert rp.mode == "counterfactual" and rp.agreement["steps"] == res.mission.steps
+    assert replay(tmp_path / "greedy.mcap").identical
 
 
 def test_a_detection_the_belief_rules_out_is_rejected_not_fatal(tmp_path):
