@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +44,7 @@ from missionlog.mission_spec import MissionSpec
 from missionlog.vehicle import FlightSettings, MavlinkFlight, MavlinkLink, Terrain, VehicleSpec
 from missionlog.viewers import TeeWriter
 from planner import make_updater
-from planner.engine import Engine, GridVehicle, PolicyMoves, SimulatedSensor
+from planner.engine import Engine, GridVehicle, Listener, PolicyMoves, SimulatedSensor
 
 Sensor = Literal["sim", "detections"]
 DETECTOR_SENSOR_MODEL: dict[str, float] = {"z_true": 0.6, "z_prox": 0.1, "z_neg": 0.2}
@@ -203,8 +203,10 @@ def open_session(spec: MissionSpec, opts: LiveOptions, stop: StopFlag, stack: Ex
 def fly_live(spec: MissionSpec, output: str | Path, opts: LiveOptions, *, stdin: IO[str] | None = None,
              stop: StopFlag | None = None, on_input: InputObserver | None = None,
              on_report: Callable[[int, Any], None] | None = None,
-             on_ready: Callable[[dict[str, str]], None] | None = None) -> LiveResult:
-    """Fly ``spec`` live (see the module docstring); ``on_ready(urls)`` is told the viewers' addresses."""
+             on_ready: Callable[[dict[str, str]], None] | None = None,
+             listeners: Sequence[Listener] = ()) -> LiveResult:
+    """Fly ``spec`` live (see the module docstring); ``on_ready(urls)`` is told the viewers' addresses,
+    ``listeners`` are more engine listeners (after the recorder)."""
     out = Path(output)
     if out.suffix != ".mcap":
         raise InputError(f"-o: {str(out)!r} must end in .mcap")
@@ -217,12 +219,14 @@ def fly_live(spec: MissionSpec, output: str | Path, opts: LiveOptions, *, stdin:
         session = open_session(spec, opts, flag, stack, stdin=stdin if stdin is not None else sys.stdin,
                                on_ready=on_ready)
         with MissionWriter(out) as writer:
-            return _record(spec, opts, session, TeeWriter(writer, session.listeners), flag, on_input, on_report)
+            return _record(spec, opts, session, TeeWriter(writer, session.listeners), flag, on_input, on_report,
+                           list(listeners))
     raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any, flag: StopFlag,
-            on_input: InputObserver | None, on_report: Callable[[int, Any], None] | None) -> LiveResult:
+            on_input: InputObserver | None, on_report: Callable[[int, Any], None] | None,
+            extra: list[Listener]) -> LiveResult:
     """Record the mission on ``writer`` with the session's parts plugged into the engine."""
     settings = spec.settings
     flight = session.flight
@@ -256,7 +260,7 @@ def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any
         build=lambda r: build_policy(spec.planner, r, spec.start, settings), updater=make_updater(settings=settings),
         moves=PolicyMoves(spec.seed), vehicle=vehicle if vehicle is not None else GridVehicle(),
         sensor=sensor if sensor is not None else SimulatedSensor(target, spec.seed),  # type: ignore[arg-type]
-        mission_seed=spec.seed, arrivals=arrivals, listeners=[beliefs, rec], stop=flag,
+        mission_seed=spec.seed, arrivals=arrivals, listeners=[beliefs, rec, *extra], stop=flag,
     )
     res = engine.run(rev, settings.search.max_steps)
     out_path = writer.finish()

@@ -6,12 +6,16 @@ Each recorded message goes through the export's own ``log_<message>`` functions
 its trajectory, sketches, waypoints) is sent here row by row after each step. The server is
 Rerun's gRPC server sink (what ``rr.serve_grpc`` starts), bound to 127.0.0.1 unless a host is
 given (``rr.serve_grpc`` itself binds every interface); open it with ``rerun --connect URL``.
-The server keeps at most ``memory_limit`` of the stream for viewers that connect late.
+The server keeps at most ``memory_limit`` of the stream for viewers that connect late. The
+messages are turned into Rerun's in a worker thread, so the view never holds up the flight.
 """
 
 from __future__ import annotations
 
+import queue
 import socket
+import sys
+import threading
 
 import numpy as np
 import rerun as rr
@@ -70,6 +74,9 @@ class RerunLive:
         self.ctx = ExportContext()
         self._sent: dict[str, int] = {}
         self._styled = False
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._worker = threading.Thread(target=self._work, name="missionlog-rerun-live", daemon=True)
+        self._worker.start()
 
     @property
     def url(self) -> str:
@@ -77,6 +84,27 @@ class RerunLive:
         return f"rerun+http://{self.host}:{self.port}/proxy"
 
     def on_message(self, topic: str, model: type[LogModel], data: bytes, log_time_ns: int) -> None:
+        self._queue.put((model, data))
+
+    def on_step_end(self, step: int) -> None:
+        self._queue.put(step)
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                if isinstance(item, int):
+                    self._step_end()
+                else:
+                    self._message(*item)
+            except Exception as exc:  # noqa: BLE001 - the view stops, the flight does not
+                print(f"missionlog live: the Rerun view stopped ({type(exc).__name__}: {exc})", file=sys.stderr,
+                      flush=True)
+                return
+
+    def _message(self, model: type[LogModel], data: bytes) -> None:
         if model not in MODELS.values():
             return
         msg = model.model_validate_json(data)
@@ -115,7 +143,7 @@ class RerunLive:
             self.rec.log(path, rr.Scalars(float(values[i])))
         self._sent[key] = len(steps)
 
-    def on_step_end(self, step: int) -> None:
+    def _step_end(self) -> None:
         ctx = self.ctx
         if ctx.start is None:
             return
@@ -146,8 +174,10 @@ class RerunLive:
 
     def close(self) -> None:
         """Send what is left and stop streaming."""
+        self._queue.put(-1)
+        self._queue.put(None)
+        self._worker.join(timeout=60)
         try:
-            self.on_step_end(-1)
             self.rec.flush()
         finally:
             self.rec.disconnect()

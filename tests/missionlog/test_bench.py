@@ -42,3 +42,13 @@ def test_unknown_suite_exits_2_naming_the_flag(suites: str) -> None:
     assert proc.stdout == ""
     assert "--suites: unknown suite 'nope'" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_live_suite_prints_the_step_overhead() -> None:
+    """``live_step_overhead_ms``: a flown step (UDP link, viewers, recording) against a simulated one."""
+    proc = _bench("--suites", "live", "--quick", "--json")
+    assert proc.returncode == 0, proc.stderr
+    figures = json.loads(proc.stdout)
+    assert {"live_step_overhead_ms", "live_step_ms", "sim_step_ms"} <= set(figures)
+    assert figures["live_step_ms"] > 0 and figures["sim_step_ms"] > 0
+    assert figures["live_step_overhead_ms"] == pytest.approx(figures["live_step_ms"] - figures["sim_step_ms"])
