@@ -76,8 +76,9 @@ class KinematicVehicle:
 
     @property
     def port(self) -> int:
-        """The local port the vehicle listens on."""
-        return int(self.conn.port.getsockname()[1])
+        """The local port the vehicle listens on (UDP, or TCP with ``tcpin:``)."""
+        sock = getattr(self.conn, "listen", None) or self.conn.port
+        return int(sock.getsockname()[1])
 
     def start(self) -> KinematicVehicle:
         self._thread.start()

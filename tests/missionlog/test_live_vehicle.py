@@ -170,6 +170,25 @@ def test_a_leg_that_times_out_is_logged_and_the_flight_goes_on_from_where_the_ve
     assert replay(out).identical
 
 
+def test_a_tcp_link_flies_too(tmp_path):
+    """SITL's usual link: the vehicle listens on TCP, missionlog connects (tcp:HOST:PORT)."""
+    with vehicle(device="tcpin:127.0.0.1:0") as v:
+        o = opts(v, vehicle=parse_vehicle(f"mavlink:tcp:127.0.0.1:{v.port}"))
+        res = fly_live(spec(3), tmp_path / "tcp.mcap", o)
+    assert (res.mission.reason, res.legs, res.interruption) == ("max_steps", 3, None)
+    assert topics.SIM_TRUTH in by_topic(tmp_path / "tcp.mcap")  # --sensor sim: a simulated target
+
+
+def test_the_operator_stop_ends_a_flight_interrupted(tmp_path):
+    out = tmp_path / "stop.mcap"
+    flag = StopFlag()
+    with vehicle(speed_mps=300.0) as v:
+        when(lambda: v.setpoints >= 5, lambda: flag.set("SIGINT"))
+        res = fly_live(spec(30), out, opts(v), stop=flag)
+    assert res.mission.reason == "interrupted" and res.mission.steps < 30
+    assert by_topic(out)[topics.MISSION_OUTCOME][0].reason == "interrupted"
+
+
 def test_px4_offboard_streams_setpoints_and_flies(tmp_path):
     out = tmp_path / "px4.mcap"
     with vehicle("px4") as v:
