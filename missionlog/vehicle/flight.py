@@ -25,6 +25,7 @@ from missionlog.vehicle.state import VehicleState
 from missionlog.vehicle.terrain import Terrain, ground_distance_m
 
 POLL_S = 0.02
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,7 @@ class MavlinkFlight:
         st = self.link.wait_heartbeat(self.settings.link_timeout_s)
         if self.guidance is None:
             self.guidance = guidance_for(st)
+        self.request_streams()
         if not self.link.wait_until(lambda s: s.has_position, self.settings.link_timeout_s):
             raise InputError(f"--vehicle: no GLOBAL_POSITION_INT from {self.link.spec.label} within "
                              f"{self.settings.link_timeout_s:g} s; the vehicle has no position fix")
@@ -106,6 +108,20 @@ class MavlinkFlight:
                   f"armed {st.armed}, battery {st.battery_pct}")
         return st
 
+    def request_streams(self) -> None:
+        """Ask for the position at 10 Hz and the battery at 2 Hz (a GCS asks; autopilots may send nothing unasked).
+
+        MAV_CMD_SET_MESSAGE_INTERVAL (511) for GLOBAL_POSITION_INT (33), SYS_STATUS (1) and
+        BATTERY_STATUS (147), and ArduPilot's older REQUEST_DATA_STREAM; sent without waiting
+        for the acknowledgement (a vehicle that streams already may refuse it).
+        """
+        sysid, compid = self.link.target()
+        for msg_id, hz in ((33, 10.0), (1, 2.0), (147, 2.0)):
+            self.link.send("command_long", sysid, compid, MAV_CMD_SET_MESSAGE_INTERVAL, 0, float(msg_id),
+                           1e6 / hz, 0, 0, 0, 0, 0)
+        if self.guidance is not None and self.guidance.name == "ardupilot-copter":
+            self.link.send("request_data_stream", sysid, compid, 0, 4, 1)
+
     def prepare(self, start: tuple[int, int]) -> Leg:
         """Take off (or check the vehicle is airborne), engage guided mode, fly to the launch cell."""
         assert self.guidance is not None, "connect() first"
@@ -113,7 +129,8 @@ class MavlinkFlight:
         target_alt = self.terrain.ground(start) + self.settings.agl_m
         if self.settings.takeoff:
             home = (st.alt_amsl_m or 0.0) - (st.relative_alt_m or 0.0)
-            self.guidance.takeoff(self.link, target_amsl_m=target_alt, home_amsl_m=home)
+            self.guidance.takeoff(self.link, target_amsl_m=target_alt, home_amsl_m=home,
+                                  timeout_s=self.settings.link_timeout_s)
             self.note(f"takeoff: armed, climbing to {target_alt:.1f} m AMSL ({self.settings.agl_m:g} m above the ground)")
             climbed = self.link.wait_until(lambda s: (s.alt_amsl_m or -1e9) >= target_alt - self.settings.alt_tolerance_m,
                                            self.settings.leg_timeout_s, self.stop)
@@ -124,7 +141,7 @@ class MavlinkFlight:
             if not st.armed or (st.relative_alt_m or 0.0) < self.settings.min_airborne_m:
                 raise InputError(f"vehicle: not airborne (armed {st.armed}, {st.relative_alt_m} m above home); "
                                  "take off first or pass --takeoff")
-        self.guidance.engage(self.link)
+        self.guidance.engage(self.link, self.settings.link_timeout_s)
         self._engaged = True
         if self.settings.speed_mps is not None:
             self.link.command(MAV_CMD_DO_CHANGE_SPEED, (1.0, float(self.settings.speed_mps), -1.0, 0.0))

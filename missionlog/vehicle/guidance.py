@@ -49,11 +49,11 @@ class Guidance(Protocol):
         """The custom_mode the vehicle is in while we guide it."""
         ...
 
-    def engage(self, link: MavlinkLink) -> None:
-        """Switch the vehicle into the guided mode (InputError when it refuses)."""
+    def engage(self, link: MavlinkLink, timeout_s: float = 5.0) -> None:
+        """Switch the vehicle into the guided mode (InputError when it refuses for ``timeout_s``)."""
         ...
 
-    def takeoff(self, link: MavlinkLink, *, target_amsl_m: float, home_amsl_m: float) -> None:
+    def takeoff(self, link: MavlinkLink, *, target_amsl_m: float, home_amsl_m: float, timeout_s: float = 5.0) -> None:
         """Arm and climb to ``target_amsl_m``; returns once the climb is commanded."""
         ...
 
@@ -73,23 +73,35 @@ def _position_target(link: MavlinkLink, lat: float, lon: float, alt_amsl_m: floa
               int(round(lat * 1e7)), int(round(lon * 1e7)), float(alt_amsl_m), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def _set_mode(link: MavlinkLink, custom_mode: int, label: str) -> None:
+def _set_mode(link: MavlinkLink, custom_mode: int, label: str, timeout_s: float = 5.0) -> None:
+    """Ask for ``custom_mode`` until the vehicle is in it; a vehicle still initialising may refuse at first."""
     main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
     is_px4 = link.state.autopilot == MAV_AUTOPILOT_PX4
     params = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub) if is_px4 else (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
-    result = link.command(MAV_CMD_DO_SET_MODE, tuple(float(p) for p in params))
-    if result not in (MAV_RESULT_ACCEPTED, None):
-        raise InputError(f"vehicle: refused mode {label} (MAV_RESULT {result})")
-    if not link.wait_until(lambda s: s.custom_mode == custom_mode, 5.0):
-        raise InputError(f"vehicle: did not enter mode {label} within 5 s (it reports {link.state.mode})")
+    deadline = time.monotonic() + timeout_s
+    result = None
+    while True:
+        result = link.command(MAV_CMD_DO_SET_MODE, tuple(float(p) for p in params))
+        if link.wait_until(lambda s: s.custom_mode == custom_mode, 1.0 if result == MAV_RESULT_ACCEPTED else 0.2):
+            return
+        if time.monotonic() >= deadline:
+            raise InputError(f"vehicle: did not enter mode {label} within {timeout_s:g} s "
+                             f"(MAV_RESULT {result}; it reports {link.state.mode})")
+        time.sleep(0.5)
 
 
-def _arm(link: MavlinkLink) -> None:
-    if link.state.armed:
-        return
-    result = link.command(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), timeout_s=5.0)
-    if result not in (MAV_RESULT_ACCEPTED, None) or not link.wait_until(lambda s: bool(s.armed), 5.0):
-        raise InputError(f"vehicle: refused to arm (MAV_RESULT {result}); check its pre-arm messages")
+def _arm(link: MavlinkLink, timeout_s: float = 5.0) -> None:
+    """Arm, retrying while the vehicle refuses (its pre-arm checks pass once its estimator is ready)."""
+    deadline = time.monotonic() + timeout_s
+    result = None
+    while not link.state.armed:
+        result = link.command(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), timeout_s=3.0)
+        if link.wait_until(lambda s: bool(s.armed), 1.0 if result == MAV_RESULT_ACCEPTED else 0.2):
+            return
+        if time.monotonic() >= deadline:
+            raise InputError(f"vehicle: refused to arm within {timeout_s:g} s (MAV_RESULT {result}); "
+                             "check its pre-arm messages")
+        time.sleep(1.0)
 
 
 class CopterGuidance:
@@ -100,13 +112,13 @@ class CopterGuidance:
     def guided_mode(self) -> int:
         return COPTER_GUIDED
 
-    def engage(self, link: MavlinkLink) -> None:
+    def engage(self, link: MavlinkLink, timeout_s: float = 5.0) -> None:
         if link.state.custom_mode != COPTER_GUIDED:
-            _set_mode(link, COPTER_GUIDED, "GUIDED")
+            _set_mode(link, COPTER_GUIDED, "GUIDED", timeout_s)
 
-    def takeoff(self, link: MavlinkLink, *, target_amsl_m: float, home_amsl_m: float) -> None:
-        self.engage(link)
-        _arm(link)
+    def takeoff(self, link: MavlinkLink, *, target_amsl_m: float, home_amsl_m: float, timeout_s: float = 5.0) -> None:
+        self.engage(link, timeout_s)
+        _arm(link, timeout_s)
         above_home = max(1.0, target_amsl_m - home_amsl_m)
         result = link.command(MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, 0, 0, above_home), timeout_s=5.0)
         if result not in (MAV_RESULT_ACCEPTED, None):
@@ -145,7 +157,7 @@ class PX4Guidance:
             self._thread = threading.Thread(target=self._stream, name="missionlog-px4-setpoints", daemon=True)
             self._thread.start()
 
-    def engage(self, link: MavlinkLink) -> None:
+    def engage(self, link: MavlinkLink, timeout_s: float = 5.0) -> None:
         st = link.state
         if st.custom_mode == PX4_OFFBOARD:
             return
@@ -154,10 +166,10 @@ class PX4Guidance:
                 raise InputError("vehicle: no position yet; cannot start OFFBOARD setpoints")
             self._start_stream(link, (st.lat_deg, st.lon_deg, st.alt_amsl_m))  # type: ignore[arg-type]
         time.sleep(2.5 / PX4_STREAM_HZ)  # PX4 wants the stream flowing before the switch
-        _set_mode(link, PX4_OFFBOARD, "OFFBOARD")
+        _set_mode(link, PX4_OFFBOARD, "OFFBOARD", timeout_s)
 
-    def takeoff(self, link: MavlinkLink, *, target_amsl_m: float, home_amsl_m: float) -> None:
-        _arm(link)
+    def takeoff(self, link: MavlinkLink, *, target_amsl_m: float, home_amsl_m: float, timeout_s: float = 5.0) -> None:
+        _arm(link, timeout_s)
         st = link.state
         result = link.command(MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, target_amsl_m), timeout_s=5.0)
         if result not in (MAV_RESULT_ACCEPTED, None):

@@ -111,9 +111,11 @@ class KinematicVehicle:
             self.s.battery_pct = pct
 
     def send_garbage(self, n: int, rng: np.random.Generator) -> None:
-        """Write ``n`` random bytes on the link (with MAVLink start bytes among them)."""
-        noise = rng.integers(0, 256, size=n, dtype=np.uint8)
-        noise[:: max(1, n // 8)] = 0xFD
+        """Write a burst of ``n`` >= 13 random bytes on the link: a MAVLink 2 start byte whose frame
+        length stays inside the burst (so the parser rejects a whole fake frame), then noise."""
+        noise = rng.integers(0, 256, size=max(13, n), dtype=np.uint8)
+        noise[(noise == 0xFD) | (noise == 0xFE)] = 0
+        noise[0], noise[1] = 0xFD, int(noise[1]) % (len(noise) - 12 + 1)
         self.conn.write(noise.tobytes())
 
     def snapshot(self) -> KinematicState:

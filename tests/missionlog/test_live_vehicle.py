@@ -260,7 +260,7 @@ def test_garbage_bytes_on_the_link_are_counted_and_the_flight_goes_on(tmp_path):
         finally:
             stop.set()
             th.join()
-    assert res.mission.reason == "max_steps" and res.mission.steps == 10
+    assert (res.mission.reason, res.mission.steps, res.interruption) == ("max_steps", 10, None)
     got = by_topic(out)
     assert max(s.frames_bad for s in got[topics.UAS_STATE]) > 0
     assert any(f.msg_name == "BAD_DATA" and f.msg_id is None for f in got[topics.MAVLINK_IN])
@@ -400,15 +400,15 @@ def test_ardupilot_sitl_flight(tmp_path):
     if not binary:
         pytest.skip("ARDUPILOT_SITL is not set: no ArduPilot SITL binary to fly (build arducopter from source, "
                     "then ARDUPILOT_SITL=/path/to/arducopter)")
-    pytest.importorskip("subprocess")
     import subprocess
 
     lat, lon, elev = GROUND[START]
     home = f"{lat},{lon},{elev},0"
     port = 5760 + 10 * (os.getpid() % 50)
-    proc = subprocess.Popen([binary, "--model", "+", "--home", home, "--speedup", "5", "-I", str(port // 10 - 576),
-                             "--defaults", os.environ.get("ARDUPILOT_DEFAULTS", "")],
-                            cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cmd = [binary, "--model", "+", "--home", home, "--speedup", "5", "-I", str(port // 10 - 576)]
+    if os.environ.get("ARDUPILOT_DEFAULTS"):  # e.g. Tools/autotest/default_params/copter.parm
+        cmd += ["--defaults", os.environ["ARDUPILOT_DEFAULTS"]]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         res = fly_live(spec(5, planner="greedy"), tmp_path / "sitl.mcap", LiveOptions(
             vehicle=parse_vehicle(f"mavlink:tcp:127.0.0.1:{port}"), sensor="sim", inputs="udp:127.0.0.1:0",
