@@ -93,7 +93,7 @@ class MavlinkFlight:
     # --- preparation --------------------------------------------------------------------------
     def connect(self) -> VehicleState:
         """Wait for the HEARTBEAT and a position; InputError (exit 2) when none comes in time."""
-        st = self.link.wait_heartbeat(self.settings.link_timeout_s)
+        st = self.link.wait_heartbeat(self.settings.link_timeout_s, self.stop)
         if self.guidance is None:
             self.guidance = guidance_for(st)
         self.request_streams()
@@ -134,6 +134,8 @@ class MavlinkFlight:
             self.note(f"takeoff: armed, climbing to {target_alt:.1f} m AMSL ({self.settings.agl_m:g} m above the ground)")
             climbed = self.link.wait_until(lambda s: (s.alt_amsl_m or -1e9) >= target_alt - self.settings.alt_tolerance_m,
                                            self.settings.leg_timeout_s, self.stop)
+            if self.stop():
+                raise KeyboardInterrupt  # the operator stopped it before the mission began
             if not climbed:
                 raise InputError(f"vehicle: did not reach {target_alt:.1f} m AMSL within "
                                  f"{self.settings.leg_timeout_s:g} s of the take-off")
@@ -146,6 +148,10 @@ class MavlinkFlight:
         if self.settings.speed_mps is not None:
             self.link.command(MAV_CMD_DO_CHANGE_SPEED, (1.0, float(self.settings.speed_mps), -1.0, 0.0))
         leg = self.fly(start)
+        if self.stop() or leg.interruption is not None:
+            if leg.interruption is not None:
+                raise InputError(f"vehicle: {leg.interruption} before the mission began")
+            raise KeyboardInterrupt
         self.note(f"launch cell {start}: {'reached' if leg.arrived else 'not reached'} in {leg.elapsed_s:.1f} s")
         return leg
 

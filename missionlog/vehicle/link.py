@@ -138,11 +138,14 @@ class MavlinkLink:
             dropped, self._dropped = self._dropped, 0
         return out, dropped
 
-    def wait_heartbeat(self, timeout_s: float) -> VehicleState:
-        """Block until the vehicle's first HEARTBEAT; InputError (exit 2) after ``timeout_s`` seconds."""
+    def wait_heartbeat(self, timeout_s: float, stop: Callable[[], bool] | None = None) -> VehicleState:
+        """Block until the vehicle's first HEARTBEAT; InputError (exit 2) after ``timeout_s`` seconds,
+        KeyboardInterrupt when ``stop()`` turns true meanwhile."""
         deadline = time.monotonic() + timeout_s
         with self._changed:
             while self._state.heartbeat_monotonic is None:
+                if stop is not None and stop():
+                    raise KeyboardInterrupt
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise InputError(f"--vehicle: no HEARTBEAT from {self.spec.label} within {timeout_s:g} s "
