@@ -17,20 +17,19 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from missionlog import topics
 from missionlog.errors import InputError, RecordingError
 from missionlog.input_sources import TimedInputs
 from missionlog.inputs_file import TimedInput, parse_input_object
 from missionlog.log import MissionWriter, iter_mission
-from missionlog.map_revisions import UNPARSED_KEY
+from missionlog.map_revisions import UNPARSED_KEY, MapRevision
 from missionlog.messages import mission_start_message
 from missionlog.mission import MissionResult, build_policy, record_mission
 from missionlog.mission_spec import MissionSpec, flat_overrides, resolve_settings
 from missionlog.recorder import Recorder
 from missionlog.replay import (
     COUNTERFACTUAL,
+    LoggedArrivals,
     LoggedMission,
     file_sha256,
     load_recording,
@@ -39,10 +38,20 @@ from missionlog.replay import (
     settings_of,
 )
 from missionlog.scenario import Scenario
-from missionlog.schemas import MissionOutcome, SimTruth
+from missionlog.schemas import SimTruth
 from planner import POLICY_NAMES, make_updater
-from planner.engine import action_to, advance, decide
-from planner.model import SearchProblem
+from planner.engine import (
+    Engine,
+    Executed,
+    Listener,
+    LoggedObservations,
+    LoggedPath,
+    PolicyMoves,
+    StepRecord,
+    action_to,
+)
+from planner.model import AgentState, SearchProblem
+from planner.policy import Policy
 
 
 @dataclass
@@ -161,87 +170,76 @@ def _result_summary(planner: str, preset: str, r: MissionResult) -> dict[str, An
     return _summary(planner, preset, r.found, r.steps, r.discounted_reward, r.undiscounted_reward)
 
 
+class _LoggedFlight(LoggedPath):
+    """The source's path; a logged cell more than one grid move away is a broken recording."""
+
+    def __init__(self, rec: LoggedMission) -> None:
+        super().__init__([(rec.observations[t].robot_row, rec.observations[t].robot_col) for t in range(rec.n_steps)])
+        self.path = rec.path
+
+    def execute(self, step: int, state: AgentState, action: int, problem: SearchProblem) -> Executed:
+        done = super().execute(step, state, action, problem)
+        if done.cell is None or action_to(problem, state.robot, done.cell) is None:
+            raise RecordingError(f"{self.path}: step {step}: logged move from {state.robot} to "
+                                 f"{done.cell} is not one grid step")
+        return done
+
+
+class _Agreement(Listener):
+    """Counts how often the new planner chose what the source's planner chose."""
+
+    def __init__(self, rec: LoggedMission) -> None:
+        self.rec = rec
+        self.agree = 0
+        self.first_disagreement: int | None = None
+        self.counts = [0] * 5
+
+    def on_step(self, record: StepRecord) -> None:
+        action = record.decision.action
+        self.counts[action] += 1
+        if action == self.rec.steps[record.step].action:
+            self.agree += 1
+        elif self.first_disagreement is None:
+            self.first_disagreement = record.step
+
+
 def _counterfactual(rec: LoggedMission, sc: Scenario, spec: MissionSpec, out: Path, digest: str) -> ReplanReport:
-    """Ask the new planner at every logged step, in the logged state and belief; record its choices."""
+    """Ask the new planner at every logged step, in the logged state and belief; record its choices.
+
+    The engine flies the logged path (the source's flight cannot change) with the logged
+    observations; the belief and the score are the source's settings', the decisions the new planner's.
+    """
     start = rec.start
     source_settings = settings_of(start)
     new_settings = spec.settings
     book = replay_maps(rec, sc)
     cell = (start.start_row, start.start_col)
-    rev = book.current(0)
-    src_problem = SearchProblem(rev.reward, cell, source_settings.search)
-    _, policy = build_policy(spec.planner, rev, cell, new_settings)
-    policy_rev = rev.revision
-    updater = make_updater(settings=source_settings)  # the belief is the source's, rebuilt from its log
-    belief = updater.initial(src_problem)
-    prior = np.asarray(belief.probabilities(), dtype=np.float64).copy()
-    state = src_problem.initial_state()
     n = rec.n_steps
-    agree = 0
-    first_disagreement: int | None = None
-    counts = [0] * 5
-    disc, discounted, undiscounted, found = 1.0, 0.0, 0.0, False
+
+    def build(rev: MapRevision) -> tuple[SearchProblem, Policy]:
+        return SearchProblem(rev.reward, cell, source_settings.search), build_policy(spec.planner, rev, cell, new_settings)[1]
+
     start_msg = mission_start_message(spec)
     start_msg = start_msg.model_copy(update={"settings": {
         **start_msg.settings, "replan": COUNTERFACTUAL, "source_planner": start.planner,
         "source_planner_config": source_settings.model_dump(mode="json")}})
+    agreement = _Agreement(rec)
     with MissionWriter(out) as writer:
         recorder = Recorder(writer, sc, record_timing=False)
+        recorder.outcome_reason = COUNTERFACTUAL  # the logged flight's outcome, scored on the rebuilt maps
         recorder.start(start_msg)
-        pending = {m.input_index: m for m in rec.inputs}
-
-        def log_inputs(step: int, which: list) -> None:
-            for m in which:
-                recorder.operator_input(m.input_index, m.at_step, m.source, m.accepted, m.rejection_reason,
-                                        dict(m.raw_input), step)
-                pending.pop(m.input_index, None)
-
-        log_inputs(0, [m for m in rec.inputs if m.source == "rescuer-file"])
+        arrivals = LoggedArrivals(rec, book, log_inputs=True)
+        recorder.arrived(0, arrivals.shipped())
         recorder.revision(book.revisions[0], 0, None)
         recorder.flush()
-        for t in range(n):
-            rev = book.current(t)
-            if rev.revision != policy_rev:
-                src_problem = SearchProblem(rev.reward, cell, source_settings.search)
-                _, policy = build_policy(spec.planner, rev, cell, new_settings)
-                policy_rev = rev.revision
-            decision = decide(policy, state, belief, mission_seed=start.seed, step=t, map_revision=rev.revision)
-            logged = rec.steps[t]
-            counts[decision.action] += 1
-            if decision.action == logged.action:
-                agree += 1
-            elif first_disagreement is None:
-                first_disagreement = t
-            obs = rec.observations[t]
-            moved = action_to(src_problem, state.robot, (obs.robot_row, obs.robot_col))
-            if moved is None:
-                raise RecordingError(f"{rec.path}: step {t}: logged move from {state.robot} to "
-                                     f"({obs.robot_row}, {obs.robot_col}) is not one grid step")
-            adv = advance(src_problem, updater, state, belief, moved, obs.observation, mission_seed=start.seed, step=t)
-            recorder.step(state, decision, adv, prior, None)
-            recorder.flush()
-            state, belief = adv.state, adv.belief
-            undiscounted += adv.reward
-            discounted += disc * adv.reward
-            disc *= source_settings.search.discount
-            found = adv.found
-            if t == n - 1:
-                break  # inputs logged after the last step are the source's leftovers, written below
-            arrived = [m for m in pending.values() if m.at_step == t]
-            if arrived:
-                log_inputs(t, arrived)
-                for r in book.revisions[1:]:
-                    if r.applies_from_step == t + 1:
-                        recorder.revision(r, t, None)
-                recorder.flush()
-        log_inputs(max(n - 1, 0), sorted(pending.values(), key=lambda m: m.input_index))
-        # The outcome is the logged flight's, scored on the rebuilt maps (what replay recomputes).
-        recorder.outcome(MissionOutcome(
-            found=found, steps=n, reason=COUNTERFACTUAL, discounted_reward=float(discounted),
-            undiscounted_reward=float(undiscounted), final_row=state.robot[0], final_col=state.robot[1],
-            battery=state.battery), n)
-    agreement = {"steps": n, "same_action": agree, "share": agree / n if n else 1.0,
-                 "first_disagreement_step": first_disagreement, "replanned_action_counts": counts}
+        engine = Engine(build=build, updater=make_updater(settings=source_settings), moves=PolicyMoves(start.seed),
+                        vehicle=_LoggedFlight(rec), sensor=LoggedObservations(
+                            {t: rec.observations[t].observation for t in range(n)}),
+                        mission_seed=start.seed, arrivals=arrivals, listeners=[recorder, agreement])
+        engine.run(book.revisions[0], n)
+    agree = agreement.agree
+    summary = {"steps": n, "same_action": agree, "share": agree / n if n else 1.0,
+               "first_disagreement_step": agreement.first_disagreement, "replanned_action_counts": agreement.counts}
     replanned = _summary(spec.planner, spec.preset, None, n, None, None)
     return ReplanReport(source=rec.path, source_hash=digest, output=out, mode=COUNTERFACTUAL,
-                        source_summary=_source_summary(rec), replanned_summary=replanned, agreement=agreement)
+                        source_summary=_source_summary(rec), replanned_summary=replanned, agreement=summary)

@@ -1,11 +1,16 @@
-"""Deterministic replay: rebuild a recorded mission from its log and compare it with what was logged.
+"""Deterministic replay: two questions about a recording, integrity and reproducibility.
 
-Every map revision is fused again from the logged operator inputs (each accept/reject decision is
-re-taken too), and every planner step is planned again from the replayed state and belief, the
-belief being updated with the *logged* observations. ``/sim/truth`` is never read: a real
-mission replays the same way. Logged floats are compared as they were logged: float32 grids
-against the float32 of the replayed value, JSON floats exactly. The first step that differs
-ends the replay and is reported field by field (:class:`Divergence`).
+*Integrity*: every map revision is fused again from the logged operator inputs (each
+accept/reject decision re-taken), and the mission is run again through the engine following the
+log: the logged decisions are the moves (a counterfactual's: the logged path), the belief is
+updated with the *logged* observations, and every state, belief, view and the outcome must come
+out as logged. This holds for a recording of any earlier version. *Reproducibility*: at every
+step this version's planner is asked again in the replayed state and belief; its decisions are
+compared with the logged ones, which is meaningful only when the planner versions
+(:func:`planner_version`) are equal. ``/sim/truth`` is never read: a real mission replays the
+same way. Logged floats are compared as they were logged (float32 grids against the float32 of
+the replayed value, JSON floats exactly). Replay stops at the first step whose integrity fails,
+and reports it field by field (:class:`Divergence`), with the first step the planner differs.
 
 :func:`load_recording`, :func:`replay_maps` and :func:`settings_of` are shared with ``replan``.
 """
@@ -13,16 +18,18 @@ ends the replay and is reported field by field (:class:`Divergence`).
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
 
-from missionlog import topics
+from missionlog import __version__, topics
 from missionlog.errors import RecordingError, one_line
-from missionlog.input_sources import LATE_REASON
+from missionlog.input_sources import LATE_REASON, LoggedInput
 from missionlog.inputs_file import parse_input_object
 from missionlog.log import iter_mission
 from missionlog.log.writer import step_time_ns
@@ -52,14 +59,28 @@ from missionlog.schemas import (
 )
 from missionlog.schemas.base import LogModel
 from planner import make_updater
-from planner.belief import BeliefImpossibleError
+from planner.belief import Belief, BeliefImpossibleError
 from planner.config import PlannerSettings
-from planner.engine import action_to, advance, decide
+from planner.engine import (
+    Arrival,
+    Decision,
+    Engine,
+    EngineResult,
+    GridVehicle,
+    Listener,
+    LoggedObservations,
+    LoggedPath,
+    StartRecord,
+    StepRecord,
+    decide,
+)
 from planner.errors import PlannerConfigError
 from planner.model import AgentState, SearchProblem
 from planner.policy import Policy
 
 COUNTERFACTUAL = "counterfactual"  # MissionStart.settings["replan"] of a replan without truth
+# The fields of /planner/step that the planner decides (reproducibility); the rest is integrity.
+PLANNER_FIELDS: tuple[str, ...] = ("action", "action_visits", "action_values", "queries", "depth")
 
 # Topics replay reads. Never /sim/truth; /timing and the Foxglove views are derived or wall-clock.
 REPLAY_TOPICS: tuple[str, ...] = (
@@ -201,10 +222,11 @@ class Divergence:
     field: str
     logged: Any
     replayed: Any
+    kind: str = "integrity"  # "integrity": the log does not follow from itself; "planner": another decision
 
     def to_json(self) -> dict[str, Any]:
         return {"step": self.step, "topic": self.topic, "field": self.field, "logged": self.logged,
-                "replayed": self.replayed}
+                "replayed": self.replayed, "kind": self.kind}
 
     def line(self) -> str:
         """One line: where, which field, logged vs replayed."""
@@ -260,26 +282,74 @@ def _plain(v: Any) -> Any:
 # --------------------------------------------------------------------------------------------
 
 
+def planner_version(software_version: str, planner: str, planner_config: Mapping[str, Any]) -> str:
+    """A planner's version: the software version, the planner's name and a digest of its full settings.
+
+    Two missions whose planner versions are equal were planned by the same code (as far as the
+    software version says) with the same settings, so their decisions are comparable.
+    """
+    canonical = json.dumps(dict(planner_config), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return f"missionlog {software_version} {planner} settings-sha256:{hashlib.sha256(canonical.encode()).hexdigest()[:16]}"
+
+
 @dataclass
 class ReplayReport:
-    """What replay checked and where it first differed."""
+    """What replay checked: integrity (does the log follow from itself) and whether the planner was reproduced."""
 
     path: Path
-    steps: int = 0  # planner steps replayed and matched (or up to the divergence)
+    steps: int = 0  # planner steps replayed with integrity (or up to the first integrity divergence)
     map_revisions: int = 0
     inputs: int = 0
     divergences: list[Divergence] = field(default_factory=list)
     outcome_checked: bool = False
     truncated: bool = False  # no outcome (a recovered recording, or an interrupted write)
+    recorded_planner_version: str | None = None
+    running_planner_version: str | None = None
+    planner_steps_compared: int = 0
+    planner_steps_differing: int = 0
+    first_planner_difference_step: int | None = None
+
+    @property
+    def integrity(self) -> bool:
+        """Every map revision, belief, state and the outcome follow from the logged inputs, observations and moves."""
+        return not any(d.kind == "integrity" for d in self.divergences)
+
+    @property
+    def planner_comparable(self) -> bool:
+        return self.recorded_planner_version is not None and \
+            self.recorded_planner_version == self.running_planner_version
+
+    @property
+    def planner_reproduced(self) -> bool | None:
+        """True/False: this version's planner made the same decisions; None: not comparable (planner changed)."""
+        if not self.planner_comparable or not self.integrity:
+            return None
+        return self.planner_steps_differing == 0
 
     @property
     def identical(self) -> bool:
+        """Nothing differs at all (integrity holds and every decision was made again the same)."""
         return not self.divergences
+
+    def exit_code(self, *, strict: bool = False) -> int:
+        """0 when integrity holds (and, with ``strict``, the planner was reproduced), else 1."""
+        if not self.integrity:
+            return 1
+        if strict and self.planner_reproduced is not True:
+            return 1
+        return 0
 
     def to_json(self) -> dict[str, Any]:
         return {
             "recording": str(self.path),
             "identical": self.identical,
+            "integrity": self.integrity,
+            "planner_reproduced": self.planner_reproduced,
+            "recorded_planner_version": self.recorded_planner_version,
+            "running_planner_version": self.running_planner_version,
+            "planner_steps_compared": self.planner_steps_compared,
+            "planner_steps_differing": self.planner_steps_differing,
+            "first_planner_difference_step": self.first_planner_difference_step,
             "steps": self.steps,
             "map_revisions": self.map_revisions,
             "inputs": self.inputs,
@@ -346,17 +416,110 @@ def _natural_reason(found: bool, terminal: bool, steps: int, max_steps: int) -> 
     return None  # the mission could have gone on: it was interrupted
 
 
+class LoggedArrivals:
+    """What arrived during a logged mission: its inputs (re-logged as they were) and the replayed revisions."""
+
+    def __init__(self, rec: LoggedMission, book: MapBook, *, log_inputs: bool) -> None:
+        self.rec = rec
+        self.book = book
+        self.n = rec.n_steps
+        self.pending = {m.input_index: m for m in rec.inputs} if log_inputs else {}
+
+    def _pop(self, m: OperatorInputMsg) -> Arrival:
+        self.pending.pop(m.input_index, None)
+        return Arrival(LoggedInput(m.input_index, m.at_step, m.source, m.accepted, m.rejection_reason,
+                                   dict(m.raw_input)))
+
+    def shipped(self) -> list[Arrival]:
+        """The inputs fused into revision 0 (the rescuer file's)."""
+        return [self._pop(m) for m in self.rec.inputs if m.source == "rescuer-file" and m.input_index in self.pending]
+
+    def arrivals(self, step: int) -> list[Arrival]:
+        if step == self.n - 1:
+            return []  # after the last step: what arrived then is logged with the leftovers
+        out = [self._pop(m) for m in list(self.pending.values()) if m.at_step == step]
+        out += [Arrival(None, r) for r in self.book.revisions[1:] if r.applies_from_step == step + 1]
+        return out
+
+    def leftovers(self, step: int) -> list[Arrival]:
+        return [self._pop(m) for m in sorted(self.pending.values(), key=lambda m: m.input_index)]
+
+
+class _Checker(Listener):
+    """Integrity of each step: the planner step's state fields, observation, belief and views against the log.
+
+    Also the engine's move source: each step it asks the rebuilt policy (reproducibility, compared
+    with the logged decision) and returns the *logged* decision, so that the replay follows the log.
+    """
+
+    def __init__(self, rec: LoggedMission, sc: Scenario, report: ReplayReport) -> None:
+        self.rec, self.sc, self.report = rec, sc, report
+        self.prior = np.zeros(sc.grid.shape)
+        self.stopped = False
+        self.next_step = 0
+
+    def is_set(self) -> bool:
+        return self.stopped
+
+    def _fail(self, divs: list[Divergence]) -> None:
+        if divs:
+            self.report.divergences.extend(divs)
+            self.stopped = True
+
+    def decide(self, step: int, state: AgentState, belief: Belief, policy: Policy, revision: Any) -> Decision:
+        logged = self.rec.steps[step]
+        start = self.rec.start
+        self.next_step = step
+        replayed = decide(policy, state, belief, mission_seed=start.seed, step=step, map_revision=revision.revision)
+        mine = planner_step_message(replayed, state)
+        divs = compare_messages(logged, mine, step=step, topic=topics.PLANNER_STEP, skip=PLANNER_FIELDS)
+        self._fail([replace(d, kind="integrity") for d in divs])
+        planner = compare_messages(logged, mine, step=step, topic=topics.PLANNER_STEP,
+                                   skip=tuple(f for f in type(logged).model_fields if f not in PLANNER_FIELDS))
+        self.report.planner_steps_compared += 1
+        if planner:
+            self.report.planner_steps_differing += 1
+            if self.report.first_planner_difference_step is None:
+                self.report.first_planner_difference_step = step
+                self.report.divergences.extend(replace(d, kind="planner") for d in planner)
+        info = {"action_visits": logged.action_visits, "action_values": logged.action_values,
+                "queries": logged.queries, "depth": logged.depth}
+        return Decision(step=step, action=logged.action, info=info, plan_seed=logged.plan_seed,
+                        map_revision=logged.map_revision)
+
+    def on_start(self, start: StartRecord) -> None:
+        self.prior = np.asarray(start.belief.probabilities(), dtype=np.float64).copy()
+
+    def on_step(self, record: StepRecord) -> None:
+        t, adv, sc, rec = record.step, record.advance, self.sc, self.rec
+        s = rec.start
+        obs_msg = observation_message(sc, t, adv)
+        divs = compare_messages(rec.observations[t], obs_msg, step=t, topic=topics.UAS_OBSERVATION)
+        replayed_bel = belief_message(t, adv.belief, self.prior, adv.state.visited)
+        if t in rec.beliefs:
+            divs += compare_messages(rec.beliefs[t], replayed_bel, step=t, topic=topics.PLANNER_BELIEF)
+        if t < min(len(rec.locations), len(rec.belief_grids)):
+            fix, grid = step_views(sc, obs_msg, replayed_bel, step_time_ns(s.start_ns, s.step_seconds, t))
+            divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
+            divs += compare_messages(rec.belief_grids[t], grid, step=t, topic=topics.PLANNER_BELIEF_GRID)
+        self._fail(divs)
+        if not self.stopped:
+            self.report.steps = t + 1
+
+
 def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomplete: bool = False) -> ReplayReport:
-    """Replay a recording; the report lists the divergences of the first step (or map) that differs."""
+    """Replay a recording through the engine, following the log; see the module docstring."""
     rec = load_recording(path, allow_incomplete=allow_incomplete)
     report = ReplayReport(path=Path(path))
     start = rec.start
+    report.recorded_planner_version = planner_version(start.software_version, start.planner, start.planner_config)
     try:
         sc = scenario_of(start, scenario)
     except RecordingError as exc:
         report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
         return report
     settings = settings_of(start)
+    report.running_planner_version = planner_version(__version__, start.planner, settings.model_dump(mode="json"))
     # A counterfactual replan scores and tracks the belief with the source's settings (the UAS
     # flew the source's mission); its policy is the new one.
     follow_log = start.mode == "replan" and start.settings.get("replan") == COUNTERFACTUAL
@@ -365,7 +528,6 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     if report.divergences:
         return report
     cell = (start.start_row, start.start_col)
-    rev = book.current(0)
 
     def rebuild(rev: MapRevision) -> tuple[SearchProblem, Policy]:
         try:
@@ -376,84 +538,55 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
             problem = SearchProblem(rev.reward, cell, score_settings.search)
         return problem, policy
 
-    problem, policy = rebuild(rev)
-    policy_rev = rev.revision
-    updater = make_updater(settings=score_settings)
-    belief = updater.initial(problem)
-    prior = np.asarray(belief.probabilities(), dtype=np.float64).copy()
-    state: AgentState = problem.initial_state()
     n = rec.n_steps
+    checker = _Checker(rec, sc, report)
+    cells = [(rec.observations[t].robot_row, rec.observations[t].robot_col) for t in range(n)]
+    engine = Engine(build=rebuild, updater=make_updater(settings=score_settings), moves=checker,
+                    vehicle=LoggedPath(cells) if follow_log else GridVehicle(),
+                    sensor=LoggedObservations({t: rec.observations[t].observation for t in range(n)}),
+                    mission_seed=start.seed, arrivals=LoggedArrivals(rec, book, log_inputs=False),
+                    listeners=[checker], stop=checker)
+    try:
+        res = engine.run(book.revisions[0], n)
+    except BeliefImpossibleError as exc:  # an observation the replayed belief rules out
+        t = checker.next_step
+        report.divergences.append(Divergence(t, topics.UAS_OBSERVATION, "observation", rec.observations[t].observation,
+                                             f"impossible under the replayed belief ({one_line(exc)})"))
+        return report
+    if not report.integrity:
+        return report
+    if res.reason == "vehicle":
+        t = res.steps
+        report.divergences.append(Divergence(t, topics.UAS_OBSERVATION, "robot_cell",
+                                             [cells[t][0], cells[t][1]], "not one move away"))
+        return report
+    if res.steps < n:
+        report.divergences.append(Divergence(res.steps - 1, topics.PLANNER_STEP, "steps",
+                                             f"{n} steps logged", f"mission ends after step {res.steps - 1}"))
+        return report
     extra = sorted(set(rec.steps) - set(range(n)))
-    gamma = score_settings.search.discount
-    disc, discounted, undiscounted = 1.0, 0.0, 0.0
-    found = terminal = False
-    for t in range(n):
-        rev = book.current(t)
-        if rev.revision != policy_rev:
-            problem, policy = rebuild(rev)
-            policy_rev = rev.revision
-        logged = rec.steps[t]
-        decision = decide(policy, state, belief, mission_seed=start.seed, step=t, map_revision=rev.revision)
-        divs = compare_messages(logged, planner_step_message(decision, state), step=t, topic=topics.PLANNER_STEP)
-        if divs:
-            report.divergences.extend(divs)
-            report.steps = t
-            return report
-        obs_msg = rec.observations[t]
-        moved = decision.action
-        if follow_log:  # a counterfactual replan: the UAS flew the source's path, not these decisions
-            moved = action_to(problem, state.robot, (obs_msg.robot_row, obs_msg.robot_col))
-            if moved is None:
-                report.divergences.append(Divergence(t, topics.UAS_OBSERVATION, "robot_cell",
-                                                     [obs_msg.robot_row, obs_msg.robot_col], "not one move away"))
-                report.steps = t
-                return report
-        try:
-            adv = advance(problem, updater, state, belief, moved, obs_msg.observation,
-                          mission_seed=start.seed, step=t)
-        except BeliefImpossibleError as exc:  # an observation the replayed belief rules out
-            report.divergences.append(Divergence(t, topics.UAS_OBSERVATION, "observation", obs_msg.observation,
-                                                 f"impossible under the replayed belief ({one_line(exc)})"))
-            report.steps = t
-            return report
-        divs = compare_messages(obs_msg, observation_message(sc, t, adv), step=t, topic=topics.UAS_OBSERVATION)
-        bel = rec.beliefs.get(t)
-        replayed_bel = belief_message(t, adv.belief, prior, adv.state.visited)
-        if bel is not None:
-            divs += compare_messages(bel, replayed_bel, step=t, topic=topics.PLANNER_BELIEF)
-        if t < min(len(rec.locations), len(rec.belief_grids)):
-            fix, grid = step_views(sc, observation_message(sc, t, adv), replayed_bel,
-                                   step_time_ns(start.start_ns, start.step_seconds, t))
-            divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
-            divs += compare_messages(rec.belief_grids[t], grid, step=t, topic=topics.PLANNER_BELIEF_GRID)
-        if divs:
-            report.divergences.extend(divs)
-            report.steps = t
-            return report
-        undiscounted += adv.reward
-        discounted += disc * adv.reward
-        disc *= gamma
-        state, belief = adv.state, adv.belief
-        found, terminal = adv.found, adv.terminal
-        report.steps = t + 1
-        if adv.terminal and t + 1 < n and not follow_log:
-            report.divergences.append(Divergence(t, topics.PLANNER_STEP, "steps",
-                                                 f"{n} steps logged", f"mission ends after step {t}"))
-            return report
     if extra:
         report.divergences.append(Divergence(extra[0], topics.PLANNER_STEP, "step", "logged", "missing before it"))
         return report
+    _check_outcome(rec, report, res, settings.search.max_steps, follow_log)
+    return report
+
+
+def _check_outcome(rec: LoggedMission, report: ReplayReport, res: EngineResult, max_steps: int,
+                   follow_log: bool) -> None:
+    """The logged outcome against the one the replayed steps give."""
     oc = rec.outcome
     if oc is None:
         report.truncated = True
-        return report
+        return
     report.outcome_checked = True
-    natural = _natural_reason(found, terminal, n, settings.search.max_steps)
+    n = res.steps
+    natural = _natural_reason(res.found, res.terminal, n, max_steps)
     reason = natural if natural is not None else "interrupted"
     if follow_log:
         reason = COUNTERFACTUAL
-    replayed = MissionOutcome(found=found, steps=n, reason=reason, discounted_reward=float(discounted),
-                              undiscounted_reward=float(undiscounted), final_row=state.robot[0],
+    state = res.state
+    replayed = MissionOutcome(found=res.found, steps=n, reason=reason, discounted_reward=float(res.discounted_reward),
+                              undiscounted_reward=float(res.undiscounted_reward), final_row=state.robot[0],
                               final_col=state.robot[1], battery=state.battery)
     report.divergences.extend(compare_messages(oc, replayed, step=n, topic=topics.MISSION_OUTCOME))
-    return report

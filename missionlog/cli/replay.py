@@ -15,21 +15,43 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="scenario name or folder (default: the one the recording names; its hash must match)")
     p.add_argument("--allow-incomplete", action="store_true",
                    help="also read an unfinished .part (prefer `missionlog recover` first)")
+    p.add_argument("--strict", action="store_true",
+                   help="also exit 1 when this version's planner does not make the recorded decisions "
+                        "(or cannot be compared: another planner version)")
     add_json_arg(p)
     p.set_defaults(func=run)
 
 
+def planner_line(report: ReplayReport) -> str:
+    """One line on reproducibility: reproduced, not reproduced (at which step), or changed since the recording."""
+    rep = report.planner_reproduced
+    if rep is True:
+        return f"  planner reproduced: every decision made again the same ({report.running_planner_version})"
+    if rep is False:
+        return (f"  planner NOT reproduced: {report.planner_steps_differing} of {report.planner_steps_compared} "
+                f"decisions differ, first at step {report.first_planner_difference_step} "
+                f"(same planner version {report.running_planner_version})")
+    if not report.integrity:
+        return "  planner not compared (integrity failed)"
+    return (f"  planner changed since the recording: recorded {report.recorded_planner_version}, running "
+            f"{report.running_planner_version}; {report.planner_steps_differing} of {report.planner_steps_compared} "
+            "decisions differ (not comparable)")
+
+
 def format_report(report: ReplayReport) -> str:
-    """Short human summary: identical or the first divergence, field by field."""
-    head = (f"{report.path}: replay identical: {report.steps} steps, {report.map_revisions} map revisions, "
-            f"{report.inputs} inputs")
-    if report.identical:
-        lines = [head]
+    """Short human summary: integrity holds or the first step where it fails, then the planner line."""
+    if report.integrity:
+        lines = [f"{report.path}: integrity holds: {report.steps} steps, {report.map_revisions} map revisions, "
+                 f"{report.inputs} inputs"]
         if report.truncated:
             lines.append("  (no /mission/outcome: a recovered or unfinished recording; the logged steps all match)")
-        return "\n".join(lines)
-    lines = [f"{report.path}: replay DIVERGES after {report.steps} matching steps:"]
-    lines += [f"  {d.line()}" for d in report.divergences]
+    else:
+        first = next(d for d in report.divergences if d.kind == "integrity")
+        where = f"step {first.step}" if first.step is not None else "the mission start or maps"
+        lines = [f"{report.path}: integrity FAILS at {where} (after {report.steps} matching steps):"]
+        lines += [f"  {d.line()}" for d in report.divergences if d.kind == "integrity"]
+    lines.append(planner_line(report))
+    lines += [f"  {d.line()}" for d in report.divergences if d.kind == "planner"]
     return "\n".join(lines)
 
 
@@ -39,4 +61,4 @@ def run(args: argparse.Namespace) -> int:
         print_json(report.to_json())
     else:
         print(format_report(report))
-    return 0 if report.identical else 1
+    return report.exit_code(strict=args.strict)

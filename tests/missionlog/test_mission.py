@@ -15,15 +15,15 @@ from _mission_helpers import ROOT, long_lawnmower_seed, messages, spec, walker
 from fusion import fuse, load_rescuer_inputs
 from missionlog import topics
 from missionlog.cli import main
-from missionlog.inputs_file import parse_lines
 from missionlog.input_sources import LATE_REASON, TimedInputs
+from missionlog.inputs_file import parse_lines
 from missionlog.mission import draw_target, record_mission, run_mission
 from missionlog.mission_spec import make_spec
-from planner.engine import advance
 from missionlog.schemas import FusionMap, MissionOutcome, OperatorInputMsg, PlannerStep, SimTruth
 from planner import make_policy, make_updater
 from planner.belief import BayesUpdater
 from planner.config import SearchConfig
+from planner.engine import advance
 from planner.errors import PlannerConfigError
 from planner.model import Obs, SearchProblem
 from planner.seeding import step_seed

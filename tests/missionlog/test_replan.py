@@ -10,9 +10,9 @@ from _mission_helpers import messages, rewrite, spec
 
 from missionlog import topics
 from missionlog.cli import main
+from missionlog.input_sources import TimedInputs
 from missionlog.inputs_file import parse_lines
 from missionlog.log import read_metadata
-from missionlog.input_sources import TimedInputs
 from missionlog.mission import record_mission
 from missionlog.replan import replan
 from missionlog.replay import replay

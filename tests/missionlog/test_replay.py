@@ -11,10 +11,10 @@ from hypothesis import strategies as st
 
 from missionlog import topics
 from missionlog.cli import main
+from missionlog.input_sources import TimedInputs
 from missionlog.inputs_file import parse_lines
 from missionlog.log import MissionWriter, iter_mission
 from missionlog.log.envelope import Envelope
-from missionlog.input_sources import TimedInputs
 from missionlog.mission import record_mission
 from missionlog.replay import REPLAY_TOPICS, replay
 from missionlog.schemas import Grid2D, MissionStart
