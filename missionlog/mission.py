@@ -19,6 +19,7 @@ and seed. ``simulate``, ``live`` and ``replan`` (with truth) run through :func:`
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,7 +39,17 @@ from missionlog.recorder import Recorder
 from missionlog.scenario import Scenario
 from planner import make_policy, make_updater
 from planner.config import PlannerSettings
-from planner.engine import EndReason, Engine, GridVehicle, PolicyMoves, SimulatedSensor, StopCheck
+from planner.engine import (
+    EndReason,
+    Engine,
+    GridVehicle,
+    Listener,
+    ObservationSource,
+    PolicyMoves,
+    SimulatedSensor,
+    StopCheck,
+    Vehicle,
+)
 from planner.model import SearchProblem
 from planner.policy import Policy
 from planner.seeding import step_seed
@@ -46,7 +57,7 @@ from planner.seeding import step_seed
 # Kept importable from here for code written before the split (prefer the modules named for the job).
 from missionlog.mission_spec import make_spec, resolve_settings  # noqa: E402,F401  isort: skip
 
-__all__ = ["MissionResult", "MissionSpec", "TimedInputs", "build_policy", "draw_target", "make_spec",
+__all__ = ["MissionParts", "MissionResult", "MissionSpec", "TimedInputs", "build_policy", "draw_target", "make_spec",
            "record_mission", "resolve_settings", "run_mission"]
 
 
@@ -138,6 +149,15 @@ def _input_json(model: OperatorInput) -> dict[str, Any]:
 
 
 
+@dataclass(frozen=True)
+class MissionParts:
+    """What a mission may plug into the engine instead of the simulated parts (a live vehicle, a detector, viewers)."""
+
+    vehicle: Vehicle | None = None  # None: the simulated grid (GridVehicle)
+    sensor: ObservationSource | None = None  # None: the simulated sensor against the hidden target
+    listeners: Sequence[Listener] = ()  # told after the recorder (a live viewer, a console)
+
+
 def _target(spec: MissionSpec) -> tuple[tuple[int, int], str, int | None]:
     """The hidden target (simulation ground truth, never shown to the planner): fixed, or drawn."""
     if spec.target is not None:
@@ -165,12 +185,14 @@ def run_mission(
     inputs: InputSource | None = None,
     stop: StopCheck | None = None,
     on_input: InputObserver | None = None,
+    parts: MissionParts | None = None,
 ) -> MissionResult:
     """Fly one mission of ``spec``, logging to ``writer`` (None: no recording); see the module docstring.
 
     ``inputs`` yields the operator inputs arriving during each step; ``stop.is_set()`` ends the
     mission after the step in flight (outcome "interrupted"); ``on_input(...)`` is told of
-    every input as it is logged (the CLI prints rejections). Returns how the mission ended.
+    every input as it is logged (the CLI prints rejections); ``parts`` plugs in a vehicle, a
+    sensor and more listeners (default: the simulated grid and sensor). Returns how the mission ended.
     """
     settings = spec.settings
     rec = Recorder(writer, spec.scenario, record_timing=spec.record_timing)
@@ -180,10 +202,12 @@ def run_mission(
     book = MapBook(spec.scenario, spec.features)
     rev, n_shipped = _revision_zero(spec, rec, book)
     feed = OperatorArrivals(inputs if inputs is not None else TimedInputs(), book, n_shipped, on_input)
+    parts = parts if parts is not None else MissionParts()
     engine = Engine(
         build=lambda r: build_policy(spec.planner, r, spec.start, settings), updater=make_updater(settings=settings),
-        moves=PolicyMoves(spec.seed), vehicle=GridVehicle(), sensor=SimulatedSensor(target, spec.seed),
-        mission_seed=spec.seed, arrivals=feed, listeners=[rec], stop=stop,
+        moves=PolicyMoves(spec.seed), vehicle=parts.vehicle if parts.vehicle is not None else GridVehicle(),
+        sensor=parts.sensor if parts.sensor is not None else SimulatedSensor(target, spec.seed),
+        mission_seed=spec.seed, arrivals=feed, listeners=[rec, *parts.listeners], stop=stop,
     )
     res = engine.run(rev, settings.search.max_steps)
     out_path = writer.finish() if writer is not None else None
@@ -197,7 +221,8 @@ def run_mission(
 
 
 def record_mission(spec: MissionSpec, output: str | Path, *, inputs: InputSource | None = None,
-                   stop: StopCheck | None = None, on_input: InputObserver | None = None) -> MissionResult:
+                   stop: StopCheck | None = None, on_input: InputObserver | None = None,
+                   parts: MissionParts | None = None) -> MissionResult:
     """Run ``spec`` recording to ``output`` (written as ``output.part``, renamed on a clean finish)."""
     out = Path(output)
     if out.suffix != ".mcap":
@@ -205,5 +230,5 @@ def record_mission(spec: MissionSpec, output: str | Path, *, inputs: InputSource
     if not out.parent.exists():
         raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
     with MissionWriter(out) as writer:
-        return run_mission(spec, writer=writer, inputs=inputs, stop=stop, on_input=on_input)
+        return run_mission(spec, writer=writer, inputs=inputs, stop=stop, on_input=on_input, parts=parts)
 

@@ -582,7 +582,8 @@ def _check_outcome(rec: LoggedMission, report: ReplayReport, res: EngineResult, 
     report.outcome_checked = True
     n = res.steps
     natural = _natural_reason(res.found, res.terminal, n, max_steps)
-    reason = natural if natural is not None else "interrupted"
+    # Cut short, not by the rules: stopped by the operator, or the vehicle could not fly the next move.
+    reason = natural if natural is not None else ("vehicle" if oc.reason == "vehicle" else "interrupted")
     if follow_log:
         reason = COUNTERFACTUAL
     state = res.state

@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
 
     print("\n== 3. Deterministic replay of the POMCP recording, in a second process")
     print(f"$ missionlog replay {pomcp}", flush=True)
-    code = subprocess.call([sys.executable, "-m", "missionlog", "replay", str(pomcp)])
+    code = subprocess.call([sys.executable, "-m", "missionlog", "replay", str(pomcp), "--strict"])
     if code != 0:
         print("replay diverged from the recording", file=sys.stderr)
         return code

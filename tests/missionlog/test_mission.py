@@ -300,3 +300,27 @@ def test_simulate_ends_cleanly_on_sigterm(tmp_path):
     oc = envs[-1].message
     assert isinstance(oc, MissionOutcome) and oc.reason == "interrupted" and 0 < oc.steps < 1000
     assert "interrupted" in stdout
+
+
+def test_a_mission_takes_a_plugged_in_vehicle_and_listener(tmp_path):
+    """A vehicle that stops answering (a live link lost) ends the mission cleanly, recorded; listeners see each step."""
+    from planner.engine import Executed, Listener
+
+    class LinkLost:
+        def execute(self, step, state, action, problem):  # noqa: ANN001, ANN202
+            return Executed(problem.move(state.robot, action)) if step < 4 else Executed(None, "vehicle: timeout")
+
+    class Count(Listener):
+        steps: list = []
+
+        def on_step(self, record):  # noqa: ANN001, ANN202
+            self.steps.append(record.step)
+
+    from missionlog.mission import MissionParts
+
+    counter = Count()
+    out = tmp_path / "lost.mcap"
+    res = record_mission(spec("lawnmower", steps=20), out, parts=MissionParts(vehicle=LinkLost(), listeners=[counter]))
+    assert res.steps == 4 and res.reason == "vehicle" and counter.steps == [0, 1, 2, 3]
+    oc = [e.message for e in messages(out) if isinstance(e.message, MissionOutcome)][0]
+    assert oc.reason == "vehicle" and oc.steps == 4
