@@ -300,7 +300,13 @@ def advance(problem: SearchProblem, updater: Updater, state: AgentState, belief:
 
     The reward needs no target: the sensor says "found" exactly when the robot is on it.
     """
-    nxt = problem.transition(state, action)
+    return _advance_to(problem, updater, state, problem.transition(state, action), belief, action, obs,
+                       mission_seed=mission_seed, step=step)
+
+
+def _advance_to(problem: SearchProblem, updater: Updater, state: AgentState, nxt: AgentState, belief: Belief,
+                action: int, obs: int, *, mission_seed: int, step: int) -> Advance:
+    """:func:`advance` with the state after the move already computed."""
     new_belief = updater.update(belief, nxt, int(action), int(obs), seed=step_seed(mission_seed, step, "belief"))
     found = int(obs) == int(Obs.FOUND)
     reward = problem.step_reward(state, nxt, found=found)
@@ -372,8 +378,10 @@ class Engine:
             return False
         if moved != decision.action and problem.move(state.robot, decision.action) == done.cell:
             moved = decision.action  # several actions reach the cell (clamped at the edge): keep the decided one
-        obs = self.sensor.observe(t, problem.transition(state, moved), problem)
-        adv = advance(problem, self.updater, state, run.belief, moved, obs, mission_seed=self.mission_seed, step=t)
+        nxt = problem.transition(state, moved)
+        obs = self.sensor.observe(t, nxt, problem)
+        adv = _advance_to(problem, self.updater, state, nxt, run.belief, moved, obs, mission_seed=self.mission_seed,
+                          step=t)
         t_end = time.perf_counter()
         timing = {"plan_ms": (t_upd - t_plan) * 1e3, "update_ms": (t_end - t_upd) * 1e3,
                   "step_ms": (t_end - t_step) * 1e3}
