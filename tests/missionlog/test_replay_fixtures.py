@@ -82,3 +82,16 @@ def test_a_changed_planner_version_is_not_comparable(monkeypatch, capsys):
     assert main(["replay", str(path)]) == 0
     assert "planner changed since the recording" in capsys.readouterr().out
     assert main(["replay", str(path), "--strict"]) == 1
+
+
+def test_a_fresh_recording_is_reproduced_under_strict(tmp_path, capsys):
+    from _mission_helpers import spec
+
+    from missionlog.mission import record_mission
+
+    out = tmp_path / "fresh.mcap"
+    record_mission(spec("pomcp", steps=8, seed=2), out)
+    assert main(["replay", str(out), "--strict", "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["integrity"] is True and js["planner_reproduced"] is True and js["identical"] is True
+    assert js["planner_steps_compared"] == 8 and js["recorded_planner_version"] == js["running_planner_version"]
