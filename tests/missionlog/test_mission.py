@@ -324,3 +324,36 @@ def test_a_mission_takes_a_plugged_in_vehicle_and_listener(tmp_path):
     assert res.steps == 4 and res.reason == "vehicle" and counter.steps == [0, 1, 2, 3]
     oc = [e.message for e in messages(out) if isinstance(e.message, MissionOutcome)][0]
     assert oc.reason == "vehicle" and oc.steps == 4
+
+
+def test_a_mission_from_a_test_defined_detector_records_and_replays(tmp_path):
+    """An observation source defined here (a detector that sees the person at a fixed cell) drives a
+    recorded mission; replay rebuilds it from the logged observations alone (integrity holds)."""
+    from missionlog.mission import MissionParts
+    from missionlog.replay import replay
+    from planner.model import Obs
+
+    class Detector:
+        def __init__(self, cell):  # noqa: ANN001
+            self.cell = cell
+
+        def observe(self, step, state, problem):  # noqa: ANN001, ANN201
+            dr, dc = self.cell[0] - state.robot[0], self.cell[1] - state.robot[1]
+            if dr == dc == 0:
+                return int(Obs.FOUND)
+            if abs(dr) + abs(dc) > problem.config.d_obs:
+                return int(Obs.NONE)
+            if abs(dr) >= abs(dc):
+                return int(Obs.SOUTH if dr > 0 else Obs.NORTH)
+            return int(Obs.EAST if dc > 0 else Obs.WEST)
+
+    s = spec("lawnmower", steps=40)
+    probe = run_mission(s)  # where the lawnmower flies: put the person on its 6th cell, one step off the path
+    person = (int(probe.path[6][0]), int(probe.path[6][1]))
+    out = tmp_path / "detector.mcap"
+    res = record_mission(s, out, parts=MissionParts(sensor=Detector(person)))
+    assert res.found and res.steps == 6 and tuple(res.path[-1]) == person
+    obs = [e.message.observation for e in messages(out) if e.topic == topics.UAS_OBSERVATION]
+    assert obs[-1] == int(Obs.FOUND) and len(obs) == 6
+    report = replay(out)
+    assert report.integrity and report.planner_reproduced is True, [d.line() for d in report.divergences]
