@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.belief import BayesUpdater
 from planner.config import SearchConfig
@@ -14,9 +16,11 @@ from planner.engine import (
     GridVehicle,
     Listener,
     PolicyMoves,
+    SimulatedSensor,
     StepRecord,
 )
 from planner.model import AgentState, Obs, SearchProblem
+from planner.seeding import rng_for, step_seed
 from planner.simulate import run_episode
 
 
@@ -118,8 +122,6 @@ def test_a_vehicle_that_goes_elsewhere_or_times_out():
 def test_run_episode_is_the_engine_with_the_simulated_parts():
     problem = _problem()
     a = run_episode(problem, Scripted([3] * 10), BayesUpdater(), (2, 3), seed=4)
-    from planner.engine import SimulatedSensor
-
     engine = Engine(build=lambda _rev: (problem, Scripted([3] * 10)), updater=BayesUpdater(), moves=PolicyMoves(4),
                     vehicle=GridVehicle(), sensor=SimulatedSensor((2, 3), 4), mission_seed=4)
     b = engine.run(FixedMap(), problem.config.max_steps)
@@ -158,3 +160,41 @@ def test_a_revision_takes_effect_from_its_step_and_rebuilds_the_policy():
     r_time = SearchConfig().r_time
     assert res.rewards.tolist() == [r_time, r_time, r_time + 5.0, r_time + 5.0, r_time + 5.0]
     assert [a.payload for a in res.leftovers] == ["too late"]
+
+
+@settings(max_examples=40, deadline=None)
+@given(rows=st.integers(2, 6), cols=st.integers(2, 6), seed=st.integers(0, 10_000),
+       actions=st.lists(st.integers(0, 4), min_size=1, max_size=25), battery=st.integers(3, 40))
+def test_the_engine_follows_the_pomdp_step_by_step(rows, cols, seed, actions, battery):
+    """Against an independent loop over ``SearchProblem.step`` (the true POMDP, with the target known)."""
+    rng = np.random.default_rng(seed)
+    reward = rng.normal(size=(rows, cols))
+    start = (int(rng.integers(rows)), int(rng.integers(cols)))
+    target = (int(rng.integers(rows)), int(rng.integers(cols)))
+    cfg = SearchConfig(max_steps=len(actions), battery_max=battery)
+    problem = SearchProblem(reward, start, cfg)
+    engine = Engine(build=lambda _rev: (problem, Scripted(actions)), updater=BayesUpdater(), moves=PolicyMoves(seed),
+                    vehicle=GridVehicle(), sensor=SimulatedSensor(target, seed), mission_seed=seed)
+    res = engine.run(FixedMap(), len(actions))
+    # The reference: the POMDP's own step, terminal rules and discount, written out here.
+    state, belief, up = problem.initial_state(), None, BayesUpdater()
+    belief = up.initial(problem)
+    rewards, total, disc, reason = [], 0.0, 1.0, "max_steps"
+    if problem.battery_terminal(state):
+        reason, actions = "battery", []
+    for t, a in enumerate(actions):
+        out = problem.step(state, target, a, rng_for(seed, t, "observe"))
+        belief = up.update(belief, out.state, a, out.obs, seed=step_seed(seed, t, "belief"))
+        rewards.append(out.reward)
+        total += disc * out.reward
+        disc *= cfg.discount
+        state = out.state
+        if out.found:
+            reason = "found"
+            break
+        if out.terminal:
+            reason = "battery"
+            break
+    assert res.rewards.tolist() == rewards and res.discounted_reward == total and res.reason == reason
+    assert res.state.robot == state.robot and res.state.battery == state.battery
+    assert np.array_equal(res.belief.probabilities(), belief.probabilities())
