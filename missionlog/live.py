@@ -25,7 +25,7 @@ from typing import IO, Any
 from missionlog.errors import InputError
 from missionlog.input_sources import InputObserver
 from missionlog.inputs_file import TimedInput, parse_line
-from missionlog.mission import MissionResult, record_mission
+from missionlog.mission import MissionParts, MissionResult, record_mission
 from missionlog.mission_spec import MissionSpec
 
 
@@ -160,11 +160,13 @@ class LiveInputs:
 
 
 def run_live(spec: MissionSpec, output: str | Path, *, stream: IO[str] | None = None,
-             on_input: InputObserver | None = None, stop: StopFlag | None = None) -> MissionResult:
+             on_input: InputObserver | None = None, stop: StopFlag | None = None,
+             parts: MissionParts | None = None) -> MissionResult:
     """Fly ``spec`` in real time (``spec.step_seconds`` a step), reading inputs from ``stream`` (stdin).
 
     SIGINT/SIGTERM (or ``stop``) end the mission after the step in flight with the outcome
-    "interrupted"; the recording is finished properly either way.
+    "interrupted"; the recording is finished properly either way. ``parts`` plugs a vehicle, a
+    detector or viewers into the engine (default: the simulated UAS and sensor).
     """
     if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
         raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
@@ -172,4 +174,4 @@ def run_live(spec: MissionSpec, output: str | Path, *, stream: IO[str] | None = 
     feed = LineFeed(stream if stream is not None else sys.stdin).start()
     with stop_on_signals(flag):
         source = LiveInputs(feed, StepPacer(spec.step_seconds, flag))
-        return record_mission(spec, output, inputs=source, stop=flag, on_input=on_input)
+        return record_mission(spec, output, inputs=source, stop=flag, on_input=on_input, parts=parts)

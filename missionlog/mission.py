@@ -57,7 +57,8 @@ from planner.seeding import step_seed
 # Kept importable from here for code written before the split (prefer the modules named for the job).
 from missionlog.mission_spec import make_spec, resolve_settings  # noqa: E402,F401  isort: skip
 
-__all__ = ["MissionParts", "MissionResult", "MissionSpec", "TimedInputs", "build_policy", "draw_target", "make_spec",
+__all__ = ["InputObserver", "InputSource", "MissionParts", "MissionResult", "MissionSpec", "StopCheck", "TimedInputs",
+           "build_policy", "draw_target", "make_spec",
            "record_mission", "resolve_settings", "run_mission"]
 
 

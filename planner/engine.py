@@ -371,21 +371,20 @@ class Engine:
         decision = self.moves.decide(t, state, run.belief, policy, rev)
         t_upd = time.perf_counter()
         done = self.vehicle.execute(t, state, decision.action, problem)
-        moved = None if done.cell is None else action_to(problem, state.robot, done.cell)
+        moved = _moved(problem, state, decision.action, done.cell)
         if moved is None:
             run.reason = "vehicle"
             run.vehicle_error = done.reason or f"step {t}: cell {done.cell} is not one grid move from {state.robot}"
             return False
-        if moved != decision.action and problem.move(state.robot, decision.action) == done.cell:
-            moved = decision.action  # several actions reach the cell (clamped at the edge): keep the decided one
         nxt = problem.transition(state, moved)
         obs = self.sensor.observe(t, nxt, problem)
         adv = _advance_to(problem, self.updater, state, nxt, run.belief, moved, obs, mission_seed=self.mission_seed,
                           step=t)
-        t_end = time.perf_counter()
-        timing = {"plan_ms": (t_upd - t_plan) * 1e3, "update_ms": (t_end - t_upd) * 1e3,
-                  "step_ms": (t_end - t_step) * 1e3}
-        self._tell("on_step", StepRecord(t, state, decision, moved, adv, problem, timing))
+        if self.listeners:
+            t_end = time.perf_counter()
+            timing = {"plan_ms": (t_upd - t_plan) * 1e3, "update_ms": (t_end - t_upd) * 1e3,
+                      "step_ms": (t_end - t_step) * 1e3}
+            self._tell("on_step", StepRecord(t, state, decision, moved, adv, problem, timing))
         run.take(adv, moved)
         if adv.found:
             run.reason = "found"
@@ -398,6 +397,16 @@ class Engine:
     def _tell(self, hook: str, *args: Any) -> None:
         for listener in self.listeners:
             getattr(listener, hook)(*args)
+
+
+def _moved(problem: SearchProblem, state: AgentState, action: int, cell: tuple[int, int] | None) -> int | None:
+    """The action that took the vehicle to ``cell``: the decided one when it gets there (also when
+    clamped at the edge), else the first that does; None when no single move does (or no cell)."""
+    if cell is None:
+        return None
+    if problem.move(state.robot, action) == (int(cell[0]), int(cell[1])):
+        return int(action)
+    return action_to(problem, state.robot, cell)
 
 
 def _newest(revisions: Sequence[MapLike], step: int) -> MapLike:

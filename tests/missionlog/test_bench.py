@@ -42,3 +42,12 @@ def test_unknown_suite_exits_2_naming_the_flag(suites: str) -> None:
     assert proc.stdout == ""
     assert "--suites: unknown suite 'nope'" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_engine_suite_prints_its_keys() -> None:
+    """The engine suite checks that the engine and the bare loop fly the same path, and reports the ratio."""
+    from missionlog.bench import engine
+
+    got = engine.run(quick=True)
+    assert set(got) == {"engine_overhead_ratio", "engine_episode_ms", "bare_episode_ms"}
+    assert all(math.isfinite(v) and v > 0 for v in got.values())
