@@ -44,6 +44,15 @@ def test_unknown_suite_exits_2_naming_the_flag(suites: str) -> None:
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
+def test_engine_suite_prints_its_keys() -> None:
+    """The engine suite checks that the engine and the bare loop fly the same path, and reports the ratio."""
+    from missionlog.bench import engine
+
+    got = engine.run(quick=True)
+    assert set(got) == {"engine_overhead_ratio", "engine_episode_ms", "bare_episode_ms"}
+    assert all(math.isfinite(v) and v > 0 for v in got.values())
+
+
 def test_live_suite_prints_the_step_overhead() -> None:
     """``live_step_overhead_ms``: a flown step (UDP link, viewers, recording) against a simulated one."""
     proc = _bench("--suites", "live", "--quick", "--json")
