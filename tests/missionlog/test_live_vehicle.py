@@ -417,3 +417,37 @@ def test_ardupilot_sitl_flight(tmp_path):
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_operator_inputs_over_udp_are_logged_and_fused_while_detections_use_stdin(tmp_path):
+    import io
+
+    s = make_spec(SC, planner="lawnmower", start="north", overrides=live_overrides({"max_steps": 400}, "detections"),
+                  seed=4, mode="live", step_seconds=0.02, start_ns=0)
+    urls: dict[str, str] = {}
+    flag = StopFlag()
+    box: dict = {}
+    stdin = io.StringIO('{"kind": "clear"}\n')  # the detections' stream; the operator's inputs come over UDP
+
+    def run() -> None:
+        box["result"] = fly_live(s, tmp_path / "udp.mcap", LiveOptions(
+            sensor="detections", detections="stdin", inputs="udp:127.0.0.1:0", clear_after_s=0.0),
+            stdin=stdin, stop=flag, on_ready=urls.update)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    deadline = time.monotonic() + 20
+    while "inputs" not in urls and time.monotonic() < deadline:
+        time.sleep(0.01)
+    host, port = urls["inputs"].removeprefix("udp:").rsplit(":", 1)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.sendto(b'{"kind": "priority", "name": "streams"}\n{"kind": "priority", "name": "volcanoes"}\n',
+                    (host, int(port)))
+    time.sleep(0.5)
+    flag.set("test")
+    th.join(30)
+    inputs = [e.message for e in iter_mission(tmp_path / "udp.mcap", topics=[topics.OPERATOR_INPUT])]
+    assert [(m.raw_input["name"], m.accepted) for m in inputs] == [("streams", True), ("volcanoes", False)]
+    assert "volcanoes" in inputs[1].rejection_reason
+    maps = list(iter_mission(tmp_path / "udp.mcap", topics=[topics.FUSION_MAP]))
+    assert len(maps) == 2 and box["result"].mission.reason == "interrupted"

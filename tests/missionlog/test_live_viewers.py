@@ -177,3 +177,66 @@ def test_the_live_rerun_stream_has_the_entities_and_series_of_the_rrd_export(tmp
         def values(rows):
             return [r["Scalars:scalars"][0] for r in rows if r.get("Scalars:scalars")]
         assert values(streamed[f"/series/{series}"]) == values(exported[f"/series/{series}"]), series
+
+
+async def _publish_detections(url: str, payloads: list[bytes], seen: dict) -> None:
+    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None) as ws:
+        await ws.recv()  # serverInfo
+        await ws.send(json.dumps({"op": "advertise", "channels": [
+            {"id": 5, "topic": "/uas/detection", "encoding": "json", "schemaName": "missionlog.Detection"}]}))
+        subs: dict[int, str] = {}
+        published = False
+        try:
+            while True:
+                msg = await asyncio.wait_for(ws.recv(), 20)
+                if isinstance(msg, str):
+                    m = json.loads(msg)
+                    if m["op"] == "advertise":
+                        mine = [ch for ch in m["channels"] if ch["topic"] == topics.PLANNER_STEP]
+                        for ch in mine:
+                            subs[200 + ch["id"]] = ch["topic"]
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": 200 + ch["id"], "channelId": ch["id"]} for ch in mine]}))
+                    continue
+                seen["steps"] = seen.get("steps", 0) + 1
+                if seen["steps"] >= 3 and not published:
+                    for data in payloads:
+                        await ws.send(bytes([OP_MESSAGE_DATA]) + struct.pack("<I", 5) + data)
+                    published = True
+        except (websockets.ConnectionClosed, TimeoutError):
+            return  # the mission ended (found): the server closed
+
+
+def test_detections_published_in_foxglove_are_validated_logged_and_can_end_the_search(tmp_path):
+    from missionlog.live_flight import live_overrides
+
+    s = make_spec(SC, planner="lawnmower", start="north", overrides=live_overrides({"max_steps": 300}, "detections"),
+                  seed=2, mode="live", step_seconds=0.03, start_ns=0)
+    urls: dict[str, str] = {}
+    ready = threading.Event()
+    box: dict = {}
+    opts = LiveOptions(foxglove=("127.0.0.1", 0), sensor="detections", detections="udp:127.0.0.1:0",
+                       inputs="udp:127.0.0.1:0", clear_after_s=0.0)
+
+    def run() -> None:
+        try:
+            box["result"] = fly_live(s, tmp_path / "det.mcap", opts, stop=StopFlag(),
+                                     on_ready=lambda u: (urls.update(u), ready.set()))
+        except BaseException as exc:  # noqa: BLE001
+            box["error"] = exc
+            ready.set()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    assert ready.wait(30) and "error" not in box, box.get("error")
+    payloads = [b'{"kind": "direction", "dir": "X", "confidence": 0.5}',
+                b'{"kind": "detection", "confidence": 0.95, "source": "operator"}']
+    asyncio.run(_publish_detections(urls["foxglove"], payloads, {}))
+    th.join(30)
+    res = box["result"]
+    assert res.mission.reason == "found" and res.reports_rejected >= 1
+    last = [e.message for e in iter_mission(tmp_path / "det.mcap", topics=[topics.UAS_OBSERVATION])][-1]
+    assert last.observation == 1
+    by_raw = {r.raw.get("kind"): r for r in last.reports}
+    assert by_raw["direction"].rejection_reason.startswith("dir: unknown direction 'X'")
+    assert by_raw["detection"].accepted and by_raw["detection"].source == "foxglove"
