@@ -410,6 +410,14 @@ def test_ardupilot_sitl_flight(tmp_path):
         cmd += ["--defaults", os.environ["ARDUPILOT_DEFAULTS"]]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
+        deadline = time.monotonic() + 60
+        while True:  # SITL opens its TCP port once it has started
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                assert proc.poll() is None and time.monotonic() < deadline, "ArduPilot SITL did not start"
+                time.sleep(0.5)
         res = fly_live(spec(5, planner="greedy"), tmp_path / "sitl.mcap", LiveOptions(
             vehicle=parse_vehicle(f"mavlink:tcp:127.0.0.1:{port}"), sensor="sim", inputs="udp:127.0.0.1:0",
             flight=FlightSettings(takeoff=True, link_timeout_s=60, leg_timeout_s=120)), stop=StopFlag())
