@@ -46,6 +46,15 @@ SERIES_STYLE = {  # entity -> (name, colour), as the export names them
 }
 
 
+def check_port(host: str, port: int) -> None:
+    """InputError unless ``host:port`` can be listened on now (Rerun's sink reports a failed bind only later)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            raise InputError(f"--rerun: cannot serve on {host}:{port} ({exc.strerror or exc})") from None
+
+
 def free_port(host: str) -> int:
     """A port the OS says is free on ``host`` now (Rerun's sink does not report the one it picks for 0)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -60,6 +69,7 @@ class RerunLive:
                  also_save: str | None = None) -> None:
         self.host = host
         self.port = port or free_port(host)
+        check_port(host, self.port)
         self.rec = rr.RecordingStream(APPLICATION_ID, make_default=False, make_thread_default=False)
         self.rec.set_log_time_enabled(False)
         self.rec.set_log_tick_enabled(False)
@@ -179,5 +189,6 @@ class RerunLive:
         self._worker.join(timeout=60)
         try:
             self.rec.flush()
-        finally:
             self.rec.disconnect()
+        except RuntimeError as exc:  # the server thread is gone: nothing left to send to
+            print(f"missionlog live: the Rerun server stopped ({exc})", file=sys.stderr, flush=True)

@@ -459,3 +459,16 @@ def test_operator_inputs_over_udp_are_logged_and_fused_while_detections_use_stdi
     assert "volcanoes" in inputs[1].rejection_reason
     maps = list(iter_mission(tmp_path / "udp.mcap", topics=[topics.FUSION_MAP]))
     assert len(maps) == 2 and box["result"].mission.reason == "interrupted"
+
+
+@pytest.mark.parametrize("flag", ["--foxglove", "--rerun"])
+def test_a_viewer_port_in_use_is_exit_2_before_the_mission(tmp_path, capsys, flag):
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        port = busy.getsockname()[1]
+        rc = main(["live", flag, f"127.0.0.1:{port}", "--inputs", "udp:0", "-o", str(tmp_path / "x.mcap")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith(f"missionlog live: error: {flag}: cannot serve on "
+                                                           f"127.0.0.1:{port}")
+    assert not list(tmp_path.glob("x.mcap*"))
