@@ -21,6 +21,7 @@ from missionlog.schemas import (
     FusionMap,
     Grid2D,
     GridInfo,
+    MavlinkFrame,
     MissionOutcome,
     MissionStart,
     OperatorInputMsg,
@@ -29,6 +30,7 @@ from missionlog.schemas import (
     SimTruth,
     Timing,
     UasObservation,
+    UasState,
 )
 from missionlog.schemas.base import LogModel
 from missionlog.schemas.foxglove import geojson, grid_message, location_fix, waypoint_feature
@@ -79,6 +81,13 @@ def one_of_each() -> list[tuple[str, LogModel]]:
                                                      lat_deg=39.9, observation=3)),
         (topics.PLANNER_BELIEF, PlannerBelief(step=1, probabilities=g, entropy_nats=1.25, searched_mass=0.5)),
         (topics.UAS_LOCATION, location_fix(log_time_ns=1_000_000_001, lat_deg=39.9, lon_deg=-105.3)),
+        (topics.UAS_STATE, UasState(step=1, wall_time_ns=1_700_000_000_000_000_000, link="mavlink:udpin:0.0.0.0:14550",
+                                    autopilot="ardupilot-copter", lat_deg=39.9, lon_deg=-105.3, alt_amsl_m=2260.5,
+                                    relative_alt_m=60.2, ground_m=2200.0, battery_pct=87.0, mode="GUIDED",
+                                    armed=True, target_row=1, target_col=2, distance_m=3.5, arrived=True,
+                                    timed_out=False, leg_s=4.25, frames_in=120, frames_out=9)),
+        (topics.MAVLINK_IN, MavlinkFrame(wall_time_ns=1_700_000_000_000_000_001, step=1, msg_id=0, msg_name="HEARTBEAT",
+                                         sysid=1, compid=1, data_b64="/QkAAAABAQAAAAQAAAACA4EEAwNW")),  # a real MAVLink 2 HEARTBEAT
         (topics.TIMING, Timing(step=1, plan_ms=12.5, other_ms={"belief": 0.5})),
         (topics.MISSION_OUTCOME, MissionOutcome(found=True, steps=2, reason="found", discounted_reward=12.5,
                                                 undiscounted_reward=20.0, final_row=1, final_col=1, battery=994)),
