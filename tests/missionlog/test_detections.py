@@ -91,3 +91,18 @@ def test_a_udp_feed_splits_datagrams_into_lines_and_a_file_feed_gives_one_line_a
     f.write_text('{"kind": "clear"}\n\n{"kind": "detection", "confidence": 0.9}\n')
     paced = open_feed(str(f), "--detections")
     assert paced.paced and [len(paced.drain()) for _ in range(4)] == [1, 0, 1, 0]
+
+
+@settings(max_examples=300, deadline=None)
+@given(text=st.text(max_size=40) | st.from_regex(r"mavlink:(udpin|udpout|udp|tcp|tcpin|/dev/)[a-z0-9.:,/]{0,20}",
+                                                fullmatch=True))
+def test_any_vehicle_string_parses_or_is_one_line_input_error(text):
+    from missionlog.errors import InputError
+    from missionlog.vehicle import parse_vehicle
+
+    try:
+        spec = parse_vehicle(text)
+    except InputError as exc:
+        assert str(exc).startswith("--vehicle: ") and "\n" not in str(exc)
+        return
+    assert spec.kind == "sim" or (spec.kind == "mavlink" and spec.device and spec.label.startswith("mavlink:"))

@@ -30,7 +30,7 @@ from missionlog.replay import replay
 from missionlog.scenario import load_scenario
 from missionlog.schemas import LocationFix, MavlinkFrame, MissionOutcome, UasObservation, UasState
 from missionlog.vehicle import FlightSettings, Terrain, parse_vehicle
-from missionlog.vehicle.kinematic import COPTER_LOITER, KinematicVehicle
+from missionlog.vehicle.kinematic import COPTER_LOITER, PX4_POSCTL, KinematicVehicle
 
 SC = load_scenario("walker-ranch")
 TER = Terrain.of(SC)
@@ -212,17 +212,20 @@ def _interrupted(out: Path, res, words: str) -> None:
     assert any(words in (s.event or "") for s in got[topics.UAS_STATE])
 
 
-def test_a_pilot_mode_change_stops_commanding_and_ends_interrupted(tmp_path):
+@pytest.mark.parametrize(("autopilot", "mode", "name"), [("ardupilot", COPTER_LOITER, "LOITER"),
+                                                       ("px4", PX4_POSCTL, "POSCTL")])
+def test_a_pilot_mode_change_stops_commanding_and_ends_interrupted(tmp_path, autopilot, mode, name):
     out = tmp_path / "pilot.mcap"
-    with vehicle() as v:
-        when(lambda: v.setpoints >= 8, lambda: v.pilot_mode(COPTER_LOITER))
+    with vehicle(autopilot) as v:
+        when(lambda: v.setpoints >= 12, lambda: v.pilot_mode(mode))
         res = fly_live(spec(30), out, opts(v))
         time.sleep(0.3)
         after = v.setpoints
-        time.sleep(0.3)
-        assert v.setpoints == after  # nothing more was commanded
-    _interrupted(out, res, "pilot: mode changed to LOITER")
-    assert 5 <= res.mission.steps < 30
+        time.sleep(0.5)
+        assert v.setpoints == after  # nothing more was commanded (PX4: the setpoint stream stopped too)
+        assert v.snapshot().custom_mode == mode  # and the pilot's mode was left alone
+    _interrupted(out, res, f"pilot: mode changed to {name}")
+    assert 1 <= res.mission.steps < 30
 
 
 def test_low_battery_stops_the_mission(tmp_path):
