@@ -2,9 +2,10 @@
 
 :func:`fly_live` checks and opens everything that can fail before the recording exists (flags,
 feeds, viewers' ports, the vehicle's HEARTBEAT and position, the take-off), so bad input ends
-with one line and exit 2 and no file. Then it records the mission like any other: the spec's
-``/mission/start`` (with the live settings under ``settings.live``), the shipped inputs and map
-revision 0, then :class:`planner.engine.Engine` steps it with
+with one line and exit 2 and no file. Then it records the mission like any other, through
+:func:`missionlog.mission.run_mission` (the spec's ``/mission/start`` with the live settings under
+``settings.live``, the shipped inputs and map revision 0, then :class:`planner.engine.Engine`),
+with these :class:`~missionlog.mission.MissionParts` plugged in:
 
 - the vehicle: the simulated grid (``--vehicle sim``, paced to ``step_seconds``) or
   :class:`~missionlog.live_parts.FlownVehicle` (``--vehicle mavlink:URL``),
@@ -25,26 +26,23 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any, Literal
 
 from missionlog.detections import Calibration
 from missionlog.errors import InputError
 from missionlog.feeds import Feed, MergedFeed, PushFeed, open_feed
-from missionlog.input_sources import InputObserver, OperatorArrivals
+from missionlog.input_sources import InputObserver
 from missionlog.live import StepPacer, StopFlag, stop_on_signals
 from missionlog.live_parts import BeliefTracker, FeedInputs, FlownVehicle, LiveDetections
 from missionlog.live_recorder import LiveRecorder
 from missionlog.log import MissionWriter
-from missionlog.map_revisions import MapBook
-from missionlog.messages import mission_start_message
-from missionlog.mission import MissionResult, build_policy, draw_target, initial_inputs
+from missionlog.mission import MissionParts, MissionResult, run_mission
 from missionlog.mission_spec import MissionSpec
 from missionlog.vehicle import FlightSettings, MavlinkFlight, MavlinkLink, Terrain, VehicleSpec
 from missionlog.viewers import TeeWriter
-from planner import make_updater
-from planner.engine import Engine, GridVehicle, Listener, PolicyMoves, SimulatedSensor
+from planner.engine import Listener
 
 Sensor = Literal["sim", "detections"]
 DETECTOR_SENSOR_MODEL: dict[str, float] = {"z_true": 0.6, "z_prox": 0.1, "z_neg": 0.2}
@@ -227,8 +225,7 @@ def fly_live(spec: MissionSpec, output: str | Path, opts: LiveOptions, *, stdin:
 def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any, flag: StopFlag,
             on_input: InputObserver | None, on_report: Callable[[int, Any], None] | None,
             extra: list[Listener]) -> LiveResult:
-    """Record the mission on ``writer`` with the session's parts plugged into the engine."""
-    settings = spec.settings
+    """Record the mission on ``writer`` through :func:`run_mission`, the session's parts plugged in."""
     flight = session.flight
     beliefs = BeliefTracker()
     vehicle = FlownVehicle(flight, flag) if flight is not None else None
@@ -236,43 +233,25 @@ def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any
     if session.detections is not None:
         sensor = LiveDetections(session.detections, opts.calibration, opts.clear_after_s, beliefs, flag,
                                 on_report=on_report)
-    rec = LiveRecorder(writer, spec.scenario, record_timing=spec.record_timing, flight=flight,
-                       legs=vehicle.legs if vehicle is not None else None,
-                       reports=sensor.records if sensor is not None else None, sensor_label=opts.sensor_kind)
-    start = mission_start_message(spec)
-    rec.start(start.model_copy(update={"settings": {**start.settings, "live": opts.settings_json(flight)}}))
-    target = None
-    if sensor is None:
-        target, drawn_from, target_seed = draw_target(spec.scenario, spec.seed)
-        rec.truth(target, drawn_from, target_seed)
-    book = MapBook(spec.scenario, spec.features)
-    shipped = []
-    for index, model in enumerate(initial_inputs(spec)):
-        rec.operator_input(index, 0, "rescuer-file", True, None, model.model_dump(mode="json", exclude_none=True), 0)
-        shipped.append((index, model))
-    rev = book.initial(shipped)
-    rec.revision(rev, 0, None)
-    rec.vehicle_messages(-1)
-    rec.flush()
+
+    def recorder(w: Any) -> LiveRecorder:
+        return LiveRecorder(w, spec.scenario, record_timing=spec.record_timing, flight=flight,
+                            legs=vehicle.legs if vehicle is not None else None,
+                            reports=sensor.records if sensor is not None else None, sensor_label=opts.sensor_kind)
+
+    parts = MissionParts(vehicle=vehicle, sensor=sensor, listeners=[beliefs, *extra], recorder=recorder,
+                         start_settings={"live": opts.settings_json(flight)})
     pacer = StepPacer(spec.step_seconds, flag) if flight is None else None
-    arrivals = OperatorArrivals(FeedInputs(session.inputs, pacer), book, len(shipped), on_input)
-    engine = Engine(
-        build=lambda r: build_policy(spec.planner, r, spec.start, settings), updater=make_updater(settings=settings),
-        moves=PolicyMoves(spec.seed), vehicle=vehicle if vehicle is not None else GridVehicle(),
-        sensor=sensor if sensor is not None else SimulatedSensor(target, spec.seed),  # type: ignore[arg-type]
-        mission_seed=spec.seed, arrivals=arrivals, listeners=[beliefs, rec, *extra], stop=flag,
-    )
-    res = engine.run(rev, settings.search.max_steps)
-    out_path = writer.finish()
-    reason = "interrupted" if res.reason == "vehicle" else res.reason
-    mission = MissionResult(
-        found=res.found, steps=res.steps, reason=reason, discounted_reward=res.discounted_reward,  # type: ignore[arg-type]
-        undiscounted_reward=res.undiscounted_reward, path=res.path, battery=res.state.battery, target=target,
-        map_revisions=len(book.revisions), inputs_accepted=arrivals.next_index - arrivals.rejected,
-        inputs_rejected=arrivals.rejected, output=out_path)
+    mission = run_mission(spec, writer=writer, inputs=FeedInputs(session.inputs, pacer), stop=flag,
+                          on_input=on_input, parts=parts)
+    why = None
+    if mission.reason == "vehicle":  # the pilot, the battery, the link or the operator stopped the flight
+        mission = replace(mission, reason="interrupted")
+        why = vehicle.interruption if vehicle is not None else None
+    elif mission.reason == "interrupted":
+        why = f"operator: {flag.reason}"
     records = [r for rs in (sensor.records.values() if sensor is not None else ()) for r in rs]
-    why = res.vehicle_error if res.reason == "vehicle" else (f"operator: {flag.reason}" if reason == "interrupted" else None)
-    return LiveResult(mission=mission, interruption=why, legs=len(vehicle.legs) if vehicle else 0,
-                      timeouts=sum(1 for leg in (vehicle.legs.values() if vehicle else ()) if leg.timed_out),
+    legs = list(vehicle.legs.values()) if vehicle is not None else []
+    return LiveResult(mission=mission, interruption=why, legs=len(legs), timeouts=sum(1 for leg in legs if leg.timed_out),
                       reports=len(records), reports_rejected=sum(1 for r in records if not r.accepted),
                       viewers=dict(session.viewers))

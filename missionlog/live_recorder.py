@@ -23,7 +23,7 @@ from missionlog.schemas.foxglove import location_fix
 from missionlog.schemas.vehicle import DetectionRecord
 from missionlog.vehicle.flight import Leg, MavlinkFlight
 from missionlog.vehicle.link import Frame
-from planner.engine import Advance, Decision, EngineResult
+from planner.engine import Advance, Decision, EngineResult, StartRecord
 from planner.model import AgentState
 
 
@@ -100,6 +100,11 @@ class LiveRecorder(Recorder):
             self._w(topics.TIMING, Timing(step=t, plan_ms=timing["plan_ms"], update_ms=timing["update_ms"],
                                           write_ms=timing.get("write_ms"), step_ms=timing.get("step_ms")), t)
         self.vehicle_messages(t, leg=leg)
+
+    def on_start(self, start: StartRecord) -> None:
+        super().on_start(start)
+        self.vehicle_messages(-1)  # connecting, the take-off, the launch cell: before step 0
+        self.flush()
 
     def on_end(self, result: EngineResult) -> None:
         if result.reason == "vehicle":

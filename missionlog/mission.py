@@ -19,8 +19,8 @@ and seed. ``simulate``, ``live`` and ``replan`` (with truth) run through :func:`
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -156,7 +156,10 @@ class MissionParts:
 
     vehicle: Vehicle | None = None  # None: the simulated grid (GridVehicle)
     sensor: ObservationSource | None = None  # None: the simulated sensor against the hidden target
+    # (a real sensor has no hidden target: no /sim/truth is drawn or logged when one is given)
     listeners: Sequence[Listener] = ()  # told after the recorder (a live viewer, a console)
+    recorder: Callable[[MissionWriter | None], Recorder] | None = None  # builds the recorder (None: Recorder)
+    start_settings: Mapping[str, Any] = field(default_factory=dict)  # added to /mission/start ``settings``
 
 
 def _target(spec: MissionSpec) -> tuple[tuple[int, int], str, int | None]:
@@ -196,18 +199,24 @@ def run_mission(
     sensor and more listeners (default: the simulated grid and sensor). Returns how the mission ended.
     """
     settings = spec.settings
-    rec = Recorder(writer, spec.scenario, record_timing=spec.record_timing)
-    rec.start(mission_start_message(spec))
-    target, drawn_from, target_seed = _target(spec)
-    rec.truth(target, drawn_from, target_seed)
+    parts = parts if parts is not None else MissionParts()
+    rec = (parts.recorder(writer) if parts.recorder is not None
+           else Recorder(writer, spec.scenario, record_timing=spec.record_timing))
+    start = mission_start_message(spec)
+    if parts.start_settings:
+        start = start.model_copy(update={"settings": {**start.settings, **parts.start_settings}})
+    rec.start(start)
+    target = None
+    if parts.sensor is None:
+        target, drawn_from, target_seed = _target(spec)
+        rec.truth(target, drawn_from, target_seed)
     book = MapBook(spec.scenario, spec.features)
     rev, n_shipped = _revision_zero(spec, rec, book)
     feed = OperatorArrivals(inputs if inputs is not None else TimedInputs(), book, n_shipped, on_input)
-    parts = parts if parts is not None else MissionParts()
     engine = Engine(
         build=lambda r: build_policy(spec.planner, r, spec.start, settings), updater=make_updater(settings=settings),
         moves=PolicyMoves(spec.seed), vehicle=parts.vehicle if parts.vehicle is not None else GridVehicle(),
-        sensor=parts.sensor if parts.sensor is not None else SimulatedSensor(target, spec.seed),
+        sensor=parts.sensor if parts.sensor is not None else SimulatedSensor(target, spec.seed),  # type: ignore[arg-type]
         mission_seed=spec.seed, arrivals=feed, listeners=[rec, *parts.listeners], stop=stop,
     )
     res = engine.run(rev, settings.search.max_steps)
