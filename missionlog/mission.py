@@ -61,7 +61,7 @@ from missionlog.schemas.foxglove import (
 from missionlog.step_json import StepEncoder
 from planner import POLICY_NAMES, make_policy, make_updater
 from planner.belief import Belief, Updater
-from planner.config import PlannerSettings
+from planner.config import PlannerSettings, settings_overrides
 from planner.model import AgentState, Obs, SearchProblem
 from planner.policy import Policy
 from planner.presets import settings_for
@@ -80,12 +80,8 @@ UNPARSED_KEY = "unparsed_line"  # raw_input of a line that is not a finite JSON 
 
 
 def flat_overrides(settings: PlannerSettings) -> dict[str, Any]:
-    """Every field of ``settings`` as dotted overrides (``"pomcp.c": 20.0``) that rebuild it exactly."""
-    out: dict[str, Any] = {}
-    for section, values in settings.model_dump().items():
-        for key, value in values.items():
-            out[f"{section}.{key}"] = value
-    return out
+    """Every field of ``settings`` as overrides (``"pomcp.c": 20.0``) that rebuild it exactly."""
+    return settings_overrides(settings)
 
 
 def resolve_settings(preset: str, overrides: Mapping[str, Any] | None) -> PlannerSettings:
@@ -325,7 +321,7 @@ def build_policy(planner: str, revision: MapRevision, start: tuple[int, int], se
                  ) -> tuple[SearchProblem, Policy]:
     """The problem on ``revision``'s reward and a fresh policy for it."""
     problem = SearchProblem(revision.reward, start, settings.search)
-    policy = make_policy(planner, problem, preset="default", overrides=flat_overrides(settings),
+    policy = make_policy(planner, problem, settings=settings,
                          visit_cells=revision.visit_cells, sketch_polygons=list(revision.sketch_polygons))
     return problem, policy
 

@@ -1,12 +1,13 @@
 """Target-search planning (paper III-B/C): the POMDP, beliefs, POMCP, baselines, episode runner.
 
 Entry points: :func:`make_problem`, :func:`make_updater`, :func:`make_policy` (all driven by a
-preset name and optional overrides) and :func:`planner.simulate.run_episode`.
+preset name and optional overrides, or resolved settings) and :func:`planner.simulate.run_episode`.
+Planners are found by name in :mod:`planner.registry` (built-ins and the ``missionlog.planners``
+entry points); :func:`planner_names` lists them.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -14,14 +15,30 @@ import numpy as np
 
 from planner.belief import BayesUpdater, ParticleUpdater, Updater
 from planner.config import PlannerSettings
-from planner.errors import PlannerConfigError
 from planner.model import SearchProblem
 from planner.policy import Policy
 from planner.presets import settings_for
+from planner.registry import PlannerContext, build_policy, check_planner, planner_names, register_planner
 
-POLICY_NAMES: tuple[str, ...] = ("pomcp", "lawnmower", "greedy")
+__all__ = [
+    "POLICY_NAMES",
+    "PlannerContext",
+    "build_policy",
+    "check_planner",
+    "make_policy",
+    "make_problem",
+    "make_updater",
+    "planner_names",
+    "register_planner",
+    "settings_for",
+]
 
-__all__ = ["POLICY_NAMES", "make_policy", "make_problem", "make_updater", "settings_for"]
+
+def __getattr__(name: str) -> Any:
+    """``POLICY_NAMES``: the registered planner names, read when asked (plug-ins included)."""
+    if name == "POLICY_NAMES":
+        return planner_names()
+    raise AttributeError(f"module 'planner' has no attribute {name!r}")
 
 
 def make_problem(
@@ -54,28 +71,20 @@ def make_policy(
     *,
     preset: str = "default",
     overrides: Mapping[str, Any] | None = None,
+    settings: PlannerSettings | None = None,
     visit_cells: np.ndarray | None = None,
     sketch_polygons: Sequence[np.ndarray] | None = None,
+    context: PlannerContext | None = None,
 ) -> Policy:
-    """Build the policy ``name`` ("pomcp", "lawnmower", "greedy") for ``problem``.
+    """Planner ``name``'s policy for ``problem``, with the preset's wrappers around it.
 
-    ``preset``/``overrides`` give POMCP's solver settings (the problem keeps its own search
-    config; build it with :func:`make_problem` to apply a preset's). The lawnmower takes the
-    operator's ``visit_cells`` ((K, 2) int, row/col) and ``sketch_polygons`` (list of (M, 2)
-    float arrays in cell coordinates).
+    ``settings`` (resolved) or ``preset``/``overrides`` give the planner's and wrappers' settings
+    (the problem keeps its own search config; build it with :func:`make_problem` to apply a
+    preset's). ``context`` (or ``visit_cells`` (K, 2) int and ``sketch_polygons``, (M, 2) float
+    arrays in cell coordinates) is what the baselines fly.
     """
-    if not isinstance(problem, SearchProblem):
-        raise PlannerConfigError(f"problem: must be a SearchProblem, got {type(problem).__name__}")
-    if name == "pomcp":
-        from planner.pomcp import POMCPPlanner
-
-        return POMCPPlanner(problem, settings_for(preset, overrides).pomcp)
-    if name == "lawnmower":
-        module = importlib.import_module("planner.baselines.lawnmower")
-        cells = np.zeros((0, 2), dtype=np.int64) if visit_cells is None else np.asarray(visit_cells)
-        polys = [] if sketch_polygons is None else [np.asarray(p, dtype=float) for p in sketch_polygons]
-        return module.LawnmowerPolicy(problem, visit_cells=cells, sketch_polygons=polys)
-    if name == "greedy":
-        module = importlib.import_module("planner.baselines.greedy")
-        return module.GreedyPolicy(problem)
-    raise PlannerConfigError(f"name: unknown policy {name!r}; use one of {list(POLICY_NAMES)}")
+    resolved = settings if settings is not None else settings_for(preset, overrides)
+    ctx = context if context is not None else PlannerContext.of(
+        problem, visit_cells=visit_cells, sketch_polygons=sketch_polygons
+    )
+    return build_policy(name, problem, resolved, ctx)

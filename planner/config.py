@@ -1,8 +1,11 @@
 """Validated, frozen settings of the target-search POMDP (paper III-B) and of its solver (III-C).
 
-``SearchConfig`` is the problem (sensor, rewards, battery); ``PomcpConfig`` the solver;
-``BeliefConfig`` the belief updater; ``PlannerSettings`` groups the three and is what a
-preset resolves to and what missionlog logs as JSON (``settings.model_dump(mode="json")``).
+``SearchConfig`` is the problem (sensor, rewards, battery); ``PomcpConfig`` the paper's solver;
+``BeliefConfig`` the belief updater; one section per built-in baseline (``lawnmower``,
+``greedy``) and per policy wrapper (``greedy_fallback``, ``launch_opening``), which planners
+they wrap (``wrappers``) and the settings of third-party planners (``plugins``).
+``PlannerSettings`` groups them and is what a preset resolves to and what missionlog logs as
+JSON (``settings.model_dump(mode="json")``).
 Every bad value raises :class:`planner.errors.PlannerConfigError` whose message starts with the
 field path (``pomcp.c: ...``).
 """
@@ -13,7 +16,7 @@ import math
 from collections.abc import Mapping
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from planner.errors import PlannerConfigError
 
@@ -26,7 +29,7 @@ class _Frozen(BaseModel):
 
 
 class SearchConfig(_Frozen):
-    """The POMDP's parameters; defaults are the paper's (REFERENCE.md, paper section IV)."""
+    """The POMDP's parameters; defaults are the paper's (section IV; sources in docs/reference.md)."""
 
     battery_max: int = Field(1000, ge=1, description="battery at launch, in steps of battery_cost")
     battery_cost: int = Field(1, ge=1, description="battery used per step (B_cost)")
@@ -82,14 +85,6 @@ class PomcpConfig(_Frozen):
     op_clip_negative: bool = Field(
         False, description="planner's operator reward ignores negative values (max(r, 0))"
     )
-    greedy_fallback_margin: float | None = Field(
-        None,
-        ge=0.0,
-        allow_inf_nan=False,
-        description="root decision: take the greedy baseline's action (planner.baselines.greedy) "
-        "unless the best root action's value exceeds its value by more than this margin; None = "
-        "always the best value",
-    )
     planning_discount: float | None = Field(
         None,
         gt=0.0,
@@ -113,14 +108,6 @@ class PomcpConfig(_Frozen):
         "(max(op_reward, 0) + floor x max(op_reward)), renormalised (the operator's map as a "
         "prior); None = the belief alone",
     )
-    opening_steps: int = Field(
-        0,
-        ge=0,
-        description="launch opening: fly up to this many first steps along a path planned at launch "
-        "for the earliest expected finds under belief x max(op_reward, 0) (planner.opening), as "
-        "long as nothing was sensed; needs the exact belief from a uniform prior; 0 = none",
-    )
-    opening_width: int = Field(256, ge=1, description="launch opening: beam width of its path search")
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )
@@ -133,28 +120,161 @@ class BeliefConfig(_Frozen):
     n_particles: int = Field(10000, ge=1, description="particle filter size")
 
 
+class LawnmowerConfig(_Frozen):
+    """The operational lawnmower baseline (planner.baselines.lawnmower)."""
+
+    sketch_mode: Literal["sweep", "boundary"] = Field(
+        "sweep", description="cover each sketch by a sweep of its inside (the paper's text) or its boundary cells"
+    )
+
+
+class GreedyConfig(_Frozen):
+    """The greedy map-follower baseline (planner.baselines.greedy)."""
+
+    follow_threshold: float = Field(0.05, gt=0.0, le=1.0, description="follow a cell of at least this posterior")
+    follow_factor: float = Field(2.0, ge=1.0, allow_inf_nan=False, description="... and this many times the mean")
+    distance_power: float = Field(1.0, ge=0.0, allow_inf_nan=False, description="explore: reward / distance**p")
+    reward_floor: float = Field(1e-3, gt=0.0, allow_inf_nan=False, description="explore: floor x max reward")
+    home_margin: int | None = Field(None, ge=0, description="battery kept beyond the way home; None = search's + 1")
+
+
+class GreedyFallbackConfig(_Frozen):
+    """The ``greedy_fallback`` wrapper: the greedy baseline's action unless the inner policy's is worth more."""
+
+    margin: float = Field(
+        10.0, ge=0.0, allow_inf_nan=False,
+        description="take the greedy action unless the inner policy's action value exceeds its value by more",
+    )
+
+
+class LaunchOpeningConfig(_Frozen):
+    """The ``launch_opening`` wrapper: a path planned at launch, flown while nothing is sensed."""
+
+    steps: int = Field(20, ge=1, description="fly at most this many first steps along the opening")
+    width: int = Field(256, ge=1, description="beam width of the opening's path search")
+
+
+WrapperName = Literal["greedy_fallback", "launch_opening"]
+WRAPPER_NAMES: tuple[str, ...] = ("greedy_fallback", "launch_opening")
+
+
 class PlannerSettings(_Frozen):
-    """Everything a preset fixes: problem, solver and belief settings."""
+    """Everything a preset fixes: problem, belief, every planner's and wrapper's settings.
+
+    ``wrappers`` maps a planner name to the wrappers put around its policy, innermost first
+    (``{"pomcp": ("greedy_fallback", "launch_opening")}``); ``plugins`` holds the settings of
+    planners registered by other packages, as JSON objects keyed by planner name.
+    """
 
     search: SearchConfig = SearchConfig()
     pomcp: PomcpConfig = PomcpConfig()
     belief: BeliefConfig = BeliefConfig()
+    lawnmower: LawnmowerConfig = LawnmowerConfig()
+    greedy: GreedyConfig = GreedyConfig()
+    greedy_fallback: GreedyFallbackConfig = GreedyFallbackConfig()
+    launch_opening: LaunchOpeningConfig = LaunchOpeningConfig()
+    wrappers: dict[str, tuple[WrapperName, ...]] = Field(default_factory=dict)
+    plugins: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _upcast_legacy(cls, data: Any) -> Any:
+        """Settings logged by version 0.1.0 kept the two wrappers inside ``pomcp``: move them out."""
+        if isinstance(data, Mapping) and isinstance(data.get("pomcp"), Mapping):
+            pomcp = dict(data["pomcp"])
+            if any(key in pomcp for key in _LEGACY_POMCP_KEYS):
+                data = dict(data)
+                for key in _LEGACY_POMCP_KEYS:
+                    if key in pomcp:
+                        _apply_legacy(data, key, pomcp.pop(key))
+                data["pomcp"] = pomcp
+        return data
+
+    @field_validator("wrappers", mode="before")
+    @classmethod
+    def _comma_separated(cls, value: Any) -> Any:
+        """``--set wrappers.pomcp=greedy_fallback,launch_opening`` arrives as one string."""
+        if isinstance(value, Mapping):
+            return {k: _name_list(v) for k, v in value.items()}
+        return value
+
+    @field_validator("wrappers")
+    @classmethod
+    def _unique_wrappers(cls, value: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+        for planner, names in value.items():
+            if len(set(names)) != len(names):
+                raise ValueError(f"{planner}: a wrapper is listed twice")
+        return value
+
+    def planner_section(self, name: str) -> BaseModel | dict[str, Any]:
+        """The settings of planner ``name``: its section (built-ins) or its ``plugins`` object ({} if none)."""
+        section = _PLANNER_SECTIONS.get(name)
+        return getattr(self, section) if section else dict(self.plugins.get(name, {}))
+
+    def wrappers_of(self, name: str) -> tuple[str, ...]:
+        """The wrappers put around planner ``name``'s policy, innermost first."""
+        return tuple(self.wrappers.get(name, ()))
+
+
+def _name_list(value: Any) -> Any:
+    """``"a,b"`` -> ``("a", "b")``, ``""`` -> ``()``; anything else unchanged."""
+    if isinstance(value, str):
+        return tuple(x.strip() for x in value.split(",") if x.strip())
+    return value
+
+
+# The settings of a built-in planner, by planner name (third-party planners use ``plugins``).
+_PLANNER_SECTIONS: dict[str, str] = {"pomcp": "pomcp", "lawnmower": "lawnmower", "greedy": "greedy"}
 
 _SECTIONS: dict[str, type[_Frozen]] = {
     "search": SearchConfig,
     "pomcp": PomcpConfig,
     "belief": BeliefConfig,
+    "lawnmower": LawnmowerConfig,
+    "greedy": GreedyConfig,
+    "greedy_fallback": GreedyFallbackConfig,
+    "launch_opening": LaunchOpeningConfig,
 }
 
+# 0.1.0 spelled the two POMCP wrappers as POMCP settings; these keys still work (logs, --set).
+_LEGACY_POMCP_KEYS: tuple[str, ...] = ("greedy_fallback_margin", "opening_steps", "opening_width")
 
-def _raise_from_validation(err: ValidationError, prefix: str) -> PlannerConfigError:
-    """A PlannerConfigError whose message starts with the failing field path."""
+
+def _apply_legacy(data: dict[str, Any], key: str, value: Any) -> None:
+    """Write a 0.1.0 POMCP wrapper setting into the wrapper sections of settings dict ``data``."""
+    wrappers = {k: tuple(v) for k, v in dict(data.get("wrappers") or {}).items()}
+    names = list(wrappers.get("pomcp", ()))
+
+    def enable(name: str, on: bool) -> None:
+        if on and name not in names:
+            order = [n for n in WRAPPER_NAMES if n in names or n == name]  # fallback inside the opening
+            names[:] = order
+        elif not on and name in names:
+            names.remove(name)
+
+    if key == "greedy_fallback_margin":
+        enable("greedy_fallback", value is not None)
+        if value is not None:
+            data["greedy_fallback"] = {**dict(data.get("greedy_fallback") or {}), "margin": value}
+    elif key == "opening_steps":
+        enable("launch_opening", value != 0)
+        if value != 0:
+            data["launch_opening"] = {**dict(data.get("launch_opening") or {}), "steps": value}
+    else:  # opening_width
+        data["launch_opening"] = {**dict(data.get("launch_opening") or {}), "width": value}
+    wrappers["pomcp"] = tuple(names)
+    if not names:
+        wrappers.pop("pomcp")
+    data["wrappers"] = wrappers
+
+
+def validation_message(err: ValidationError, prefix: str = "") -> str:
+    """``"field.path: problem"`` of the first error of a pydantic ValidationError (one line)."""
     first = err.errors()[0]
     loc = ".".join(str(p) for p in first.get("loc", ()) if p != "__root__")
     path = ".".join(p for p in (prefix, loc) if p) or "settings"
-    msg = first.get("msg", "invalid").removeprefix("Value error, ")
-    return PlannerConfigError(f"{path}: {msg}")
+    msg = str(first.get("msg", "invalid")).removeprefix("Value error, ")
+    return f"{path}: {msg}"
 
 
 def validated(model: type[_Frozen], data: Mapping[str, Any], prefix: str = "") -> Any:
@@ -162,14 +282,58 @@ def validated(model: type[_Frozen], data: Mapping[str, Any], prefix: str = "") -
     try:
         return model.model_validate(dict(data))
     except ValidationError as err:
-        raise _raise_from_validation(err, prefix) from None
+        raise PlannerConfigError(validation_message(err, prefix)) from None
+
+
+def _override_target(key: str) -> tuple[str, ...]:
+    """The path inside the settings dict that override ``key`` sets; PlannerConfigError if unknown."""
+    if key == "belief":
+        return ("belief", "kind")
+    if key in ("wrappers", "plugins"):
+        return (key,)  # the whole mapping
+    section, dot, rest = key.partition(".")
+    if not dot:
+        owners = [s for s, m in _SECTIONS.items() if key in m.model_fields]
+        if not owners:
+            raise PlannerConfigError(f"overrides.{key}: unknown setting")
+        if len(owners) > 1:
+            raise PlannerConfigError(f"overrides.{key}: ambiguous; write {owners[0]}.{key}")
+        return (owners[0], key)
+    if section == "wrappers" and rest:
+        return ("wrappers", rest)
+    if section == "plugins":
+        planner, dot2, field = rest.partition(".")
+        if not planner:
+            raise PlannerConfigError(f"overrides.{key}: write plugins.PLANNER.SETTING")
+        return ("plugins", planner, field) if dot2 and field else ("plugins", planner)
+    if section not in _SECTIONS:
+        names = sorted([*_SECTIONS, "wrappers", "plugins"])
+        raise PlannerConfigError(f"overrides.{key}: unknown section {section!r}; use one of {names}")
+    if rest not in _SECTIONS[section].model_fields:
+        raise PlannerConfigError(f"overrides.{key}: unknown setting {rest!r} of {section}")
+    return (section, rest)
+
+
+def settings_overrides(settings: PlannerSettings) -> dict[str, Any]:
+    """Every value of ``settings`` as overrides that rebuild it exactly from any preset."""
+    out: dict[str, Any] = {}
+    for section, values in settings.model_dump().items():
+        if section in ("wrappers", "plugins"):
+            out[section] = values
+            continue
+        for key, value in values.items():
+            out[f"{section}.{key}"] = value
+    return out
 
 
 def apply_overrides(settings: PlannerSettings, overrides: Mapping[str, Any] | None) -> PlannerSettings:
     """Return ``settings`` with ``overrides`` applied.
 
-    Keys are dotted (``"pomcp.c"``) or bare when the name belongs to one section only
-    (``"tree_queries"``, ``"abs_reward"``); ``"belief"`` alone sets ``belief.kind``.
+    Keys are dotted (``"pomcp.c"``, ``"wrappers.pomcp"``, ``"plugins.NAME.SETTING"``) or bare
+    when the name belongs to one section only (``"tree_queries"``, ``"abs_reward"``);
+    ``"wrappers"``, ``"plugins"`` and ``"plugins.NAME"`` replace a whole mapping;
+    ``"belief"`` alone sets ``belief.kind``. The 0.1.0 keys ``greedy_fallback_margin``,
+    ``opening_steps`` and ``opening_width`` set (or, with null / 0, remove) POMCP's wrappers.
     """
     if not overrides:
         return settings
@@ -177,26 +341,16 @@ def apply_overrides(settings: PlannerSettings, overrides: Mapping[str, Any] | No
     for key, value in overrides.items():
         if not isinstance(key, str) or not key:
             raise PlannerConfigError(f"overrides: key {key!r} must be a non-empty string")
-        if key == "belief" and not isinstance(value, Mapping):
-            data["belief"]["kind"] = value
+        legacy = key.removeprefix("pomcp.")
+        if legacy in _LEGACY_POMCP_KEYS:
+            _apply_legacy(data, legacy, value)
             continue
-        if "." in key:
-            section, _, field = key.partition(".")
-            if section not in _SECTIONS:
-                raise PlannerConfigError(
-                    f"overrides.{key}: unknown section {section!r}; use one of {sorted(_SECTIONS)}"
-                )
-            if field not in _SECTIONS[section].model_fields:
-                raise PlannerConfigError(f"overrides.{key}: unknown setting {field!r} of {section}")
-        else:
-            owners = [s for s, m in _SECTIONS.items() if key in m.model_fields]
-            if not owners:
-                raise PlannerConfigError(f"overrides.{key}: unknown setting")
-            if len(owners) > 1:
-                raise PlannerConfigError(f"overrides.{key}: ambiguous; write {owners[0]}.{key}")
-            section, field = owners[0], key
-        data[section][field] = value
+        path = _override_target(key)
+        node = data
+        for part in path[:-1]:
+            node = node.setdefault(part, {})
+        node[path[-1]] = value
     try:
         return PlannerSettings.model_validate(data)
     except ValidationError as err:
-        raise _raise_from_validation(err, "") from None
+        raise PlannerConfigError(validation_message(err)) from None

@@ -12,9 +12,11 @@ the table does not depend on how episodes are spread over worker processes.
 
 Statistics per rescuer (runs of all starts pooled, as the paper's N = 400): localization ratio,
 reward per step (mean, standard error), mean steps to find (found runs only); POMCP against the
-lawnmower by a two-sided binomial test of POMCP's successes against the lawnmower's ratio (the
-paper's test) and a two-sample z-test of reward per step. The average row averages the
+reference by a two-sided binomial test of POMCP's successes against the reference's ratio (the
+paper's test, with the lawnmower as reference) and a two-sample z-test of reward per step. The average row averages the
 per-rescuer figures; its standard error is that of the per-rescuer means (as the paper's row).
+Every planner is compared with one reference planner (``reference``, the lawnmower by default);
+any registered planner (planner.registry) can take part, built-in or plug-in.
 """
 
 from __future__ import annotations
@@ -30,13 +32,15 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from scipy import stats
 
+from planner.config import LawnmowerConfig, PlannerSettings, validation_message
 from planner.errors import PlannerConfigError
+from planner.presets import settings_for
+from planner.registry import PlannerContext, check_planner, planner_names
 
-PlannerName = Literal["pomcp", "lawnmower", "greedy"]
-PLANNERS: tuple[str, ...] = ("pomcp", "lawnmower", "greedy")
+DEFAULT_REFERENCE = "lawnmower"
 METRIC_KEYS: tuple[str, ...] = (
     "localization_ratio",
     "reward_per_step",
@@ -65,29 +69,57 @@ class EvaluationSettings(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     runs_per_start: int = Field(ge=1, description="episodes per (rescuer, start)")
-    planners: tuple[PlannerName, ...] = Field(PLANNERS, min_length=1)
+    planners: tuple[str, ...] = Field(default_factory=lambda: planner_names(), min_length=1,
+                                      description="registered planner names (default: every one)")
+    reference: str | None = Field(
+        None, description="the planner every other is compared with (p-values); None = lawnmower when run"
+    )
     preset: str = Field("default", min_length=1, description="planner preset (planner.presets)")
     overrides: dict[str, Any] = Field(default_factory=dict, description="preset overrides")
     seed: int = Field(0, ge=0, description="root seed of the whole table")
-    lawnmower_sketch_mode: Literal["sweep", "boundary"] = "sweep"
+    lawnmower_sketch_mode: Literal["sweep", "boundary"] | None = Field(
+        None, description="the lawnmower's sketch coverage; None = the preset's lawnmower.sketch_mode"
+    )
     max_steps: int | None = Field(None, ge=1, description="episode step cap (default: config)")
 
     @field_validator("planners")
     @classmethod
-    def _unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+    def _registered_unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
         if len(set(v)) != len(v):
             raise ValueError("planner names must be unique")
+        for name in v:
+            check_planner(name, "planners")
         return v
+
+    @model_validator(mode="after")
+    def _reference_is_run(self) -> EvaluationSettings:
+        if self.reference is not None and self.reference not in self.planners:
+            raise ValueError(f"reference: {self.reference!r} is not among the planners {list(self.planners)}")
+        return self
+
+    @property
+    def reference_planner(self) -> str | None:
+        """The planner the others are compared with: ``reference``, else the lawnmower when it runs."""
+        if self.reference is not None:
+            return self.reference
+        return DEFAULT_REFERENCE if DEFAULT_REFERENCE in self.planners else None
+
+    def planner_settings(self) -> PlannerSettings:
+        """The preset's settings with the overrides and the lawnmower's sketch mode applied."""
+        resolved = settings_for(self.preset, self.overrides)
+        if self.lawnmower_sketch_mode is None:
+            return resolved
+        return resolved.model_copy(update={"lawnmower": LawnmowerConfig(sketch_mode=self.lawnmower_sketch_mode)})
 
 
 def settings_from(data: Mapping[str, Any]) -> EvaluationSettings:
     """``EvaluationSettings`` from a dict; PlannerConfigError naming the field on bad input."""
     try:
         return EvaluationSettings.model_validate(dict(data))
+    except PlannerConfigError:
+        raise
     except ValidationError as err:
-        first = err.errors()[0]
-        loc = ".".join(str(p) for p in first.get("loc", ())) or "settings"
-        raise PlannerConfigError(f"{loc}: {first.get('msg', 'invalid')}") from None
+        raise PlannerConfigError(validation_message(err)) from None
 
 
 # --- seeds ---------------------------------------------------------------------------------------
@@ -169,39 +201,30 @@ class _Episodes:
         self.starts = dict(starts)
         self.truth = truth
         self.settings = settings
+        self.planner_settings = settings.planner_settings()
         self._problems: dict[tuple[int, str], Any] = {}
         self._policies: dict[tuple[int, str, str], Any] = {}
 
     def problem(self, rescuer: int, start: str) -> Any:
         """The SearchProblem of (rescuer, start) under the preset's search settings."""
-        from planner import make_problem
+        from planner.model import SearchProblem
 
         key = (rescuer, start)
         if key not in self._problems:
-            s = self.settings
-            self._problems[key] = make_problem(
-                self.cases[rescuer].reward, self.starts[start], preset=s.preset, overrides=s.overrides
+            self._problems[key] = SearchProblem(
+                self.cases[rescuer].reward, self.starts[start], self.planner_settings.search
             )
         return self._problems[key]
 
     def policy(self, rescuer: int, start: str, planner: str) -> Any:
         """The planner's policy for (rescuer, start), built once per process."""
-        from planner import make_policy
-        from planner.baselines.lawnmower import LawnmowerPolicy
+        from planner.registry import build_policy
 
         key = (rescuer, start, planner)
         if key not in self._policies:
-            s, case, problem = self.settings, self.cases[rescuer], self.problem(rescuer, start)
-            if planner == "lawnmower":
-                pol: Any = LawnmowerPolicy(
-                    problem,
-                    visit_cells=case.visit_cells,
-                    sketch_polygons=list(case.sketch_polygons),
-                    sketch_mode=s.lawnmower_sketch_mode,
-                )
-            else:
-                pol = make_policy(planner, problem, preset=s.preset, overrides=s.overrides)
-            self._policies[key] = pol
+            case, problem = self.cases[rescuer], self.problem(rescuer, start)
+            context = PlannerContext.of(problem, visit_cells=case.visit_cells, sketch_polygons=case.sketch_polygons)
+            self._policies[key] = build_policy(planner, problem, self.planner_settings, context)
         return self._policies[key]
 
     def run(self, rescuer: int, start: str, run: int, planner: str) -> EpisodeOutcome:
@@ -214,7 +237,7 @@ class _Episodes:
         problem = self.problem(rescuer, start)
         policy = self.policy(rescuer, start, planner)
         target = draw_target(self.truth, s.seed, rescuer, start, run)
-        updater = make_updater(s.preset, s.overrides)
+        updater = make_updater(settings=self.planner_settings)
         res = run_episode(
             problem,
             policy,
@@ -458,22 +481,25 @@ def _comparisons(ours: Sequence[EpisodeOutcome], other: Sequence[EpisodeOutcome]
     }
 
 
-def summarize(ev: SearchEvaluation) -> dict[str, Any]:
-    """The Table II dict: ``{"rescuers": [...], "average": {...}, "settings": {...}}``."""
-    planners = ev.settings.planners
-    rows = []
-    for k in ev.rescuers:
-        row: dict[str, Any] = {"rescuer": k}
-        runs = {p: ev.select(planner=p, rescuer=k) for p in planners}
-        for p in planners:
-            row[p] = planner_metrics(runs[p])
-        if "pomcp" in planners and "lawnmower" in planners:
-            row.update(_comparisons(runs["pomcp"], runs["lawnmower"]))
-        if "pomcp" in planners and "greedy" in planners:
-            cmp = _comparisons(runs["pomcp"], runs["greedy"])
-            row["p_localization_vs_greedy"] = cmp["p_localization"]
-            row["p_reward_vs_greedy"] = cmp["p_reward"]
-        rows.append(row)
+def _compare_to_reference(
+    planners: Sequence[str], reference: str | None, runs: Mapping[str, Sequence[EpisodeOutcome]]
+) -> dict[str, Any]:
+    """Every planner's p-values against ``reference`` (``"comparisons"``), plus the 0.1.0 keys.
+
+    The 0.1.0 keys: ``p_localization``/``p_reward`` of POMCP against the reference, and
+    ``p_localization_vs_greedy``/``p_reward_vs_greedy`` of POMCP against greedy (rescuer rows).
+    """
+    out: dict[str, Any] = {}
+    if reference is None:
+        return out
+    out["comparisons"] = {p: _comparisons(runs[p], runs[reference]) for p in planners if p != reference}
+    if "pomcp" in out["comparisons"]:
+        out.update(out["comparisons"]["pomcp"])
+    return out
+
+
+def _average_row(planners: Sequence[str], rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The average line: the mean of the per-rescuer figures, its sem that of the per-rescuer means."""
     average: dict[str, Any] = {}
     for p in planners:
         per = [r[p] for r in rows]
@@ -488,8 +514,27 @@ def summarize(ev: SearchEvaluation) -> dict[str, Any]:
             "n_runs": int(sum(m["n_runs"] for m in per)),
             "n_found": int(sum(m["n_found"] for m in per)),
         }
-    if "pomcp" in planners and "lawnmower" in planners:
-        average.update(_comparisons(ev.select(planner="pomcp"), ev.select(planner="lawnmower")))
+    return average
+
+
+def summarize(ev: SearchEvaluation) -> dict[str, Any]:
+    """The Table II dict: ``{"rescuers": [...], "average": {...}, "timing": {...}, "settings": {...}}``."""
+    planners = ev.settings.planners
+    reference = ev.settings.reference_planner
+    rows = []
+    for k in ev.rescuers:
+        row: dict[str, Any] = {"rescuer": k}
+        runs = {p: ev.select(planner=p, rescuer=k) for p in planners}
+        for p in planners:
+            row[p] = planner_metrics(runs[p])
+        row.update(_compare_to_reference(planners, reference, runs))
+        if "pomcp" in planners and "greedy" in planners and reference != "greedy":
+            cmp = _comparisons(runs["pomcp"], runs["greedy"])
+            row["p_localization_vs_greedy"] = cmp["p_localization"]
+            row["p_reward_vs_greedy"] = cmp["p_reward"]
+        rows.append(row)
+    average = _average_row(planners, rows)
+    average.update(_compare_to_reference(planners, reference, {p: ev.select(planner=p) for p in planners}))
     s = ev.settings
     timing = {
         p: {
@@ -507,10 +552,11 @@ def summarize(ev: SearchEvaluation) -> dict[str, Any]:
             "starts": list(ev.starts),
             "runs_per_start": s.runs_per_start,
             "planners": list(planners),
+            "reference": reference,
             "preset": s.preset,
             "overrides": dict(s.overrides),
             "seed": s.seed,
-            "lawnmower_sketch_mode": s.lawnmower_sketch_mode,
+            "lawnmower_sketch_mode": s.planner_settings().lawnmower.sketch_mode,
             "workers": ev.workers,
             "wall_s": ev.wall_s,
             **ev.extra,

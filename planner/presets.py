@@ -1,4 +1,4 @@
-"""Named planner settings: ``paper`` (the paper's runs, REFERENCE.md) and ``default`` (measured best).
+"""Named planner settings: ``paper`` (the paper's runs, docs/reference.md) and ``default`` (measured best).
 
 ``settings_for(preset, overrides)`` resolves a preset and applies ``--set``-style overrides
 (see :func:`planner.config.apply_overrides`). docs/planner.md explains how ``default`` was chosen.
@@ -9,12 +9,21 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from planner.config import BeliefConfig, PlannerSettings, PomcpConfig, SearchConfig, apply_overrides
+from planner.config import (
+    BeliefConfig,
+    GreedyFallbackConfig,
+    LaunchOpeningConfig,
+    PlannerSettings,
+    PomcpConfig,
+    SearchConfig,
+    apply_overrides,
+)
 from planner.errors import PlannerConfigError
 
 PRESETS: dict[str, PlannerSettings] = {
-    # The paper's runs (HIPPO.jl, Sept. 2023): 10000 queries or 0.2 s, c = 5, depth 20, random
-    # rollouts, 10000-particle bootstrap filter, |reward map|, uniform initial belief.
+    # The paper's runs (section IV; the solver settings of the authors' HIPPO.jl, docs/reference.md):
+    # 10000 queries or 0.2 s, c = 5, depth 20, random rollouts, 10000-particle bootstrap filter,
+    # |reward map|, uniform initial belief; POMCP alone, no wrappers.
     "paper": PlannerSettings(
         search=SearchConfig(abs_reward=True),
         pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.2, c=5.0, max_depth=20, rollout="random"),
@@ -23,14 +32,18 @@ PRESETS: dict[str, PlannerSettings] = {
     # Ours (docs/planner.md): exact Bayes posterior; operator reward credited when a cell is first
     # sensed, negatives ignored by the planner; greedy belief- and reward-aware rollouts; c of
     # the order of the returns' spread; a fixed query budget (reproducible, cheap); signed map;
-    # the greedy baseline's action unless the tree's best action is worth more than 10 more;
-    # the first 20 steps along the launch opening (planner.opening) while nothing is sensed.
+    # around POMCP (planner.wrappers) the greedy baseline's action unless the tree's best action
+    # is worth more than 10 more, then the first 20 steps along the launch opening while nothing
+    # is sensed.
     "default": PlannerSettings(
         search=SearchConfig(abs_reward=False),
         pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=50.0, max_depth=30, rollout="greedy",
                           greedy_candidates=128, greedy_epsilon=0.1, op_credit="sensed",
-                          op_clip_negative=True, greedy_fallback_margin=10.0, opening_steps=20),
+                          op_clip_negative=True),
         belief=BeliefConfig(kind="exact"),
+        greedy_fallback=GreedyFallbackConfig(margin=10.0),
+        launch_opening=LaunchOpeningConfig(steps=20, width=256),
+        wrappers={"pomcp": ("greedy_fallback", "launch_opening")},
     ),
 }
 

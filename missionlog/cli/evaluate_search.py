@@ -1,4 +1,4 @@
-"""``missionlog evaluate search``: the paper's Table II (POMCP vs the lawnmower, plus greedy).
+"""``missionlog evaluate search``: the paper's Table II (every registered planner against a reference).
 
 Fuses each rescuer's shipped inputs once (``fusion.fuse``), then runs ``planner.evaluate`` over
 rescuers x starts x runs with targets drawn from the scenario's truth model, in worker
@@ -23,32 +23,36 @@ from missionlog.cli._common import (
 )
 from missionlog.errors import InputError
 from missionlog.scenario import load_scenario
-from planner.evaluate import PLANNERS, RescuerCase, evaluate_search, settings_from
+from planner.evaluate import DEFAULT_REFERENCE, RescuerCase, evaluate_search, settings_from
 from planner.presets import preset_names
+from planner.registry import check_planner, planner_names
 
 
 def register(evaluate_subparsers: argparse._SubParsersAction) -> None:
     """Add ``search`` under ``evaluate``."""
     p = evaluate_subparsers.add_parser(
         "search",
-        help="Table II: localization ratio, reward/step and steps to find of POMCP, lawnmower and greedy",
+        help="Table II: localization ratio, reward/step and steps to find of every planner",
         description="Monte Carlo target search on the scenario: for every rescuer, start and run a "
         "target drawn from the truth model; every planner flies the same problem against it. "
         "Prints per rescuer and planner the localization ratio, reward per step (mean +- sem) and "
-        "mean steps to find, with p-values of POMCP vs the lawnmower (binomial, z-test).",
+        "mean steps to find, with p-values of every planner against the reference (binomial, z-test).",
     )
     add_scenario_arg(p)
     p.add_argument("--rescuers", default=None, help="comma-separated rescuer numbers (default: all)")
     p.add_argument("--starts", default=None, help="comma-separated start names (default: all)")
     p.add_argument("--runs-per-start", type=int, required=True, help="episodes per rescuer and start")
-    p.add_argument("--planners", default=",".join(PLANNERS), help="comma-separated planners (default: all three)")
+    p.add_argument("--planners", default=None,
+                   help=f"comma-separated registered planners (default: all: {','.join(planner_names())})")
+    p.add_argument("--reference", default=None, metavar="NAME",
+                   help=f"the planner the others are compared with (default: {DEFAULT_REFERENCE}, when run)")
     p.add_argument("--preset", default="default", help=f"planner preset: {', '.join(preset_names())} (default: default)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a preset setting (repeatable)")
     p.add_argument("--seed", type=int, default=0, help="root seed of the table (default 0)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     p.add_argument("--features", choices=("all", "geographic"), default="all",
                    help="fuse with all features (default) or the geographic layers only")
-    p.add_argument("--lawnmower-sketches", choices=("sweep", "boundary"), default="sweep",
+    p.add_argument("--lawnmower-sketches", choices=("sweep", "boundary"), default=None,
                    help="lawnmower over each sketch (default, the paper's text) or its boundary cells (its code)")
     p.add_argument("--max-steps", type=int, default=None, help="episode step cap (default: the preset's)")
     p.add_argument("--png", default=None, metavar="FILE", help="write the Table II figure to FILE")
@@ -73,10 +77,9 @@ def _selection(args: argparse.Namespace, scen: Any) -> tuple[list[int], dict[str
             raise InputError(f"--starts: unknown start {name!r}; scenario {scen.name!r} has {list(all_starts)}")
     if len(set(names)) != len(names):
         raise InputError("--starts: a start is named twice")
-    planners = parse_name_list(args.planners, "--planners")
+    planners = parse_name_list(args.planners, "--planners") if args.planners else list(planner_names())
     for name in planners:
-        if name not in PLANNERS:
-            raise InputError(f"--planners: unknown planner {name!r}; use {list(PLANNERS)}")
+        check_planner(name, "--planners")
     if len(set(planners)) != len(planners):
         raise InputError("--planners: a planner is named twice")
     return rescuers, {n: all_starts[n] for n in names}, planners
@@ -98,9 +101,14 @@ def run(args: argparse.Namespace) -> int:
     if scen.truth is None:
         raise InputError(f"--scenario: scenario {scen.name!r} has no truth model to draw targets from")
     rescuers, starts, planners = _selection(args, scen)
+    if args.reference is not None:
+        check_planner(args.reference, "--reference")
+        if args.reference not in planners:
+            raise InputError(f"--reference: {args.reference!r} is not among --planners {','.join(planners)}")
     settings = settings_from({
         "runs_per_start": args.runs_per_start,
         "planners": planners,
+        "reference": args.reference,
         "preset": args.preset,
         "overrides": parse_set_args(args.set),
         "seed": args.seed,
@@ -149,8 +157,10 @@ def format_table(table: dict[str, Any]) -> str:
     head = f"{'rescuer':<8}"
     for p in planners:
         head += f" | {p + ' loc':>14} {'reward/step':>16} {'steps':>6}"
-    if "pomcp" in planners and "lawnmower" in planners:
-        head += f" | {'p_loc':>8} {'p_reward':>8}"
+    reference = s.get("reference")
+    others = [p for p in planners if p != reference] if reference else []
+    for p in others:
+        head += f" | {p + ' vs ' + reference + ' p_loc':>22} {'p_reward':>8}"
     lines.append(head)
 
     def line(label: str, row: dict[str, Any]) -> str:
@@ -159,8 +169,9 @@ def format_table(table: dict[str, Any]) -> str:
             m = row[p]
             rps = f"{m['reward_per_step']:.2f} +- {m['reward_per_step_sem']:.2f}"
             out += f" | {100 * m['localization_ratio']:>13.1f}% {rps:>16} {_fmt_steps(m['mean_steps_to_find']):>6}"
-        if "p_localization" in row:
-            out += f" | {row['p_localization']:>8.2g} {row['p_reward']:>8.2g}"
+        for p in others:
+            cmp = row["comparisons"][p]
+            out += f" | {cmp['p_localization']:>22.2g} {cmp['p_reward']:>8.2g}"
         return out
 
     for row in table["rescuers"]:

@@ -12,14 +12,16 @@ from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.live import StopFlag, stop_on_signals
 from missionlog.mission import MissionResult, TimedInputs, make_spec, record_mission
 from missionlog.scenario import load_scenario
-from planner import POLICY_NAMES
+from planner import planner_names
 from planner.presets import preset_names
 
 
 def add_planner_args(p: argparse.ArgumentParser, *, required: bool = False) -> None:
     """``--planner``, ``--preset``, ``--set`` (shared by simulate, live and replan)."""
-    p.add_argument("--planner", choices=POLICY_NAMES, default=None if not required else "pomcp",
-                   help="the policy: pomcp (default), lawnmower (operational baseline) or greedy")
+    p.add_argument("--planner", default=None if not required else "pomcp", metavar="NAME",
+                   help="a registered planner: pomcp (default), lawnmower (operational baseline), greedy, "
+                   "or one a package registers (missionlog.planners entry points; now: "
+                   f"{', '.join(planner_names())})")
     p.add_argument("--preset", default=None, help=f"planner settings preset: {', '.join(preset_names())} (default: default)")
     p.add_argument("--set", dest="set_items", action="append", metavar="KEY=VALUE",
                    help="override a planner setting, e.g. --set tree_queries=200 or --set pomcp.c=10 (repeatable)")

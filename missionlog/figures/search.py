@@ -7,6 +7,8 @@ against steps (all rescuers pooled, one line per planner). Matplotlib, Agg backe
 
 from __future__ import annotations
 
+import zlib
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +22,32 @@ from missionlog.cli._common import write_atomic  # noqa: E402
 from planner.evaluate import SearchEvaluation, planner_metrics  # noqa: E402
 
 COLORS = {"pomcp": "#1f77b4", "lawnmower": "#7f7f7f", "greedy": "#ff7f0e"}
+# for any other planner (plug-ins): tab10 without the three above, picked by a hash of the name
+_OTHER_COLORS = ("#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf")
+
+
+def planner_color(name: str, taken: Sequence[str] = ()) -> str:
+    """The colour of planner ``name``: fixed for the built-ins, stable per name for any other.
+
+    ``taken`` are colours already used in the same figure; a clash moves to the next free colour.
+    """
+    if name in COLORS:
+        return COLORS[name]
+    start = zlib.crc32(name.encode("utf-8")) % len(_OTHER_COLORS)
+    for i in range(len(_OTHER_COLORS)):
+        color = _OTHER_COLORS[(start + i) % len(_OTHER_COLORS)]
+        if color not in taken:
+            return color
+    return _OTHER_COLORS[start]
+
+
+def planner_colors(names: Sequence[str]) -> dict[str, str]:
+    """One distinct colour per planner of a figure (the built-ins keep theirs)."""
+    out: dict[str, str] = {n: COLORS[n] for n in names if n in COLORS}
+    for n in names:
+        if n not in out:
+            out[n] = planner_color(n, tuple(out.values()))
+    return out
 
 
 def search_figure(ev: SearchEvaluation) -> Figure:
@@ -30,10 +58,11 @@ def search_figure(ev: SearchEvaluation) -> Figure:
     ax_loc, ax_steps, ax_cdf = fig.subplots(1, 3)
     x = np.arange(len(rescuers), dtype=float)
     width = 0.8 / len(planners)
+    colors = planner_colors(planners)
     for i, p in enumerate(planners):
         metrics = [planner_metrics(ev.select(planner=p, rescuer=k)) for k in rescuers]
         offs = x + (i - (len(planners) - 1) / 2) * width
-        color = COLORS.get(p)
+        color = colors[p]
         ax_loc.bar(offs, [100 * m["localization_ratio"] for m in metrics], width, label=p, color=color)
         steps = [m["mean_steps_to_find"] if m["mean_steps_to_find"] is not None else 0.0 for m in metrics]
         errs = [m["steps_to_find_sem"] or 0.0 for m in metrics]

@@ -183,3 +183,8 @@ class GreedyPolicy:
             return step_toward_x_first(robot, self.start), {"queries": 0, "mode": mode}
         action = step_toward(robot, goal, self.weights, posterior > 0)
         return action, {"queries": 0, "mode": mode, "goal": goal}
+
+
+def make_greedy(problem: Any, settings: Any, context: Any) -> GreedyPolicy:
+    """The registry's factory (planner.registry): the greedy map-follower with the ``greedy`` settings."""
+    return GreedyPolicy(problem, **settings.greedy.model_dump())

@@ -313,3 +313,9 @@ class LawnmowerPolicy:
             "goal": goal,
             "stage": STAGE_NAMES[int(self.route.goal_stage[i])],
         }
+
+
+def make_lawnmower(problem: Any, settings: Any, context: Any) -> LawnmowerPolicy:
+    """The registry's factory (planner.registry): the lawnmower over the context's waypoints and sketches."""
+    return LawnmowerPolicy(problem, visit_cells=context.visit_cells, sketch_polygons=list(context.sketch_polygons),
+                           sketch_mode=settings.lawnmower.sketch_mode)

@@ -14,8 +14,8 @@ Three more planner-only settings change what the planner optimises, never the sc
 ``planning_discount`` (the discount of the tree, rollouts and backups), ``target_weight`` (its
 reward for finding the target, x ``r_target``) and ``map_prior_floor`` (root sampling and the
 greedy goals use belief x (clipped map + floor), renormalised, instead of the belief alone).
-With ``opening_steps`` the first moves follow the launch opening of ``planner.opening`` while
-nothing has been sensed (``info["opening"]``); the tree is still searched for its statistics.
+This is the paper's POMCP alone: the greedy fallback and the launch opening are wrappers
+(``planner.wrappers``) that a preset may put around it.
 Episodes are always scored by ``planner.model`` with the POMDP's own reward.
 """
 
@@ -26,12 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from planner.baselines.greedy import GreedyPolicy
 from planner.config import PomcpConfig
 from planner.errors import PlannerConfigError
 from planner.mdp import sample_mdp_target, solve_mdp
-from planner.model import ACTION_DELTAS, N_ACTIONS, AgentState, SearchProblem
-from planner.opening import plan_opening, predicted_beliefs
+from planner.model import N_ACTIONS, AgentState, SearchProblem
 from planner.pomcp import _kernels
 
 _ROLLOUT_KINDS = {"random": _kernels.ROLLOUT_RANDOM, "mdp": _kernels.ROLLOUT_MDP, "greedy": _kernels.ROLLOUT_GREEDY}
@@ -155,8 +153,6 @@ class POMCPPlanner:
         else:
             self.mdp_target = None
             self._mdp_policy = np.full((1, 1), 4, dtype=np.int8)
-        self._greedy = GreedyPolicy(problem) if self.config.greedy_fallback_margin is not None else None
-        self._opening: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # built on first use
         cap = self.config.tree_queries + 1  # one new node per simulation at most, plus the root
         # the tree, flat arrays indexed by node id h (0 = root), see planner.pomcp._kernels
         self._h_visits = np.zeros(cap, dtype=np.int64)  # N(h)
@@ -244,62 +240,10 @@ class POMCPPlanner:
         }
 
     def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict[str, Any]]:
-        """The root action of best value (ties: lowest index) and the search's info dict.
-
-        With ``greedy_fallback_margin`` set, the greedy baseline's action is taken instead unless
-        the best action's value exceeds it by more than the margin (``info["fallback"]``).
-        """
+        """The root action of best value (ties: lowest index) and the search's info dict."""
         info = self.search(state, belief, seed=seed)
         visits = np.asarray(info["action_visits"])
         values = np.where(visits > 0, np.asarray(info["action_values"]), -np.inf)
         action = int(np.argmax(values))
         info["root_value"] = float(values[action])
-        margin = self.config.greedy_fallback_margin
-        if margin is not None:
-            g_action, _ = self._greedy.plan(state, belief)
-            fallback = bool(np.isfinite(values[g_action]) and values[action] - values[g_action] <= margin)
-            info["fallback"] = fallback
-            if fallback:
-                action = int(g_action)
-        if self.config.opening_steps > 0:
-            opening = self._opening_action(state, belief)
-            info["opening"] = opening is not None
-            if opening is not None:
-                action = opening
         return action, info
-
-    def opening_path(self) -> np.ndarray:
-        """((n + 1), 2) the launch opening's cells (planned on first use; launch cell only if none)."""
-        if self._opening is None:
-            problem, cfg = self.problem, self.config
-            path = plan_opening(
-                self._op_pos.reshape(problem.shape), problem.start, horizon=cfg.opening_steps,
-                width=cfg.opening_width, d_obs=problem.config.d_obs, discount=problem.config.discount,
-            )
-            beliefs = predicted_beliefs(problem, path)
-            path = path[: beliefs.shape[0]]  # beyond, "none" is impossible: the target was sensed
-            visited = np.zeros((path.shape[0], *problem.shape), dtype=bool)
-            for t, (r, c) in enumerate(path.tolist()):
-                if t:
-                    visited[t] = visited[t - 1]
-                visited[t, r, c] = True
-            self._opening = (path, visited, beliefs)
-        return self._opening[0]
-
-    def _opening_action(self, state: AgentState, belief: object) -> int | None:
-        """The opening's next move, or None once the flight left it, sensed something or ran out of it."""
-        path = self.opening_path()
-        _, visited, expected = self._opening  # type: ignore[misc]
-        t = int(state.step)
-        if not 0 <= t < path.shape[0] - 1 or tuple(state.robot) != tuple(path[t].tolist()):
-            return None
-        if not np.array_equal(state.visited, visited[t]):
-            return None
-        probs = np.asarray(belief.probabilities(), dtype=np.float64)  # type: ignore[attr-defined]
-        if not np.allclose(probs, expected[t], rtol=1e-9, atol=1e-15):
-            return None  # something was sensed (or the belief is not the exact one from a uniform prior)
-        delta = path[t + 1] - path[t]
-        action = int(np.flatnonzero((ACTION_DELTAS == delta).all(axis=1))[0])
-        if self.problem.battery_terminal(self.problem.transition(state, action)):
-            return None  # near the end of the battery POMCP decides
-        return action

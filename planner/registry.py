@@ -1,0 +1,188 @@
+"""The planner registry: every planner is one module and one registration, found by name.
+
+A planner is a callable ``factory(problem, settings, context) -> policy`` (:data:`PlannerFactory`):
+``problem`` the :class:`planner.model.SearchProblem`, ``settings`` the resolved
+:class:`planner.config.PlannerSettings` (a planner reads its own section, or
+``settings.planner_section(name)`` for a plug-in), ``context`` a :class:`PlannerContext` with
+what baselines need from the operator. The policy satisfies :class:`planner.policy.Policy`.
+
+Sources of planners, in this order: the built-ins (:data:`BUILTIN_PLANNERS`), the Python
+entry-point group ``missionlog.planners`` of installed packages (the entry point's name is the
+planner's name, its object the factory), and :func:`register_planner` at run time. A name is
+lower-case letters, digits, ``_`` or ``-``. :func:`build_policy` puts the wrappers that
+``settings.wrappers`` lists for the name around the factory's policy (:mod:`planner.wrappers`).
+Unknown names, clashing names and factories that fail to load raise
+:class:`planner.errors.PlannerConfigError` with one line naming the planner.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+
+from planner.config import PlannerSettings
+from planner.errors import PlannerConfigError
+from planner.model import SearchProblem
+from planner.policy import Policy
+from planner.wrappers import wrap_policy
+
+ENTRY_POINT_GROUP = "missionlog.planners"
+
+# name -> "module:attribute" of the factory (imported on first use)
+BUILTIN_PLANNERS: dict[str, str] = {
+    "pomcp": "planner.pomcp:make_pomcp",
+    "lawnmower": "planner.baselines.lawnmower:make_lawnmower",
+    "greedy": "planner.baselines.greedy:make_greedy",
+}
+
+_NAME = re.compile(r"^[a-z][a-z0-9_-]{0,63}$")
+_RUNTIME: dict[str, PlannerFactory] = {}
+
+
+@dataclass(frozen=True)
+class PlannerContext:
+    """What the operator gave beyond the reward map: what the baselines fly.
+
+    ``launch_cell`` (row, col); ``visit_cells`` (K, 2) int64 visit-waypoints (row, col);
+    ``sketch_polygons`` one (M, 2) float64 array of (row, col) vertices, in cell coordinates, per
+    sketched area (the vertices as the fusion reduced them).
+    """
+
+    launch_cell: tuple[int, int]
+    visit_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    sketch_polygons: tuple[np.ndarray, ...] = ()
+
+    @classmethod
+    def of(cls, problem: SearchProblem, *, visit_cells: Any = None,
+           sketch_polygons: Sequence[Any] | None = None) -> PlannerContext:
+        """The context of ``problem`` (its start is the launch cell) with the operator's cells and polygons."""
+        cells = np.zeros((0, 2), dtype=np.int64) if visit_cells is None else np.asarray(visit_cells)
+        polygons = tuple(np.asarray(p, dtype=np.float64) for p in (sketch_polygons or ()))
+        return cls((int(problem.start[0]), int(problem.start[1])), cells, polygons)
+
+
+PlannerFactory = Callable[[SearchProblem, PlannerSettings, PlannerContext], Policy]
+
+
+@dataclass(frozen=True)
+class PlannerEntry:
+    """Where a registered planner comes from: ``source`` is "builtin", "entry-point" or "runtime"."""
+
+    name: str
+    source: str
+    target: str  # "module:attribute", or repr of a runtime factory
+    distribution: str | None = None  # the installed package that registered it (entry points)
+    version: str | None = None  # that package's version
+
+
+def _check_name(name: str, where: str) -> None:
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise PlannerConfigError(
+            f"{where}: planner name {name!r} must be lower-case letters, digits, '_' or '-' (a letter first)"
+        )
+
+
+def _entry_points() -> dict[str, tuple[PlannerEntry, metadata.EntryPoint]]:
+    """The ``missionlog.planners`` entry points of the installed packages, by name."""
+    found: dict[str, tuple[PlannerEntry, metadata.EntryPoint]] = {}
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        dist = getattr(ep, "dist", None)
+        dist_name = dist.metadata["Name"] if dist is not None else None
+        where = f"entry point {ep.name!r} of {dist_name or 'an installed package'}"
+        _check_name(ep.name, where)
+        if ep.name in BUILTIN_PLANNERS:
+            raise PlannerConfigError(f"{where}: {ep.name!r} is a built-in planner; choose another name")
+        if ep.name in found and found[ep.name][1].value != ep.value:
+            raise PlannerConfigError(f"{where}: planner {ep.name!r} is also registered by {found[ep.name][0].distribution}")
+        entry = PlannerEntry(ep.name, "entry-point", ep.value, dist_name, dist.version if dist is not None else None)
+        found[ep.name] = (entry, ep)
+    return found
+
+
+def planner_entries() -> dict[str, PlannerEntry]:
+    """Every registered planner, built-ins first, then entry points and run-time ones (each sorted)."""
+    out = {name: PlannerEntry(name, "builtin", target) for name, target in BUILTIN_PLANNERS.items()}
+    for name, (entry, _) in sorted(_entry_points().items()):
+        out[name] = entry
+    for name, factory in sorted(_RUNTIME.items()):
+        out.setdefault(name, PlannerEntry(name, "runtime", repr(factory)))
+    return out
+
+
+def planner_names() -> tuple[str, ...]:
+    """The names of every registered planner (built-ins first)."""
+    return tuple(planner_entries())
+
+
+def check_planner(name: str, where: str = "planner") -> str:
+    """``name`` when it is a registered planner; PlannerConfigError naming ``where`` otherwise."""
+    names = planner_names()
+    if name not in names:
+        raise PlannerConfigError(f"{where}: unknown planner {name!r}; use one of {', '.join(names)}")
+    return name
+
+
+def register_planner(name: str, factory: PlannerFactory) -> None:
+    """Register ``factory`` as planner ``name`` in this process (notebooks, tests); installed
+    packages use the ``missionlog.planners`` entry-point group instead."""
+    _check_name(name, "register_planner")
+    if not callable(factory):
+        raise PlannerConfigError(f"register_planner: the factory of {name!r} is not callable")
+    if name in BUILTIN_PLANNERS or name in _entry_points():
+        raise PlannerConfigError(f"register_planner: planner {name!r} is already registered")
+    _RUNTIME[name] = factory
+
+
+def unregister_planner(name: str) -> None:
+    """Remove a planner added by :func:`register_planner` (no effect on the others)."""
+    _RUNTIME.pop(name, None)
+
+
+def _load(target: str, name: str) -> Any:
+    module_name, _, attr = target.partition(":")
+    module = importlib.import_module(module_name)
+    obj: Any = module
+    for part in attr.split(".") if attr else ():
+        obj = getattr(obj, part)
+    return obj
+
+
+def planner_factory(name: str) -> PlannerFactory:
+    """The factory of planner ``name`` (imported on first use); PlannerConfigError when it cannot load."""
+    check_planner(name)
+    if name in BUILTIN_PLANNERS:
+        return _load(BUILTIN_PLANNERS[name], name)
+    eps = _entry_points()
+    if name in eps:
+        entry, ep = eps[name]
+        try:
+            factory = ep.load()
+        except Exception as exc:  # a broken plug-in: one line naming it, not a traceback
+            raise PlannerConfigError(
+                f"planner {name!r}: entry point {entry.target!r} of {entry.distribution} failed to load "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
+        if not callable(factory):
+            raise PlannerConfigError(f"planner {name!r}: entry point {entry.target!r} is not callable")
+        return factory
+    return _RUNTIME[name]
+
+
+def build_policy(name: str, problem: SearchProblem, settings: PlannerSettings,
+                 context: PlannerContext | None = None) -> Policy:
+    """Planner ``name``'s policy for ``problem``, inside the wrappers ``settings`` lists for it."""
+    if not isinstance(problem, SearchProblem):
+        raise PlannerConfigError(f"problem: must be a SearchProblem, got {type(problem).__name__}")
+    if not isinstance(settings, PlannerSettings):
+        raise PlannerConfigError(f"settings: must be PlannerSettings, got {type(settings).__name__}")
+    ctx = context if context is not None else PlannerContext.of(problem)
+    policy = planner_factory(name)(problem, settings, ctx)
+    if not callable(getattr(policy, "plan", None)):
+        raise PlannerConfigError(f"planner {name!r}: its factory returned {type(policy).__name__}, which has no plan()")
+    return wrap_policy(policy, settings.wrappers_of(name), problem, settings, ctx)

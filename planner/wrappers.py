@@ -1,0 +1,140 @@
+"""Policy wrappers: heuristics that compose around any policy (the paper's POMCP, a baseline, a plug-in).
+
+A wrapper is built as ``wrapper(inner, problem, settings, context)`` and is itself a
+:class:`planner.policy.Policy`: it always asks the inner policy first (so the inner policy's
+random streams and statistics do not depend on the wrapper), then may replace its action.
+BasicPOMCP's ``default_action`` / ``estimate_value`` objects and pomdp_py's ``rollout_policy=``
+are the model: the solver stays the solver, the heuristics are separate objects.
+
+- ``greedy_fallback`` takes the greedy baseline's action unless the inner policy's own value of
+  its action (``info["action_values"]``, visited actions only) exceeds the greedy action's value
+  by more than ``greedy_fallback.margin`` (``info["fallback"]``). An inner policy that reports no
+  action values is never overruled.
+- ``launch_opening`` flies the first ``launch_opening.steps`` moves along the path of
+  :mod:`planner.opening` while nothing has been sensed (``info["opening"]``); it needs the exact
+  belief from a uniform prior, and hands over near the end of the battery.
+
+``PlannerSettings.wrappers`` says which wrappers a planner gets, innermost first; presets fill it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planner.baselines.greedy import GreedyPolicy
+from planner.config import PlannerSettings
+from planner.errors import PlannerConfigError
+from planner.model import ACTION_DELTAS, AgentState, SearchProblem
+from planner.opening import plan_opening, predicted_beliefs
+from planner.policy import Policy
+
+
+class GreedyFallback:
+    """The greedy baseline's action unless the inner policy's action is worth ``margin`` more."""
+
+    def __init__(self, inner: Policy, problem: SearchProblem, margin: float) -> None:
+        """Wrap ``inner``; the greedy baseline runs on ``problem`` with its default settings."""
+        self.inner = inner
+        self.problem = problem
+        self.margin = float(margin)
+        self._greedy = GreedyPolicy(problem)
+
+    def plan(self, state: AgentState, belief: Any, *, seed: int) -> tuple[int, dict[str, Any]]:
+        """The inner action, or the greedy one when the inner policy's values do not clearly prefer its own."""
+        action, info = self.inner.plan(state, belief, seed=seed)
+        values = _visited_values(info)
+        if values is None:
+            return action, info
+        greedy_action, _ = self._greedy.plan(state, belief)
+        fallback = bool(np.isfinite(values[greedy_action]) and values[action] - values[greedy_action] <= self.margin)
+        info["fallback"] = fallback
+        return (int(greedy_action) if fallback else int(action)), info
+
+
+def _visited_values(info: dict[str, Any]) -> np.ndarray | None:
+    """The inner policy's action values, -inf where an action was never tried; None when not reported."""
+    if info.get("action_values") is None or info.get("action_visits") is None:
+        return None
+    visits = np.asarray(info["action_visits"])
+    return np.where(visits > 0, np.asarray(info["action_values"], dtype=np.float64), -np.inf)
+
+
+class LaunchOpening:
+    """The launch opening's moves while the flight is on it and nothing was sensed; the inner action after."""
+
+    def __init__(self, inner: Policy, problem: SearchProblem, steps: int, width: int) -> None:
+        """Wrap ``inner``; the opening's path is planned on first use (launch cell only if none)."""
+        self.inner = inner
+        self.problem = problem
+        self.steps = int(steps)
+        self.width = int(width)
+        self._opening: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def plan(self, state: AgentState, belief: Any, *, seed: int) -> tuple[int, dict[str, Any]]:
+        """The inner policy's decision, replaced by the opening's next move while it applies."""
+        action, info = self.inner.plan(state, belief, seed=seed)
+        opening = self._opening_action(state, belief)
+        info["opening"] = opening is not None
+        return (opening if opening is not None else int(action)), info
+
+    def opening_path(self) -> np.ndarray:
+        """((n + 1), 2) the opening's cells, the launch cell first, planned on the clipped operator map."""
+        if self._opening is None:
+            problem = self.problem
+            positive_reward = np.maximum(np.asarray(problem.op_reward, dtype=np.float64), 0.0)
+            path = plan_opening(
+                positive_reward, problem.start, horizon=self.steps, width=self.width,
+                d_obs=problem.config.d_obs, discount=problem.config.discount,
+            )
+            beliefs = predicted_beliefs(problem, path)
+            path = path[: beliefs.shape[0]]  # beyond, "none" is impossible: the target was sensed
+            visited = np.zeros((path.shape[0], *problem.shape), dtype=bool)
+            for t, (r, c) in enumerate(path.tolist()):
+                if t:
+                    visited[t] = visited[t - 1]
+                visited[t, r, c] = True
+            self._opening = (path, visited, beliefs)
+        return self._opening[0]
+
+    def _opening_action(self, state: AgentState, belief: Any) -> int | None:
+        """The opening's next move, or None once the flight left it, sensed something or ran out of it."""
+        path = self.opening_path()
+        _, visited, expected = self._opening  # type: ignore[misc]
+        t = int(state.step)
+        if not 0 <= t < path.shape[0] - 1 or tuple(state.robot) != tuple(path[t].tolist()):
+            return None
+        if not np.array_equal(state.visited, visited[t]):
+            return None
+        probs = np.asarray(belief.probabilities(), dtype=np.float64)
+        if not np.allclose(probs, expected[t], rtol=1e-9, atol=1e-15):
+            return None  # something was sensed (or the belief is not the exact one from a uniform prior)
+        delta = path[t + 1] - path[t]
+        action = int(np.flatnonzero((ACTION_DELTAS == delta).all(axis=1))[0])
+        if self.problem.battery_terminal(self.problem.transition(state, action)):
+            return None  # near the end of the battery the inner policy decides
+        return action
+
+
+WrapperFactory = Callable[[Policy, SearchProblem, PlannerSettings, Any], Policy]
+
+WRAPPERS: dict[str, WrapperFactory] = {
+    "greedy_fallback": lambda inner, problem, settings, context: GreedyFallback(
+        inner, problem, settings.greedy_fallback.margin
+    ),
+    "launch_opening": lambda inner, problem, settings, context: LaunchOpening(
+        inner, problem, settings.launch_opening.steps, settings.launch_opening.width
+    ),
+}
+
+
+def wrap_policy(policy: Policy, names: tuple[str, ...], problem: SearchProblem, settings: PlannerSettings,
+                context: Any = None) -> Policy:
+    """``policy`` inside the wrappers ``names``, innermost first; PlannerConfigError on an unknown name."""
+    for name in names:
+        if name not in WRAPPERS:
+            raise PlannerConfigError(f"wrappers: unknown wrapper {name!r}; use one of {sorted(WRAPPERS)}")
+        policy = WRAPPERS[name](policy, problem, settings, context)
+    return policy
