@@ -18,7 +18,13 @@ from planner.config import PlannerSettings
 from planner.model import SearchProblem
 from planner.policy import Policy
 from planner.presets import settings_for
-from planner.registry import PlannerContext, build_policy, check_planner, planner_names, register_planner
+from planner.registry import (
+    PlannerContext,
+    build_policy,
+    check_planner,
+    planner_names,
+    register_planner,
+)
 
 __all__ = [
     "POLICY_NAMES",

@@ -134,7 +134,7 @@ def register_planner(name: str, factory: PlannerFactory) -> None:
     _check_name(name, "register_planner")
     if not callable(factory):
         raise PlannerConfigError(f"register_planner: the factory of {name!r} is not callable")
-    if name in BUILTIN_PLANNERS or name in _entry_points():
+    if name in BUILTIN_PLANNERS or name in _RUNTIME or name in _entry_points():
         raise PlannerConfigError(f"register_planner: planner {name!r} is already registered")
     _RUNTIME[name] = factory
 

@@ -27,17 +27,8 @@ def median_time_s(fn: Callable[[], object], *, repeats: int = 7, warmup: int = 1
 
 
 def available_suites() -> list[str]:
-    """Suites present in this checkout."""
-    out = []
-    for name in SUITES:
-        try:
-            importlib.import_module(f"missionlog.bench.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"missionlog.bench.{name}":
-                continue
-            raise
-        out.append(name)
-    return out
+    """Every suite of :data:`SUITES`; a suite whose module is missing is an error, never skipped."""
+    return list(SUITES)
 
 
 def run_suites(names: list[str] | None = None, *, quick: bool = False) -> dict[str, object]:

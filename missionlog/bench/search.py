@@ -15,7 +15,8 @@ from fusion import fuse, load_rescuer_inputs
 from missionlog.bench import median_time_s
 from missionlog.scenario import load_scenario
 from planner import make_policy, make_problem, make_updater
-from planner.evaluate import PLANNERS, RescuerCase, _Episodes, settings_from
+from planner.evaluate import RescuerCase, _Episodes, settings_from
+from planner.registry import BUILTIN_PLANNERS
 
 FULL_TABLE_EPISODES_PER_PLANNER = 5 * 4 * 100
 WORKERS = 2
@@ -38,10 +39,12 @@ def run(quick: bool = False) -> dict[str, object]:
                                 repeats=5 if quick else 50, warmup=1 if quick else 5)
         out[f"{name}_plan_ms"] = round(seconds * 1e3, 4)
     case = RescuerCase(1, fused.reward_mean, fused.visit_cells, tuple(fused.sketches.values()))
-    episodes = _Episodes({1: case}, {"north": start}, scen.truth, settings_from({"runs_per_start": 1}))
+    builtins = tuple(BUILTIN_PLANNERS)  # the keys below are the built-ins' (plug-ins have their own benches)
+    episodes = _Episodes({1: case}, {"north": start}, scen.truth,
+                         settings_from({"runs_per_start": 1, "planners": builtins}))
     runs = 1 if quick else 4
     per_planner: dict[str, float] = {}
-    for name in PLANNERS:
+    for name in builtins:
         episodes.run(1, "north", 0, name)  # warm: build the policy, compile kernels
         per_planner[name] = statistics.mean(
             episodes.run(1, "north", run, name).wall_s for run in range(1, runs + 1)

@@ -41,20 +41,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"missionlog {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="<verb>")
-    for name in VERB_MODULES:
-        try:
-            module = importlib.import_module(f"missionlog.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"missionlog.cli.{name}":
-                continue  # verb not built in this checkout
-            raise
-        module.register(sub)
+    for name in VERB_MODULES:  # a verb whose module is missing is a broken install: never skipped
+        importlib.import_module(f"missionlog.cli.{name}").register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``missionlog`` console script."""
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except ImportError as exc:
+        print(f"missionlog: broken installation: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
@@ -64,6 +62,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BAD_INPUT_ERRORS as exc:
         print(f"missionlog {args.verb}: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except ImportError as exc:  # a module of this install is missing: loud, one line, never a silent skip
+        print(f"missionlog {args.verb}: broken installation: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"missionlog {args.verb}: interrupted", file=sys.stderr)
         return 130

@@ -1,4 +1,4 @@
-"""planner.opening: the launch opening's path search, and POMCP flying it until something is sensed."""
+"""planner.opening: the launch opening's path search, and the launch_opening wrapper flying it until something is sensed."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from planner.model import ACTION_DELTAS, Obs, SearchProblem
 from planner.opening import plan_opening, predicted_beliefs
 from planner.pomcp import POMCPPlanner
 from planner.simulate import run_episode
+from planner.wrappers import LaunchOpening
 
 
 def _score(path: np.ndarray, prob: np.ndarray, delay: float = 1.3) -> float:
@@ -130,8 +131,8 @@ def _corridor_problem() -> SearchProblem:
 
 def test_pomcp_flies_the_opening_while_nothing_is_sensed():
     p = _corridor_problem()
-    cfg = PomcpConfig(tree_queries=200, c=20.0, max_depth=12, rollout="greedy", opening_steps=6)
-    planner = POMCPPlanner(p, cfg)
+    cfg = PomcpConfig(tree_queries=200, c=20.0, max_depth=12, rollout="greedy")
+    planner = LaunchOpening(POMCPPlanner(p, cfg), p, steps=6, width=256)
     opening = planner.opening_path()
     assert opening.shape == (7, 2)
     seen: list[bool] = []
@@ -140,21 +141,23 @@ def test_pomcp_flies_the_opening_while_nothing_is_sensed():
     np.testing.assert_array_equal(res.path[:7], opening)  # the target is far: all six moves flown
     assert seen[:6] == [True] * 6 and not any(seen[6:])
     # the same inputs give the same episode
-    again = run_episode(p, POMCPPlanner(p, cfg), make_updater(), (0, 0), seed=5, max_steps=10)
+    again = run_episode(p, LaunchOpening(POMCPPlanner(p, cfg), p, steps=6, width=256), make_updater(), (0, 0),
+                        seed=5, max_steps=10)
     np.testing.assert_array_equal(again.path, res.path)
 
 
 def test_pomcp_leaves_the_opening_when_the_sensor_reports():
     p = _corridor_problem()
-    cfg = PomcpConfig(tree_queries=200, c=20.0, max_depth=12, rollout="greedy", opening_steps=8)
-    opening = POMCPPlanner(p, cfg).opening_path()
+    cfg = PomcpConfig(tree_queries=200, c=20.0, max_depth=12, rollout="greedy")
+    opening = LaunchOpening(POMCPPlanner(p, cfg), p, steps=8, width=256).opening_path()
     # put the target beside the opening's third cell, off the path: the sensor reports it at step 2
     r, c = opening[2]
     off = [(r + dr, c + dc) for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))
            if 0 <= r + dr < 5 and 0 <= c + dc < 9 and not any((opening[:4] == (r + dr, c + dc)).all(axis=1))]
     target = off[0]
     seen: list[bool] = []
-    res = run_episode(p, POMCPPlanner(p, cfg), make_updater(), target, seed=2, max_steps=20,
+    res = run_episode(p, LaunchOpening(POMCPPlanner(p, cfg), p, steps=8, width=256), make_updater(), target,
+                      seed=2, max_steps=20,
                       on_step=lambda rec: seen.append(rec.info["opening"]))
     assert seen[:2] == [True, True]
     assert res.observations[1] != Obs.NONE and not seen[2]  # step 2 is POMCP's own choice
@@ -163,24 +166,27 @@ def test_pomcp_leaves_the_opening_when_the_sensor_reports():
 
 def test_no_opening_without_the_exact_belief_or_when_off():
     p = _corridor_problem()
-    on = PomcpConfig(tree_queries=100, rollout="greedy", opening_steps=5)
+    cfg = PomcpConfig(tree_queries=100, rollout="greedy")
     s = p.initial_state()
     # a particle belief is not the exact posterior: POMCP decides from the first step
     particles = ParticleUpdater(500).initial(p, seed=1)
-    _, info = POMCPPlanner(p, on).plan(s, particles, seed=1)
+    _, info = LaunchOpening(POMCPPlanner(p, cfg), p, steps=5, width=256).plan(s, particles, seed=1)
     assert info["opening"] is False
     # a non-uniform prior neither
     w = np.ones(p.shape)
     w[0, 0] = 5.0
-    _, info = POMCPPlanner(p, on).plan(s, DiscreteBelief.from_weights(w), seed=1)
+    _, info = LaunchOpening(POMCPPlanner(p, cfg), p, steps=5, width=256).plan(s, DiscreteBelief.from_weights(w), seed=1)
     assert info["opening"] is False
-    # off by default: no key, and the action is the tree's
-    _, info = POMCPPlanner(p, PomcpConfig(tree_queries=100, rollout="greedy")).plan(s, make_updater().initial(p), seed=1)
+    # POMCP alone (the paper preset): no key, and the action is the tree's
+    _, info = make_policy("pomcp", p, preset="paper").plan(s, make_updater().initial(p), seed=1)
     assert "opening" not in info
+    _, info = make_policy("pomcp", p, overrides={"opening_steps": 0}).plan(s, make_updater().initial(p), seed=1)
+    assert "opening" not in info and "fallback" in info  # the 0.1.0 key switches the wrapper off
 
 
 def test_opening_settings_are_validated():
     p = _corridor_problem()
-    for key, value in (("opening_steps", -1), ("opening_width", 0)):
-        with pytest.raises(PlannerConfigError, match=key):
+    cases = (("opening_steps", -1, "launch_opening.steps"), ("launch_opening.width", 0, "launch_opening.width"))
+    for key, value, field in cases:
+        with pytest.raises(PlannerConfigError, match=field):
             make_policy("pomcp", p, overrides={key: value})

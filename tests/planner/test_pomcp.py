@@ -112,21 +112,23 @@ def test_prefers_the_rewarding_side():
 def test_greedy_fallback_margin():
     # margin 0 keeps POMCP's choice unless greedy's action is as good; a huge margin is greedy
     from planner.baselines.greedy import GreedyPolicy
+    from planner.wrappers import GreedyFallback
 
     p, s, b = _small_problem(seed=3, battery=40)
     base = PomcpConfig(tree_queries=300, c=5.0, max_depth=12, rollout="greedy")
     a0, i0 = POMCPPlanner(p, base).plan(s, b, seed=4)
     assert "fallback" not in i0
     g, _ = GreedyPolicy(p).plan(s, b)
-    a_big, i_big = POMCPPlanner(p, base.model_copy(update={"greedy_fallback_margin": 1e9})).plan(s, b, seed=4)
+    a_big, i_big = GreedyFallback(POMCPPlanner(p, base), p, margin=1e9).plan(s, b, seed=4)
     assert (a_big, i_big["fallback"]) == (g, True)
     assert i_big["action_visits"] == i0["action_visits"]  # the search itself is unchanged
-    a_zero, i_zero = POMCPPlanner(p, base.model_copy(update={"greedy_fallback_margin": 0.0})).plan(s, b, seed=4)
+    a_zero, i_zero = GreedyFallback(POMCPPlanner(p, base), p, margin=0.0).plan(s, b, seed=4)
     values = i0["action_values"]
     assert a_zero == (g if values[a0] - values[g] <= 0.0 else a0)
     assert a_zero == a0 or i_zero["fallback"]
-    with pytest.raises(PlannerConfigError, match="greedy_fallback_margin"):
-        make_policy("pomcp", p, overrides={"greedy_fallback_margin": -1.0})
+    for key in ("greedy_fallback_margin", "greedy_fallback.margin"):
+        with pytest.raises(PlannerConfigError, match="greedy_fallback.margin"):
+            make_policy("pomcp", p, overrides={key: -1.0})
 
 
 def test_pack_visited_bit_layout():
@@ -169,11 +171,14 @@ def test_mdp_policy_matches_naive_value_iteration():
 
 def test_make_policy_pomcp_and_errors():
     p, s, b = _small_problem()
-    pol = make_policy("pomcp", p, overrides={"tree_queries": 50})
-    assert isinstance(pol, POMCPPlanner) and pol.config.tree_queries == 50
+    pol = make_policy("pomcp", p, preset="paper", overrides={"tree_queries": 50})
+    assert isinstance(pol, POMCPPlanner) and pol.config.tree_queries == 50  # the paper's POMCP alone
+    wrapped = make_policy("pomcp", p, overrides={"tree_queries": 50})  # default: inside its two wrappers
+    assert (type(wrapped).__name__, type(wrapped.inner).__name__) == ("LaunchOpening", "GreedyFallback")
+    assert isinstance(wrapped.inner.inner, POMCPPlanner)
     action, info = pol.plan(s, b, seed=0)
     assert 0 <= action < 5 and set(info) >= {"queries", "action_visits", "action_values", "depth", "plan_ms"}
-    with pytest.raises(PlannerConfigError, match=r"^name:"):
+    with pytest.raises(PlannerConfigError, match=r"^planner: unknown planner 'astar'"):
         make_policy("astar", p)
     with pytest.raises(PlannerConfigError, match=r"^belief:"):
         pol.plan(s, DiscreteBelief.from_weights(np.ones((2, 2))), seed=0)
