@@ -13,7 +13,13 @@ from planner.config import PlannerSettings, settings_overrides
 from planner.errors import PlannerConfigError
 from planner.model import SearchProblem
 from planner.presets import settings_for
-from planner.registry import PlannerContext, build_policy, planner_entries, planner_names, unregister_planner
+from planner.registry import (
+    PlannerContext,
+    build_policy,
+    planner_entries,
+    planner_names,
+    unregister_planner,
+)
 from planner.simulate import run_episode
 from planner.wrappers import GreedyFallback, LaunchOpening
 
