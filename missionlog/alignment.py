@@ -28,7 +28,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from fusion import fuse, load_rescuer_inputs
 from fusion.synthetic import AlignmentScores, SyntheticConfig, score_result
-from missionlog.errors import InputError
+from missionlog.errors import InputError, validation_error_to_input_error
+from missionlog.files import read_operator_inputs
 from missionlog.scenario import Scenario
 
 
@@ -84,10 +85,7 @@ def read_scores(path: str | Path) -> RescuerScores:
     try:
         return RescuerScores.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        msg = str(first["msg"]).removeprefix("Value error, ")
-        raise InputError(f"--scores: {label}: {loc + ': ' if loc else ''}{msg}") from None
+        raise validation_error_to_input_error(exc, f"--scores: {label}") from None
 
 
 def _cells(scores: RescuerScores, scenario: Scenario, label: str) -> np.ndarray:
@@ -122,9 +120,7 @@ def evaluate_scores_file(
         inputs: list[Any] = load_rescuer_inputs(scenario.load_rescuer(scores.rescuer))
         index = scores.rescuer
     else:
-        from missionlog.cli.fuse import read_inputs_file  # the fuse verb's reader of inputs files
-
-        inputs = read_inputs_file(Path(path).parent / str(scores.inputs))
+        inputs = read_operator_inputs(Path(path).parent / str(scores.inputs), field=f"--scores: {label}: inputs")
         index = 0
     result = fuse(inputs, scenario.grid, scenario.layer_distances_m, features=features)
     names = list(result.feature_names)

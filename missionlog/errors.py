@@ -35,21 +35,30 @@ BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (
 )
 
 
+def validation_message(err: ValidationError, prefix: str = "") -> str:
+    """``"<prefix>: <field.path>: <problem>"`` of pydantic's first error, on one line.
+
+    The one conversion of a pydantic error into missionlog's message form (the libraries keep
+    their own, as they may not import missionlog): pydantic's "Value error, " is dropped, and
+    further errors are counted, not listed.
+    """
+    errors = err.errors()
+    first = errors[0] if errors else {}
+    loc = ".".join(str(p) for p in first.get("loc", ()) if p != "__root__")
+    where = ": ".join(p for p in (prefix, loc) if p) or "input"
+    msg = f"{where}: {str(first.get('msg', 'invalid')).removeprefix('Value error, ')}"
+    if len(errors) > 1:
+        msg += f" (and {len(errors) - 1} more)"
+    return msg
+
+
 def one_line(err: BaseException, *, source: str | None = None) -> str:
     """Render an error as a single line: ``<source>: <field>: <problem>``."""
-    if isinstance(err, ValidationError):
-        first = err.errors()[0]
-        loc = ".".join(str(p) for p in first.get("loc", ())) or "input"
-        msg = f"{loc}: {first.get('msg', 'invalid')}"
-        if len(err.errors()) > 1:
-            msg += f" (and {len(err.errors()) - 1} more)"
-    else:
-        msg = str(err)
+    msg = validation_message(err) if isinstance(err, ValidationError) else str(err)
     msg = " ".join(msg.split())
     return f"{source}: {msg}" if source else msg
 
 
 def validation_error_to_input_error(err: ValidationError, prefix: str = "") -> InputError:
-    """Convert a pydantic ValidationError into an InputError with the field path prefixed."""
-    line = one_line(err)
-    return InputError(f"{prefix}{line}" if prefix else line)
+    """An InputError from a pydantic ValidationError: ``prefix``, the field path, the problem."""
+    return InputError(" ".join(validation_message(err, prefix).split()))

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from pyproj import CRS
 
 from fusion.grid import Grid
-from missionlog.errors import InputError
+from missionlog.errors import InputError, validation_error_to_input_error
 
 EMBEDDED = "walker-ranch"
 #: How far (in cells, per axis) a cell's or start's lon/lat may lie from the cell grid.json defines.
@@ -188,11 +188,7 @@ def _validate(model: type[BaseModel], data: dict, label: str) -> BaseModel:
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        where = f"{label}: {loc}" if loc else label
-        msg = str(first["msg"]).removeprefix("Value error, ")
-        raise InputError(f"{where}: {msg}") from None
+        raise validation_error_to_input_error(exc, label) from None
 
 
 def hash_folder(root: Path) -> str:

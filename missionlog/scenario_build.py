@@ -43,7 +43,7 @@ from shapely.geometry import shape
 from shapely.geometry.base import BaseGeometry
 
 from fusion.grid import Grid
-from missionlog.errors import InputError
+from missionlog.errors import InputError, validation_error_to_input_error
 
 #: Most cells a built scenario may have (guards against a cell size typed in the wrong unit).
 MAX_CELLS = 1_000_000
@@ -520,7 +520,4 @@ def make_spec(**fields: Any) -> BuildSpec:
     try:
         return BuildSpec.model_validate(fields)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        msg = str(first["msg"]).removeprefix("Value error, ")
-        raise InputError(f"{loc}: {msg}" if loc else msg) from None
+        raise validation_error_to_input_error(exc) from None

@@ -133,7 +133,7 @@ def run_seed_sequence(seed: int, rescuer: int, start: str, run: int) -> np.rando
     return np.random.SeedSequence([int(seed), int(rescuer), start_key(start), int(run)])
 
 
-def draw_target(truth: np.ndarray, seed: int, rescuer: int, start: str, run: int) -> Cell:
+def draw_run_target(truth: np.ndarray, seed: int, rescuer: int, start: str, run: int) -> Cell:
     """The run's target cell, drawn from the truth model ((rows, cols) probabilities)."""
     ss = run_seed_sequence(seed, rescuer, start, run)
     rng = np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(0,)))
@@ -236,7 +236,7 @@ class _Episodes:
         t0 = time.perf_counter()
         problem = self.problem(rescuer, start)
         policy = self.policy(rescuer, start, planner)
-        target = draw_target(self.truth, s.seed, rescuer, start, run)
+        target = draw_run_target(self.truth, s.seed, rescuer, start, run)
         updater = make_updater(settings=self.planner_settings)
         res = run_episode(
             problem,

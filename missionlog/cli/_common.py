@@ -1,19 +1,20 @@
-"""Shared CLI helpers: scenario flags, JSON output, atomic writes, --set parsing."""
+"""Shared CLI helpers: scenario flags, JSON output, --set parsing (atomic writes: missionlog.files)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
-from collections.abc import Callable
-from contextlib import contextmanager
-from pathlib import Path
 from typing import Any
 
 from missionlog.errors import InputError
+from missionlog.files import atomic_path, write_atomic
+
+__all__ = [
+    "add_json_arg", "add_scenario_arg", "atomic_path", "parse_int_list", "parse_name_list", "parse_set_args",
+    "print_json", "write_atomic",
+]
 
 
 def add_scenario_arg(parser: argparse.ArgumentParser) -> None:
@@ -34,37 +35,6 @@ def print_json(obj: Any) -> None:
     json.dump(obj, sys.stdout, allow_nan=False, separators=(",", ":"))
     sys.stdout.write("\n")
     sys.stdout.flush()
-
-
-@contextmanager
-def atomic_path(target: str | Path, suffix: str = ""):
-    """Yield a temporary path beside ``target``; rename it onto ``target`` only on success."""
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp", dir=target.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        # mkstemp creates 0600; give the result the mode an ordinary open() would (umask applied).
-        os.chmod(tmp_path, 0o666 & ~_umask())
-        os.replace(tmp_path, target)
-    finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
-
-
-def _umask() -> int:
-    """The process umask (read by setting and restoring it)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def write_atomic(target: str | Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp_path)`` then rename onto ``target`` (nothing half-written on failure)."""
-    with atomic_path(target, suffix=Path(target).suffix) as tmp:
-        write(tmp)
 
 
 def parse_set_args(items: list[str] | None) -> dict[str, Any]:

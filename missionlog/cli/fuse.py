@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fusion import fuse, load_rescuer_inputs, parse_input
+from fusion import fuse, load_rescuer_inputs
 from fusion.fuse import FusionResult
 from missionlog.cli._common import add_json_arg, add_scenario_arg, print_json, write_atomic
-from missionlog.errors import InputError
+from missionlog.files import read_operator_inputs
 from missionlog.scenario import load_scenario
 
 
@@ -33,24 +32,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--npz", metavar="FILE", help="write the arrays (reward_mean, reward_var, weights, features)")
     add_json_arg(p)
     p.set_defaults(func=run)
-
-
-def read_inputs_file(path: str | Path) -> list[Any]:
-    """Operator inputs from a JSON file: a rescuer-K.json object, or a list of inputs with 'kind'."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"--inputs: {str(path)!r}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"--inputs: {str(path)!r}: cannot read ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"--inputs: {str(path)!r}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
-    if isinstance(data, list):
-        return [parse_input(obj, path=f"inputs[{i}]") for i, obj in enumerate(data)]
-    if isinstance(data, dict):
-        return load_rescuer_inputs(data)
-    raise InputError(f"--inputs: {str(path)!r}: must hold a JSON object (rescuer format) or a list of inputs")
 
 
 def _save_npz(result: FusionResult, target: str) -> None:
@@ -102,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         inputs = load_rescuer_inputs(scenario.load_rescuer(args.rescuer))
         who = f"rescuer {args.rescuer}"
     else:
-        inputs = read_inputs_file(args.inputs)
+        inputs = read_operator_inputs(args.inputs)
         who = Path(args.inputs).name
     result = fuse(inputs, scenario.grid, scenario.layer_distances_m, features=args.features)
     if args.npz:

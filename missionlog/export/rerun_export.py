@@ -37,10 +37,10 @@ import rerun as rr
 
 from fusion.grid import Grid
 from missionlog import topics
-from missionlog.cli._common import atomic_path
 from missionlog.errors import InputError, RecordingError
 from missionlog.export.blueprint import GEO, LOG, MAP, SERIES, TIMING, entity, mission_blueprint
 from missionlog.export.flightplan import area_outline_lonlat
+from missionlog.files import atomic_path
 from missionlog.log import iter_mission, read_mission_start
 from missionlog.scenario import Scenario, load_scenario
 from missionlog.schemas import (

@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from missionlog.cli._common import write_atomic  # noqa: E402
+from missionlog.files import write_atomic  # noqa: E402
 from planner.evaluate import SearchEvaluation, planner_metrics  # noqa: E402
 
 COLORS = {"pomcp": "#1f77b4", "lawnmower": "#7f7f7f", "greedy": "#ff7f0e"}

@@ -22,8 +22,8 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from missionlog import topics  # noqa: E402
-from missionlog.cli._common import write_atomic  # noqa: E402
 from missionlog.errors import InputError, RecordingError  # noqa: E402
+from missionlog.files import write_atomic  # noqa: E402
 from missionlog.log import iter_mission  # noqa: E402
 from missionlog.schemas import FusionMap, MissionOutcome, MissionStart, SimTruth, UasObservation  # noqa: E402
 

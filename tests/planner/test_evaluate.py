@@ -16,7 +16,7 @@ from planner.evaluate import (
     SearchEvaluation,
     baseline_style_score,
     binomial_test_p,
-    draw_target,
+    draw_run_target,
     evaluate_search,
     mission_seed,
     sem,
@@ -133,12 +133,12 @@ def test_summary_by_hand() -> None:
 def test_target_draws_follow_the_truth_and_the_seed() -> None:
     truth = np.zeros((4, 5))
     truth[2, 3] = 1.0
-    assert draw_target(truth, 0, 1, "north", 0) == (2, 3)
+    assert draw_run_target(truth, 0, 1, "north", 0) == (2, 3)
     truth = np.full((4, 5), 1 / 20)
-    a = [draw_target(truth, 0, 1, "north", r) for r in range(30)]
-    assert a == [draw_target(truth, 0, 1, "north", r) for r in range(30)]
+    a = [draw_run_target(truth, 0, 1, "north", r) for r in range(30)]
+    assert a == [draw_run_target(truth, 0, 1, "north", r) for r in range(30)]
     assert len(set(a)) > 5
-    assert a != [draw_target(truth, 1, 1, "north", r) for r in range(30)]
+    assert a != [draw_run_target(truth, 1, 1, "north", r) for r in range(30)]
     assert mission_seed(0, 1, "north", 0) != mission_seed(0, 1, "west", 0)
     assert 0 <= mission_seed(0, 1, "north", 0) < 2**63
 
