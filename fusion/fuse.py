@@ -35,17 +35,17 @@ class FusionResult:
     reward_mean: np.ndarray  # (rows, cols) F mu
     reward_var: np.ndarray  # (rows, cols) diag(F Sigma F^T)
     fusion_ms: float  # wall time of this fuse call (features + inference), milliseconds
-    features: np.ndarray  # (F, rows, cols) the feature stack
+    feature_stack: np.ndarray  # (F, rows, cols) the features of every cell, in feature_names order
     prior_mean: np.ndarray  # (F,) combined prior mean of each weight
     prior_var: np.ndarray  # (F,) combined prior variance of each weight
     prioritized: list[bool]  # (F,) whether the priority factor is on the weight
     visit_cells: np.ndarray  # (V, 2) int (row, col)
     avoid_cells: np.ndarray  # (A, 2) int (row, col)
-    sketches: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (V, 2) vertices (row, col) as given
-    sketch_polygons: dict[str, np.ndarray] = field(default_factory=dict)  # name -> reduced polygon (row, col)
+    sketches: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (V, 2) vertices (row, col) as drawn
+    reduced_sketch_polygons: dict[str, np.ndarray] = field(default_factory=dict)  # name -> the sketch model's reduced polygon (row, col)
     newton_iterations: int = 0
     converged: bool = True
-    mode: str = "all"
+    features: str = "all"  # which features were fused: "all" or "geographic" (the fuse() argument)
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (lists, finite floats) with the contract's keys and the extras."""
@@ -61,10 +61,10 @@ class FusionResult:
             "prioritized": list(self.prioritized),
             "visit_cells": self.visit_cells.tolist(),
             "avoid_cells": self.avoid_cells.tolist(),
-            "sketch_polygons": {k: v.tolist() for k, v in self.sketch_polygons.items()},
+            "reduced_sketch_polygons": {k: v.tolist() for k, v in self.reduced_sketch_polygons.items()},
             "newton_iterations": int(self.newton_iterations),
             "converged": bool(self.converged),
-            "features": self.mode,
+            "features": self.features,
         }
 
 
@@ -157,15 +157,15 @@ def _infer(
         reward_mean=mu.reshape(grid.shape),
         reward_var=var.reshape(grid.shape),
         fusion_ms=elapsed_ms,
-        features=stack,
+        feature_stack=stack,
         prior_mean=mean0,
         prior_var=1.0 / prec0,
         prioritized=list(prioritized),
         visit_cells=resolved.visit_cells,
         avoid_cells=resolved.avoid_cells,
         sketches={k: s.vertices_rc for k, s in resolved.sketches.items()},
-        sketch_polygons={k: m.polygon_rc for k, m in models.items()},
+        reduced_sketch_polygons={k: m.polygon_rc for k, m in models.items()},
         newton_iterations=fit.iterations,
         converged=fit.converged,
-        mode=mode,
+        features=mode,
     )

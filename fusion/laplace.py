@@ -45,8 +45,8 @@ def _log1pexp(z: np.ndarray) -> np.ndarray:
     return np.logaddexp(0.0, z)
 
 
-def _sigmoid(z: np.ndarray) -> np.ndarray:
-    """Logistic function without overflow warnings."""
+def sigmoid(z: np.ndarray) -> np.ndarray:
+    """The logistic function 1 / (1 + exp(-z)), elementwise, without overflow warnings."""
     out = np.empty_like(z)
     pos = z >= 0
     out[pos] = 1.0 / (1.0 + np.exp(-z[pos]))
@@ -63,12 +63,12 @@ def neg_log_posterior(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndar
 
 def gradient(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray, precision: np.ndarray) -> np.ndarray:
     """(F,) gradient of :func:`neg_log_posterior`: P (w - m) + X^T (sigma(Xw) - y)."""
-    return precision * (w - mean) + X.T @ (_sigmoid(X @ w) - y)
+    return precision * (w - mean) + X.T @ (sigmoid(X @ w) - y)
 
 
 def hessian(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray, precision: np.ndarray) -> np.ndarray:
     """(F, F) Hessian of :func:`neg_log_posterior`: P + X^T diag(s (1 - s)) X, s = sigma(Xw)."""
-    s = _sigmoid(X @ w)
+    s = sigmoid(X @ w)
     return np.diag(precision) + (X.T * (s * (1.0 - s))) @ X
 
 

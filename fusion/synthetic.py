@@ -40,7 +40,7 @@ from fusion.errors import FusionInputError
 from fusion.fuse import FusionResult, fuse
 from fusion.grid import Grid
 from fusion.inputs import LABELS
-from fusion.laplace import FusionPrior, prior_moments
+from fusion.laplace import FusionPrior, prior_moments, sigmoid
 from fusion.metrics import (
     DEFAULT_SAMPLES,
     LIKERT_MAX,
@@ -184,10 +184,6 @@ def _relevance(weights: np.ndarray) -> np.ndarray:
     return np.clip(np.round(LIKERT_MAX * weights / top), -LIKERT_MAX, LIKERT_MAX) + 0.0  # + 0.0: no -0.0
 
 
-def _sigmoid(z: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * z))
-
-
 def _waypoints(true_reward: np.ndarray, cfg: SyntheticConfig, rng: np.random.Generator) -> list[dict[str, Any]]:
     """Waypoint inputs on strongly felt and random cells, labelled by the logistic model."""
     flat = true_reward.ravel()
@@ -205,7 +201,7 @@ def _waypoints(true_reward: np.ndarray, cfg: SyntheticConfig, rng: np.random.Gen
     n_rest = min(n - len(picked), len(rest))
     pick_uni = rng.choice(rest, size=n_rest, replace=False) if n_rest > 0 else np.array([], dtype=np.int64)
     cells = np.sort(np.concatenate([picked, pick_uni]).astype(np.int64))
-    visit = rng.uniform(size=len(cells)) < _sigmoid(flat[cells])
+    visit = rng.uniform(size=len(cells)) < sigmoid(np.asarray(flat[cells], dtype=np.float64))
     cols = true_reward.shape[1]
     return [{"kind": "waypoint", "row": int(i // cols), "col": int(i % cols), "visit": bool(v)} for i, v in zip(cells, visit, strict=True)]
 
@@ -238,7 +234,7 @@ def draw_rescuer(
         shape_inputs = [{"kind": "waypoint", "row": 0, "col": 0, "visit": True}]  # fuse needs some input
     skeleton = fuse(shape_inputs, grid, layer_distances_m, features=features, prior=prior)
     names = list(skeleton.feature_names)
-    stack = skeleton.features.reshape(len(names), -1)
+    stack = skeleton.feature_stack.reshape(len(names), -1)
     mean0, prec0 = prior_moments(np.asarray(skeleton.prioritized, dtype=bool), prior)
     for _ in range(_MAX_DRAWS):
         w = mean0 + rng.standard_normal(len(names)) / np.sqrt(prec0)

@@ -50,9 +50,10 @@ class Obs(IntEnum):
 
 N_ACTIONS = 5
 N_OBS = 6
-# (drow, dcol) of each action
+# The one action table of the project: (drow, dcol) and the name of each action, by action code.
 ACTION_DELTAS: np.ndarray = np.array([[-1, 0], [1, 0], [0, -1], [0, 1], [0, 0]], dtype=np.int64)
 ACTION_DELTAS.setflags(write=False)
+ACTION_NAMES: tuple[str, ...] = tuple(a.name.lower() for a in Action)
 
 
 @dataclass(frozen=True)

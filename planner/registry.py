@@ -51,7 +51,7 @@ class PlannerContext:
 
     ``launch_cell`` (row, col); ``visit_cells`` (K, 2) int64 visit-waypoints (row, col);
     ``sketch_polygons`` one (M, 2) float64 array of (row, col) vertices, in cell coordinates, per
-    sketched area (the vertices as the fusion reduced them).
+    sketched area, the vertices as the operator drew them (``FusionResult.sketches``).
     """
 
     launch_cell: tuple[int, int]

@@ -44,7 +44,7 @@ def _save_npz(result: FusionResult, target: str) -> None:
                 weights_cov=result.weights_cov,
                 reward_mean=result.reward_mean,
                 reward_var=result.reward_var,
-                features=result.features,
+                features=result.feature_stack,
                 prior_mean=result.prior_mean,
                 prior_var=result.prior_var,
                 visit_cells=result.visit_cells,
@@ -65,7 +65,7 @@ def _save_png(result: FusionResult, target: str, title: str, row_0_is: str) -> N
     fig = plot_reward_map(
         result.reward_mean,
         sketches=result.sketches,
-        reduced=result.sketch_polygons,
+        reduced=result.reduced_sketch_polygons,
         visit_cells=result.visit_cells,
         avoid_cells=result.avoid_cells,
         title=title,

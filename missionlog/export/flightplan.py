@@ -33,6 +33,7 @@ from missionlog.errors import InputError, RecordingError
 from missionlog.files import write_atomic
 from missionlog.log import iter_mission
 from missionlog.schemas import MissionStart, PlannerStep, SimTruth, UasObservation
+from planner.model import ACTION_DELTAS
 
 FlightPlanFormat = Literal["plan", "kml", "gpx"]
 FORMATS: tuple[str, ...] = get_args(FlightPlanFormat)
@@ -376,7 +377,6 @@ def write_flight_path(path: FlightPath, out_path: str | Path, fmt: str, *, altit
 
 
 # --- from a recording ----------------------------------------------------------------------
-_DELTAS = ((-1, 0), (1, 0), (0, -1), (0, 1), (0, 0))  # planner actions: north, south, west, east, stay
 
 
 def grid_of(start: MissionStart) -> Grid:
@@ -409,7 +409,7 @@ def read_flight_path(mcap_path: str | Path, *, planned: bool = False, merge_stra
             cells.append((msg.robot_row, msg.robot_col))
             times.append(env.log_time_ns)
         elif isinstance(msg, PlannerStep) and start is not None:
-            dr, dc = _DELTAS[msg.action]
+            dr, dc = (int(d) for d in ACTION_DELTAS[msg.action])
             r = min(max(msg.robot_row + dr, 0), start.grid.rows - 1)
             c = min(max(msg.robot_col + dc, 0), start.grid.cols - 1)
             cells.append((r, c))

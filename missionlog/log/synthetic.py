@@ -32,9 +32,9 @@ from missionlog.schemas import (
 )
 from missionlog.schemas.base import LogModel
 from missionlog.schemas.foxglove import geojson, grid_message, location_fix, waypoint_feature
+from planner.model import ACTION_DELTAS
 
 FEATURES = ("structures", "roads", "trails", "tree_canopy", "water_bodies", "streams")
-_MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1), (0, 0))
 
 
 def synthetic_start(*, rows: int = 44, cols: int = 59, seed: int = 0, step_seconds: float = 1.0) -> MissionStart:
@@ -143,7 +143,7 @@ def write_synthetic_mission(path: str | Path, *, steps: int = 200, seed: int = 0
                 step=step, map_revision=revision, robot_row=row, robot_col=col, battery=battery, action=action,
                 action_visits=visits, action_values=rng.normal(size=5).tolist(), queries=10000, depth=20,
                 plan_seed=int(rng.integers(2**31))), step=step)
-            dr, dc = _MOVES[action]
+            dr, dc = (int(d) for d in ACTION_DELTAS[action])
             row, col = min(max(row + dr, 0), rows - 1), min(max(col + dc, 0), cols - 1)
             battery -= 1
             obs = int(rng.choice(6, p=[0.9, 0.0, 0.025, 0.025, 0.025, 0.025]))

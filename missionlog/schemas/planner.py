@@ -9,9 +9,11 @@ from typing import Annotated, Self
 from pydantic import Field, model_validator
 
 from missionlog.schemas.base import Grid2D, Message
+from planner.model import (
+    ACTION_NAMES,  # action codes: 0 north (row-1), 1 south, 2 west (col-1), 3 east, 4 stay
+)
 
-ACTION_NAMES: tuple[str, ...] = ("north", "south", "west", "east", "stay")
-"""Action codes of planner.model: 0 north (row-1), 1 south, 2 west (col-1), 3 east, 4 stay."""
+__all__ = ["ACTION_NAMES", "PlannerBelief", "PlannerStep"]
 
 NonNegInt = Annotated[int, Field(ge=0)]
 

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-NORTH, SOUTH, WEST, EAST, STAY = 0, 1, 2, 3, 4
-# (d_row, d_col) of each action, indexed by action code.
-ACTION_DELTAS: np.ndarray = np.array([[-1, 0], [1, 0], [0, -1], [0, 1], [0, 0]], dtype=np.int64)
+from planner.model import ACTION_DELTAS, Action
+
+NORTH, SOUTH, WEST, EAST, STAY = (int(a) for a in Action)
+__all__ = ["ACTION_DELTAS", "EAST", "NORTH", "SOUTH", "STAY", "WEST"]
 
 
 def step_toward_x_first(robot: tuple[int, int], goal: tuple[int, int]) -> int:

@@ -50,7 +50,7 @@ def test_feature_set_grows_and_shrinks_with_the_inputs():
     assert r0.feature_names == ["trails", "streams"]
     assert r1.feature_names == ["trails", "streams", "inside(B)"]
     assert r2.feature_names == ["trails", "streams", "inside(B)", "SW(B)"]
-    assert r2.weights_cov.shape == (4, 4) and r2.features.shape == (4, *GRID.shape)
+    assert r2.weights_cov.shape == (4, 4) and r2.feature_stack.shape == (4, *GRID.shape)
     # The inside feature raises the reward inside the sketch relative to the same map without it.
     gain = r1.reward_mean - r0.reward_mean
     assert gain[3, 6] > gain[7, 0] + 1.0
@@ -69,7 +69,7 @@ def test_sketch_priority_is_the_inside_observation():
 def test_geographic_mode_ignores_semantic_features_but_validates_them():
     inputs = [SKETCH, {"kind": "priority", "name": "B"}, wp(2, 6, True)]
     res = fuse(inputs, GRID, LAYERS, features="geographic")
-    assert res.feature_names == ["trails", "streams"] and res.mode == "geographic"
+    assert res.feature_names == ["trails", "streams"] and res.features == "geographic"
     with pytest.raises(FusionInputError, match=r"^inputs\[1\]\.sketch"):
         fuse([SKETCH, {"kind": "observation", "sketch": "Z", "label": "N"}], GRID, LAYERS, features="geographic")
     with pytest.raises(FusionInputError, match="^features:"):
@@ -109,7 +109,7 @@ def test_real_rescuer_map_matches_scipy_on_its_own_features(walker):
     from scipy.optimize import minimize
 
     res = fuse(load_rescuer_inputs(walker.load_rescuer(3)), walker.grid, walker.layer_distances_m)
-    f = res.features
+    f = res.feature_stack
     X = np.concatenate([f[:, res.visit_cells[:, 0], res.visit_cells[:, 1]].T, f[:, res.avoid_cells[:, 0], res.avoid_cells[:, 1]].T])
     y = np.r_[np.ones(len(res.visit_cells)), np.zeros(len(res.avoid_cells))]
 
@@ -207,4 +207,4 @@ def test_property_any_valid_input_set_fuses_to_finite_maps(items, mode):
     assert np.all(res.reward_var >= 0)
     f = len(res.feature_names)
     assert res.weights_cov.shape == (f, f) and np.all(np.linalg.eigvalsh(res.weights_cov) > 0)
-    assert np.isfinite(res.features).all() and res.features.min() >= 0 and res.features.max() <= 1 + 1e-9
+    assert np.isfinite(res.feature_stack).all() and res.feature_stack.min() >= 0 and res.feature_stack.max() <= 1 + 1e-9

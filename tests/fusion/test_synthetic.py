@@ -51,7 +51,7 @@ def test_rescuer_structure(walker) -> None:
     assert len(cells) == 80 and all(0 <= a < 44 and 0 <= b < 59 for a, b in cells)
     # true reward is the features times the true weights, and the scores are its range quartiles
     res = fuse(r.inputs, walker.grid, walker.layer_distances_m)
-    np.testing.assert_allclose(r.true_reward, np.tensordot(r.true_weights, res.features, axes=1), atol=1e-9)
+    np.testing.assert_allclose(r.true_reward, np.tensordot(r.true_weights, res.feature_stack, axes=1), atol=1e-9)
     assert r.scored_cells.shape == (21, 2) and len({tuple(c) for c in r.scored_cells.tolist()}) == 21
     assert np.array_equal(r.true_scores, quartile_scores(r.true_reward)[r.scored_cells[:, 0], r.scored_cells[:, 1]])
     for level in (-1, 0, 1, 2):  # stratified: every level present on the map is scored
