@@ -14,7 +14,8 @@ word ``i // 64``. Entering a cell credits every uncredited cell of the "ball" (o
 ``ball_dr``, ``ball_dc`` with weights ``ball_w``; just (0, 0) with weight 1 for the POMDP's own
 reward).
 
-The search tree is flat arrays indexed by node id (node 0 is the root history):
+The search tree is flat arrays indexed by node id (node 0 is the root history), passed to
+:func:`search` as one tuple ``tree = (h_visits, ha_visits, ha_value, ha_child, counters)``:
 ``h_visits[h]``                 N(h): simulations that passed through history node h
 ``ha_visits[h * 5 + a]``        N(h, a): simulations that took action a at h
 ``ha_value[h * 5 + a]``         Q(h, a): running mean of the discounted return after (h, a)
@@ -272,14 +273,18 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
 
 
 @njit(cache=True)
-def search(n_sims: int, root_r: int, root_c: int, root_b: int, root_bits: np.ndarray,
-           target_cdf: np.ndarray, iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray,
-           ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, ucb_c: float,
-           max_depth: int, kind: int, mdp_policy: np.ndarray,
-           cand_cells: np.ndarray, cand_values: np.ndarray, epsilon: float, tail: bool,
-           h_visits: np.ndarray, ha_visits: np.ndarray, ha_value: np.ndarray,
-           ha_child: np.ndarray, counters: np.ndarray, rng: np.ndarray) -> None:
-    """Run ``n_sims`` POMCP simulations from the root, growing the tree in place."""
+def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple, rng: np.ndarray) -> None:
+    """Run ``n_sims`` POMCP simulations from the root, growing ``tree`` in place.
+
+    ``root`` = (robot row, robot col, battery, credited bits, target cdf over flat cells);
+    ``model`` = (iparams, fparams, op reward (flat), ball_dr, ball_dc, ball_w);
+    ``settings`` = (ucb c, max depth, rollout kind, mdp policy, greedy goal cells, their values,
+    greedy epsilon, greedy tail); ``tree`` = (h_visits, ha_visits, ha_value, ha_child, counters).
+    """
+    root_r, root_c, root_b, root_bits, target_cdf = root
+    iparams, fparams, op, ball_dr, ball_dc, ball_w = model
+    ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail = settings
+    h_visits, ha_visits, ha_value, ha_child, counters = tree
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
     sr = iparams[I_SR]

@@ -160,6 +160,8 @@ class POMCPPlanner:
         self._ha_value = np.zeros(cap * N_ACTIONS, dtype=np.float64)  # Q(h, a) at h * 5 + a
         self._ha_child = np.full(cap * N_ACTIONS * 6, -1, dtype=np.int32)  # node of (h, a, o) or -1
         self._counters = np.zeros(3, dtype=np.int64)  # nodes used, simulations done, deepest level
+        self._tree = (self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters)
+        self._model = (self._iparams, self._fparams, self._op, *self._ball)
 
     def _reset_tree(self) -> None:
         """Clear the nodes used by the previous search."""
@@ -210,20 +212,17 @@ class POMCPPlanner:
         self._reset_tree()
         cfg = self.config
         t0 = time.perf_counter()
-        args = (
-            int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf,
-            self._iparams, self._fparams, self._op, *self._ball, float(cfg.c), int(cfg.max_depth), self._kind,
-            self._mdp_policy, cand_cells, cand_values, float(cfg.greedy_epsilon), bool(cfg.greedy_tail),
-            self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters, rng,
-        )
+        root = (int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf)
+        settings = (float(cfg.c), int(cfg.max_depth), self._kind, self._mdp_policy, cand_cells, cand_values,
+                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail))
         if cfg.max_time_s <= 0:
-            _kernels.search(cfg.tree_queries, *args)
+            _kernels.search(cfg.tree_queries, root, self._model, settings, self._tree, rng)
         else:
             deadline = t0 + cfg.max_time_s
             done = 0
             while done < cfg.tree_queries:
                 n = min(_TIME_CHUNK, cfg.tree_queries - done)
-                _kernels.search(n, *args)
+                _kernels.search(n, root, self._model, settings, self._tree, rng)
                 done += n
                 if time.perf_counter() >= deadline:
                     break
