@@ -1,7 +1,7 @@
 """Laplace approximation of the feature weights' posterior (paper appendix A).
 
 Prior: independent Gaussians on every weight, N(0, 2.5), times an independent N(22.5, 7.5)
-factor on each prioritised feature's weight (REFERENCE.md; variances, not standard deviations).
+factor on each prioritised feature's weight (the authors' code, docs/reference.md; variances, not standard deviations).
 The product of two Gaussians on one weight is a Gaussian with precision 1/2.5 + 1/7.5 and mean
 (22.5/7.5)/precision = 5.625. Likelihood: a logistic Bernoulli per waypoint cell g with features
 f_g: sigma(w . f_g) for a visit cell (S=1), 1 - sigma(w . f_g) for an avoid cell (S=0).
@@ -21,7 +21,7 @@ from scipy.linalg import cho_factor, cho_solve
 
 
 class FusionPrior(BaseModel):
-    """Gaussian prior on the weights; the defaults are the paper's code's values (REFERENCE.md)."""
+    """Gaussian prior on the weights; the defaults are the authors' code's values (docs/reference.md)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     weight_var: float = Field(default=2.5, gt=0.0, allow_inf_nan=False)  # N(0, weight_var) on every weight

@@ -13,7 +13,7 @@ points from a seeded generator, each point's label read from the geometry, weigh
 class's softmax probability) and ``Psi_g = sum_class p(label | class) p(class | g)``.
 
 Geometry is local: east/north in units of the grid's cell size, relative to the polygon's
-area centroid, so a steepness of 10 (the lab's value, REFERENCE.md) means a class boundary about
+area centroid, so a steepness of 10 (the authors' lab's value, docs/reference.md) means a class boundary about
 a tenth of a cell wide whatever the CRS units are.
 """
 
@@ -54,7 +54,7 @@ LABEL_INDEX: dict[str, int] = {lab: i for i, lab in enumerate(LABELS)}
 class SemanticConfig:
     """Settings of the semantic sketch model (defaults documented in docs/fusion.md)."""
 
-    steepness: float = 10.0  # softmax steepness per cell size of distance (REFERENCE.md: 10)
+    steepness: float = 10.0  # softmax steepness per cell size of distance (the authors' lab: 10, docs/reference.md)
     max_vertices: int = 5  # the paper's reduction of a sketch to at most five vertices
     near_min_cells: float = 2.0  # "near" reaches at least this many cells out of the polygon
     near_area_fraction: float = 0.5  # ... or this fraction of sqrt(polygon area), if larger

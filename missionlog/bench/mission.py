@@ -4,7 +4,7 @@ The mission is a realistic one: Walker Ranch, rescuer 1, launch point ``north``,
 ``default`` preset, seed 0, at most 300 steps (40 with ``quick``); it finds its target after
 105 steps.
 It runs in back-to-back pairs with and without recording (the same mission, so the same
-decisions); ``recording_overhead_ratio`` is the median of the pairs' ratios (issue 4: must be
+decisions); ``recording_overhead_ratio`` is the median of the pairs' ratios (the recording budget: must be
 < 1.10), ``recording_overhead_ratio_of_medians`` the ratio of the two medians (more exposed to
 load from other processes on the machine), ``recording_overhead_cpu_ratio`` the same pairs in
 CPU time of this process (least exposed to that load; blind to I/O waits such as the final fsync);

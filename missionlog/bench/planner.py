@@ -1,6 +1,6 @@
 """Planner speed: POMCP simulations per second, one planning step, the belief update; ratio to naive POMCP.
 
-Setting (issue 3): Walker Ranch, rescuer 1's fused map, north start, uniform belief, one core.
+Setting: Walker Ranch, rescuer 1's fused map, north start, uniform belief, one core.
 ``pomcp_sims_per_s`` runs random rollouts at depth 20 (the paper's solver settings, with a query
 budget instead of the 0.2 s cap); ``pomcp_step_ms`` is one step of the ``default`` preset. The
 same-run baseline is the textbook pure-Python POMCP of ``tests/planner/naive.py`` (drawing the

@@ -1,4 +1,4 @@
-"""A greedy map-follower: the simple heuristic any POMCP must beat (issue 3, "greedy").
+"""A greedy map-follower: the simple heuristic any POMCP must beat.
 
 Each step it picks a goal among the cells the belief still allows (posterior > 0: a cell the
 sensor has seen without a detection has posterior zero under the exact Bayes filter) and that it

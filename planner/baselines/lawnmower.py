@@ -7,7 +7,7 @@ Three stages, each a list of goal cells flown in order, moving x (col) first the
 2. the sketched areas, nearest sketch first. ``sketch_mode="sweep"`` (default, the paper's text:
    "executes a lawnmower search pattern of the space") flies a column-by-column boustrophedon
    over every cell of the sketch (cells whose reference point is inside or on the polygon, plus
-   the cells its edges cross); ``sketch_mode="boundary"`` (the authors' code, REFERENCE.md) flies
+   the cells its edges cross); ``sketch_mode="boundary"`` (the authors' code, docs/reference.md) flies
    the ring of cells the polygon's edges cross, starting at the ring cell nearest the drone;
 3. a boustrophedon sweep of the whole grid, column by column, starting at the grid corner
    nearest the drone.

@@ -71,7 +71,7 @@ def test_scored_locations_are_spread(walker) -> None:
 
 
 def test_true_weights_follow_the_prior(walker) -> None:
-    """Prioritised weights ~ N(5.625, 1.875), the others ~ N(0, 2.5) (REFERENCE.md's prior)."""
+    """Prioritised weights ~ N(5.625, 1.875), the others ~ N(0, 2.5) (the authors' prior, docs/reference.md)."""
     prior = FusionPrior()
     m_p, p_p = prior_moments(np.array([True]), prior)
     prio, other = [], []
