@@ -17,6 +17,7 @@ Unknown names, clashing names and factories that fail to load raise
 
 from __future__ import annotations
 
+import functools
 import importlib
 import re
 from collections.abc import Callable, Sequence
@@ -88,8 +89,10 @@ def _check_name(name: str, where: str) -> None:
         )
 
 
+@functools.cache
 def _entry_points() -> dict[str, tuple[PlannerEntry, metadata.EntryPoint]]:
-    """The ``missionlog.planners`` entry points of the installed packages, by name."""
+    """The ``missionlog.planners`` entry points of the installed packages, by name (read once a process;
+    :func:`refresh_entry_points` reads them again)."""
     found: dict[str, tuple[PlannerEntry, metadata.EntryPoint]] = {}
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
         dist = getattr(ep, "dist", None)
@@ -103,6 +106,11 @@ def _entry_points() -> dict[str, tuple[PlannerEntry, metadata.EntryPoint]]:
         entry = PlannerEntry(ep.name, "entry-point", ep.value, dist_name, dist.version if dist is not None else None)
         found[ep.name] = (entry, ep)
     return found
+
+
+def refresh_entry_points() -> None:
+    """Forget the entry points read so far (after installing a plug-in into a running process)."""
+    _entry_points.cache_clear()
 
 
 def planner_entries() -> dict[str, PlannerEntry]:
