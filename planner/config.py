@@ -154,8 +154,7 @@ class LaunchOpeningConfig(_Frozen):
     width: int = Field(256, ge=1, description="beam width of the opening's path search")
 
 
-WrapperName = Literal["greedy_fallback", "launch_opening"]
-WRAPPER_NAMES: tuple[str, ...] = ("greedy_fallback", "launch_opening")
+WRAPPER_ORDER: tuple[str, ...] = ("greedy_fallback", "launch_opening")  # how the 0.1.0 keys nest them
 
 
 class PlannerSettings(_Frozen):
@@ -173,7 +172,7 @@ class PlannerSettings(_Frozen):
     greedy: GreedyConfig = GreedyConfig()
     greedy_fallback: GreedyFallbackConfig = GreedyFallbackConfig()
     launch_opening: LaunchOpeningConfig = LaunchOpeningConfig()
-    wrappers: dict[str, tuple[WrapperName, ...]] = Field(default_factory=dict)
+    wrappers: dict[str, tuple[str, ...]] = Field(default_factory=dict)
     plugins: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
     @model_validator(mode="before")
@@ -200,10 +199,15 @@ class PlannerSettings(_Frozen):
 
     @field_validator("wrappers")
     @classmethod
-    def _unique_wrappers(cls, value: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+    def _known_unique_wrappers(cls, value: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+        from planner.wrappers import WRAPPERS  # the wrapper registry (imports this module)
+
         for planner, names in value.items():
             if len(set(names)) != len(names):
                 raise ValueError(f"{planner}: a wrapper is listed twice")
+            unknown = [n for n in names if n not in WRAPPERS]
+            if unknown:
+                raise ValueError(f"{planner}: unknown wrapper {unknown[0]!r}; use one of {sorted(WRAPPERS)}")
         return value
 
     def planner_section(self, name: str) -> BaseModel | dict[str, Any]:
@@ -247,7 +251,7 @@ def _apply_legacy(data: dict[str, Any], key: str, value: Any) -> None:
 
     def enable(name: str, on: bool) -> None:
         if on and name not in names:
-            order = [n for n in WRAPPER_NAMES if n in names or n == name]  # fallback inside the opening
+            order = [n for n in WRAPPER_ORDER if n in names or n == name]  # fallback inside the opening
             names[:] = order
         elif not on and name in names:
             names.remove(name)

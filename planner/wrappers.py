@@ -120,6 +120,7 @@ class LaunchOpening:
 
 WrapperFactory = Callable[[Policy, SearchProblem, PlannerSettings, Any], Policy]
 
+# The wrapper registry: a new wrapper is one class and one entry here.
 WRAPPERS: dict[str, WrapperFactory] = {
     "greedy_fallback": lambda inner, problem, settings, context: GreedyFallback(
         inner, problem, settings.greedy_fallback.margin

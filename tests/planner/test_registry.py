@@ -115,7 +115,7 @@ def test_names_and_factories_are_checked(east_planner: dict) -> None:
             build_policy("broken", p, settings_for("default"))
     finally:
         unregister_planner("broken")
-    with pytest.raises(PlannerConfigError, match="wrappers.east"):
+    with pytest.raises(PlannerConfigError, match="^wrappers: east: unknown wrapper .no_such_wrapper."):
         make_policy("east", p, overrides={"wrappers.east": "greedy_fallback,no_such_wrapper"})
     with pytest.raises(PlannerConfigError, match="a wrapper is listed twice"):
         make_policy("east", p, overrides={"wrappers.east": "launch_opening,launch_opening"})
