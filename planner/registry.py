@@ -136,6 +136,21 @@ def check_planner(name: str, where: str = "planner") -> str:
     return name
 
 
+def planner_version(name: str) -> str:
+    """Which code planner ``name`` runs: ``"<distribution> <version>"`` (built-ins: the missionlog
+    distribution's; a run-time registration: ``"runtime"``). Replay compares it with the recording's."""
+    entry = planner_entries().get(check_planner(name))
+    assert entry is not None
+    if entry.source == "runtime":
+        return "runtime"
+    if entry.source == "builtin":
+        try:
+            return f"missionlog {metadata.version('missionlog')}"
+        except metadata.PackageNotFoundError:  # running from a source tree that was never installed
+            return "missionlog (not installed)"
+    return f"{entry.distribution} {entry.version}"
+
+
 def register_planner(name: str, factory: PlannerFactory) -> None:
     """Register ``factory`` as planner ``name`` in this process (notebooks, tests); installed
     packages use the ``missionlog.planners`` entry-point group instead."""

@@ -71,6 +71,10 @@ def test_the_plugin_planner_is_in_evaluate_search(plugin_path: Path, tmp_path: P
     assert set(row["comparisons"]) == {"pomcp"}  # every planner against the reference
     assert row["p_localization"] == row["comparisons"]["pomcp"]["p_localization"]
     assert set(table["timing"]) == {"pomcp", NAME}
+    code = "from planner.registry import planner_version; print(planner_version('nearest'))"
+    env = {**os.environ, "PYTHONPATH": str(plugin_path)}
+    version = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
+    assert version.stdout.strip() == "missionlog-nearest 1.0.0", version.stderr
     # without the package on the path the name is unknown: exit 2, one line naming the flag
     proc = _cli(*args, plugin=None, cwd=tmp_path)
     assert proc.returncode == 2

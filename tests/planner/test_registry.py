@@ -18,6 +18,7 @@ from planner.registry import (
     build_policy,
     planner_entries,
     planner_names,
+    planner_version,
     unregister_planner,
 )
 from planner.simulate import run_episode
@@ -61,11 +62,13 @@ def test_built_ins_and_their_sources() -> None:
     assert planner_names()[:3] == ("pomcp", "lawnmower", "greedy")
     assert planner.POLICY_NAMES == planner_names()
     assert {planner_entries()[n].source for n in ("pomcp", "lawnmower", "greedy")} == {"builtin"}
+    assert planner_version("pomcp").startswith("missionlog ")
 
 
 def test_a_runtime_planner_gets_settings_context_and_wrappers(east_planner: dict) -> None:
     p = _problem()
     assert "east" in planner_names() and planner_entries()["east"].source == "runtime"
+    assert planner_version("east") == "runtime"
     cells = np.array([[1, 2]])
     policy = make_policy("east", p, overrides={"plugins.east.lead": 5.0}, visit_cells=cells,
                          sketch_polygons=[np.array([[0.0, 0.0], [0.0, 2.0], [2.0, 0.0]])])
