@@ -58,7 +58,8 @@ def _cli(*args: str, plugin: Path | None, cwd: Path) -> subprocess.CompletedProc
                           timeout=300, env=env, cwd=cwd)
 
 
-def test_the_plugin_planner_is_in_evaluate_search(plugin_path: Path, tmp_path: Path) -> None:
+def test_the_plugin_planner_is_in_evaluate_search(plugin_path: Path, tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture) -> None:
     args = ("evaluate", "search", "--planners", f"pomcp,{NAME}", "--rescuers", "1", "--starts", "north",
             "--runs-per-start", "2", "--max-steps", "40", "--set", "tree_queries=40", "--workers", "1",
             "--no-progress", "--json")
@@ -75,10 +76,12 @@ def test_the_plugin_planner_is_in_evaluate_search(plugin_path: Path, tmp_path: P
     env = {**os.environ, "PYTHONPATH": str(plugin_path)}
     version = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     assert version.stdout.strip() == "missionlog-nearest 1.0.0", version.stderr
-    # without the package on the path the name is unknown: exit 2, one line naming the flag
-    proc = _cli(*args, plugin=None, cwd=tmp_path)
-    assert proc.returncode == 2
-    assert proc.stderr.count("\n") == 1 and f"--planners: unknown planner '{NAME}'" in proc.stderr
+    # without the package on the path (this process) the name is unknown: exit 2, one line naming the flag
+    from missionlog.cli import main
+
+    assert main(list(args)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--planners: unknown planner '{NAME}'" in err
 
 
 def test_the_plugin_planner_flies_records_and_replays(plugin_path: Path, tmp_path: Path) -> None:
