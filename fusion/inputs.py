@@ -40,7 +40,8 @@ LABELS: tuple[str, ...] = BEARINGS + RANGES
 
 Label = Literal["N", "NE", "E", "SE", "S", "SW", "W", "NW", "inside", "near", "outside"]
 
-_Finite = Annotated[float, Field(allow_inf_nan=False)]
+# strict: "12" and true are not numbers (JSON ints are)
+_Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
 
 
 class _Input(BaseModel):

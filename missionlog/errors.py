@@ -8,6 +8,8 @@ so that they stay independent of missionlog; the CLI treats all of them, and pyd
 
 from __future__ import annotations
 
+import re
+
 from pydantic import ValidationError
 
 from fusion.errors import FusionInputError
@@ -26,6 +28,22 @@ class RecordingError(MissionlogError):
     """A recording cannot be read or is not a missionlog recording."""
 
 
+class CorruptRecordingError(RecordingError):
+    """A recording's bytes are damaged (a chunk's CRC fails, a record is cut or garbled).
+
+    Not a planner divergence: the file no longer holds what was written. ``missionlog recover``
+    keeps the intact chunks."""
+
+
+class IntegrityError(RecordingError):
+    """A value read from a recording is out of range or inconsistent (a cell outside the grid,
+    a duplicated step). The message names the topic, the step and the field."""
+
+
+class OutputPathError(InputError):
+    """An output place cannot be used (would overwrite an input or a ``.part``, folder missing...)."""
+
+
 BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (
     InputError,
     RecordingError,
@@ -35,8 +53,24 @@ BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (
 )
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029\ud800-\udfff]")
+
+
+def _escape_char(m: re.Match[str]) -> str:
+    code = ord(m.group(0))
+    return f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}"
+
+
+def printable(text: str) -> str:
+    """``text`` with control characters and lone surrogates escaped (``\\x1b``, ``\\ud800``).
+
+    Error messages echo names and values a user typed; raw escape sequences must never reach
+    the terminal, and a lone surrogate cannot even be printed."""
+    return _CONTROL.sub(_escape_char, text)
+
+
 def one_line(err: BaseException, *, source: str | None = None) -> str:
-    """Render an error as a single line: ``<source>: <field>: <problem>``."""
+    """Render an error as a single, printable line: ``<source>: <field>: <problem>``."""
     if isinstance(err, ValidationError):
         first = err.errors()[0]
         loc = ".".join(str(p) for p in first.get("loc", ())) or "input"
@@ -45,7 +79,7 @@ def one_line(err: BaseException, *, source: str | None = None) -> str:
             msg += f" (and {len(err.errors()) - 1} more)"
     else:
         msg = str(err)
-    msg = " ".join(msg.split())
+    msg = printable(" ".join(msg.split()))
     return f"{source}: {msg}" if source else msg
 
 

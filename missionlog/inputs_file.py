@@ -5,15 +5,14 @@ An inputs file holds one JSON object a line, an operator input (``fusion.inputs`
 ``at_step``, the planner step during which it arrives; it is applied from the next step on.
 ``live`` reads the same objects without ``at_step`` from stdin.
 
-Nothing is lost: a line that cannot be read becomes a :class:`TimedInput` with ``error`` set
+Nothing is lost and nothing stops the mission: a line that cannot be read (not UTF-8, not JSON,
+nested too deep, a lone surrogate or a non-finite number, a wrong type) becomes a :class:`TimedInput` with ``error`` set
 (the field path first) and its raw text kept, so that the mission logs it as rejected and goes
 on. Only a missing or unreadable file is a hard error (:class:`missionlog.errors.InputError`).
 """
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,8 +23,13 @@ from pydantic import ValidationError
 from fusion.errors import FusionInputError
 from fusion.inputs import OperatorInput, parse_input
 from missionlog.errors import InputError, one_line
+from missionlog.limits import MAX_INPUT_LINES, MAX_INPUTS_FILE_BYTES, MAX_LINE_CHARS, read_bounded
+from missionlog.safe_json import BOM, escape_undecodable, parse_json, unwritable_at
 
-MAX_LINE_CHARS = 1_000_000  # a longer line is rejected rather than parsed
+MAX_AT_STEP = 1_000_000_000  # arrival steps beyond it are refused (no mission is that long)
+
+__all__ = ["MAX_AT_STEP", "MAX_LINE_CHARS", "TimedInput", "parse_input_object", "parse_line", "parse_lines",
+           "read_inputs_file"]
 
 
 @dataclass(frozen=True)
@@ -49,28 +53,11 @@ def _rejected(line: int, at_step: int, raw: str, payload: dict[str, Any] | None,
     return TimedInput(line=line, at_step=at_step, raw=raw, payload=payload, parsed=None, error=error)
 
 
-def _check_finite(obj: Any, path: str) -> str | None:
-    """The path of the first non-finite number inside ``obj``, or None (JSON allows NaN/Infinity in Python)."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return path or "input"
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            bad = _check_finite(v, f"{path}.{k}" if path else str(k))
-            if bad:
-                return bad
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            bad = _check_finite(v, f"{path}[{i}]")
-            if bad:
-                return bad
-    return None
-
-
 def parse_input_object(obj: dict[str, Any]) -> tuple[OperatorInput | None, str | None]:
     """Validate one operator-input object; (input, None) or (None, "<field>: <problem>")."""
-    bad = _check_finite(obj, "")
-    if bad:
-        return None, f"{bad}: must be a finite number"
+    bad = unwritable_at(obj)
+    if bad is not None:
+        return None, f"{bad[0]}: {bad[1]}"
     try:
         return parse_input(obj), None
     except (FusionInputError, ValidationError, InputError) as exc:
@@ -84,16 +71,21 @@ def parse_line(text: str, *, line: int, at_step: int | None = None) -> TimedInpu
     so that it is logged (as rejected) before the first step.
     """
     raw = text.rstrip("\r\n")
+    if line == 1:
+        raw = raw.removeprefix(BOM)  # an editor's byte-order mark is not part of the input
     if not raw.strip():
         return None
     step_given = at_step is not None
     step = at_step if at_step is not None else 0
     if len(raw) > MAX_LINE_CHARS:
-        return _rejected(line, step, raw[:MAX_LINE_CHARS], None, f"line: longer than {MAX_LINE_CHARS} characters")
-    try:
-        obj = json.loads(raw)
-    except json.JSONDecodeError as exc:
-        return _rejected(line, step, raw, None, f"line: not valid JSON ({exc.msg} at column {exc.colno})")
+        return _rejected(line, step, escape_undecodable(raw[:MAX_LINE_CHARS]), None,
+                         f"line: longer than {MAX_LINE_CHARS} characters")
+    kept = escape_undecodable(raw)  # bytes stdin could not decode become \udcXX text: always writable
+    if kept is not raw:
+        return _rejected(line, step, kept, None, "line: not UTF-8 text (holds an undecodable byte)")
+    obj, problem = parse_json(raw)
+    if problem is not None:
+        return _rejected(line, step, raw, None, problem)
     if not isinstance(obj, dict):
         return _rejected(line, step, raw, None, f"line: must be a JSON object, got {type(obj).__name__}")
     # Rejections that are not about the input object itself keep no payload (the raw line is
@@ -107,17 +99,20 @@ def parse_line(text: str, *, line: int, at_step: int | None = None) -> TimedInpu
             return _rejected(line, step, raw, None, "at_step: missing (the step at which the input arrives)")
         value = payload.pop("at_step")
         if isinstance(value, bool) or not isinstance(value, int):
-            return _rejected(line, step, raw, None, f"at_step: must be an integer >= 0, got {value!r}")
-        if value < 0:
-            return _rejected(line, step, raw, None, f"at_step: must be >= 0, got {value}")
+            return _rejected(line, step, raw, None, f"at_step: must be an integer >= 0, got {_short(value)}")
+        if not 0 <= value <= MAX_AT_STEP:
+            return _rejected(line, step, raw, None, f"at_step: must be in [0, {MAX_AT_STEP}], got {_short(value)}")
         step = value
-    bad = _check_finite(payload, "")
-    if bad:
-        return _rejected(line, step, raw, None, f"{bad}: must be a finite number")
     parsed, error = parse_input_object(payload)
     if error is not None:
         return _rejected(line, step, raw, payload, error)
     return TimedInput(line=line, at_step=step, raw=raw, payload=payload, parsed=parsed, error=None)
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, cut to 60 characters (the whole line is logged anyway)."""
+    text = repr(value)
+    return text if len(text) <= 60 else f"{text[:57]}..."
 
 
 def parse_lines(lines: Iterable[str]) -> list[TimedInput]:
@@ -132,28 +127,26 @@ def parse_lines(lines: Iterable[str]) -> list[TimedInput]:
 
 
 def read_inputs_file(path: str | Path) -> list[TimedInput]:
-    """Read a JSONL inputs file; bad lines come back rejected (``error`` set), a missing file is InputError."""
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"--inputs-file: {str(p)!r} does not exist") from None
-    except IsADirectoryError:
-        raise InputError(f"--inputs-file: {str(p)!r} is a directory") from None
-    except OSError as exc:
-        raise InputError(f"--inputs-file: cannot read {str(p)!r} ({exc.strerror})") from None
-    lines: list[str] = []
-    bad: dict[int, str] = {}
-    for lineno, chunk in enumerate(data.split(b"\n"), start=1):
-        try:
-            lines.append(chunk.decode("utf-8"))
-        except UnicodeDecodeError as exc:
-            lines.append(chunk.decode("utf-8", errors="replace"))
-            bad[lineno] = f"line: not UTF-8 text (byte {exc.start})"
+    """Read a JSONL inputs file; bad lines come back rejected (``error`` set).
+
+    A missing, unreadable or oversized file (over :data:`MAX_INPUTS_FILE_BYTES` bytes or
+    :data:`MAX_INPUT_LINES` lines) is an InputError, raised before the mission starts.
+    """
+    data = read_bounded(path, MAX_INPUTS_FILE_BYTES, label="--inputs-file", what="inputs file")
+    chunks = data.split(b"\n")
+    if chunks and chunks[-1] == b"":
+        chunks.pop()
+    if len(chunks) > MAX_INPUT_LINES:
+        raise InputError(f"--inputs-file: {str(path)!r} has {len(chunks)} lines, over the limit of {MAX_INPUT_LINES}")
     out = []
-    for lineno, text in enumerate(lines, start=1):
-        if lineno in bad:
-            out.append(_rejected(lineno, 0, text.rstrip("\r"), None, bad[lineno]))
+    for lineno, chunk in enumerate(chunks, start=1):
+        if lineno == 1:
+            chunk = chunk.removeprefix(BOM.encode("utf-8"))
+        try:
+            text = chunk.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raw = chunk[:MAX_LINE_CHARS].decode("utf-8", errors="replace").rstrip("\r")
+            out.append(_rejected(lineno, 0, raw, None, f"line: not UTF-8 text (byte {exc.start})"))
             continue
         item = parse_line(text, line=lineno)
         if item is not None:
