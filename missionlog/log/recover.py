@@ -1,10 +1,12 @@
-"""Recover a crashed recording: every message of every complete chunk into a valid, indexed MCAP.
+"""Recover a crashed or damaged recording: every intact chunk into a valid, indexed MCAP.
 
 A recording killed mid-mission (SIGKILL, power loss) is a ``.part`` with the header, the
 metadata and the chunks flushed after each step, then perhaps a cut-off chunk. ``recover``
-scans it from the start, keeps each chunk that is whole and passes its CRC (skipping damaged
-ones whose length is intact), stops at the cut, and writes the kept records, chunk for chunk,
-with a summary and indexes. Recovering a finished recording reproduces it byte for byte.
+scans it from the start and keeps every chunk that is whole and passes its CRC. A damaged
+record is skipped, not the end of the scan: a chunk whose CRC fails is dropped, a metadata
+record that does not parse is dropped, and where the record framing itself is garbled the scan
+resynchronises on the next chunk that verifies. Every skip is reported (offset, size, why).
+Recovering a finished recording reproduces it byte for byte.
 """
 
 from __future__ import annotations
@@ -14,11 +16,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from missionlog.errors import InputError, RecordingError
+from missionlog.limits import MAX_RECORDING_BYTES
 from missionlog.log import _mcap
 from missionlog.log._mcap_write import Compression, McapWriter
 from missionlog.log.writer import LIBRARY
+from missionlog.safe_files import check_output_file, exclusive_temp, same_file
 
 _BY_NAME: dict[str, Compression] = {"zstd": "zstd", "lz4": "lz4", "": "none"}
+_KNOWN_OPS = frozenset(range(_mcap.OP_HEADER, _mcap.OP_DATA_END + 1))
+_MAX_CHUNK_BYTES = 1 << 31  # an uncompressed size above this is a garbled field, not a chunk
+
+
+@dataclass
+class Skipped:
+    """One damaged part of the input that recover left out."""
+
+    offset: int
+    length: int
+    what: str  # "chunk", "metadata", "records", "bytes"
+    reason: str
+
+    def line(self) -> str:
+        return f"skipped {self.what} at offset {self.offset} ({self.length} bytes): {self.reason}"
 
 
 @dataclass
@@ -32,32 +51,63 @@ class RecoverReport:
     bytes_discarded: int = 0  # trailing bytes after the last complete record
     input_finished: bool = False  # the input already had its summary (DataEnd reached)
     topic_counts: dict[str, int] = field(default_factory=dict)
+    skipped: list[Skipped] = field(default_factory=list)  # damaged records left out, in file order
+    orphan_messages: int = 0  # messages dropped because their channel's record was lost
 
     def summary_line(self) -> str:
         """One line for the CLI."""
         state = "a finished" if self.input_finished else "an unfinished"
+        extra = f", {len(self.skipped)} damaged parts skipped" if self.skipped else ""
+        if self.orphan_messages:
+            extra += f", {self.orphan_messages} messages without their channel dropped"
         return (
             f"recovered {self.messages} messages in {self.chunks} chunks from {state} recording"
-            f" ({self.damaged_chunks} damaged chunks dropped, {self.bytes_discarded} trailing bytes discarded)"
+            f" ({self.damaged_chunks} damaged chunks dropped, {self.bytes_discarded} trailing bytes discarded{extra})"
         )
+
+    def to_json(self) -> dict[str, object]:
+        out = dict(self.__dict__)
+        out["skipped"] = [s.__dict__ for s in self.skipped]
+        return out
 
 
 class _Copier:
-    """Re-emits schemas, channels and messages into an McapWriter, mapping ids."""
+    """Re-emits schemas, channels and messages into an McapWriter, mapping ids.
 
-    def __init__(self, writer: McapWriter, report: RecoverReport) -> None:
+    A message whose channel record was lost with a damaged chunk takes the channel from the
+    input's summary when that survived; otherwise it is dropped and counted.
+    """
+
+    def __init__(self, writer: McapWriter, report: RecoverReport, fallback: _mcap.Summary | None) -> None:
         self.writer = writer
         self.report = report
+        self.fallback = fallback
         self.schemas: dict[int, int] = {}
         self.channels: dict[int, int] = {}
         self.topics: dict[int, str] = {}
-        self.pending_schemas: dict[int, _mcap.SchemaRecord] = {}
+
+    def _from_summary(self, cid: int, channels: set[int], schemas: set[int], items: list[tuple[int, object]]) -> bool:
+        """Queue the summary's record of channel ``cid`` (and its schema); False when unknown."""
+        fb = self.fallback
+        ch = fb.channels.get(cid) if fb is not None else None
+        if ch is None:
+            return False
+        if ch.schema_id and ch.schema_id not in schemas:
+            schema = fb.schemas.get(ch.schema_id) if fb is not None else None
+            if schema is None:
+                return False
+            schemas.add(schema.id)
+            items.append((_mcap.OP_SCHEMA, schema))
+        channels.add(cid)
+        items.append((_mcap.OP_CHANNEL, ch))
+        return True
 
     def records(self, buf: bytes, pos: int, end: int) -> None:
         """Copy the records of ``buf[pos:end]``; checks them all before writing any."""
         items: list[tuple[int, object]] = []
         channels = set(self.channels)
         schemas = set(self.schemas)
+        lost: set[int] = set()
         for op, body, stop in _mcap.records(buf, pos, end):
             if op == _mcap.OP_SCHEMA:
                 rec = _mcap.parse_schema(buf, body, stop)
@@ -66,121 +116,202 @@ class _Copier:
             elif op == _mcap.OP_CHANNEL:
                 ch = _mcap.parse_channel(buf, body, stop)
                 if ch.schema_id and ch.schema_id not in schemas:
-                    raise _mcap.McapFormatError(f"channel {ch.topic} refers to unseen schema {ch.schema_id}")
+                    if not self._from_summary(ch.id, channels, schemas, items):
+                        lost.add(ch.id)
+                    continue
                 channels.add(ch.id)
                 items.append((op, ch))
             elif op == _mcap.OP_MESSAGE:
                 head = _mcap.parse_message_header(buf, body)
-                if head[0] not in channels:
-                    raise _mcap.McapFormatError(f"message on unseen channel {head[0]}")
+                if head[0] not in channels and (head[0] in lost or not self._from_summary(head[0], channels, schemas, items)):
+                    lost.add(head[0])
+                    self.report.orphan_messages += 1
+                    continue
                 items.append((op, (head, buf[body + _mcap.MESSAGE_HEADER_SIZE : stop])))
         for op, item in items:
-            if op == _mcap.OP_SCHEMA:
-                assert isinstance(item, _mcap.SchemaRecord)
-                if item.id not in self.schemas:
-                    self.schemas[item.id] = self.writer.register_schema(item.name, item.encoding, item.data)
-            elif op == _mcap.OP_CHANNEL:
-                assert isinstance(item, _mcap.ChannelRecord)
-                if item.id not in self.channels:
-                    self.channels[item.id] = self.writer.register_channel(
-                        item.topic, item.message_encoding, self.schemas.get(item.schema_id, 0), item.metadata
-                    )
-                    self.topics[item.id] = item.topic
-            else:
-                (cid, seq, log_time, publish_time), data = item  # type: ignore[misc]
-                self.writer.add_message(self.channels[cid], log_time, data, publish_time, seq)
-                self.report.messages += 1
-                topic = self.topics[cid]
-                self.report.topic_counts[topic] = self.report.topic_counts.get(topic, 0) + 1
+            self._emit(op, item)
+
+    def _emit(self, op: int, item: object) -> None:
+        if op == _mcap.OP_SCHEMA:
+            assert isinstance(item, _mcap.SchemaRecord)
+            if item.id not in self.schemas:
+                self.schemas[item.id] = self.writer.register_schema(item.name, item.encoding, item.data)
+        elif op == _mcap.OP_CHANNEL:
+            assert isinstance(item, _mcap.ChannelRecord)
+            if item.id not in self.channels:
+                self.channels[item.id] = self.writer.register_channel(
+                    item.topic, item.message_encoding, self.schemas.get(item.schema_id, 0), item.metadata
+                )
+                self.topics[item.id] = item.topic
+        else:
+            (cid, seq, log_time, publish_time), data = item  # type: ignore[misc]
+            self.writer.add_message(self.channels[cid], log_time, data, publish_time, seq)
+            self.report.messages += 1
+            topic = self.topics[cid]
+            self.report.topic_counts[topic] = self.report.topic_counts.get(topic, 0) + 1
 
 
-def _chunk_records(chunk: _mcap.ChunkRecord) -> bytes | None:
-    """The chunk's records when it is intact and well-formed, else None."""
+def _verified_chunk(buf: bytes, pos: int, end: int) -> tuple[_mcap.ChunkRecord, bytes] | None:
+    """The chunk record starting at ``pos`` with its records, when it is whole and verifies; else None."""
+    if pos + 9 > end or buf[pos] != _mcap.OP_CHUNK:
+        return None
+    _, length = _mcap.REC_HEADER.unpack_from(buf, pos)
+    stop = pos + 9 + length
+    if stop > end:
+        return None
     try:
+        chunk = _mcap.parse_chunk(buf, pos, pos + 9, stop)
+        if chunk.compression not in _BY_NAME or chunk.uncompressed_size > _MAX_CHUNK_BYTES:
+            return None
         data = _mcap.decompress_chunk(chunk)
         for _ in _mcap.records(data, 0, len(data)):
             pass
     except _mcap.McapFormatError:
         return None
-    return data
+    return chunk, data
+
+
+def _resync(buf: bytes, start: int, end: int) -> int | None:
+    """Offset of the next chunk at or after ``start`` that is whole and passes its CRC, or None."""
+    i = buf.find(b"\x06", start, end)
+    while i != -1:
+        if _verified_chunk(buf, i, end) is not None:
+            return i
+        i = buf.find(b"\x06", i + 1, end)
+    return None
+
+
+def _read_input(src: Path) -> bytes:
+    """The input's bytes (bounded by :data:`MAX_RECORDING_BYTES`); RecordingError when unreadable."""
+    try:
+        with open(src, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > MAX_RECORDING_BYTES:
+                raise RecordingError(f"{src}: {size} bytes, over the limit of {MAX_RECORDING_BYTES} for a recording")
+            head = fh.read(len(_mcap.MAGIC))
+            if head != _mcap.MAGIC:
+                raise RecordingError(f"{src}: not an MCAP file (does not start with the MCAP magic bytes); "
+                                     "nothing to recover")
+            buf = head + fh.read(MAX_RECORDING_BYTES + 1 - len(head))
+    except FileNotFoundError:
+        raise RecordingError(f"{src}: no such recording") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{src}: is a directory, not a recording") from None
+    except OSError as exc:
+        raise RecordingError(f"{src}: cannot read ({exc.strerror})") from None
+    if len(buf) > MAX_RECORDING_BYTES:
+        raise RecordingError(f"{src}: over the limit of {MAX_RECORDING_BYTES} bytes for a recording")
+    return buf
+
+
+class _Scanner:
+    """One pass over the input's records, copying what is intact (see the module docstring)."""
+
+    def __init__(self, buf: bytes, stream, profile: str, report: RecoverReport) -> None:  # noqa: ANN001
+        self.buf = buf
+        self.stream = stream
+        self.profile = profile
+        self.report = report
+        self.writer: McapWriter | None = None
+        self.copier: _Copier | None = None
+        self.metadata: list[tuple[str, dict[str, str]]] = []
+        self.compression: Compression | None = None
+        try:
+            self.fallback = _mcap.read_summary(buf)
+        except _mcap.McapFormatError:
+            self.fallback = None
+
+    def ensure_writer(self) -> _Copier:
+        if self.writer is None:
+            self.writer = McapWriter(self.stream, chunk_size=1 << 62, compression=self.compression or "zstd")
+            self.writer.start(profile=self.profile, library=LIBRARY)
+            for name, values in self.metadata:
+                self.writer.add_metadata(name, values)
+            self.copier = _Copier(self.writer, self.report, self.fallback)
+        assert self.copier is not None
+        return self.copier
+
+    def skip(self, offset: int, length: int, what: str, reason: str) -> None:
+        self.report.skipped.append(Skipped(offset, length, what, reason))
+
+    def run(self, pos: int) -> None:
+        """Scan from ``pos`` to DataEnd or the end of the bytes."""
+        buf, n = self.buf, len(self.buf)
+        while pos < n:
+            if pos + 9 > n:
+                break
+            op, length = _mcap.REC_HEADER.unpack_from(buf, pos)
+            stop = pos + 9 + length
+            if op not in _KNOWN_OPS or stop > n:
+                nxt = _resync(buf, pos + 1, n)
+                if nxt is None:
+                    break  # the cut (or garbage to the end): discarded
+                self.skip(pos, nxt - pos, "bytes", f"record framing garbled (opcode {op:#x})")
+                pos = nxt
+                continue
+            if op == _mcap.OP_DATA_END:
+                self.report.input_finished = True
+                self.report.bytes_discarded = 0
+                return
+            pos = self.record(op, pos, stop)
+        self.report.bytes_discarded = n - pos
+
+    def record(self, op: int, pos: int, stop: int) -> int:
+        """Handle the record at ``pos``; returns where the scan goes on."""
+        buf = self.buf
+        if op == _mcap.OP_CHUNK:
+            got = _verified_chunk(buf, pos, stop)
+            if got is None:
+                self.report.damaged_chunks += 1
+                nxt = _resync(buf, pos + 1, len(buf))
+                end = nxt if nxt is not None else len(buf)
+                self.skip(pos, min(stop, end) - pos, "chunk", "CRC mismatch or cannot decompress")
+                return stop if nxt is None or nxt >= stop else nxt
+            chunk, data = got
+            if self.compression is None:
+                self.compression = _BY_NAME.get(chunk.compression, "zstd")
+            self.ensure_writer().records(data, 0, len(data))
+            assert self.writer is not None
+            self.writer.flush()
+            self.report.chunks += 1
+        elif op == _mcap.OP_METADATA:
+            try:
+                item = _mcap.parse_metadata(buf, pos + 9, stop)
+            except _mcap.McapFormatError as exc:
+                self.skip(pos, stop - pos, "metadata", str(exc))
+                return stop
+            if self.writer is None:
+                self.metadata.append(item)
+            else:
+                self.writer.add_metadata(*item)
+        elif op in (_mcap.OP_SCHEMA, _mcap.OP_CHANNEL, _mcap.OP_MESSAGE):
+            try:
+                self.ensure_writer().records(buf, pos, stop)
+            except _mcap.McapFormatError as exc:
+                self.skip(pos, stop - pos, "records", str(exc))
+        return stop
 
 
 def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
-    """Write every message of every complete chunk of ``in_path`` to ``out_path`` (finished MCAP)."""
+    """Write every intact chunk of ``in_path`` to ``out_path`` (a finished MCAP); see the module docstring."""
     src, dst = Path(in_path), Path(out_path)
-    if src.resolve() == dst.resolve():
+    if src.resolve() == dst.resolve() or same_file(src, dst):
         raise InputError(f"-o: output {dst} must differ from the input")
-    try:
-        buf = src.read_bytes()
-    except FileNotFoundError:
-        raise RecordingError(f"{src}: no such recording") from None
-    except OSError as exc:
-        raise RecordingError(f"{src}: cannot read ({exc.strerror})") from None
+    check_output_file(dst, flag="-o", inputs=[("recording", src)])
+    buf = _read_input(src)
     try:
         profile, _library, pos = _mcap.parse_header(buf)
     except _mcap.McapFormatError as exc:
         raise RecordingError(f"{src}: not an MCAP file ({exc}); nothing to recover") from None
-
     report = RecoverReport(bytes_read=len(buf))
-    compression: Compression | None = None
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(dst.name + ".recovering")
-    try:
-        with open(tmp, "wb") as stream:
-            writer: McapWriter | None = None
-            copier: _Copier | None = None
-            metadata: list[tuple[str, dict[str, str]]] = []
-
-            def ensure_writer(comp: Compression) -> _Copier:
-                nonlocal writer, copier
-                if writer is None:
-                    writer = McapWriter(stream, chunk_size=1 << 62, compression=comp)
-                    writer.start(profile=profile, library=LIBRARY)
-                    for name, values in metadata:
-                        writer.add_metadata(name, values)
-                    copier = _Copier(writer, report)
-                assert copier is not None
-                return copier
-
-            good_end = pos
-            try:
-                for op, body, stop in _mcap.records(buf, pos, len(buf)):
-                    if op == _mcap.OP_CHUNK:
-                        chunk = _mcap.parse_chunk(buf, good_end, body, stop)
-                        data = _chunk_records(chunk)
-                        if data is None:
-                            report.damaged_chunks += 1
-                        else:
-                            if compression is None:
-                                compression = _BY_NAME.get(chunk.compression, "zstd")
-                            cp = ensure_writer(compression)
-                            cp.records(data, 0, len(data))
-                            assert writer is not None
-                            writer.flush()
-                            report.chunks += 1
-                    elif op == _mcap.OP_METADATA:
-                        item = _mcap.parse_metadata(buf, body, stop)
-                        if writer is None:
-                            metadata.append(item)
-                        else:
-                            writer.add_metadata(*item)
-                    elif op in (_mcap.OP_SCHEMA, _mcap.OP_CHANNEL, _mcap.OP_MESSAGE):
-                        ensure_writer(compression or "zstd").records(buf, good_end, stop)
-                    elif op == _mcap.OP_DATA_END:
-                        report.input_finished = True
-                        good_end = stop
-                        break
-                    good_end = stop
-            except _mcap.McapFormatError:
-                pass  # the cut: nothing after it is trusted
-            report.bytes_discarded = 0 if report.input_finished else len(buf) - good_end
-            ensure_writer(compression or "zstd")
-            assert writer is not None
-            writer.finish()
+    with exclusive_temp(dst, suffix=".recovering") as tmp:
+        fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0))
+        with os.fdopen(fd, "wb") as stream:
+            scan = _Scanner(buf, stream, profile, report)
+            scan.run(pos)
+            scan.ensure_writer()
+            assert scan.writer is not None
+            scan.writer.finish()
             stream.flush()
             os.fsync(stream.fileno())
-        os.replace(tmp, dst)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return report

@@ -16,9 +16,10 @@ from pathlib import Path
 from types import TracebackType
 from typing import Literal
 
-from missionlog.errors import InputError, RecordingError
+from missionlog.errors import InputError, OutputPathError, RecordingError
 from missionlog.log._mcap_write import McapWriter
 from missionlog.log.envelope import Envelope
+from missionlog.safe_files import create_exclusive
 from missionlog.schemas import MODELS, MissionStart, schema_bytes, schema_name, schema_version
 from missionlog.schemas.base import LogModel
 from missionlog.topics import MISSION_START, TOPIC_MODELS
@@ -97,6 +98,7 @@ class MissionWriter:
         compression: Literal["zstd", "lz4", "none"] = "zstd",
         fsync: bool = False,
         chunk_size: int = 64 * 1024 * 1024,
+        force: bool = False,
     ) -> None:
         if compression not in _COMPRESSION:
             raise InputError(f"compression: {compression!r} is not one of {list(_COMPRESSION)}")
@@ -104,6 +106,7 @@ class MissionWriter:
         self.part_path = part_path(self.path)
         self._compression: Literal["zstd", "lz4", "none"] = compression
         self._fsync = fsync
+        self._force = force  # discard a .part left by an earlier run (else refuse: recover it)
         self._chunk_size = chunk_size  # large: chunks close at flush_step, not mid-step
         self._stream = None
         self._writer: McapWriter | None = None
@@ -125,10 +128,19 @@ class MissionWriter:
             raise InputError(f"mission_start: expected MissionStart, got {type(mission_start).__name__}")
         try:
             self.part_path.parent.mkdir(parents=True, exist_ok=True)
-            # Unbuffered: the writer hands each step's bytes to the OS in one write.
-            self._stream = open(self.part_path, "wb", buffering=0)  # noqa: SIM115 - closed in finish/abort
+            if self._force and os.path.lexists(self.part_path) and not os.path.isdir(self.part_path):
+                os.unlink(self.part_path)  # the name only: a symlink's target is never touched
+            # A new file, never an existing one or a link (O_EXCL | O_NOFOLLOW): a .part left by
+            # a crash holds a mission only `recover` can save.
+            fd = create_exclusive(self.part_path)
+        except FileExistsError:
+            raise OutputPathError(
+                f"-o: {str(self.part_path)!r} exists (a crashed or interrupted recording); save it with "
+                f"`missionlog recover {self.part_path} -o OTHER.mcap`, or pass --force to discard it") from None
         except OSError as exc:
             raise RecordingError(f"{self.path}: cannot write ({exc.strerror})") from None
+        # Unbuffered: the writer hands each step's bytes to the OS in one write.
+        self._stream = os.fdopen(fd, "wb", buffering=0)  # noqa: SIM115 - closed in finish/abort
         self._writer = McapWriter(self._stream, compression=self._compression, chunk_size=self._chunk_size)
         self._writer.start(profile="", library=LIBRARY)
         self._writer.add_metadata(METADATA_NAME, mission_metadata(mission_start))
