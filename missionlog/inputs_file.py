@@ -83,7 +83,7 @@ def parse_line(text: str, *, line: int, at_step: int | None = None) -> TimedInpu
     kept = escape_undecodable(raw)  # bytes stdin could not decode become \udcXX text: always writable
     if kept is not raw:
         return _rejected(line, step, kept, None, "line: not UTF-8 text (holds an undecodable byte)")
-    obj, problem = parse_json(raw)
+    obj, problem = parse_json(raw, check_values=False)  # values: after at_step
     if problem is not None:
         return _rejected(line, step, raw, None, problem)
     if not isinstance(obj, dict):
@@ -100,9 +100,14 @@ def parse_line(text: str, *, line: int, at_step: int | None = None) -> TimedInpu
         value = payload.pop("at_step")
         if isinstance(value, bool) or not isinstance(value, int):
             return _rejected(line, step, raw, None, f"at_step: must be an integer >= 0, got {_short(value)}")
-        if not 0 <= value <= MAX_AT_STEP:
-            return _rejected(line, step, raw, None, f"at_step: must be in [0, {MAX_AT_STEP}], got {_short(value)}")
+        if value < 0:
+            return _rejected(line, step, raw, None, f"at_step: must be >= 0, got {_short(value)}")
+        if value > MAX_AT_STEP:
+            return _rejected(line, step, raw, None, f"at_step: must be <= {MAX_AT_STEP}, got {_short(value)}")
         step = value
+    bad = unwritable_at(payload)
+    if bad is not None:
+        return _rejected(line, step, raw, None, f"{bad[0]}: {bad[1]}")
     parsed, error = parse_input_object(payload)
     if error is not None:
         return _rejected(line, step, raw, payload, error)

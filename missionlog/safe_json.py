@@ -75,11 +75,13 @@ def _encodable(text: str) -> bool:
     return True
 
 
-def parse_json(text: str, *, where: str = "line", max_depth: int = MAX_JSON_DEPTH) -> tuple[Any, str | None]:
+def parse_json(text: str, *, where: str = "line", max_depth: int = MAX_JSON_DEPTH,
+               check_values: bool = True) -> tuple[Any, str | None]:
     """(value, None), or (None, "<field>: <problem>") for text that is not writable JSON.
 
-    Problems with the text itself start with ``where``; a bad value names its field path. A
-    leading byte-order mark is ignored (editors on Windows write one).
+    Problems with the text itself start with ``where``; a bad value names its field path
+    (``check_values=False`` leaves that to the caller, :func:`unwritable_at`). A leading
+    byte-order mark is ignored (editors on Windows write one).
     """
     if text.startswith(BOM):
         text = text[1:]
@@ -95,7 +97,7 @@ def parse_json(text: str, *, where: str = "line", max_depth: int = MAX_JSON_DEPT
             exc.lineno > 1) else f"{where}: not valid JSON ({exc.msg} at column {exc.colno})"
     except (RecursionError, ValueError) as exc:  # belt and braces: the depth check comes first
         return None, f"{where}: not valid JSON ({type(exc).__name__})"
-    bad = unwritable_at(value)
+    bad = unwritable_at(value) if check_values else None
     if bad is not None:
         return None, f"{bad[0]}: {bad[1]}"
     return value, None

@@ -9,6 +9,7 @@ stays cheap (see ``missionlog bench``: ``mcap_read_msgs_per_s``).
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,8 +17,10 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from missionlog.errors import RecordingError, one_line
+from missionlog.errors import CorruptRecordingError, RecordingError, one_line
+from missionlog.limits import MAX_RECORDING_BYTES
 from missionlog.log import _mcap
+from missionlog.log.integrity import IntegrityChecker
 from missionlog.log.envelope import Envelope
 from missionlog.log.upcast import UPCASTERS, UpcastRegistry
 from missionlog.log.writer import METADATA_NAME
@@ -30,16 +33,28 @@ _Decoder = Callable[[bytes, int], LogModel]
 
 
 def _load(path: str | Path) -> bytes:
-    """The whole file; RecordingError when missing or not MCAP."""
+    """The whole file; RecordingError when missing, not MCAP or over :data:`MAX_RECORDING_BYTES`.
+
+    The magic bytes are read first, so a device or a stranger's file is refused at once.
+    """
     p = Path(path)
     try:
-        buf = p.read_bytes()
+        with open(p, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > MAX_RECORDING_BYTES:
+                raise RecordingError(f"{p}: {size} bytes, over the limit of {MAX_RECORDING_BYTES} for a recording")
+            head = fh.read(len(_mcap.MAGIC))
+            if head != _mcap.MAGIC:
+                raise RecordingError(f"{p}: not an MCAP file (does not start with the MCAP magic bytes)")
+            buf = head + fh.read(MAX_RECORDING_BYTES + 1 - len(head))
     except FileNotFoundError:
         raise RecordingError(f"{p}: no such recording") from None
     except IsADirectoryError:
         raise RecordingError(f"{p}: is a directory, not a recording") from None
     except OSError as exc:
         raise RecordingError(f"{p}: cannot read ({exc.strerror})") from None
+    if len(buf) > MAX_RECORDING_BYTES:
+        raise RecordingError(f"{p}: over the limit of {MAX_RECORDING_BYTES} bytes for a recording")
     try:
         _mcap.parse_header(buf)
     except _mcap.McapFormatError as exc:
@@ -177,24 +192,50 @@ def iter_mission(
     end_ns: int | None = None,
     *,
     allow_incomplete: bool = False,
-    verify_crc: bool = False,
+    verify_crc: bool = True,
+    checked: bool = True,
     upcasters: UpcastRegistry = UPCASTERS,
 ) -> Iterator[Envelope]:
     """Yield every message of the recording (only ``topics`` if given, log time in
     [start_ns, end_ns)) as :class:`Envelope` in the total order, upcast to the current schemas.
 
     RecordingError for a missing, non-MCAP, non-missionlog or (unless ``allow_incomplete``)
-    unfinished file, or for a message that does not validate. ``verify_crc`` also checks each
-    chunk's CRC (off by default, as in the mcap readers; ``recover`` always checks).
+    unfinished file, or for a message that does not validate; CorruptRecordingError for a
+    chunk whose CRC fails (``verify_crc``) or that cannot be decompressed; IntegrityError for a
+    value out of range (``checked``: cells in the grid, steps strictly increasing, see
+    :mod:`missionlog.log.integrity`).
     """
     p = Path(path)
     buf = _load(p)
-    scan = _Scan(p, upcasters, frozenset(topics) if topics is not None else None, verify_crc=verify_crc)
+    wanted = frozenset(topics) if topics is not None else None
+    if checked and wanted is not None and MISSION_START not in wanted:
+        # the grid of /mission/start is needed to range-check cells; it is read, not yielded
+        gen = _iter_mission(p, buf, wanted | {MISSION_START}, start_ns, end_ns, allow_incomplete, verify_crc,
+                            upcasters)
+        return _checked(p, gen, drop_start=True)
+    gen = _iter_mission(p, buf, wanted, start_ns, end_ns, allow_incomplete, verify_crc, upcasters)
+    return _checked(p, gen) if checked else gen
+
+
+def _checked(path: Path, envs: Iterator[Envelope], *, drop_start: bool = False) -> Iterator[Envelope]:
+    """``envs`` through an :class:`IntegrityChecker` (``drop_start``: /mission/start is checked, not yielded)."""
+    check = IntegrityChecker(path).check
+    for env in envs:
+        check(env)
+        if drop_start and env.topic == MISSION_START:
+            continue
+        yield env
+
+
+def _iter_mission(p: Path, buf: bytes, wanted: frozenset[str] | None, start_ns: int | None, end_ns: int | None,
+                  allow_incomplete: bool, verify_crc: bool, upcasters: UpcastRegistry) -> Iterator[Envelope]:
+    """The unchecked messages of :func:`iter_mission`."""
+    scan = _Scan(p, upcasters, wanted, verify_crc=verify_crc)
     lo = start_ns if start_ns is not None else 0
     try:
         summary = _mcap.read_summary(buf)
     except _mcap.McapFormatError as exc:
-        raise RecordingError(f"{p}: corrupt MCAP summary ({exc})") from None
+        raise CorruptRecordingError(f"{p}: corrupt MCAP summary ({exc}); `missionlog recover` keeps the intact chunks") from None
     if summary is None:
         if not allow_incomplete:
             raise RecordingError(
@@ -225,7 +266,9 @@ def _iter_indexed(buf: bytes, scan: _Scan, summary: _mcap.Summary, lo: int, end_
                 raise _mcap.McapFormatError(f"chunk index points to offset {off}, which holds no chunk")
             yield from scan.chunk_messages(buf, _mcap.parse_chunk(buf, off, off + 9, stop), lo, end_ns)
     except _mcap.McapFormatError as exc:
-        raise RecordingError(f"{scan.path}: corrupt MCAP ({exc})") from None
+        raise CorruptRecordingError(
+            f"{scan.path}: corrupt MCAP ({exc}): the file is damaged, not a planner divergence; "
+            f"`missionlog recover {scan.path} -o OUT.mcap` keeps the intact chunks") from None
 
 
 def _require_missionlog(path: Path, schemas: Iterable[_mcap.SchemaRecord]) -> None:
@@ -335,7 +378,7 @@ def summarize(path: str | Path) -> RecordingInfo:
     try:
         summary = _mcap.read_summary(buf)
     except _mcap.McapFormatError as exc:
-        raise RecordingError(f"{p}: corrupt MCAP summary ({exc})") from None
+        raise CorruptRecordingError(f"{p}: corrupt MCAP summary ({exc}); `missionlog recover` keeps the intact chunks") from None
     counts: dict[str, int] = {}
     start: MissionStart | None = None
     outcome: MissionOutcome | None = None

@@ -118,8 +118,8 @@ def write_fixture(path: Path, *, planner: str = "pomcp", scenario_hash: str | No
                     revision=1, applies_from_step=3, input_indices=[0, 1, 2], feature_names=feats,
                     weights_mean=[2.0], weights_cov=[[0.1]], reward_mean=Grid2D.from_numpy(r1),
                     reward_var=Grid2D.from_numpy(var)), step=step)
-            for raw in (late_inputs or {}).get(step, []):
-                n_in = len(INPUTS) + sum(len(v) for k, v in (late_inputs or {}).items() if k < step)
+            for j, raw in enumerate((late_inputs or {}).get(step, [])):
+                n_in = len(INPUTS) + sum(len(v) for k, v in (late_inputs or {}).items() if k < step) + j
                 log.write(topics.OPERATOR_INPUT, OperatorInputMsg(
                     input_index=n_in, at_step=step, source="inputs-file", accepted=True, raw_input=raw), step=step)
             log.write(topics.PLANNER_STEP, PlannerStep(

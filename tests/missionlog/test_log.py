@@ -121,7 +121,8 @@ def test_log_time_rules(tmp_path: Path) -> None:
         with pytest.raises(InputError, match="^log_time_ns: give step or log_time_ns"):
             log.write(topics.TIMING, Timing(), step=9, log_time_ns=9_000_000_000)
         assert log.sequence == 9
-    got = [e.log_time_ns for e in iter_mission(tmp_path / "t.mcap")]
+    # step 0 and 3 written twice: fine for the writer's clock, an integrity failure for a mission
+    got = [e.log_time_ns for e in iter_mission(tmp_path / "t.mcap", checked=False)]
     assert all(b > a for a, b in zip(got, got[1:], strict=False))
 
 
@@ -280,8 +281,10 @@ def test_bad_files(tmp_path: Path) -> None:
     tampered.write_bytes(raw.replace(b'"plan_ms":1.5', b'"plan_ms":-1.'))
     with pytest.raises(RecordingError, match=r"corrupt MCAP \(chunk at offset \d+: CRC mismatch\)"):
         list(iter_mission(tampered, verify_crc=True))
+    with pytest.raises(RecordingError, match=r"corrupt MCAP \(chunk at offset \d+: CRC mismatch\)"):
+        list(iter_mission(tampered))  # the CRC is checked by default
     with pytest.raises(RecordingError, match=r"/timing message 1: (?s:.*)JSON"):  # without the CRC: bad JSON
-        list(iter_mission(tampered))
+        list(iter_mission(tampered, verify_crc=False))
     # a well-formed MCAP whose missionlog payload does not validate
     invalid = tmp_path / "invalid.mcap"
     with open(invalid, "wb") as f:
@@ -366,7 +369,7 @@ def test_log_times_follow_the_mission_clock(tmp_path: Path, plan: list[tuple[int
                 log.write(topics.PLANNER_STEP, step_msg(step), step=step)
                 expected.append(max(start_ns + round(step * step_seconds * 1e9), expected[-1] + 1))
             log.flush_step()
-    got = list(iter_mission(path))
+    got = list(iter_mission(path, checked=False))  # a step may repeat here: clock rules only
     assert [e.log_time_ns for e in got] == expected
     assert [e.sequence for e in got] == list(range(len(expected)))
 
