@@ -8,7 +8,6 @@ import sys
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.log.recover import recover
 
-
 _SHOWN = 20  # skipped parts listed in the text output
 
 

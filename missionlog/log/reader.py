@@ -20,8 +20,8 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from missionlog.errors import CorruptRecordingError, RecordingError, one_line
 from missionlog.limits import MAX_RECORDING_BYTES
 from missionlog.log import _mcap
-from missionlog.log.integrity import IntegrityChecker
 from missionlog.log.envelope import Envelope
+from missionlog.log.integrity import IntegrityChecker
 from missionlog.log.upcast import UPCASTERS, UpcastRegistry
 from missionlog.log.writer import METADATA_NAME
 from missionlog.schemas import MODELS, MissionOutcome, MissionStart, schema_version
