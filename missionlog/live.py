@@ -102,6 +102,8 @@ def stop_on_signals(flag: StopFlag, signals: tuple[int, ...] = (signal.SIGINT, s
     previous: dict[int, Any] = {}
 
     def handler(signum: int, _frame: Any) -> None:
+        if flag.is_set() and signum == signal.SIGINT:
+            raise KeyboardInterrupt  # a second Ctrl-C: stop now (the CLI exits 130, the .part is kept)
         flag.set(signal.Signals(signum).name)
 
     for sig in signals:

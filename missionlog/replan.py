@@ -143,7 +143,7 @@ def replan(source: str | Path, output: str | Path, *, planner: str | None = None
     if out.suffix != ".mcap":
         raise InputError(f"-o: {str(out)!r} must end in .mcap")
     rec = load_recording(src)
-    sc = scenario_of(rec.start, scenario)
+    sc = scenario_of(rec.start, scenario, recording=src)
     name = _check_planner(planner, rec)
     label, merged = new_settings_overrides(rec, preset, overrides)
     digest = file_sha256(src)

@@ -42,7 +42,8 @@ from missionlog.mission import (
     revision_views,
     step_views,
 )
-from missionlog.scenario import Scenario, load_scenario
+from missionlog.recording_scenario import scenario_for_recording
+from missionlog.scenario import Scenario
 from missionlog.schemas import (
     FoxgloveGrid,
     FusionMap,
@@ -181,15 +182,10 @@ def settings_of_source(start: MissionStart) -> PlannerSettings:
         raise RecordingError(f"settings.source_planner_config: missing or invalid ({exc})") from None
 
 
-def scenario_of(start: MissionStart, scenario: str | Path | None = None) -> Scenario:
-    """The recording's scenario (by its logged name unless given); RecordingError when its hash differs."""
-    sc = load_scenario(scenario if scenario is not None else start.scenario_name)
-    if sc.content_hash != start.scenario_hash:
-        raise RecordingError(
-            f"scenario_hash: recording made on {start.scenario_name} {start.scenario_hash[:12]}, "
-            f"but {sc.name} is {sc.content_hash[:12]} (pass --scenario with the recording's scenario)"
-        )
-    return sc
+def scenario_of(start: MissionStart, scenario: str | Path | None = None, *,
+                recording: str | Path | None = None) -> Scenario:
+    """The recording's scenario (see :func:`missionlog.recording_scenario.scenario_for_recording`)."""
+    return scenario_for_recording(start, scenario, recording=recording)
 
 
 # --------------------------------------------------------------------------------------------
@@ -357,7 +353,7 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     report = ReplayReport(path=Path(path))
     start = rec.start
     try:
-        sc = scenario_of(start, scenario)
+        sc = scenario_of(start, scenario, recording=path)
     except RecordingError as exc:
         report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
         return report

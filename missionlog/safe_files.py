@@ -82,6 +82,33 @@ def check_output_file(path: PathLike, *, flag: str, inputs: Iterable[tuple[str, 
     return p
 
 
+def check_output_folder(path: PathLike, *, flag: str, must_be_empty: bool = False,
+                        inputs: Iterable[tuple[str, PathLike | None]] = ()) -> Path:
+    """Check that ``path`` is (or can be created as) a writable folder, and is none of ``inputs``."""
+    text = os.fspath(path)
+    shown = repr(text)
+    if not text or "\x00" in text:
+        raise OutputPathError(f"{flag}: {shown} is not a usable folder name")
+    p = Path(text)
+    for label, other in inputs:
+        if other is not None and same_file(p, other):
+            raise OutputPathError(f"{flag}: {shown} is the input {label}; refusing to write into an input")
+    if os.path.lexists(p):
+        if not os.path.isdir(p):
+            raise OutputPathError(f"{flag}: {shown} exists and is not a folder")
+        if must_be_empty and any(p.iterdir()):
+            raise OutputPathError(f"{flag}: {shown} exists and is not an empty folder")
+        _probe_writable(p, flag, shown)
+        return p
+    if len(os.fsencode(p.name)) > NAME_MAX:
+        raise OutputPathError(f"{flag}: folder name is longer than {NAME_MAX} bytes")
+    folder = _nearest_folder(p)
+    if not os.path.isdir(folder):
+        raise OutputPathError(f"{flag}: {str(folder)!r} is not a folder, so {shown} cannot be created")
+    _probe_writable(folder, flag, shown)
+    return p
+
+
 def check_outputs(outputs: Sequence[tuple[str, PathLike | None]], inputs: Sequence[tuple[str, PathLike | None]]) -> None:
     """:func:`check_output_file` for each (flag, path) given, and no two outputs the same file."""
     given = [(flag, Path(os.fspath(p))) for flag, p in outputs if p is not None]

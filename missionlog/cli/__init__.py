@@ -9,11 +9,29 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import re
 import sys
 from collections.abc import Sequence
 
 from missionlog import __version__
-from missionlog.errors import BAD_INPUT_ERRORS, one_line
+from missionlog.errors import BAD_INPUT_ERRORS, one_line, printable
+
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a tool killed by the pipe's reader going away
+EXIT_INTERRUPTED = 130  # 128 + SIGINT
+_PATH_ERRORS = (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError, FileExistsError)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse that takes ``-105.36,39.92,...`` as a value, not as an unknown flag.
+
+    argparse treats an argument as an option when it starts with ``-``, unless it looks like a
+    negative number: its own test misses comma lists. No missionlog flag starts with a digit.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003 - argparse's signature
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
 
 # Verb modules, in the order `missionlog --help` lists them.
 VERB_MODULES: tuple[str, ...] = (
@@ -35,7 +53,7 @@ VERB_MODULES: tuple[str, ...] = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every verb registered."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="missionlog",
         description="Human-centered UAS target search: fuse operator inputs, plan, record, replay, export.",
     )
@@ -53,20 +71,71 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``missionlog`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+    """Entry point of the ``missionlog`` console script.
+
+    Exit codes: 0 done, 1 the verb's own "no" (replay diverges, nothing recovered, an OS error
+    while working), 2 bad input (one line naming the field), 130 interrupted, 141 stdout closed.
+    """
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        code = _run(args)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        return _broken_pipe()
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run the verb; every failure becomes one printable line on stderr and an exit code."""
+    verb = args.verb
     try:
         return int(args.func(args) or 0)
     except BAD_INPUT_ERRORS as exc:
-        print(f"missionlog {args.verb}: error: {one_line(exc)}", file=sys.stderr)
+        _say(f"missionlog {verb}: error: {one_line(exc)}")
         return 2
     except KeyboardInterrupt:
-        print(f"missionlog {args.verb}: interrupted", file=sys.stderr)
-        return 130
+        _say(f"missionlog {verb}: interrupted")
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        raise
+    except RecursionError:
+        _say(f"missionlog {verb}: error: input nested too deep")
+        return 2
+    except MemoryError:
+        _say(f"missionlog {verb}: error: out of memory (see the size limits in docs/reliability.md)")
+        return 1
+    except OSError as exc:  # a path the user gave (exit 2), or the system failing mid-work (exit 1)
+        where = f" {printable(repr(os.fsdecode(exc.filename)))}:" if exc.filename is not None else ""
+        _say(f"missionlog {verb}: error:{where} {exc.strerror or printable(str(exc))}")
+        return 2 if isinstance(exc, _PATH_ERRORS) else 1
+    except Exception as exc:  # the last line of defence: one line, never a traceback
+        if os.environ.get("MISSIONLOG_DEBUG"):
+            raise
+        _say(f"missionlog {verb}: internal error: {type(exc).__name__}: {one_line(exc)} "
+             "(please report it; MISSIONLOG_DEBUG=1 shows the traceback)")
+        return 1
+
+
+def _say(line: str) -> None:
+    """One line on stderr (already printable); a closed stderr is not an error of its own."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def _broken_pipe() -> int:
+    """stdout's reader went away (``| head``): stop quietly; the interpreter must not flush into it again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
-from pathlib import Path
 
 from missionlog.cli._common import add_scenario_arg
 from missionlog.errors import InputError
+from missionlog.safe_files import check_output_folder
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,7 +38,7 @@ def _verb(*argv: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    out = Path(args.out)
+    out = check_output_folder(args.out, flag="--out")
     out.mkdir(parents=True, exist_ok=True)
     scen = ["--scenario", args.scenario]
     from missionlog.scenario import load_scenario

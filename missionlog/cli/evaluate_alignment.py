@@ -16,6 +16,7 @@ from fusion.synthetic import (
 from missionlog.alignment import evaluate_scores_file
 from missionlog.cli._common import add_json_arg, add_scenario_arg, print_json, write_atomic
 from missionlog.errors import InputError
+from missionlog.safe_files import check_output_folder
 from missionlog.scenario import load_scenario
 
 _COLUMNS = ("error", "pos_mcndcg", "neg_mcndcg")
@@ -53,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--rescuers: must be >= 1, got {args.rescuers}")
     if args.samples < 1:
         raise InputError(f"--samples: must be >= 1, got {args.samples}")
+    if args.save_inputs:
+        check_output_folder(args.save_inputs, flag="--save-inputs")
     scen = load_scenario(args.scenario)
     cfg = SyntheticConfig(samples=args.samples)
     if args.scores:

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from missionlog.cli._common import add_json_arg, print_json
+from missionlog.safe_files import check_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,6 +29,9 @@ def run(args: argparse.Namespace) -> int:
     """Export the .rrd (and PNG), print a short summary; exit code."""
     from missionlog.export.rerun_export import export_rrd
     from missionlog.figures.trajectory import plot_trajectory
+
+    check_outputs([("-o", args.output), ("--png", args.png)],
+                  inputs=[("recording", args.recording), ("--compare", args.compare)])
 
     summary = export_rrd(args.recording, args.output, compare=args.compare, scenario=args.scenario,
                          allow_incomplete=args.allow_incomplete)

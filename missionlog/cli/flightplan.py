@@ -8,6 +8,7 @@ from pathlib import Path
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.errors import InputError
 from missionlog.export.flightplan import FORMATS
+from missionlog.safe_files import check_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Write the flight plan, print a short summary; exit code."""
     from missionlog.export.flightplan import write_flightplan
+
+    check_outputs([("-o", args.output)], inputs=[("recording", args.recording)])
 
     fmt = args.format or Path(args.output).suffix.lstrip(".").lower()
     if fmt not in FORMATS:

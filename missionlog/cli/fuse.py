@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +12,9 @@ from fusion import fuse, load_rescuer_inputs, parse_input
 from fusion.fuse import FusionResult
 from missionlog.cli._common import add_json_arg, add_scenario_arg, print_json, write_atomic
 from missionlog.errors import InputError
+from missionlog.limits import MAX_FUSE_INPUTS_BYTES, read_bounded
+from missionlog.safe_files import check_outputs
+from missionlog.safe_json import parse_json
 from missionlog.scenario import load_scenario
 
 
@@ -36,16 +38,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def read_inputs_file(path: str | Path) -> list[Any]:
-    """Operator inputs from a JSON file: a rescuer-K.json object, or a list of inputs with 'kind'."""
+    """Operator inputs from a JSON file: a rescuer-K.json object, or a list of inputs with 'kind'.
+
+    Bounded (:data:`MAX_FUSE_INPUTS_BYTES`), a byte-order mark ignored, nesting, lone surrogates
+    and non-finite numbers refused with the field named (:func:`missionlog.safe_json.parse_json`).
+    """
     path = Path(path)
+    raw = read_bounded(path, MAX_FUSE_INPUTS_BYTES, label="--inputs", what="fuse inputs file")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"--inputs: {str(path)!r}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"--inputs: {str(path)!r}: cannot read ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"--inputs: {str(path)!r}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"--inputs: {str(path)!r}: not UTF-8 text (byte {exc.start})") from None
+    data, problem = parse_json(text, where="file")
+    if problem is not None:
+        raise InputError(f"--inputs: {str(path)!r}: {problem}")
     if isinstance(data, list):
         return [parse_input(obj, path=f"inputs[{i}]") for i, obj in enumerate(data)]
     if isinstance(data, dict):
@@ -97,6 +103,7 @@ def _save_png(result: FusionResult, target: str, title: str, row_0_is: str) -> N
 
 def run(args: argparse.Namespace) -> int:
     """Load the scenario and inputs, fuse, print and write what was asked."""
+    check_outputs([("--png", args.png), ("--npz", args.npz)], inputs=[("--inputs", args.inputs)])
     scenario = load_scenario(args.scenario)
     if args.rescuer is not None:
         inputs = load_rescuer_inputs(scenario.load_rescuer(args.rescuer))

@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 import time
+from collections.abc import Iterator
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
-from missionlog.cli.simulate import add_planner_args, add_seed_arg, format_result
+from missionlog.cli.simulate import add_force_arg, add_planner_args, add_seed_arg, format_result
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput
+from missionlog.limits import MAX_LINE_CHARS, MAX_STEP_SECONDS
 from missionlog.live import run_live
 from missionlog.mission import make_spec
+from missionlog.safe_files import check_recording_output, part_of
 from missionlog.scenario import load_scenario
 
 
@@ -26,8 +31,51 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--features", choices=("all", "geographic"), default="all", help="fusion features")
     p.add_argument("--record-timing", action="store_true", help="also log wall-clock timings on /timing")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
+    add_force_arg(p)
     add_json_arg(p)
     p.set_defaults(func=run)
+
+
+EXIT_INTERRUPTED = 130
+
+
+def stdin_lines(fd: int | None = None, limit: int = MAX_LINE_CHARS) -> Iterator[str]:
+    """Lines of stdin's bytes, decoded one by one; nothing but EOF ends the feed.
+
+    A non-UTF-8 byte becomes a lone surrogate (``surrogateescape``), which the line parser
+    rejects with its reason; a line over ``limit`` bytes is cut there (and rejected as too long),
+    the rest of it skipped. Read with ``os.read`` on the descriptor: the reader thread then holds
+    no lock of ``sys.stdin``'s buffer, which at interpreter exit would abort the process.
+    """
+    src = sys.stdin.fileno() if fd is None else fd
+    buf = bytearray()
+    skipping = False
+    while True:
+        try:
+            block = os.read(src, 65536)
+        except OSError:
+            block = b""
+        if not block:
+            if buf and not skipping:
+                yield buf.decode("utf-8", "surrogateescape")
+            return
+        buf += block
+        while True:
+            nl = buf.find(b"\n")
+            if nl < 0:
+                if len(buf) > limit:
+                    if not skipping:
+                        yield bytes(buf[: limit + 1]).decode("utf-8", "surrogateescape")
+                    skipping = True
+                    buf.clear()
+                break
+            line = bytes(buf[: nl + 1])
+            del buf[: nl + 1]
+            if skipping:
+                skipping = False  # the end of an over-long line: already reported
+                continue
+            yield line[: limit + 1].decode("utf-8", "surrogateescape") if len(line) > limit + 1 else (
+                line.decode("utf-8", "surrogateescape"))
 
 
 def _report(*, index: int, item: TimedInput, accepted: bool, reason: str | None) -> None:
@@ -47,15 +95,21 @@ def run(args: argparse.Namespace) -> int:
         start = next(iter(scenario.starts))
     else:
         start = args.start
-    if not args.step_seconds > 0:
-        raise InputError(f"--step-seconds: must be > 0, got {args.step_seconds}")
+    if not (math.isfinite(args.step_seconds) and 0 < args.step_seconds <= MAX_STEP_SECONDS):
+        raise InputError(f"--step-seconds: must be in (0, {MAX_STEP_SECONDS:g}], got {args.step_seconds!r}")
     spec = make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,
                      preset=args.preset or "default", overrides=parse_set_args(args.set_items), seed=args.seed,
                      features=args.features, mode="live", step_seconds=args.step_seconds,
                      start_ns=time.time_ns(), record_timing=args.record_timing)
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
-    result = run_live(spec, args.output, on_input=_report)
+    check_recording_output(args.output, force=args.force)
+    try:
+        result = run_live(spec, args.output, stream=stdin_lines(), on_input=_report)
+    except KeyboardInterrupt:  # a second Ctrl-C: stop now, the steps flushed so far stay in the .part
+        print(f"missionlog live: interrupted twice; the recording is left unfinished in {part_of(args.output)}: "
+              f"save it with `missionlog recover {part_of(args.output)} -o OUT.mcap`", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
     if args.json:
         print_json(result.summary())
     else:

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 
 from missionlog.cli._common import add_json_arg, parse_set_args, print_json
-from missionlog.cli.simulate import add_planner_args
+from missionlog.cli.simulate import add_force_arg, add_planner_args
 from missionlog.replan import ReplanReport, replan
+from missionlog.safe_files import check_recording_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,6 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_planner_args(p)
     p.add_argument("--scenario", default=None, help="scenario name or folder (default: the recording's)")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
+    add_force_arg(p)
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -46,6 +48,7 @@ def format_report(report: ReplanReport) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_recording_output(args.output, force=args.force, inputs=[("recording", args.recording)])
     report = replan(args.recording, args.output, planner=args.planner, preset=args.preset,
                     overrides=parse_set_args(args.set_items), scenario=args.scenario)
     if args.json:

@@ -11,6 +11,7 @@ from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.live import StopFlag, stop_on_signals
 from missionlog.mission import MissionResult, TimedInputs, make_spec, record_mission
+from missionlog.safe_files import check_recording_output
 from missionlog.scenario import load_scenario
 from planner import POLICY_NAMES
 from planner.presets import preset_names
@@ -23,6 +24,12 @@ def add_planner_args(p: argparse.ArgumentParser, *, required: bool = False) -> N
     p.add_argument("--preset", default=None, help=f"planner settings preset: {', '.join(preset_names())} (default: default)")
     p.add_argument("--set", dest="set_items", action="append", metavar="KEY=VALUE",
                    help="override a planner setting, e.g. --set tree_queries=200 or --set pomcp.c=10 (repeatable)")
+
+
+def add_force_arg(p: argparse.ArgumentParser) -> None:
+    """``--force``: discard an ``OUT.mcap.part`` left by a crash (otherwise refused: recover it first)."""
+    p.add_argument("--force", action="store_true",
+                   help="discard an OUT.mcap.part left by a crashed run (default: refuse; save it with missionlog recover)")
 
 
 def add_seed_arg(p: argparse.ArgumentParser) -> None:
@@ -67,6 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record-timing", action="store_true",
                    help="also log wall-clock timings on /timing (the file is then not reproducible)")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
+    add_force_arg(p)
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -80,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     timed = read_inputs_file(args.inputs_file) if args.inputs_file else []
+    check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
     stop = StopFlag()
     with stop_on_signals(stop):  # Ctrl-C / SIGTERM: finish the step in flight, log "interrupted", close the file
         result = record_mission(spec, args.output, inputs=TimedInputs(timed, "inputs-file"), stop=stop,

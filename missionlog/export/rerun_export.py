@@ -42,6 +42,7 @@ from missionlog.errors import InputError, RecordingError
 from missionlog.export.blueprint import GEO, LOG, MAP, SERIES, TIMING, entity, mission_blueprint
 from missionlog.export.flightplan import area_outline_lonlat
 from missionlog.log import iter_mission, read_mission_start
+from missionlog.recording_scenario import scenario_for_recording
 from missionlog.scenario import Scenario, load_scenario
 from missionlog.schemas import (
     FusionMap,
@@ -96,6 +97,7 @@ class ExportContext:
     grid: Grid | None = None
     scenario: Scenario | None = None  # for the map layers; None when missing (layers skipped)
     scenario_checked: bool = False  # True once the scenario was resolved against /mission/start
+    recording: Path | None = None  # the recording exported (its attached scenario, when it has one)
     warnings: list[str] = field(default_factory=list)
     # reward model of the logged planner configuration (planner.config.SearchConfig fields)
     r_time: float = -1.0
@@ -263,10 +265,10 @@ def resolve_scenario(ctx: ExportContext, msg: MissionStart) -> Scenario | None:
     scen = ctx.scenario
     ctx.scenario = None
     if scen is None:
-        try:
-            scen = load_scenario(msg.scenario_name)
-        except InputError as exc:
-            ctx.warn(f"scenario: {msg.scenario_name!r} not found, map layers skipped ({exc})")
+        try:  # the one resolver: never a path written inside the recording
+            scen = scenario_for_recording(msg, None, recording=ctx.recording)
+        except (InputError, RecordingError) as exc:
+            ctx.warn(f"scenario: map layers skipped ({exc})")
             return None
     if scen.content_hash != msg.scenario_hash:
         ctx.warn(f"scenario: {scen.name!r} differs from the recorded one (content hash), map layers skipped")
@@ -623,7 +625,7 @@ def export_rrd(
         titles = [_title(s, p) for s, p in zip(starts, paths, strict=True)]
         if titles[0] == titles[1]:
             titles = labels
-    contexts = [ExportContext(root=root, scenario=scen) for root in roots]
+    contexts = [ExportContext(root=root, scenario=scen, recording=p) for root, p in zip(roots, paths, strict=True)]
     if compare is not None and starts[0].scenario_hash != starts[1].scenario_hash:
         contexts[1].warn(f"compare: {paths[0].name} ({starts[0].scenario_name}) and {paths[1].name} "
                          f"({starts[1].scenario_name}) are of different scenarios (content hash)")
