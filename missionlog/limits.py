@@ -31,8 +31,11 @@ MAX_JSON_DEPTH = 64
 MAX_RECORDING_BYTES = 4 * 1024 * 1024 * 1024
 """Bytes of a recording that is read whole (``info``, ``replay``, ``recover``, ``export``...)."""
 
-MAX_GRID_CELLS = 4_000_000
-"""Cells (rows x cols) of a scenario grid or of a recording's grid."""
+MAX_GRID_CELLS = 1_000_000
+"""Cells (rows x cols) of a scenario grid or of a recording's grid (``scenario build`` has the same)."""
+
+MAX_SCENARIO_JSON_CHARS = 64 * 1024 * 1024
+"""Characters of a scenario's ``grid.json`` or ``truth_model.json``."""
 
 MAX_GRID_SIDE = 100_000
 """Rows or columns of a grid."""

@@ -24,6 +24,7 @@ from pyproj import CRS
 
 from fusion.grid import Grid
 from missionlog.errors import InputError
+from missionlog.limits import MAX_SCENARIO_JSON_CHARS, check_grid_size
 
 EMBEDDED = "walker-ranch"
 #: How far (in cells, per axis) a cell's or start's lon/lat may lie from the cell grid.json defines.
@@ -170,7 +171,10 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 def _read_json(path: Path, label: str) -> dict:
     try:
         with path.open("r", encoding="utf-8-sig") as fh:
-            data = json.load(fh)
+            text = fh.read(MAX_SCENARIO_JSON_CHARS + 1)  # bounded: a device or a huge file is refused
+        if len(text) > MAX_SCENARIO_JSON_CHARS:
+            raise InputError(f"{label}: over the limit of {MAX_SCENARIO_JSON_CHARS} characters")
+        data = json.loads(text)
     except FileNotFoundError:
         raise InputError(f"{label}: file is missing") from None
     except json.JSONDecodeError as exc:
@@ -312,6 +316,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     root = resolve_scenario_path(name_or_path)
     spec = _validate(GridSpec, _read_json(root / "grid.json", "grid.json"), "grid.json")
     assert isinstance(spec, GridSpec)
+    check_grid_size(spec.rows, spec.cols, label="grid.json")  # before any (rows, cols) array is made
     grid = Grid(
         rows=spec.rows,
         cols=spec.cols,

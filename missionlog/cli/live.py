@@ -11,7 +11,7 @@ from collections.abc import Iterator
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
 from missionlog.cli.simulate import add_force_arg, add_planner_args, add_seed_arg, format_result
-from missionlog.errors import InputError
+from missionlog.errors import InputError, printable
 from missionlog.inputs_file import TimedInput
 from missionlog.limits import MAX_LINE_CHARS, MAX_STEP_SECONDS
 from missionlog.live import run_live
@@ -84,7 +84,7 @@ def _report(*, index: int, item: TimedInput, accepted: bool, reason: str | None)
         print(f"missionlog live: input {index} accepted at step {item.at_step} (applies from step {item.at_step + 1})",
               file=sys.stderr, flush=True)
     else:
-        print(f"missionlog live: input {index} (stdin line {item.line}) rejected: {reason}", file=sys.stderr, flush=True)
+        print(f"missionlog live: input {index} (stdin line {item.line}) rejected: {printable(reason or '')}", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:

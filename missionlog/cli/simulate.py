@@ -7,7 +7,7 @@ import sys
 from typing import Any
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
-from missionlog.errors import InputError
+from missionlog.errors import InputError, printable
 from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.live import StopFlag, stop_on_signals
 from missionlog.mission import MissionResult, TimedInputs, make_spec, record_mission
@@ -39,7 +39,7 @@ def add_seed_arg(p: argparse.ArgumentParser) -> None:
 def report_input(*, index: int, item: TimedInput, accepted: bool, reason: str | None) -> None:
     """Print a rejected input on stderr, one line (the mission goes on)."""
     if not accepted:
-        print(f"missionlog: input {index} (line {item.line}, step {item.at_step}) rejected: {reason}",
+        print(f"missionlog: input {index} (line {item.line}, step {item.at_step}) rejected: {printable(reason or '')}",
               file=sys.stderr)
 
 
