@@ -171,27 +171,30 @@ def test_size_limits_of_the_inputs_file(tmp_path: Path, monkeypatch: pytest.Monk
 def nasty_lines(seed: int, n: int) -> list[bytes]:
     """A seeded mix of every bad-line class plus a few good ones (bytes of an inputs file)."""
     rng = random.Random(seed)
-    good = ['{"at_step": %d, "kind": "priority", "name": "streams"}',
-            '{"at_step": %d, "kind": "waypoint", "row": 10, "col": 20, "visit": true}']
+    good = ['{"at_step": K, "kind": "priority", "name": "streams"}',
+            '{"at_step": K, "kind": "waypoint", "row": 10, "col": 20, "visit": true}']
+
+    def rand_name() -> str:
+        return "".join(chr(rng.randrange(0x20, 0x2FFF)) for _ in range(8)).replace('"', "").replace("\\", "")
+
     classes = [
-        lambda k: '{"at_step":%d,"kind":"priority","name":"\\ud800"}' % k,
-        lambda k: '{"at_step":%d,"kind":"sketch","name":"\\udfff\\u0007","vertices":[]}' % k,
-        lambda k: '{"at_step":%d,"kind":"priority","name":' % k + "[" * 300 + "1" + "]" * 300 + "}",
-        lambda k: "[" * 100_000,
-        lambda k: '{"at_step":%d,"kind":"waypoint","row":"12","col":3,"visit":true}' % k,
-        lambda k: '{"at_step":%d,"kind":"waypoint","row":true,"col":3,"visit":true}' % k,
-        lambda k: '{"at_step":%d,"kind":"waypoint","row":NaN,"col":3,"visit":true}' % k,
-        lambda k: '{"at_step":%d,"kind":"priority","name":"\x1b[2J\x1b[31mred"}' % k,
-        lambda k: '{"at_step":%d,"kind":"priority","name":"%s"}' % (k, "".join(chr(rng.randrange(0x20, 0x2FFF))
-                                                                             for _ in range(8)).replace('"', "")),
-        lambda k: '{"at_step": 1e400}',
-        lambda k: '{"at_step": %d%s}' % (k, "0" * 5000),
-        lambda k: "".join(rng.choice('{}[]":,0aé\\') for _ in range(rng.randrange(1, 40))),
+        lambda: '{"at_step":K,"kind":"priority","name":"\\ud800"}',
+        lambda: '{"at_step":K,"kind":"sketch","name":"\\udfff\\u0007","vertices":[]}',
+        lambda: '{"at_step":K,"kind":"priority","name":' + "[" * 300 + "1" + "]" * 300 + "}",
+        lambda: "[" * 100_000,
+        lambda: '{"at_step":K,"kind":"waypoint","row":"12","col":3,"visit":true}',
+        lambda: '{"at_step":K,"kind":"waypoint","row":true,"col":3,"visit":true}',
+        lambda: '{"at_step":K,"kind":"waypoint","row":NaN,"col":3,"visit":true}',
+        lambda: '{"at_step":K,"kind":"priority","name":"\x1b[2J\x1b[31mred"}',
+        lambda: '{"at_step":K,"kind":"priority","name":"' + rand_name() + '"}',
+        lambda: '{"at_step": 1e400}',
+        lambda: '{"at_step": K' + "0" * 5000 + "}",
+        lambda: "".join(rng.choice('{}[]":,0aé\\') for _ in range(rng.randrange(1, 40))),
     ]
     out = []
     for i in range(n):
-        k = rng.randrange(0, 12)
-        text = (rng.choice(good) % k) if i % 5 == 0 else rng.choice(classes)(k)
+        k = str(rng.randrange(1, 12))
+        text = (rng.choice(good) if i % 5 == 0 else rng.choice(classes)()).replace("K", k)
         data = text.encode("utf-8", "surrogatepass")
         if rng.random() < 0.1:  # a raw non-UTF-8 byte
             pos = rng.randrange(len(data) + 1)
