@@ -111,9 +111,7 @@ def check_output_folder(path: PathLike, *, flag: str, must_be_empty: bool = Fals
 
 def check_outputs(outputs: Sequence[tuple[str, PathLike | None]], inputs: Sequence[tuple[str, PathLike | None]]) -> None:
     """:func:`check_output_file` for each (flag, path) given, and no two outputs the same file."""
-    given = [(flag, Path(os.fspath(p))) for flag, p in outputs if p is not None]
-    for flag, p in given:
-        check_output_file(p, flag=flag, inputs=inputs)
+    given = [(flag, check_output_file(p, flag=flag, inputs=inputs)) for flag, p in outputs if p is not None]
     for i, (flag, p) in enumerate(given):
         for other_flag, q in given[:i]:
             if os.path.abspath(p) == os.path.abspath(q) or same_file(p, q):

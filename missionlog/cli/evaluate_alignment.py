@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--rescuers: must be >= 1, got {args.rescuers}")
     if args.samples < 1:
         raise InputError(f"--samples: must be >= 1, got {args.samples}")
-    if args.save_inputs:
+    if args.save_inputs is not None:
         check_output_folder(args.save_inputs, flag="--save-inputs")
     scen = load_scenario(args.scenario)
     cfg = SyntheticConfig(samples=args.samples)

@@ -297,7 +297,7 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
     src, dst = Path(in_path), Path(out_path)
     if src.resolve() == dst.resolve() or same_file(src, dst):
         raise InputError(f"-o: output {dst} must differ from the input")
-    check_output_file(dst, flag="-o", inputs=[("recording", src)])
+    check_output_file(out_path, flag="-o", inputs=[("recording", src)])
     buf = _read_input(src)
     try:
         profile, _library, pos = _mcap.parse_header(buf)
