@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from missionlog.errors import RecordingError, printable
+from missionlog.errors import InputError, RecordingError, printable
 from missionlog.scenario import Scenario, embedded_scenarios, load_scenario
 from missionlog.schemas import MissionStart
 
@@ -34,8 +34,8 @@ def scenario_for_recording(start: MissionStart, explicit: str | Path | None = No
                            recording: str | Path | None = None) -> Scenario:
     """The scenario to read ``recording`` with (see the module docstring); RecordingError otherwise.
 
-    InputError when ``explicit`` is not a scenario; RecordingError when the recording names a
-    scenario that is not embedded (and carries none), or when the content hash differs.
+    InputError when ``explicit`` is not a scenario, or when the recording names a scenario that
+    is not embedded (and carries none); RecordingError when the content hash differs.
     """
     if explicit is not None:
         sc = load_scenario(explicit)
@@ -43,8 +43,8 @@ def scenario_for_recording(start: MissionStart, explicit: str | Path | None = No
         found = attached_scenario(recording)
         if found is None:
             name = start.scenario_name
-            if name not in embedded_scenarios():
-                raise RecordingError(
+            if name not in embedded_scenarios():  # the user must say which: bad input, exit 2
+                raise InputError(
                     f"scenario_name: the recording names {printable(repr(name))}, which is not an embedded scenario "
                     f"({', '.join(embedded_scenarios())}); pass --scenario NAME|FOLDER "
                     "(a path written inside a recording is never followed)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from missionlog.cli._common import add_json_arg, print_json
+from missionlog.errors import CorruptRecordingError, IntegrityError, one_line
 from missionlog.replay import ReplayReport, replay
 
 
@@ -34,7 +35,16 @@ def format_report(report: ReplayReport) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    report = replay(args.recording, scenario=args.scenario, allow_incomplete=args.allow_incomplete)
+    """Exit 0 identical, 1 diverges, 2 bad input or a recording that cannot be trusted (damaged bytes,
+    a value out of range, a duplicated step): that is not a divergence of the planner."""
+    try:
+        report = replay(args.recording, scenario=args.scenario, allow_incomplete=args.allow_incomplete)
+    except (CorruptRecordingError, IntegrityError) as exc:
+        if args.json:
+            kind = "corrupt" if isinstance(exc, CorruptRecordingError) else "integrity"
+            print_json({"recording": str(args.recording), "identical": False,
+                        "integrity_failure": {"kind": kind, "message": one_line(exc)}})
+        raise
     if args.json:
         print_json(report.to_json())
     else:

@@ -299,11 +299,15 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
         raise InputError(f"-o: output {dst} must differ from the input")
     check_output_file(out_path, flag="-o", inputs=[("recording", src)])
     buf = _read_input(src)
+    report = RecoverReport(bytes_read=len(buf))
     try:
         profile, _library, pos = _mcap.parse_header(buf)
-    except _mcap.McapFormatError as exc:
-        raise RecordingError(f"{src}: not an MCAP file ({exc}); nothing to recover") from None
-    report = RecoverReport(bytes_read=len(buf))
+    except _mcap.McapFormatError as exc:  # a damaged header: the chunks after it may be whole
+        nxt = _resync(buf, len(_mcap.MAGIC), len(buf))
+        if nxt is None:
+            raise RecordingError(f"{src}: not an MCAP file ({exc}); nothing to recover") from None
+        profile, pos = "", nxt
+        report.skipped.append(Skipped(len(_mcap.MAGIC), nxt - len(_mcap.MAGIC), "header", str(exc)))
     with exclusive_temp(dst, suffix=".recovering") as tmp:
         fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0))
         with os.fdopen(fd, "wb") as stream:
