@@ -8,9 +8,11 @@ stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import re
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -84,9 +86,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         code = _run(args)
         sys.stdout.flush()
-        return code
     except BrokenPipeError:
-        return _broken_pipe()
+        code = _broken_pipe()
+    except KeyboardInterrupt:
+        code = EXIT_INTERRUPTED
+    if argv is None:  # the process's own entry point: only interpreter shutdown is left
+        _late_interrupt_exits(EXIT_INTERRUPTED)
+    return code
+
+
+def _late_interrupt_exits(code: int) -> None:
+    """A Ctrl-C from now on (interpreter shutdown) exits ``code``, not killed by SIGINT (-2).
+
+    The work is done and its output flushed; Python would otherwise re-raise the signal."""
+    def handler(_signum: int, _frame: object) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
+
+    with contextlib.suppress(ValueError):  # not the main thread
+        signal.signal(signal.SIGINT, handler)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -55,3 +55,19 @@ def assert_printable(text: str) -> None:
     for ch in text:
         code = ord(ch)
         assert ch in "\n\t" or not (code < 0x20 or 0x7F <= code < 0xA0 or 0xD800 <= code < 0xE000), repr(text)
+
+
+def check_writable(item) -> None:  # noqa: ANN001 - a TimedInput
+    """What a mission logs for ``item`` serialises and reads back equal; a reason is printable, field first."""
+    from missionlog.mission import raw_input_of
+    from missionlog.schemas import OperatorInputMsg
+
+    msg = OperatorInputMsg(input_index=0, at_step=item.at_step, source="inputs-file", accepted=item.accepted,
+                           rejection_reason=None if item.accepted else item.error, raw_input=raw_input_of(item))
+    data = msg.__pydantic_serializer__.to_json(msg)
+    assert OperatorInputMsg.model_validate_json(data) == msg
+    if item.error is not None:
+        assert_printable(item.error)
+        assert ":" in item.error  # "<field>: <problem>"
+    if item.parsed is not None:
+        item.parsed.model_dump_json()

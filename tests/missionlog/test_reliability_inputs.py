@@ -15,7 +15,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from _reliability import SMALL_MISSION, assert_one_line_error, assert_printable, run
+from _reliability import SMALL_MISSION, assert_one_line_error, assert_printable, check_writable, run
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,9 +23,7 @@ from missionlog.errors import InputError
 from missionlog.inputs_file import parse_line, read_inputs_file
 from missionlog.limits import MAX_JSON_DEPTH
 from missionlog.log import iter_mission
-from missionlog.mission import raw_input_of
 from missionlog.safe_json import nesting_depth, parse_json
-from missionlog.schemas import OperatorInputMsg
 from missionlog.topics import OPERATOR_INPUT
 
 # Characters a hostile or careless user can produce: any code point, lone surrogates, controls.
@@ -42,19 +40,6 @@ JSON_VALUE = st.recursive(JSON_LEAF, lambda kids: st.one_of(st.lists(kids, max_s
                                                             st.dictionaries(TEXT, kids, max_size=4)), max_leaves=30)
 KINDS = st.sampled_from(["priority", "sketch", "observation", "waypoint", "other"])
 FIELDS = st.sampled_from(["name", "row", "col", "lon", "lat", "visit", "vertices", "sketch", "label", "at_step"])
-
-
-def check_writable(item) -> None:  # noqa: ANN001 - a TimedInput
-    """What the mission logs for ``item`` serialises and reads back equal; the reason is printable."""
-    msg = OperatorInputMsg(input_index=0, at_step=item.at_step, source="inputs-file", accepted=item.accepted,
-                           rejection_reason=None if item.accepted else item.error, raw_input=raw_input_of(item))
-    data = msg.__pydantic_serializer__.to_json(msg)
-    assert OperatorInputMsg.model_validate_json(data) == msg
-    if item.error is not None:
-        assert_printable(item.error.replace("\n", " "))
-        assert ":" in item.error  # "<field>: <problem>"
-    if item.parsed is not None:
-        item.parsed.model_dump_json()
 
 
 @settings(max_examples=300, deadline=None)
