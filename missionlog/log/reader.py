@@ -116,6 +116,7 @@ class _Scan:
     verify_crc: bool = False
     topic_of: dict[int, str] = field(default_factory=dict)  # channel id -> topic
     chunks: int = 0  # chunks decoded so far
+    check: Callable[[Envelope], None] | None = None  # IntegrityChecker.check, called before each yield
 
     def decoder(self, channel_id: int) -> _Decoder | None:
         """The channel's decoder, or None when its topic is filtered out."""
@@ -152,6 +153,7 @@ class _Scan:
         msg_head = _mcap.MSG_HEADER.unpack_from
         hsize = _mcap.MESSAGE_HEADER_SIZE
         decoders = self.decoders
+        check = self.check
         topic_of = self.topic_of
         hi = end_ns if end_ns is not None else 1 << 64
         while pos < end:
@@ -171,7 +173,10 @@ class _Scan:
                     dec = self.decoder(channel_id)
                 if dec is None:
                     continue
-                yield Envelope(topic_of[channel_id], log_time, seq, dec(buf[body + hsize : pos], seq))
+                env = Envelope(topic_of[channel_id], log_time, seq, dec(buf[body + hsize : pos], seq))
+                if check is not None:
+                    check(env)
+                yield env
             elif op == _mcap.OP_SCHEMA:
                 rec = _mcap.parse_schema(buf, body, pos)
                 self.schemas[rec.id] = rec
@@ -211,26 +216,17 @@ def iter_mission(
     if checked and wanted is not None and MISSION_START not in wanted:
         # the grid of /mission/start is needed to range-check cells; it is read, not yielded
         gen = _iter_mission(p, buf, wanted | {MISSION_START}, start_ns, end_ns, allow_incomplete, verify_crc,
-                            upcasters)
-        return _checked(p, gen, drop_start=True)
-    gen = _iter_mission(p, buf, wanted, start_ns, end_ns, allow_incomplete, verify_crc, upcasters)
-    return _checked(p, gen) if checked else gen
-
-
-def _checked(path: Path, envs: Iterator[Envelope], *, drop_start: bool = False) -> Iterator[Envelope]:
-    """``envs`` through an :class:`IntegrityChecker` (``drop_start``: /mission/start is checked, not yielded)."""
-    check = IntegrityChecker(path).check
-    for env in envs:
-        check(env)
-        if drop_start and env.topic == MISSION_START:
-            continue
-        yield env
+                            upcasters, checked=True)
+        return (env for env in gen if env.topic != MISSION_START)
+    return _iter_mission(p, buf, wanted, start_ns, end_ns, allow_incomplete, verify_crc, upcasters, checked=checked)
 
 
 def _iter_mission(p: Path, buf: bytes, wanted: frozenset[str] | None, start_ns: int | None, end_ns: int | None,
-                  allow_incomplete: bool, verify_crc: bool, upcasters: UpcastRegistry) -> Iterator[Envelope]:
-    """The unchecked messages of :func:`iter_mission`."""
-    scan = _Scan(p, upcasters, wanted, verify_crc=verify_crc)
+                  allow_incomplete: bool, verify_crc: bool, upcasters: UpcastRegistry, *, checked: bool
+                  ) -> Iterator[Envelope]:
+    """The messages of :func:`iter_mission` (each through an :class:`IntegrityChecker` when ``checked``)."""
+    scan = _Scan(p, upcasters, wanted, verify_crc=verify_crc,
+                 check=IntegrityChecker(p).check if checked else None)
     lo = start_ns if start_ns is not None else 0
     try:
         summary = _mcap.read_summary(buf)
