@@ -22,6 +22,7 @@ from missionlog.cli._common import (
     print_json,
 )
 from missionlog.errors import InputError
+from missionlog.safe_files import check_outputs
 from missionlog.scenario import load_scenario
 from planner.evaluate import PLANNERS, RescuerCase, evaluate_search, settings_from
 from planner.presets import preset_names
@@ -94,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--max-steps: must be >= 1, got {args.max_steps}")
     if args.preset not in preset_names():
         raise InputError(f"--preset: unknown preset {args.preset!r}; use one of {preset_names()}")
+    check_outputs([("--png", args.png)], inputs=[])  # before an evaluation of minutes
     scen = load_scenario(args.scenario)
     if scen.truth is None:
         raise InputError(f"--scenario: scenario {scen.name!r} has no truth model to draw targets from")
