@@ -10,12 +10,13 @@ existing name or link. Every refusal is an :class:`OutputPathError`: exit 2, one
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
-from missionlog.errors import OutputPathError
+from missionlog.errors import InputError, OutputPathError
 
 PART_SUFFIX = ".part"
 NAME_MAX = 255  # bytes of one path component on Linux, macOS and Windows file systems
@@ -58,8 +59,9 @@ def _probe_writable(folder: Path, flag: str, shown: str) -> None:
 def check_output_file(path: PathLike, *, flag: str, inputs: Iterable[tuple[str, PathLike | None]] = ()) -> Path:
     """Check that ``path`` can be written as a file, and is none of ``inputs`` (label, path).
 
-    Refused: an empty name, a NUL byte, a name over 255 bytes, a folder there, a parent that is
-    a file, a folder that cannot be written, and any input (same inode). Returns the path.
+    Refused: an empty name, a NUL byte, a name over 255 bytes, a folder, a device, FIFO or
+    socket there, a parent that is a file, a folder that cannot be written, and any input (same
+    inode). Returns the path.
     """
     text = os.fspath(path)
     shown = repr(text)
@@ -72,6 +74,13 @@ def check_output_file(path: PathLike, *, flag: str, inputs: Iterable[tuple[str, 
         raise OutputPathError(f"{flag}: file name is longer than {NAME_MAX} bytes")
     if text.endswith(os.sep) or os.path.isdir(p):
         raise OutputPathError(f"{flag}: {shown} is a folder; give a file name")
+    try:
+        mode = os.lstat(p).st_mode
+    except OSError:
+        mode = None
+    if mode is not None and not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):
+        # the rename would replace the device node itself (as root, /dev/null or /dev/full)
+        raise OutputPathError(f"{flag}: {shown} is not a regular file (a device, FIFO or socket)")
     for label, other in inputs:
         if other is not None and same_file(p, other):
             raise OutputPathError(f"{flag}: {shown} is the input {label} ({str(other)!r}); refusing to overwrite an input")
@@ -107,6 +116,18 @@ def check_output_folder(path: PathLike, *, flag: str, must_be_empty: bool = Fals
         raise OutputPathError(f"{flag}: {str(folder)!r} is not a folder, so {shown} cannot be created")
     _probe_writable(folder, flag, shown)
     return p
+
+
+def check_input_file(path: PathLike | None, *, flag: str) -> None:
+    """InputError unless ``path`` (when given) is a regular file: a device or FIFO would be read forever."""
+    if path is None:
+        return
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return  # the reader names a missing file itself
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{flag}: {os.fspath(path)!r} is not a regular file")
 
 
 def check_outputs(outputs: Sequence[tuple[str, PathLike | None]], inputs: Sequence[tuple[str, PathLike | None]]) -> None:

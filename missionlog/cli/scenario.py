@@ -7,7 +7,7 @@ from pathlib import Path
 
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.errors import InputError
-from missionlog.safe_files import check_output_folder
+from missionlog.safe_files import check_input_file, check_output_folder
 from missionlog.scenario import embedded_scenarios, load_scenario
 from missionlog.scenario_build import build_scenario, make_spec
 
@@ -82,6 +82,9 @@ def run_build(args: argparse.Namespace) -> int:
     starts = {name: _floats(v, 2, f"--start {name}", "LON,LAT") for name, v in _pairs(args.start, "--start")}
     bbox = _floats(args.bbox, 4, "--bbox", "W,S,E,N")
     out = args.output.rstrip("/") or args.output
+    for name, file in layers.items():
+        check_input_file(file, flag=f"--layer {name}")
+    check_input_file(args.truth, flag="--truth")
     check_output_folder(out, flag="output", must_be_empty=True,
                         inputs=[(f"--layer {n}", f) for n, f in layers.items()] + [("--truth", args.truth)])
     spec = make_spec(

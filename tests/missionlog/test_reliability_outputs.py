@@ -18,8 +18,14 @@ from _reliability import SMALL_MISSION, assert_one_line_error, copy, make_small_
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from missionlog.errors import OutputPathError
-from missionlog.safe_files import check_output_file, create_exclusive, exclusive_temp, same_file
+from missionlog.errors import InputError, OutputPathError
+from missionlog.safe_files import (
+    check_input_file,
+    check_output_file,
+    create_exclusive,
+    exclusive_temp,
+    same_file,
+)
 
 
 @pytest.fixture(scope="module")
@@ -171,9 +177,9 @@ def bad_places(tmp: Path) -> dict[str, str]:
     (tmp / "file.txt").write_text("x")
     (tmp / "dir.mcap").mkdir()
     (tmp / "dir.png").mkdir()
-    ro = tmp / "ro"
-    ro.mkdir()
+    os.mkfifo(tmp / "fifo.out")
     return {
+        "a fifo": str(tmp / "fifo.out"),
         "under a file": str(tmp / "file.txt" / "out.x"),
         "a folder": str(tmp / "dir.mcap"),
         "a folder (png)": str(tmp / "dir.png"),
@@ -213,6 +219,19 @@ def test_bad_output_places_are_refused_before_the_work(tmp_path: Path, base: Pat
             assert_one_line_error(err)
             assert time.perf_counter() - t0 < 5, (verb, what)  # refused before the work, not after
     assert not (tmp_path / "ok.rrd").exists()
+
+
+def test_devices_and_fifos_are_neither_replaced_nor_read(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "f")
+    with pytest.raises(OutputPathError, match="is not a regular file"):
+        check_output_file(tmp_path / "f", flag="-o")
+    with pytest.raises(InputError, match="^--layer a: .* is not a regular file"):
+        check_input_file(tmp_path / "f", flag="--layer a")
+    with pytest.raises(OutputPathError, match="is not a regular file"):
+        check_output_file("/dev/null", flag="-o")  # checked only: a rename would replace the device node
+    code, _, err = run("scenario", "build", "--layer", f"a={tmp_path / 'f'}", "--bbox", "-105.36,39.92,-105.30,39.96",
+                       "-o", str(tmp_path / "area"))
+    assert code == 2 and "is not a regular file" in err
 
 
 def test_check_output_file_names_the_flag_and_the_input(tmp_path: Path) -> None:
