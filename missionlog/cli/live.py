@@ -15,7 +15,7 @@ from missionlog.errors import InputError, printable
 from missionlog.inputs_file import TimedInput
 from missionlog.limits import MAX_LINE_CHARS, MAX_STEP_SECONDS
 from missionlog.live import run_live
-from missionlog.mission import make_spec
+from missionlog.mission_spec import make_spec
 from missionlog.safe_files import check_recording_output, part_of
 from missionlog.scenario import load_scenario
 

@@ -16,37 +16,67 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="scenario name or folder (default: the one the recording names; its hash must match)")
     p.add_argument("--allow-incomplete", action="store_true",
                    help="also read an unfinished .part (prefer `missionlog recover` first)")
+    p.add_argument("--strict", action="store_true",
+                   help="also exit 1 when this version's planner does not make the recorded decisions "
+                        "(or cannot be compared: another planner version)")
     add_json_arg(p)
     p.set_defaults(func=run)
 
 
+def planner_line(report: ReplayReport) -> str:
+    """One line on reproducibility: reproduced, not reproduced (at which step), or changed since the recording."""
+    rep = report.planner_reproduced
+    if rep is True:
+        return f"  planner reproduced: every decision made again the same ({report.running_planner_version})"
+    if rep is False:
+        return (f"  planner NOT reproduced: {report.planner_steps_differing} of {report.planner_steps_compared} "
+                f"decisions differ, first at step {report.first_planner_difference_step} "
+                f"(same planner version {report.running_planner_version})")
+    if not report.integrity:
+        return "  planner not compared (integrity failed)"
+    return (f"  planner changed since the recording: recorded {report.recorded_planner_version}, running "
+            f"{report.running_planner_version}; {report.planner_steps_differing} of {report.planner_steps_compared} "
+            "decisions differ (not comparable)")
+
+
 def format_report(report: ReplayReport) -> str:
-    """Short human summary: identical or the first divergence, field by field."""
-    head = (f"{report.path}: replay identical: {report.steps} steps, {report.map_revisions} map revisions, "
-            f"{report.inputs} inputs")
-    if report.identical:
-        lines = [head]
+    """Short human summary: integrity holds or the first step where it fails, then the planner line."""
+    if report.integrity:
+        lines = [f"{report.path}: integrity holds: {report.steps} steps, {report.map_revisions} map revisions, "
+                 f"{report.inputs} inputs"]
         if report.truncated:
             lines.append("  (no /mission/outcome: a recovered or unfinished recording; the logged steps all match)")
-        return "\n".join(lines)
-    lines = [f"{report.path}: replay DIVERGES after {report.steps} matching steps:"]
-    lines += [f"  {d.line()}" for d in report.divergences]
+    else:
+        first = next(d for d in report.divergences if d.kind == "integrity")
+        where = f"step {first.step}" if first.step is not None else "the mission start or maps"
+        lines = [f"{report.path}: integrity FAILS at {where} (after {report.steps} matching steps):"]
+        lines += [f"  {d.line()}" for d in report.divergences if d.kind == "integrity"]
+    lines.append(planner_line(report))
+    lines += [f"  {d.line()}" for d in report.divergences if d.kind == "planner"]
     return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Exit 0 identical, 1 diverges, 2 bad input or a recording that cannot be trusted (damaged bytes,
-    a value out of range, a duplicated step): that is not a divergence of the planner."""
+    """Exit 0 when integrity holds (``--strict``: and the planner was reproduced), 1 when it fails, 2 bad input.
+
+    A recording whose bytes are damaged (a chunk's CRC fails) or whose values are out of range
+    (a cell outside the grid, a duplicated step) fails integrity as it is read: reported as
+    such, never as a planner divergence.
+    """
     try:
         report = replay(args.recording, scenario=args.scenario, allow_incomplete=args.allow_incomplete)
     except (CorruptRecordingError, IntegrityError) as exc:
+        kind = "corrupt" if isinstance(exc, CorruptRecordingError) else "integrity"
         if args.json:
-            kind = "corrupt" if isinstance(exc, CorruptRecordingError) else "integrity"
-            print_json({"recording": str(args.recording), "identical": False,
-                        "integrity_failure": {"kind": kind, "message": one_line(exc)}})
-        raise
+            print_json({"recording": str(args.recording), "identical": False, "integrity": False,
+                        "planner_reproduced": None, "integrity_failure": {"kind": kind, "message": one_line(exc)}})
+        else:
+            what = "the recording is damaged" if kind == "corrupt" else "a value read is out of range"
+            print(f"{args.recording}: integrity FAILS as read ({what}):\n  {one_line(exc)}\n"
+                  "  planner not compared (integrity failed)")
+        return 1
     if args.json:
         print_json(report.to_json())
     else:
         print(format_report(report))
-    return 0 if report.identical else 1
+    return report.exit_code(strict=args.strict)

@@ -153,7 +153,7 @@ def test_reading_verbs_on_damaged_recordings_exit_0_1_or_2(tmp_path: Path, layou
     if code == 2:
         assert_one_line_error(err)
     if verb == "replay" and code == 1:
-        assert "DIVERGES" in out  # a flip the CRC cannot see would be a divergence; it must not be a crash
+        assert "integrity FAILS" in out  # damaged bytes fail integrity; never a crash
     assert src.read_bytes() == bytes(bad)
 
 
@@ -167,10 +167,12 @@ def test_crc_failure_is_corruption_not_divergence(tmp_path: Path, layout) -> Non
     with pytest.raises(CorruptRecordingError, match="CRC mismatch|cannot decompress"):
         list(iter_mission(src))
     code, out, err = run("replay", str(src))
-    assert code == 2 and "DIVERGES" not in out
-    assert_one_line_error(err, "corrupt MCAP", "not a planner divergence", "missionlog recover")
+    assert code == 1 and "integrity FAILS as read (the recording is damaged)" in out and not err
+    assert "corrupt MCAP" in out and "not a planner divergence" in out and "missionlog recover" in out
+    assert "planner NOT reproduced" not in out
     code, out, _ = run("replay", str(src), "--json")
-    assert code == 2 and json.loads(out)["integrity_failure"]["kind"] == "corrupt"
+    got = json.loads(out)
+    assert code == 1 and got["integrity_failure"]["kind"] == "corrupt" and got["integrity"] is False
 
 
 def off_grid(topic: str, field: str, value: int) -> Callable[[Envelope], list[Envelope]]:
@@ -198,8 +200,12 @@ def test_values_outside_the_grid_are_integrity_failures(tmp_path: Path, base: Pa
                                          str(tmp_path / "o.kml")],
                 "replay": ["replay", str(src)],
                 "replan": ["replan", str(src), "--planner", "lawnmower", "-o", str(tmp_path / "o.mcap")]}[verb]
-        code, _, err = run(*argv)
-        assert code == 2, (verb, err)
+        code, out, err = run(*argv)
+        if verb == "replay":  # checking integrity is replay's job: its "no" is exit 1
+            assert code == 1 and "integrity FAILS as read" in out, (verb, out, err)
+            err = out.splitlines()[1].strip() + " (error)"
+        else:
+            assert code == 2, (verb, err)
         assert_one_line_error(err, "integrity:", topic, field.split("_")[0], "outside the 44 x 59 grid")
     assert not (tmp_path / "o.mcap.part").exists() and not (tmp_path / "o.rrd").exists()
 
@@ -214,8 +220,9 @@ def test_a_duplicated_step_is_an_integrity_failure(tmp_path: Path, base: Path) -
     with pytest.raises(IntegrityError, match=r"/planner/step step 7: step: step 7 appears twice"):
         list(iter_mission(src))
     code, out, err = run("replay", str(src), "--json")
-    assert code == 2 and json.loads(out)["integrity_failure"]["kind"] == "integrity"
-    assert_one_line_error(err, "/planner/step step 7", "appears twice")
+    got = json.loads(out)
+    assert code == 1 and got["integrity_failure"]["kind"] == "integrity"
+    assert "/planner/step step 7: step: step 7 appears twice" in got["integrity_failure"]["message"]
 
 
 def test_other_integrity_checks(tmp_path: Path, base: Path) -> None:
@@ -237,7 +244,9 @@ def test_other_integrity_checks(tmp_path: Path, base: Path) -> None:
         return [env]
 
     src = rewrite(base, tmp_path / "big.mcap", big_grid)
-    code, _, err = run("replay", str(src))
+    code, out, _ = run("replay", str(src))
+    assert code == 1 and "1000000 x 1000000 cells, over the limit" in out
+    code, _, err = run("flightplan", str(src), "--format", "kml", "-o", str(tmp_path / "o.kml"))
     assert code == 2
     assert_one_line_error(err, "1000000 x 1000000 cells, over the limit")
     assert not isinstance(SimTruth, type(None))
@@ -261,7 +270,7 @@ def test_a_recording_never_chooses_the_folder_read(tmp_path: Path, base: Path) -
         code, out, err = run("export", str(src), "-o", str(tmp_path / "n.rrd"))
         assert code == 0 and "map layers skipped" in err  # the export goes on without the layers
         code, out, err = run("replay", str(src), "--scenario", "walker-ranch")
-        assert code == 0 and "identical" in out, err
+        assert code == 0 and "integrity holds" in out, err
         (tmp_path / "named.mcap").unlink()
 
 
