@@ -78,9 +78,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     Exit codes: 0 done, 1 the verb's own "no" (replay diverges, nothing recovered, an OS error
     while working), 2 bad input (one line naming the field), 130 interrupted, 141 stdout closed.
     """
+    verb = None
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        verb = args.verb
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
@@ -92,7 +94,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = EXIT_INTERRUPTED
     if argv is None:  # the process's own entry point: only interpreter shutdown is left
         _late_interrupt_exits(EXIT_INTERRUPTED)
+        if verb == "live":
+            _exit_now(code)  # live's Ctrl-C twice: no shutdown window where SIGINT would kill (-2)
     return code
+
+
+def _exit_now(code: int) -> None:
+    """Flush and end the process with ``code``, skipping interpreter shutdown (the work is done,
+    the recording closed; the stdin reader thread is all that is left)."""
+    with contextlib.suppress(OSError, ValueError):
+        sys.stdout.flush()
+        sys.stderr.flush()
+    os._exit(code)
 
 
 def _late_interrupt_exits(code: int) -> None:
@@ -100,10 +113,7 @@ def _late_interrupt_exits(code: int) -> None:
 
     The work is done and its output flushed; Python would otherwise re-raise the signal."""
     def handler(_signum: int, _frame: object) -> None:
-        with contextlib.suppress(OSError, ValueError):
-            sys.stdout.flush()
-            sys.stderr.flush()
-        os._exit(code)
+        _exit_now(code)
 
     with contextlib.suppress(ValueError):  # not the main thread
         signal.signal(signal.SIGINT, handler)

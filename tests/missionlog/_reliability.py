@@ -59,7 +59,7 @@ def assert_printable(text: str) -> None:
 
 def check_writable(item) -> None:  # noqa: ANN001 - a TimedInput
     """What a mission logs for ``item`` serialises and reads back equal; a reason is printable, field first."""
-    from missionlog.mission import raw_input_of
+    from missionlog.map_revisions import raw_input_of
     from missionlog.schemas import OperatorInputMsg
 
     msg = OperatorInputMsg(input_index=0, at_step=item.at_step, source="inputs-file", accepted=item.accepted,
