@@ -151,24 +151,33 @@ class _Copier:
             self.report.topic_counts[topic] = self.report.topic_counts.get(topic, 0) + 1
 
 
-def _verified_chunk(buf: bytes, pos: int, end: int) -> tuple[_mcap.ChunkRecord, bytes] | None:
-    """The chunk record starting at ``pos`` with its records, when it is whole and verifies; else None."""
+def _verified_chunk(buf: bytes, pos: int, end: int, *, exact: bool = True
+                    ) -> tuple[_mcap.ChunkRecord, bytes, int] | None:
+    """(chunk, its records, where it ends) for a chunk starting at ``pos`` that is whole and verifies.
+
+    Where it ends is read from its own fields (its records are its last field): with
+    ``exact`` that must equal the record's length field, else the length field may be garbled
+    (a flipped length byte costs nothing when the chunk itself is intact).
+    """
     if pos + 9 > end or buf[pos] != _mcap.OP_CHUNK:
         return None
     _, length = _mcap.REC_HEADER.unpack_from(buf, pos)
     stop = pos + 9 + length
-    if stop > end:
+    if exact and stop > end:
         return None
     try:
-        chunk = _mcap.parse_chunk(buf, pos, pos + 9, stop)
+        chunk = _mcap.parse_chunk(buf, pos, pos + 9, stop if exact else end)
         if chunk.compression not in _BY_NAME or chunk.uncompressed_size > _MAX_CHUNK_BYTES:
+            return None
+        inner_end = pos + 9 + 28 + 4 + len(chunk.compression.encode()) + 8 + len(chunk.data)
+        if exact and inner_end != stop:
             return None
         data = _mcap.decompress_chunk(chunk)
         for _ in _mcap.records(data, 0, len(data)):
             pass
     except _mcap.McapFormatError:
         return None
-    return chunk, data
+    return chunk, data, inner_end
 
 
 def _resync(buf: bytes, start: int, end: int) -> int | None:
@@ -216,6 +225,7 @@ class _Scanner:
         self.copier: _Copier | None = None
         self.metadata: list[tuple[str, dict[str, str]]] = []
         self.compression: Compression | None = None
+        self.anchor = 0
         try:
             self.fallback = _mcap.read_summary(buf)
         except _mcap.McapFormatError:
@@ -237,16 +247,20 @@ class _Scanner:
     def run(self, pos: int) -> None:
         """Scan from ``pos`` to DataEnd or the end of the bytes."""
         buf, n = self.buf, len(self.buf)
+        self.anchor = pos  # end of the last verified chunk (or of the header): framing after it is unproven
         while pos < n:
             if pos + 9 > n:
                 break
             op, length = _mcap.REC_HEADER.unpack_from(buf, pos)
             stop = pos + 9 + length
             if op not in _KNOWN_OPS or stop > n:
-                nxt = _resync(buf, pos + 1, n)
+                # Garbled framing here, or a garbled length earlier made the scan land here:
+                # look again from the end of the last chunk that verified.
+                nxt = _resync(buf, self.anchor, n)
                 if nxt is None:
                     break  # the cut (or garbage to the end): discarded
-                self.skip(pos, nxt - pos, "bytes", f"record framing garbled (opcode {op:#x})")
+                start = pos if nxt > pos else self.anchor
+                self.skip(start, nxt - start, "bytes", f"record framing garbled (opcode {op:#x} at offset {pos})")
                 pos = nxt
                 continue
             if op == _mcap.OP_DATA_END:
@@ -260,14 +274,19 @@ class _Scanner:
         """Handle the record at ``pos``; returns where the scan goes on."""
         buf = self.buf
         if op == _mcap.OP_CHUNK:
-            got = _verified_chunk(buf, pos, stop)
+            got = _verified_chunk(buf, pos, stop) or _verified_chunk(buf, pos, len(buf), exact=False)
+            if got is not None and got[2] != stop:
+                self.skip(pos, 9, "chunk length", f"length field says {stop - pos - 9}, the chunk holds "
+                          f"{got[2] - pos - 9} (kept)")
+                stop = got[2]
             if got is None:
                 self.report.damaged_chunks += 1
-                nxt = _resync(buf, pos + 1, len(buf))
+                nxt = _resync(buf, max(pos + 1, self.anchor), len(buf))
                 end = nxt if nxt is not None else len(buf)
                 self.skip(pos, min(stop, end) - pos, "chunk", "CRC mismatch or cannot decompress")
                 return stop if nxt is None or nxt >= stop else nxt
-            chunk, data = got
+            chunk, data, _ = got
+            self.anchor = stop
             if self.compression is None:
                 self.compression = _BY_NAME.get(chunk.compression, "zstd")
             self.ensure_writer().records(data, 0, len(data))

@@ -9,6 +9,7 @@ are integrity failures naming topic, step and field; a recording never picks a f
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -32,6 +33,13 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_small_recording(tmp_path_factory.mktemp("base"))
 
 
+class Layout(tuple):
+    """(bytes, chunks, total) with a short repr (hypothesis prints its arguments)."""
+
+    def __repr__(self) -> str:
+        return f"Layout({len(self[0])} bytes, {len(self[1])} chunks, {self[2]} messages)"
+
+
 @pytest.fixture(scope="module")
 def layout(base: Path) -> tuple[bytes, list[tuple[int, int, int]], int]:
     """(bytes, [(chunk start, chunk end, messages in it)], message count), from the mcap library."""
@@ -47,7 +55,7 @@ def layout(base: Path) -> tuple[bytes, list[tuple[int, int, int]], int]:
                   for idx in summary.chunk_indexes]
         assert sum(n for _, _, n in chunks) == len(times)
         total = summary.statistics.message_count
-    return data, chunks, total
+    return Layout((data, chunks, total))
 
 
 def rewrite(src: Path, dst: Path, change: Callable[[Envelope], list[Envelope]]) -> Path:
@@ -81,7 +89,8 @@ def test_a_flipped_metadata_byte_loses_nothing(tmp_path: Path, base: Path, layou
     assert code == 0 and "skipped" in out, err
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=int(os.environ.get('RELIABILITY_EXAMPLES', 60)), deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(pos=st.integers(8, 10**9), bit=st.integers(0, 7))
 def test_recover_keeps_every_chunk_a_flip_did_not_touch(tmp_path: Path, layout, pos: int, bit: int) -> None:  # noqa: ANN001
     data, chunks, total = layout
