@@ -79,20 +79,30 @@ def test_run_live_in_process_fuses_inputs_as_they_come_and_stops_cleanly(tmp_pat
     out = tmp_path / "live.mcap"
     s = spec("lawnmower", steps=1000, mode="live", step_seconds=0.01)
 
+    judged = [threading.Event() for _ in range(3)]  # the three live lines, as the mission judges them
+
+    def on_input(*, index: int, item, accepted: bool, reason) -> None:  # noqa: ANN001
+        for k, text in enumerate((GOOD, "garbage", SKETCH)):
+            if getattr(item, "raw", None) == text:
+                judged[k].set()
+
     def operator() -> None:
+        # paced by the mission, not by the wall clock: a loaded machine may take long for step 0
         time.sleep(0.1)
         writer.write(GOOD + "\n")
         writer.flush()
+        judged[0].wait(60)
         time.sleep(0.1)
         writer.write("garbage\n" + SKETCH + "\n")
         writer.flush()
+        judged[2].wait(60)
         time.sleep(0.15)
         stop.set("test")
         writer.close()
 
     th = threading.Thread(target=operator)
     th.start()
-    result = run_live(s, out, stream=reader, stop=stop)
+    result = run_live(s, out, stream=reader, stop=stop, on_input=on_input)
     th.join()
     reader.close()
     assert result.reason == "interrupted" and 5 <= result.steps < 1000
