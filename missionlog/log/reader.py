@@ -117,6 +117,7 @@ class _Scan:
     topic_of: dict[int, str] = field(default_factory=dict)  # channel id -> topic
     chunks: int = 0  # chunks decoded so far
     check: Callable[[Envelope], None] | None = None  # IntegrityChecker.check, called before each yield
+    hidden: str | None = None  # a topic decoded and checked but not yielded (/mission/start, for the grid)
 
     def decoder(self, channel_id: int) -> _Decoder | None:
         """The channel's decoder, or None when its topic is filtered out."""
@@ -154,6 +155,7 @@ class _Scan:
         hsize = _mcap.MESSAGE_HEADER_SIZE
         decoders = self.decoders
         check = self.check
+        hidden = self.hidden
         topic_of = self.topic_of
         hi = end_ns if end_ns is not None else 1 << 64
         while pos < end:
@@ -176,6 +178,8 @@ class _Scan:
                 env = Envelope(topic_of[channel_id], log_time, seq, dec(buf[body + hsize : pos], seq))
                 if check is not None:
                     check(env)
+                    if env.topic == hidden:
+                        continue
                 yield env
             elif op == _mcap.OP_SCHEMA:
                 rec = _mcap.parse_schema(buf, body, pos)
@@ -215,18 +219,17 @@ def iter_mission(
     wanted = frozenset(topics) if topics is not None else None
     if checked and wanted is not None and MISSION_START not in wanted:
         # the grid of /mission/start is needed to range-check cells; it is read, not yielded
-        gen = _iter_mission(p, buf, wanted | {MISSION_START}, start_ns, end_ns, allow_incomplete, verify_crc,
-                            upcasters, checked=True)
-        return (env for env in gen if env.topic != MISSION_START)
+        return _iter_mission(p, buf, wanted | {MISSION_START}, start_ns, end_ns, allow_incomplete, verify_crc,
+                             upcasters, checked=True, hidden=MISSION_START)
     return _iter_mission(p, buf, wanted, start_ns, end_ns, allow_incomplete, verify_crc, upcasters, checked=checked)
 
 
 def _iter_mission(p: Path, buf: bytes, wanted: frozenset[str] | None, start_ns: int | None, end_ns: int | None,
-                  allow_incomplete: bool, verify_crc: bool, upcasters: UpcastRegistry, *, checked: bool
-                  ) -> Iterator[Envelope]:
+                  allow_incomplete: bool, verify_crc: bool, upcasters: UpcastRegistry, *, checked: bool,
+                  hidden: str | None = None) -> Iterator[Envelope]:
     """The messages of :func:`iter_mission` (each through an :class:`IntegrityChecker` when ``checked``)."""
     scan = _Scan(p, upcasters, wanted, verify_crc=verify_crc,
-                 check=IntegrityChecker(p).check if checked else None)
+                 check=IntegrityChecker(p).check if checked else None, hidden=hidden)
     lo = start_ns if start_ns is not None else 0
     try:
         summary = _mcap.read_summary(buf)
