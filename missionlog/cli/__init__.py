@@ -61,14 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"missionlog {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="<verb>")
-    for name in VERB_MODULES:
-        try:
-            module = importlib.import_module(f"missionlog.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"missionlog.cli.{name}":
-                continue  # verb not built in this checkout
-            raise
-        module.register(sub)
+    for name in VERB_MODULES:  # a verb whose module is missing is a broken install: never skipped
+        importlib.import_module(f"missionlog.cli.{name}").register(sub)
     return parser
 
 
@@ -80,7 +74,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     verb = None
     try:
-        parser = build_parser()
+        try:
+            parser = build_parser()
+        except ImportError as exc:
+            _say(f"missionlog: broken installation: {type(exc).__name__}: {exc}")
+            return 1
         args = parser.parse_args(argv)
         verb = args.verb
         if not getattr(args, "func", None):
@@ -127,6 +125,9 @@ def _run(args: argparse.Namespace) -> int:
     except BAD_INPUT_ERRORS as exc:
         _say(f"missionlog {verb}: error: {one_line(exc)}")
         return 2
+    except ImportError as exc:  # a module of this install is missing: loud, one line, never a silent skip
+        _say(f"missionlog {verb}: broken installation: {type(exc).__name__}: {printable(str(exc))}")
+        return 1
     except KeyboardInterrupt:
         _say(f"missionlog {verb}: interrupted")
         return EXIT_INTERRUPTED

@@ -8,13 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from fusion import fuse, load_rescuer_inputs, parse_input
+from fusion import fuse, load_rescuer_inputs
 from fusion.fuse import FusionResult
 from missionlog.cli._common import add_json_arg, add_scenario_arg, print_json, write_atomic
-from missionlog.errors import InputError
-from missionlog.limits import MAX_FUSE_INPUTS_BYTES, read_bounded
+from missionlog.files import read_operator_inputs
 from missionlog.safe_files import check_outputs
-from missionlog.safe_json import parse_json
 from missionlog.scenario import load_scenario
 
 
@@ -37,28 +35,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def read_inputs_file(path: str | Path) -> list[Any]:
-    """Operator inputs from a JSON file: a rescuer-K.json object, or a list of inputs with 'kind'.
-
-    Bounded (:data:`MAX_FUSE_INPUTS_BYTES`), a byte-order mark ignored, nesting, lone surrogates
-    and non-finite numbers refused with the field named (:func:`missionlog.safe_json.parse_json`).
-    """
-    path = Path(path)
-    raw = read_bounded(path, MAX_FUSE_INPUTS_BYTES, label="--inputs", what="fuse inputs file")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"--inputs: {str(path)!r}: not UTF-8 text (byte {exc.start})") from None
-    data, problem = parse_json(text, where="file")
-    if problem is not None:
-        raise InputError(f"--inputs: {str(path)!r}: {problem}")
-    if isinstance(data, list):
-        return [parse_input(obj, path=f"inputs[{i}]") for i, obj in enumerate(data)]
-    if isinstance(data, dict):
-        return load_rescuer_inputs(data)
-    raise InputError(f"--inputs: {str(path)!r}: must hold a JSON object (rescuer format) or a list of inputs")
-
-
 def _save_npz(result: FusionResult, target: str) -> None:
     def write(tmp: Path) -> None:
         with tmp.open("wb") as fh:
@@ -69,7 +45,7 @@ def _save_npz(result: FusionResult, target: str) -> None:
                 weights_cov=result.weights_cov,
                 reward_mean=result.reward_mean,
                 reward_var=result.reward_var,
-                features=result.features,
+                features=result.feature_stack,
                 prior_mean=result.prior_mean,
                 prior_var=result.prior_var,
                 visit_cells=result.visit_cells,
@@ -90,7 +66,7 @@ def _save_png(result: FusionResult, target: str, title: str, row_0_is: str) -> N
     fig = plot_reward_map(
         result.reward_mean,
         sketches=result.sketches,
-        reduced=result.sketch_polygons,
+        reduced=result.reduced_sketch_polygons,
         visit_cells=result.visit_cells,
         avoid_cells=result.avoid_cells,
         title=title,
@@ -109,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         inputs = load_rescuer_inputs(scenario.load_rescuer(args.rescuer))
         who = f"rescuer {args.rescuer}"
     else:
-        inputs = read_inputs_file(args.inputs)
+        inputs = read_operator_inputs(args.inputs)
         who = Path(args.inputs).name
     result = fuse(inputs, scenario.grid, scenario.layer_distances_m, features=args.features)
     if args.npz:
