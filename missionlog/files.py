@@ -8,7 +8,6 @@ rescuer-K.json object, or a JSON list of inputs each with a ``kind``).
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from collections.abc import Callable, Iterator
@@ -18,6 +17,8 @@ from typing import Any
 
 from fusion import load_rescuer_inputs, parse_input
 from missionlog.errors import InputError
+from missionlog.limits import MAX_FUSE_INPUTS_BYTES, read_bounded
+from missionlog.safe_json import parse_json
 
 
 @contextmanager
@@ -55,16 +56,19 @@ def read_operator_inputs(path: str | Path, field: str = "--inputs") -> list[Any]
     """Operator inputs from a JSON file: a rescuer-K.json object, or a list of inputs with 'kind'.
 
     Errors are InputErrors whose message starts with ``field`` (the flag or key that named the file).
+    Bounded (:data:`missionlog.limits.MAX_FUSE_INPUTS_BYTES`), a byte-order mark ignored; nesting,
+    lone surrogates and non-finite numbers are refused with the field named
+    (:func:`missionlog.safe_json.parse_json`).
     """
     path = Path(path)
+    raw = read_bounded(path, MAX_FUSE_INPUTS_BYTES, label=field, what="file of operator inputs")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{field}: {str(path)!r}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{field}: {str(path)!r}: cannot read ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{field}: {str(path)!r}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{field}: {str(path)!r}: not UTF-8 text (byte {exc.start})") from None
+    data, problem = parse_json(text, where="file")
+    if problem is not None:
+        raise InputError(f"{field}: {str(path)!r}: {problem}")
     if isinstance(data, list):
         return [parse_input(obj, path=f"inputs[{i}]") for i, obj in enumerate(data)]
     if isinstance(data, dict):

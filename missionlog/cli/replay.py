@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from missionlog.cli._common import add_json_arg, print_json
+from missionlog.errors import CorruptRecordingError, IntegrityError, one_line
 from missionlog.replay import ReplayReport, replay
 
 
@@ -56,7 +57,24 @@ def format_report(report: ReplayReport) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    report = replay(args.recording, scenario=args.scenario, allow_incomplete=args.allow_incomplete)
+    """Exit 0 when integrity holds (``--strict``: and the planner was reproduced), 1 when it fails, 2 bad input.
+
+    A recording whose bytes are damaged (a chunk's CRC fails) or whose values are out of range
+    (a cell outside the grid, a duplicated step) fails integrity as it is read: reported as
+    such, never as a planner divergence.
+    """
+    try:
+        report = replay(args.recording, scenario=args.scenario, allow_incomplete=args.allow_incomplete)
+    except (CorruptRecordingError, IntegrityError) as exc:
+        kind = "corrupt" if isinstance(exc, CorruptRecordingError) else "integrity"
+        if args.json:
+            print_json({"recording": str(args.recording), "identical": False, "integrity": False,
+                        "planner_reproduced": None, "integrity_failure": {"kind": kind, "message": one_line(exc)}})
+        else:
+            what = "the recording is damaged" if kind == "corrupt" else "a value read is out of range"
+            print(f"{args.recording}: integrity FAILS as read ({what}):\n  {one_line(exc)}\n"
+                  "  planner not compared (integrity failed)")
+        return 1
     if args.json:
         print_json(report.to_json())
     else:
