@@ -244,10 +244,11 @@ class _Scanner:
     def skip(self, offset: int, length: int, what: str, reason: str) -> None:
         self.report.skipped.append(Skipped(offset, length, what, reason))
 
-    def run(self, pos: int) -> None:
-        """Scan from ``pos`` to DataEnd or the end of the bytes."""
+    def run(self, pos: int, anchor: int | None = None) -> None:
+        """Scan from ``pos`` to DataEnd or the end of the bytes; a resync looks again from ``anchor``
+        (default ``pos``), the last offset whose framing is proven."""
         buf, n = self.buf, len(self.buf)
-        self.anchor = pos  # end of the last verified chunk (or of the header): framing after it is unproven
+        self.anchor = pos if anchor is None else min(anchor, pos)  # framing after it is unproven
         while pos < n:
             if pos + 9 > n:
                 break
@@ -331,7 +332,9 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
         fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0))
         with os.fdopen(fd, "wb") as stream:
             scan = _Scanner(buf, stream, profile, report)
-            scan.run(pos)
+            # The header's own length field is unproven too (a flipped bit there moves ``pos`` far
+            # into the file): a resync before the first verified chunk looks from the magic on.
+            scan.run(pos, anchor=len(_mcap.MAGIC))
             scan.ensure_writer()
             assert scan.writer is not None
             scan.writer.finish()
