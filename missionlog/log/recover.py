@@ -275,6 +275,7 @@ class _Scanner:
         """Handle the record at ``pos``; returns where the scan goes on."""
         buf = self.buf
         if op == _mcap.OP_CHUNK:
+            field_stop = stop  # where the record's length field says it ends
             got = _verified_chunk(buf, pos, stop) or _verified_chunk(buf, pos, len(buf), exact=False)
             if got is not None and got[2] != stop:
                 self.skip(pos, 9, "chunk length", f"length field says {stop - pos - 9}, the chunk holds "
@@ -287,7 +288,8 @@ class _Scanner:
                 self.skip(pos, min(stop, end) - pos, "chunk", "CRC mismatch or cannot decompress")
                 return stop if nxt is None or nxt >= stop else nxt
             chunk, data, _ = got
-            self.anchor = stop
+            # Either length may be the flipped one: a resync looks again from the nearer end.
+            self.anchor = min(stop, field_stop)
             if self.compression is None:
                 self.compression = _BY_NAME.get(chunk.compression, "zstd")
             self.ensure_writer().records(data, 0, len(data))
