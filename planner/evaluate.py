@@ -132,6 +132,7 @@ class EpisodeOutcome:
     reward_per_step: float  # discounted return / steps
     baseline_score_per_step: float  # discounted operator reward of new cells / steps
     wall_s: float  # wall time of the episode, seconds
+    end_reason: str = ""  # "found", "battery" or "max_steps" (planner.simulate.EndReason)
 
     def key(self, order: Mapping[str, int]) -> tuple[int, int, int, int]:
         """Sort key: rescuer, start name, run, planner order."""
@@ -236,6 +237,7 @@ class _Episodes:
             reward_per_step=float(res.reward_per_step),
             baseline_score_per_step=score / res.steps if res.steps else 0.0,
             wall_s=time.perf_counter() - t0,
+            end_reason=str(res.end_reason),
         )
 
 
@@ -299,21 +301,19 @@ class SearchEvaluation:
         return summarize(self)
 
 
-def evaluate_search(
+EpisodeId = tuple[int, str, int, str]  # (rescuer, start, run, planner)
+
+
+def prepare_episodes(
     cases: Sequence[RescuerCase],
     starts: Mapping[str, Cell],
     truth: np.ndarray,
     settings: EvaluationSettings,
-    *,
-    workers: int | None = None,
-    progress: bool = False,
-) -> SearchEvaluation:
-    """Run every (rescuer, start, run, planner) episode, in ``workers`` processes.
+) -> _Episodes:
+    """Validate the inputs and return the (picklable) episode runner; PlannerConfigError on bad input.
 
-    ``cases``: one RescuerCase per rescuer; ``starts``: name -> (row, col) launch cells;
-    ``truth``: (rows, cols) probabilities of the target's cell (sums to 1). ``workers``
-    defaults to ``os.cpu_count()``; 1 runs in this process. The result does not depend on
-    ``workers``. ``progress`` shows a tqdm bar on stderr.
+    Every planner's construction is tried once here, so a bad preset or override fails before
+    any episode runs, in this process.
     """
     if not isinstance(settings, EvaluationSettings):
         raise PlannerConfigError(f"settings: must be EvaluationSettings, got {type(settings).__name__}")
@@ -339,39 +339,92 @@ def evaluate_search(
     for name, (r, c) in starts.items():
         if not (0 <= r < shape[0] and 0 <= c < shape[1]):
             raise PlannerConfigError(f"starts.{name}: cell ({r}, {c}) is outside the grid")
-    n_workers = int(workers) if workers is not None else (os.cpu_count() or 1)
-    if n_workers < 1:
-        raise PlannerConfigError(f"workers: must be >= 1, got {workers}")
     episodes = _Episodes(by_rescuer, {k: (int(v[0]), int(v[1])) for k, v in starts.items()}, truth, settings)
-    # validate the preset and every planner's construction once, here, before any process starts
     first_r, first_s = next(iter(by_rescuer)), next(iter(starts))
     for planner in settings.planners:
         episodes.policy(first_r, first_s, planner)
-    # POMCP tasks first (the slow ones), so the pool's tail is short
+    return episodes
+
+
+def episode_ids(episodes: _Episodes) -> list[EpisodeId]:
+    """Every (rescuer, start, run, planner) of the table, POMCP first (the slow ones: short tail)."""
+    settings = episodes.settings
     order = {p: i for i, p in enumerate(settings.planners)}
     slow_first = sorted(settings.planners, key=lambda p: (p != "pomcp", order[p]))
-    tasks = [
+    return [
         (k, s, run, p)
         for p in slow_first
         for run in range(settings.runs_per_start)
-        for k in by_rescuer
-        for s in starts
+        for k in episodes.cases
+        for s in episodes.starts
     ]
-    t0 = time.perf_counter()
-    outcomes = list(_execute(episodes, tasks, n_workers, progress))
-    outcomes.sort(key=lambda o: o.key(order))
+
+
+def run_episodes(episodes: _Episodes, ids: Iterable[EpisodeId]) -> list[EpisodeOutcome]:
+    """Run the episodes ``ids`` in this process, in order: a pure function of the ids and settings."""
+    return [episodes.run(*task) for task in ids]
+
+
+def assemble_evaluation(
+    episodes: _Episodes, outcomes: Iterable[EpisodeOutcome], *, wall_s: float = 0.0, workers: int = 1
+) -> SearchEvaluation:
+    """The SearchEvaluation of ``outcomes`` in the canonical order, whatever order they arrived in.
+
+    Exactly the table's episodes are required (each once): PlannerConfigError otherwise.
+    """
+    settings = episodes.settings
+    order = {p: i for i, p in enumerate(settings.planners)}
+    by_id: dict[EpisodeId, EpisodeOutcome] = {}
+    for o in outcomes:
+        key = (o.rescuer, o.start, o.run, o.planner)
+        if key in by_id:
+            raise PlannerConfigError(f"outcomes: episode {key} given twice")
+        by_id[key] = o
+    wanted = set(episode_ids(episodes))
+    if set(by_id) != wanted:
+        missing = sorted(wanted - set(by_id), key=str)
+        extra = sorted(set(by_id) - wanted, key=str)
+        raise PlannerConfigError(f"outcomes: missing episodes {missing[:3]}, unexpected {extra[:3]}")
+    ordered = sorted(by_id.values(), key=lambda o: o.key(order))
     return SearchEvaluation(
         settings=settings,
-        rescuers=tuple(by_rescuer),
-        starts=tuple(starts),
-        outcomes=tuple(outcomes),
-        wall_s=time.perf_counter() - t0,
-        workers=n_workers,
+        rescuers=tuple(episodes.cases),
+        starts=tuple(episodes.starts),
+        outcomes=tuple(ordered),
+        wall_s=wall_s,
+        workers=workers,
     )
 
 
+def evaluate_search(
+    cases: Sequence[RescuerCase],
+    starts: Mapping[str, Cell],
+    truth: np.ndarray,
+    settings: EvaluationSettings,
+    *,
+    workers: int | None = None,
+    progress: bool = False,
+) -> SearchEvaluation:
+    """Run every (rescuer, start, run, planner) episode, in ``workers`` processes.
+
+    ``cases``: one RescuerCase per rescuer; ``starts``: name -> (row, col) launch cells;
+    ``truth``: (rows, cols) probabilities of the target's cell (sums to 1). ``workers``
+    defaults to ``os.cpu_count()``; 1 runs in this process. The result does not depend on
+    ``workers``. ``progress`` shows a tqdm bar on stderr. (Other engines, result stores and
+    sweeps: ``missionlog.evaluation``.)
+    """
+    n_workers = int(workers) if workers is not None else (os.cpu_count() or 1)
+    if n_workers < 1:
+        raise PlannerConfigError(f"workers: must be >= 1, got {workers}")
+    episodes = prepare_episodes(cases, starts, truth, settings)
+    tasks = episode_ids(episodes)
+    t0 = time.perf_counter()
+    outcomes = list(_execute(episodes, tasks, n_workers, progress))
+    return assemble_evaluation(episodes, outcomes, wall_s=time.perf_counter() - t0, workers=n_workers)
+
+
 def _execute(
-    episodes: _Episodes, tasks: list[tuple[int, str, int, str]], workers: int, progress: bool
+    episodes: _Episodes, tasks: list[EpisodeId], workers: int, progress: bool
 ) -> Iterable[EpisodeOutcome]:
     """Run ``tasks`` in this process (workers == 1) or a process pool, with a progress bar."""
     from tqdm import tqdm

@@ -1,18 +1,24 @@
 """``missionlog evaluate search``: the paper's Table II (POMCP vs the lawnmower, plus greedy).
 
 Fuses each rescuer's shipped inputs once (``fusion.fuse``), then runs ``planner.evaluate`` over
-rescuers x starts x runs with targets drawn from the scenario's truth model, in worker
-processes, and prints the table (or one JSON object with ``--json``; ``--png`` writes the
-figure). docs/search.md describes the protocol and the measured table.
+rescuers x starts x runs with targets drawn from the scenario's truth model, on an engine
+(``--engine local|ray``, ``missionlog.evaluation``), optionally resuming from and appending to a
+results file (``--results``) and over a sweep of settings (``--sweep``), and prints the table
+(or one JSON object with ``--json``; ``--png`` writes the figure). docs/search.md describes the
+protocol, the engines and the measured table.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import sys
 from typing import Any
 
 from fusion import fuse
 from fusion.inputs import load_rescuer_inputs
+from missionlog import __version__
 from missionlog.cli._common import (
     add_json_arg,
     add_scenario_arg,
@@ -21,9 +27,18 @@ from missionlog.cli._common import (
     parse_set_args,
     print_json,
 )
+from missionlog.engines import ENGINE_NAMES, open_engine
 from missionlog.errors import InputError
+from missionlog.evaluation import (
+    Combination,
+    EvaluationFailed,
+    SearchRun,
+    evaluate_combinations,
+    sweep_combinations,
+)
+from missionlog.results_store import ResultsStore
 from missionlog.scenario import load_scenario
-from planner.evaluate import PLANNERS, RescuerCase, evaluate_search, settings_from
+from planner.evaluate import PLANNERS, RescuerCase, settings_from
 from planner.presets import preset_names
 
 
@@ -53,8 +68,27 @@ def register(evaluate_subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-steps", type=int, default=None, help="episode step cap (default: the preset's)")
     p.add_argument("--png", default=None, metavar="FILE", help="write the Table II figure to FILE")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    _add_engine_args(p)
     add_json_arg(p)
     p.set_defaults(func=run)
+
+
+def _add_engine_args(p: argparse.ArgumentParser) -> None:
+    """Engines, results file, sweeps (docs/search.md, "More than one machine")."""
+    p.add_argument("--engine", choices=ENGINE_NAMES, default="local",
+                   help="local: worker processes on this machine (default); ray: Ray tasks "
+                   "(pip install 'missionlog[ray]')")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="Ray cluster to join (default: RAY_ADDRESS, else a new local Ray; 'auto': the "
+                   "cluster `ray start` made on this machine)")
+    p.add_argument("--max-retries", type=int, default=3,
+                   help="Ray: times a batch is retried when its worker dies (default 3)")
+    p.add_argument("--batch-size", type=int, default=None,
+                   help="episodes per task (default: about 4 batches per worker, at most 64)")
+    p.add_argument("--results", default=None, metavar="FILE.jsonl",
+                   help="append every finished episode to FILE; a rerun skips the episodes in it")
+    p.add_argument("--sweep", action="append", metavar="KEY=V1,V2,...",
+                   help="evaluate every combination of these values of a --set key (repeatable)")
 
 
 def _selection(args: argparse.Namespace, scen: Any) -> tuple[list[int], dict[str, tuple[int, int]], list[str]]:
@@ -82,8 +116,8 @@ def _selection(args: argparse.Namespace, scen: Any) -> tuple[list[int], dict[str
     return rescuers, {n: all_starts[n] for n in names}, planners
 
 
-def run(args: argparse.Namespace) -> int:
-    """Fuse, evaluate, print the table or JSON, write the PNG."""
+def _check_flags(args: argparse.Namespace) -> None:
+    """Numbers and presets (InputError naming the flag)."""
     if args.runs_per_start < 1:
         raise InputError(f"--runs-per-start: must be >= 1, got {args.runs_per_start}")
     if args.seed < 0:
@@ -92,8 +126,85 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--workers: must be >= 1, got {args.workers}")
     if args.max_steps is not None and args.max_steps < 1:
         raise InputError(f"--max-steps: must be >= 1, got {args.max_steps}")
+    if args.batch_size is not None and args.batch_size < 1:
+        raise InputError(f"--batch-size: must be >= 1, got {args.batch_size}")
     if args.preset not in preset_names():
         raise InputError(f"--preset: unknown preset {args.preset!r}; use one of {preset_names()}")
+    if args.ray_address and args.engine != "ray":
+        raise InputError("--ray-address: only with --engine ray")
+
+
+def parse_sweep_args(items: list[str] | None) -> list[tuple[str, list[Any]]]:
+    """``--sweep key=v1,v2`` pairs, in order; each value parsed as JSON when it can be (as ``--set``)."""
+    out: list[tuple[str, list[Any]]] = []
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise InputError(f"--sweep: {item!r} must be KEY=V1,V2,...")
+        values: list[Any] = []
+        for text in raw.split(","):
+            if not text.strip():
+                raise InputError(f"--sweep: {key}: empty value in {raw!r}")
+            try:
+                val: Any = json.loads(text)
+            except json.JSONDecodeError:
+                val = text.strip()
+            if isinstance(val, float) and not math.isfinite(val):
+                raise InputError(f"--sweep: {key}: values must be finite")
+            values.append(val)
+        if len({json.dumps(v, sort_keys=True) for v in values}) != len(values):
+            raise InputError(f"--sweep: {key}: a value is given twice")
+        out.append((key, values))
+    return out
+
+
+def _cases(args: argparse.Namespace, scen: Any, rescuers: list[int]) -> list[RescuerCase]:
+    """Each rescuer's fused map, visit cells and sketches."""
+    cases = []
+    for k in rescuers:
+        fused = fuse(load_rescuer_inputs(scen.load_rescuer(k)), scen.grid, scen.layer_distances_m,
+                     features=args.features)
+        cases.append(RescuerCase(
+            rescuer=k,
+            reward=fused.reward_mean,
+            visit_cells=fused.visit_cells,
+            sketch_polygons=tuple(fused.sketches.values()),
+        ))
+    return cases
+
+
+def results_settings(args: argparse.Namespace, scen: Any, base: Any, sweep_keys: list[str]) -> dict[str, Any]:
+    """What decides an episode's outcome: a results file written with other values is refused."""
+    return {
+        "scenario": scen.name, "scenario_hash": scen.content_hash, "features": args.features,
+        "preset": base.preset, "overrides": dict(base.overrides), "sweep_keys": sweep_keys,
+        "seed": base.seed, "lawnmower_sketch_mode": base.lawnmower_sketch_mode, "max_steps": base.max_steps,
+        "missionlog_version": __version__,
+    }
+
+
+def _evaluate(args: argparse.Namespace, scen: Any, cases: list[RescuerCase], starts: dict,
+              combos: list[Combination], results: dict[str, Any]) -> SearchRun:
+    """Open the results file and the engine, run, close both (also on failure)."""
+    store = ResultsStore.open(args.results, results) if args.results else None
+    try:
+        engine = open_engine(args.engine, workers=args.workers, ray_address=args.ray_address,
+                             max_retries=args.max_retries)
+        try:
+            return evaluate_combinations(cases, starts, scen.truth, combos, engine, store=store,
+                                         batch_size=args.batch_size, progress=not args.no_progress)
+        finally:
+            engine.close()
+    finally:
+        if store is not None:
+            store.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Fuse, evaluate on the engine, print the table(s) or JSON, write the PNG."""
+    _check_flags(args)
+    sweep = parse_sweep_args(args.sweep)
     scen = load_scenario(args.scenario)
     if scen.truth is None:
         raise InputError(f"--scenario: scenario {scen.name!r} has no truth model to draw targets from")
@@ -107,19 +218,25 @@ def run(args: argparse.Namespace) -> int:
         "lawnmower_sketch_mode": args.lawnmower_sketches,
         "max_steps": args.max_steps,
     })
-    cases = []
-    for k in rescuers:
-        fused = fuse(load_rescuer_inputs(scen.load_rescuer(k)), scen.grid, scen.layer_distances_m,
-                     features=args.features)
-        cases.append(RescuerCase(
-            rescuer=k,
-            reward=fused.reward_mean,
-            visit_cells=fused.visit_cells,
-            sketch_polygons=tuple(fused.sketches.values()),
-        ))
-    ev = evaluate_search(cases, starts, scen.truth, settings, workers=args.workers,
-                         progress=not args.no_progress)
-    ev.extra.update({"scenario": scen.name, "features": args.features})
+    combos = sweep_combinations(settings, sweep)
+    cases = _cases(args, scen, rescuers)
+    try:
+        outcome = _evaluate(args, scen, cases, starts, combos, results_settings(args, scen, settings, [k for k, _ in sweep]))
+    except EvaluationFailed as exc:
+        for f in exc.failures[:20]:
+            print(f"missionlog evaluate: failed: {f.line()}", file=sys.stderr)
+        kept = f"; the finished ones are in {args.results}" if args.results else ""
+        print(f"missionlog evaluate: {len(exc.failures)} episodes failed{kept}", file=sys.stderr)
+        return 1
+    extra = {"scenario": scen.name, "features": args.features, **outcome.engine,
+             "episodes_run": outcome.ran, "episodes_resumed": outcome.resumed}
+    if args.results:
+        extra["results"] = str(args.results)
+    for ev in outcome.evaluations:
+        ev.extra.update(extra)
+    if sweep:
+        return _print_sweep(args, outcome, sweep)
+    ev = outcome.evaluations[0]
     table = ev.summary()
     if args.png:
         from missionlog.figures.search import write_search_figure
@@ -131,6 +248,33 @@ def run(args: argparse.Namespace) -> int:
         print(format_table(table))
         if args.png:
             print(f"wrote {args.png}")
+    return 0
+
+
+def _print_sweep(args: argparse.Namespace, outcome: SearchRun, sweep: list[tuple[str, list[Any]]]) -> int:
+    """One table per combination plus the summary (text or one JSON object); the sweep figure."""
+    from missionlog.sweep_table import format_sweep_summary, sweep_summary
+
+    tables = [ev.summary() for ev in outcome.evaluations]
+    summary = sweep_summary(outcome.combinations, tables)
+    if args.png:
+        from missionlog.figures.sweep import write_sweep_figure
+
+        write_sweep_figure(sweep, summary, args.png)
+    if args.json:
+        print_json({
+            "sweep": {k: v for k, v in sweep},
+            "combinations": [{"set": c.values, **t} for c, t in zip(outcome.combinations, tables, strict=True)],
+            "summary": summary,
+        })
+        return 0
+    for combo, table in zip(outcome.combinations, tables, strict=True):
+        print(f"== {combo.label()} ==")
+        print(format_table(table))
+        print()
+    print(format_sweep_summary(summary))
+    if args.png:
+        print(f"wrote {args.png}")
     return 0
 
 
