@@ -29,6 +29,7 @@ VERB_MODULES: tuple[str, ...] = (
     "export",
     "flightplan",
     "evaluate",
+    "batch",
     "bench",
 )
 

@@ -15,7 +15,7 @@ from collections.abc import Callable, Hashable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
-from missionlog.errors import InputError, one_line
+from missionlog.errors import BAD_INPUT_ERRORS, InputError, one_line
 
 ENGINE_NAMES: tuple[str, ...] = ("local", "ray")
 EngineName = Literal["local", "ray"]
@@ -85,7 +85,9 @@ def worker_cache(token: str) -> dict:
 
 
 def describe_error(exc: BaseException) -> str:
-    """``Type: message`` on one line."""
+    """One line: the message of a bad-input error (it names its field), else ``Type: message``."""
+    if isinstance(exc, BAD_INPUT_ERRORS):
+        return one_line(exc)
     return f"{type(exc).__name__}: {one_line(exc)}"
 
 

@@ -1,0 +1,154 @@
+"""A real two-node Ray cluster on loopback for the tests: `ray start --head` + `ray start --address`.
+
+Each node has 1 CPU, no dashboard, every port asked of the OS (other engineers' tests run on this
+machine), a unique --temp-dir under /tmp (Ray's socket paths must stay short). Each `ray start
+--block` runs in its own session (process group), so stopping kills exactly this cluster's
+processes (never `ray stop`, which would stop every Ray on the machine).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+RAY = str(BIN / "ray")
+READY_TIMEOUT_S = 90.0
+# Ray rewrites 127.0.0.1 and "localhost" to the machine's network address (so that other machines
+# could join); 127.0.0.2 is loopback too and kept as given. The worker node then finds 127.0.0.1 as
+# its own address seen from the head: every connection of the cluster stays on loopback.
+HEAD_IP = "127.0.0.2"
+
+
+def free_port() -> int:
+    """A port the OS says is free on 127.0.0.1 now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _node_ports() -> list[str]:
+    """Every port flag of one node, each a fresh free port (the worker range is a free 200-port window)."""
+    low = free_port()
+    low = min(low, 65535 - 300)
+    return [
+        "--node-manager-port", str(free_port()), "--object-manager-port", str(free_port()),
+        "--dashboard-agent-listen-port", str(free_port()), "--dashboard-agent-grpc-port", str(free_port()),
+        "--metrics-export-port", str(free_port()), "--runtime-env-agent-port", str(free_port()),
+        "--min-worker-port", str(low), "--max-worker-port", str(low + 200),
+    ]
+
+
+def ray_env() -> dict[str, str]:
+    """The environment of the nodes and drivers: no usage stats, no RAY_ADDRESS from outside."""
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env["RAY_USAGE_STATS_ENABLED"] = "0"
+    return env
+
+
+@dataclass
+class RayCluster:
+    """A running cluster: its address, temp dir and the `ray start --block` processes (head first)."""
+
+    address: str
+    temp_dir: Path
+    procs: list[subprocess.Popen] = field(default_factory=list)
+
+    def worker_pids(self, node: int, running: str = "") -> list[int]:
+        """Pids of Ray worker processes of node ``node`` (0 = head) whose title contains ``running``."""
+        pgid = os.getpgid(self.procs[node].pid)
+        out = []
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                if os.getpgid(int(entry.name)) != pgid:
+                    continue
+                title = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except (OSError, ProcessLookupError):
+                continue
+            if title.startswith("ray::") and running in title:
+                out.append(int(entry.name))
+        return out
+
+    def stop(self) -> None:
+        """Kill both nodes' process groups (TERM, then KILL), remove the temp dir."""
+        for sig, wait_s in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
+            for p in self.procs:
+                try:
+                    os.killpg(p.pid, sig)
+                except (ProcessLookupError, PermissionError):
+                    pass
+            deadline = time.monotonic() + wait_s
+            for p in self.procs:
+                try:
+                    p.wait(max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+            if all(p.poll() is not None and not _group_alive(p.pid) for p in self.procs):
+                break
+        shutil.rmtree(self.temp_dir, ignore_errors=True)
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+        return True
+    except (ProcessLookupError, PermissionError):
+        return False
+
+
+def _start(args: list[str], log: Path) -> subprocess.Popen:
+    with open(log, "wb") as fh:
+        return subprocess.Popen([RAY, "start", "--block", *args], stdout=fh, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, env=ray_env(), start_new_session=True)
+
+
+def _wait_ready(cluster: RayCluster, nodes: int) -> None:
+    """Wait until ``nodes`` nodes are alive (a short driver asks the GCS), or fail with the logs."""
+    probe = ("import ray,sys,time\nray.init(address=sys.argv[1], log_to_driver=False)\n"
+             "t=time.time()\nwhile sum(n['Alive'] for n in ray.nodes())<int(sys.argv[2]):\n"
+             "    assert time.time()-t<60, ray.nodes(); time.sleep(0.5)\n")
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while True:
+        dead = [p for p in cluster.procs if p.poll() is not None]
+        try:
+            proc = subprocess.run([sys.executable, "-c", probe, cluster.address, str(nodes)], env=ray_env(),
+                                  capture_output=True, text=True, timeout=READY_TIMEOUT_S)
+        except subprocess.TimeoutExpired as exc:
+            proc = subprocess.CompletedProcess(exc.cmd, 1, "", str(exc.stderr or ""))
+        if proc.returncode == 0 and not dead:
+            return
+        if dead or time.monotonic() > deadline:
+            logs = "\n".join(p.read_text(errors="replace")[-3000:] for p in cluster.temp_dir.glob("*.log"))
+            print(logs, file=sys.stderr)
+            raise RuntimeError(f"ray cluster did not start: {proc.stderr[-2000:]}\n{logs}")
+        time.sleep(1.0)
+
+
+def start_cluster() -> RayCluster:
+    """Head + one worker node, 1 CPU each, on 127.0.0.1; stopped by the caller (``stop``)."""
+    temp = Path(tempfile.mkdtemp(prefix="mlray", dir="/tmp"))
+    port = free_port()
+    cluster = RayCluster(address=f"{HEAD_IP}:{port}", temp_dir=temp)
+    common = ["--num-cpus", "1", "--disable-usage-stats", "--object-store-memory", str(100 * 1024 * 1024)]
+    try:
+        cluster.procs.append(_start(["--head", "--node-ip-address", HEAD_IP, "--port", str(port),
+                                     "--include-dashboard", "false",
+                                     "--temp-dir", str(temp), *common, *_node_ports()], temp / "head.log"))
+        _wait_ready(cluster, 1)
+        cluster.procs.append(_start(["--address", cluster.address, *common, *_node_ports()],
+                                    temp / "worker.log"))
+        _wait_ready(cluster, 2)
+    except BaseException:
+        cluster.stop()
+        raise
+    return cluster
