@@ -6,12 +6,18 @@ other cluster found on the machine). The payload is one ``ray.put``; each task g
 inside a list (so Ray does not resolve it per task) and a worker fetches it once per process.
 A task whose worker dies is retried by Ray (``max_retries``); exceptions of our own code are
 returned per item and never retried. Ray is an optional extra: ``pip install 'missionlog[ray]'``.
+
+Ray's driver prints cluster notices ("a worker died ...") on stdout from a thread of its own;
+while the engine is open this process's stdout is sent to stderr, so stdout keeps only what the
+command prints (one JSON object with ``--json``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import sys
 from collections.abc import Hashable, Iterator, Sequence
 from typing import Any
 
@@ -63,8 +69,14 @@ class RayEngine:
         self._owns = not ray.is_initialized()
         target = address or os.environ.get("RAY_ADDRESS") or None
         self.address = target or "local"
+        self._stdout = contextlib.ExitStack()
+        self._stdout.enter_context(contextlib.redirect_stdout(sys.stderr))
         if self._owns:
-            self._init(target, workers)
+            try:
+                self._init(target, workers)
+            except BaseException:
+                self._stdout.close()
+                raise
         self.parallelism = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self.nodes = sum(1 for n in ray.nodes() if n.get("Alive"))
         self._remote = ray.remote(num_cpus=1, max_retries=self.max_retries, retry_exceptions=False)(_ray_batch)
@@ -120,5 +132,8 @@ class RayEngine:
             return [ItemResult(it, False, error=f"{why}: {describe_error(exc)}") for it in items]
 
     def close(self) -> None:
-        if self._owns and self._ray.is_initialized():
-            self._ray.shutdown()
+        try:
+            if self._owns and self._ray.is_initialized():
+                self._ray.shutdown()
+        finally:
+            self._stdout.close()

@@ -63,21 +63,24 @@ class RayCluster:
     procs: list[subprocess.Popen] = field(default_factory=list)
 
     def worker_pids(self, node: int, running: str = "") -> list[int]:
-        """Pids of Ray worker processes of node ``node`` (0 = head) whose title contains ``running``."""
+        """Pids of the Ray worker processes of node ``node`` (0 = head) whose title contains ``running``.
+
+        Workers are children of the node's raylet (in their own process groups); the raylet is in
+        the group of that node's ``ray start``.
+        """
         pgid = os.getpgid(self.procs[node].pid)
-        out = []
+        procs = {}
         for entry in Path("/proc").iterdir():
-            if not entry.name.isdigit():
-                continue
-            try:
-                if os.getpgid(int(entry.name)) != pgid:
+            if entry.name.isdigit():
+                try:
+                    stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+                    title = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                except OSError:
                     continue
-                title = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            except (OSError, ProcessLookupError):
-                continue
-            if title.startswith("ray::") and running in title:
-                out.append(int(entry.name))
-        return out
+                procs[int(entry.name)] = (int(stat[1]), int(stat[2]), title)  # ppid, pgid, title
+        raylets = {pid for pid, (_, g, t) in procs.items() if g == pgid and "raylet/raylet" in t}
+        return [pid for pid, (pp, _, t) in procs.items()
+                if pp in raylets and t.startswith("ray::") and running in t]
 
     def stop(self) -> None:
         """Kill both nodes' process groups (TERM, then KILL), remove the temp dir."""

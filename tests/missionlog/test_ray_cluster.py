@@ -1,0 +1,93 @@
+"""``--engine ray`` on a real two-node Ray cluster (started here, 1 CPU per node): same table as local.
+
+One cluster for the module (about 25 s to start); the tables are reduced (12 episodes). The
+worker-kill test SIGKILLs the Ray worker process running a batch on the second node and checks
+Ray's retry gives the same table.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from _eval_helpers import ROOT, cli_env, cli_json, reduced, table_bytes
+
+pytest.importorskip("ray", reason="the Ray extra is not installed (pip install 'missionlog[ray]')")
+
+from _ray_cluster import start_cluster  # noqa: E402
+
+from missionlog.cli import main  # noqa: E402
+
+RUNS = 2
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    c = start_cluster()
+    try:
+        yield c
+    finally:
+        c.stop()
+
+
+@pytest.fixture(scope="module")
+def local_table() -> dict:
+    """The reduced table on the local engine with one worker (the reference)."""
+    return cli_json(reduced(RUNS, "--engine", "local", "--workers", "1"))
+
+
+def test_cluster_table_is_byte_identical_to_the_local_engine(cluster, local_table) -> None:
+    table = cli_json(reduced(RUNS, "--engine", "ray", "--ray-address", cluster.address, "--batch-size", "2"))
+    assert table_bytes(table) == table_bytes(local_table)
+    s = table["settings"]
+    assert s["engine"] == "ray" and s["ray_nodes"] == 2 and s["workers"] == 2
+    assert s["episodes_run"] == 3 * 2 * RUNS
+
+
+def test_killing_a_worker_mid_run_gives_the_same_table(cluster, local_table, tmp_path) -> None:
+    """SIGKILL the second node's worker while it runs a batch: Ray retries it; same table."""
+    results = tmp_path / "run.jsonl"
+    args = reduced(RUNS, "--engine", "ray", "--ray-address", cluster.address, "--batch-size", "1",
+                   "--results", str(results))
+    proc = subprocess.Popen([sys.executable, "-m", "missionlog", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, env=cli_env())
+    killed: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while not killed and proc.poll() is None and time.monotonic() < deadline:
+            for pid in cluster.worker_pids(1, running="_ray_batch"):
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+                break
+            time.sleep(0.005)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert killed, "no worker of the second node was seen running a batch"
+    assert proc.returncode == 0, err[-3000:]
+    table = json.loads(out)
+    assert table_bytes(table) == table_bytes(local_table)
+    assert table["settings"]["episodes_run"] == 3 * 2 * RUNS
+
+
+def test_batch_replay_on_the_cluster_reports_a_bad_recording(cluster, tmp_path, capsys) -> None:
+    """A bad recording is one failed line; the good one replays identically on the cluster."""
+    assert main(["simulate", "--rescuer", "1", "--start", "north", "--planner", "greedy",
+                 "--set", "max_steps=30", "-o", str(tmp_path / "good.mcap")]) == 0
+    (tmp_path / "bad.mcap").write_bytes(b"not an mcap at all")
+    capsys.readouterr()
+    proc = subprocess.run([sys.executable, "-m", "missionlog", "batch", "replay", str(tmp_path), "--engine", "ray",
+                           "--ray-address", cluster.address, "--no-progress", "--json"],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT, env=cli_env())
+    assert proc.returncode == 1, proc.stderr[-3000:]
+    out = json.loads(proc.stdout)
+    by_name = {os.path.basename(r["recording"]): r for r in out["results"]}
+    assert by_name["good.mcap"]["passed"] and by_name["good.mcap"]["report"]["identical"]
+    assert not by_name["bad.mcap"]["ok"] and "MCAP" in by_name["bad.mcap"]["error"]
+    assert out["summary"] | {} == {**out["summary"], "recordings": 2, "passed": 1, "failed": 1, "engine": "ray"}
