@@ -64,8 +64,9 @@ class LocalEngine:
 
     def _pool(self, fn: ItemFn, shared: Shared, batches: Sequence[Batch]) -> Iterator[BatchResult]:
         workers = min(self.parallelism, len(batches))
-        with ProcessPoolExecutor(workers, mp_context=_context(), initializer=_init_pool,
-                                 initargs=(fn, shared)) as pool:
+        pool = ProcessPoolExecutor(workers, mp_context=_context(), initializer=_init_pool, initargs=(fn, shared))
+        pending: dict = {}
+        try:
             pending = {pool.submit(_pool_batch, key, items): i for i, (key, items) in enumerate(batches)}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -78,6 +79,9 @@ class LocalEngine:
                         results = [ItemResult(it, False, error=f"worker process lost: {describe_error(exc)}")
                                    for it in items]
                     yield BatchResult(i, key, results)
+        finally:
+            # on Ctrl-C or an abandoned run: drop the batches not started, do not wait for them
+            pool.shutdown(wait=not pending, cancel_futures=True)
 
     def close(self) -> None:
         return None

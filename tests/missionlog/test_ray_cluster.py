@@ -24,6 +24,8 @@ from _ray_cluster import start_cluster  # noqa: E402
 from missionlog.cli import main  # noqa: E402
 
 RUNS = 2
+# every test of this module on one xdist worker (make test: --dist loadgroup): one cluster, not two
+pytestmark = pytest.mark.xdist_group("ray-cluster")
 
 
 @pytest.fixture(scope="module")
