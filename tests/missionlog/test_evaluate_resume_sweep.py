@@ -145,8 +145,11 @@ def test_bad_engine_flags_exit_2_with_one_line(capsys, flags, needle) -> None:
 
 
 def test_text_sweep_prints_every_table_and_the_summary(capsys) -> None:
-    argv = [a for a in SWEEP if a != "--json"]
+    """Text tables per combination, the summary, and one progress bar over all 4 episodes."""
+    argv = [a for a in SWEEP if a not in ("--json", "--no-progress")]
     assert main([*argv, "--planners", "greedy", "--sweep", "max_steps=40,80"]) == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert "== max_steps=40 ==" in text and "== max_steps=80 ==" in text
     assert "Sweep summary" in text.split("== max_steps=80 ==")[1]
+    assert "4/4" in captured.err and "episodes/s" in captured.err and "/8" not in captured.err
