@@ -31,6 +31,7 @@ from planner.evaluate import (
     episode_ids,
     mission_seed,
     prepare_episodes,
+    run_episodes,
 )
 from planner.presets import settings_for
 
@@ -117,7 +118,7 @@ def _episode_item(shared: Mapping[str, Any], cache: dict, key: Hashable, item: E
     if episodes is None:
         episodes = cache[key] = prepare_episodes(shared["cases"], shared["starts"], shared["truth"],
                                                  shared["settings"][key])
-    return episodes.run(*item)
+    return run_episodes(episodes, [item])[0]
 
 
 def _work_list(runners: list[Any], store: ResultsStore | None, combos: list[Combination]

@@ -66,7 +66,8 @@ def register(evaluate_subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--lawnmower-sketches", choices=("sweep", "boundary"), default="sweep",
                    help="lawnmower over each sketch (default, the paper's text) or its boundary cells (its code)")
     p.add_argument("--max-steps", type=int, default=None, help="episode step cap (default: the preset's)")
-    p.add_argument("--png", default=None, metavar="FILE", help="write the Table II figure to FILE")
+    p.add_argument("--png", default=None, metavar="FILE",
+                   help="write the Table II figure to FILE (with --sweep: localization and steps against the values)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     _add_engine_args(p)
     add_json_arg(p)
