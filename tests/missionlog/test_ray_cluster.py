@@ -93,3 +93,13 @@ def test_batch_replay_on_the_cluster_reports_a_bad_recording(cluster, tmp_path, 
     assert by_name["good.mcap"]["passed"] and by_name["good.mcap"]["report"]["identical"]
     assert not by_name["bad.mcap"]["ok"] and "MCAP" in by_name["bad.mcap"]["error"]
     assert out["summary"] | {} == {**out["summary"], "recordings": 2, "passed": 1, "failed": 1, "engine": "ray"}
+
+
+def test_without_an_address_a_local_ray_is_started_and_stopped() -> None:
+    """No --ray-address, no RAY_ADDRESS: a new local Ray instance (1 CPU) runs the table, same bytes."""
+    tiny = ["evaluate", "search", "--rescuers", "2", "--starts", "west", "--runs-per-start", "2",
+            "--planners", "greedy,lawnmower", "--max-steps", "60", "--no-progress", "--json"]
+    local = cli_json([*tiny, "--workers", "1"])
+    on_ray = cli_json([*tiny, "--engine", "ray", "--workers", "1"])
+    assert table_bytes(on_ray) == table_bytes(local)
+    assert on_ray["settings"]["ray_address"] == "local" and on_ray["settings"]["ray_nodes"] == 1
