@@ -153,3 +153,22 @@ def test_text_sweep_prints_every_table_and_the_summary(capsys) -> None:
     assert "== max_steps=40 ==" in text and "== max_steps=80 ==" in text
     assert "Sweep summary" in text.split("== max_steps=80 ==")[1]
     assert "4/4" in captured.err and "episodes/s" in captured.err and "/8" not in captured.err
+
+
+def test_a_sweep_resumes_from_its_results_file_and_grows_with_new_values(tmp_path, capsys) -> None:
+    """Lines carry their combination (``set``): a rerun skips them all; a new value runs only its own."""
+    results = tmp_path / "sweep.jsonl"
+    argv = [*TINY, "--planners", "greedy", "--results", str(results)]
+    assert main([*argv, "--sweep", "max_steps=30,50"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert first["combinations"][0]["settings"]["episodes_run"] == 2
+    assert main([*argv, "--sweep", "max_steps=30,50,70"]) == 0
+    second = json.loads(capsys.readouterr().out)
+    assert second["combinations"][0]["settings"]["episodes_resumed"] == 2
+    assert second["combinations"][0]["settings"]["episodes_run"] == 1
+    for a, b in zip(first["combinations"], second["combinations"][:2], strict=True):
+        assert table_bytes(a) == table_bytes(b)
+    assert sorted(r["set"]["max_steps"] for r in episode_lines(results)) == [30, 50, 70]
+    # other swept keys are other settings: refused
+    assert main([*argv, "--sweep", "c=1,2"]) == 2
+    assert "sweep_keys" in capsys.readouterr().err
