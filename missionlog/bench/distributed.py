@@ -1,4 +1,4 @@
-"""Bench suite ``engines``: ``ray_overhead_ratio``, a reduced Table II on a local Ray vs local processes.
+"""Bench suite ``distributed``: ``ray_overhead_ratio``, a reduced Table II on a local Ray vs local processes.
 
 The same reduced table (Walker Ranch, rescuers 1-2, starts north and west, 2 runs each, all three
 planners, the default preset: 24 real episodes; ``--quick``: rescuer 2, two starts, 1 run, 100
@@ -49,7 +49,7 @@ def run(quick: bool = False) -> dict[str, object]:
     try:
         import ray  # noqa: F401
     except ImportError:
-        print("bench engines: Ray is not installed (pip install 'missionlog[ray]'); skipped", file=sys.stderr)
+        print("bench distributed: Ray is not installed (pip install 'missionlog[ray]'); skipped", file=sys.stderr)
         return {}
     cases, starts, truth, combos = _problem(quick)
     repeats = 1 if quick else 3
@@ -71,7 +71,7 @@ def run(quick: bool = False) -> dict[str, object]:
     finally:
         engine.close()
     if any(t["rescuers"] != tables[0]["rescuers"] or t["average"] != tables[0]["average"] for t in tables):
-        raise AssertionError("bench engines: the local and Ray tables differ")
+        raise AssertionError("bench distributed: the local and Ray tables differ")
     return {
         "ray_overhead_ratio": round(statistics.median(ray_s) / statistics.median(local_s), 4),
         "ray_overhead_ratio_cold": round(ray_s[0] / local_s[0], 4),
