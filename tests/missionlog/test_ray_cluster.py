@@ -103,3 +103,12 @@ def test_without_an_address_a_local_ray_is_started_and_stopped() -> None:
     on_ray = cli_json([*tiny, "--engine", "ray", "--workers", "1"])
     assert table_bytes(on_ray) == table_bytes(local)
     assert on_ray["settings"]["ray_address"] == "local" and on_ray["settings"]["ray_nodes"] == 1
+
+
+def test_bench_reports_ray_overhead_ratio() -> None:
+    """``missionlog bench --json`` gains ray_overhead_ratio (local Ray, 2 CPUs, vs 2 local workers)."""
+    figures = cli_json(["bench", "--suites", "distributed", "--quick", "--json"], timeout=600)
+    assert {"ray_overhead_ratio", "ray_overhead_ratio_cold", "ray_table_s", "local_table_s", "ray_init_s"} <= set(figures)
+    # same work on the same 2 cores: neither engine can be many times faster than the other
+    assert 0.3 < figures["ray_overhead_ratio"] < 3.0
+    assert figures["ray_table_s"] > 0 and figures["local_table_s"] > 0
