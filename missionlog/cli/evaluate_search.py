@@ -187,19 +187,20 @@ def results_settings(args: argparse.Namespace, scen: Any, base: Any, sweep_keys:
 
 def _evaluate(args: argparse.Namespace, scen: Any, cases: list[RescuerCase], starts: dict,
               combos: list[Combination], results: dict[str, Any]) -> SearchRun:
-    """Open the results file and the engine, run, close both (also on failure)."""
-    store = ResultsStore.open(args.results, results) if args.results else None
+    """Open the engine (first: Ray missing leaves no new results file) and the results file, run,
+    close both (also on failure)."""
+    engine = open_engine(args.engine, workers=args.workers, ray_address=args.ray_address,
+                         max_retries=args.max_retries)
     try:
-        engine = open_engine(args.engine, workers=args.workers, ray_address=args.ray_address,
-                             max_retries=args.max_retries)
+        store = ResultsStore.open(args.results, results) if args.results else None
         try:
             return evaluate_combinations(cases, starts, scen.truth, combos, engine, store=store,
                                          batch_size=args.batch_size, progress=not args.no_progress)
         finally:
-            engine.close()
+            if store is not None:
+                store.close()
     finally:
-        if store is not None:
-            store.close()
+        engine.close()
 
 
 def run(args: argparse.Namespace) -> int:

@@ -95,11 +95,12 @@ def test_an_episode_failing_for_its_own_reason_is_reported_with_its_id(tmp_path,
     assert [(r["planner"], r["run"]) for r in episode_lines(results)] == [("lawnmower", 0)]
 
 
-def test_ray_missing_says_how_to_install(capsys, monkeypatch) -> None:
+def test_ray_missing_says_how_to_install(tmp_path, capsys, monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # as if the extra were not installed
-    assert main([*TINY, "--engine", "ray"]) == 2
+    assert main([*TINY, "--engine", "ray", "--results", str(tmp_path / "r.jsonl")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "pip install 'missionlog[ray]'" in err
+    assert not (tmp_path / "r.jsonl").exists()  # nothing written
 
 
 SWEEP = ["evaluate", "search", "--rescuers", "2", "--starts", "west", "--runs-per-start", "2",
