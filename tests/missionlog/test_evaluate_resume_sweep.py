@@ -173,3 +173,11 @@ def test_a_sweep_resumes_from_its_results_file_and_grows_with_new_values(tmp_pat
     # other swept keys are other settings: refused
     assert main([*argv, "--sweep", "c=1,2"]) == 2
     assert "sweep_keys" in capsys.readouterr().err
+
+
+def test_workers_with_a_ray_cluster_is_refused(capsys, monkeypatch) -> None:
+    pytest.importorskip("ray", reason="the Ray extra is not installed")
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")  # never contacted: the flags are checked first
+    assert main([*TINY, "--engine", "ray", "--workers", "2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and err.startswith("missionlog evaluate: error: --workers: a Ray cluster")

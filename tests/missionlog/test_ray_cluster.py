@@ -84,15 +84,18 @@ def test_batch_replay_on_the_cluster_reports_a_bad_recording(cluster, tmp_path, 
                  "--set", "max_steps=30", "-o", str(tmp_path / "good.mcap")]) == 0
     (tmp_path / "bad.mcap").write_bytes(b"not an mcap at all")
     capsys.readouterr()
+    # the cluster named by RAY_ADDRESS, as Ray documents it (no --ray-address)
     proc = subprocess.run([sys.executable, "-m", "missionlog", "batch", "replay", str(tmp_path), "--engine", "ray",
-                           "--ray-address", cluster.address, "--no-progress", "--json"],
-                          capture_output=True, text=True, timeout=300, cwd=ROOT, env=cli_env())
+                           "--no-progress", "--json"],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT,
+                          env={**cli_env(), "RAY_ADDRESS": cluster.address})
     assert proc.returncode == 1, proc.stderr[-3000:]
     out = json.loads(proc.stdout)
     by_name = {os.path.basename(r["recording"]): r for r in out["results"]}
     assert by_name["good.mcap"]["passed"] and by_name["good.mcap"]["report"]["identical"]
     assert not by_name["bad.mcap"]["ok"] and "MCAP" in by_name["bad.mcap"]["error"]
-    assert out["summary"] | {} == {**out["summary"], "recordings": 2, "passed": 1, "failed": 1, "engine": "ray"}
+    assert out["summary"] | {} == {**out["summary"], "recordings": 2, "passed": 1, "failed": 1, "engine": "ray",
+                                   "ray_address": cluster.address, "ray_nodes": 2}
 
 
 def test_without_an_address_a_local_ray_is_started_and_stopped() -> None:
