@@ -36,14 +36,12 @@ def free_port() -> int:
 
 
 def _node_ports() -> list[str]:
-    """Every port flag of one node, each a fresh free port (the worker range is a free 200-port window)."""
-    low = free_port()
-    low = min(low, 65535 - 300)
+    """Every port flag of one node: fresh free ports, and workers on ports the OS picks (0)."""
     return [
         "--node-manager-port", str(free_port()), "--object-manager-port", str(free_port()),
         "--dashboard-agent-listen-port", str(free_port()), "--dashboard-agent-grpc-port", str(free_port()),
         "--metrics-export-port", str(free_port()), "--runtime-env-agent-port", str(free_port()),
-        "--min-worker-port", str(low), "--max-worker-port", str(low + 200),
+        "--min-worker-port", "0", "--max-worker-port", "0",
     ]
 
 
