@@ -34,7 +34,7 @@ from missionlog.inputs_file import parse_input_object
 from missionlog.log import MissionWriter
 from missionlog.map_revisions import MapBook, MapRevision
 from missionlog.messages import mission_start_message
-from missionlog.mission_spec import MissionSpec, flat_overrides
+from missionlog.mission_spec import MissionSpec
 from missionlog.recorder import Recorder
 from missionlog.scenario import Scenario
 from planner import make_policy, make_updater
@@ -66,7 +66,7 @@ def build_policy(planner: str, revision: MapRevision, start: tuple[int, int], se
                  ) -> tuple[SearchProblem, Policy]:
     """The problem on ``revision``'s reward and a fresh policy for it."""
     problem = SearchProblem(revision.reward, start, settings.search)
-    policy = make_policy(planner, problem, preset="default", overrides=flat_overrides(settings),
+    policy = make_policy(planner, problem, settings=settings,
                          visit_cells=revision.visit_cells, sketch_polygons=list(revision.sketch_polygons))
     return problem, policy
 

@@ -1,7 +1,8 @@
 """The sweep figure: localization ratio and mean steps to find against the swept values.
 
 x is the first swept key (its values at their numeric positions when all are numbers, else
-evenly spaced and labelled); one line per planner and per combination of the other keys.
+evenly spaced and labelled); one line per planner (its Table II colour) and per combination of
+the other keys (one marker and line style each).
 Two panels, matplotlib Agg, written atomically.
 """
 
@@ -17,9 +18,12 @@ matplotlib.use("Agg")
 
 from matplotlib.figure import Figure  # noqa: E402
 
-from missionlog.cli._common import write_atomic  # noqa: E402
+from missionlog.figures.search import planner_color  # noqa: E402
+from missionlog.files import write_atomic  # noqa: E402
+from missionlog.sweep_table import row_planners  # noqa: E402
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+LINESTYLES = ("-", "--", ":", "-.")
 
 
 def _numeric(values: Sequence[Any]) -> bool:
@@ -31,7 +35,7 @@ def sweep_figure(sweep: Sequence[tuple[str, Sequence[Any]]], rows: Sequence[dict
     key, xs = sweep[0][0], list(sweep[0][1])
     others = [k for k, _ in sweep[1:]]
     pos = [float(v) for v in xs] if _numeric(xs) else list(range(len(xs)))
-    planners = [k for k in rows[0] if k not in ("set", "p_localization", "p_reward")]
+    planners = row_planners(rows[0])
     series: dict[tuple[str, str], list[tuple[float, dict]]] = {}
     for r in rows:
         rest = ", ".join(f"{k}={r['set'][k]}" for k in others)
@@ -40,13 +44,19 @@ def sweep_figure(sweep: Sequence[tuple[str, Sequence[Any]]], rows: Sequence[dict
             series.setdefault((p, rest), []).append((x, r[p]))
     fig = Figure(figsize=(11, 4.4), dpi=110)
     ax_loc, ax_steps = fig.subplots(1, 2)
-    for i, ((p, rest), pts) in enumerate(series.items()):
+    colors: dict[str, str] = {}
+    for p in planners:  # the planners' colours of the Table II figure
+        colors[p] = planner_color(p, list(colors.values()))
+    rests = list(dict.fromkeys(rest for _, rest in series))
+    for (p, rest), pts in series.items():
         pts.sort(key=lambda t: t[0])
         label = f"{p} ({rest})" if rest else p
-        marker = MARKERS[i % len(MARKERS)]
-        ax_loc.plot([x for x, _ in pts], [100 * m["localization_ratio"] for _, m in pts], marker=marker, label=label)
+        j = rests.index(rest)
+        style = {"marker": MARKERS[j % len(MARKERS)], "linestyle": LINESTYLES[j % len(LINESTYLES)],
+                 "color": colors[p], "label": label}
+        ax_loc.plot([x for x, _ in pts], [100 * m["localization_ratio"] for _, m in pts], **style)
         steps = [(x, m["mean_steps_to_find"]) for x, m in pts if m["mean_steps_to_find"] is not None]
-        ax_steps.plot([x for x, _ in steps], [s for _, s in steps], marker=marker, label=label)
+        ax_steps.plot([x for x, _ in steps], [s for _, s in steps], **style)
     for ax, title in ((ax_loc, "localization ratio (%)"), (ax_steps, "mean steps to find (found runs)")):
         ax.set_xlabel(key)
         ax.set_title(title)
