@@ -37,6 +37,7 @@ from missionlog.evaluation import (
     sweep_combinations,
 )
 from missionlog.results_store import ResultsStore
+from missionlog.safe_files import check_outputs
 from missionlog.scenario import load_scenario
 from planner.evaluate import DEFAULT_REFERENCE, RescuerCase, settings_from
 from planner.presets import preset_names
@@ -136,6 +137,7 @@ def _check_flags(args: argparse.Namespace) -> None:
         raise InputError(f"--preset: unknown preset {args.preset!r}; use one of {preset_names()}")
     if args.ray_address and args.engine != "ray":
         raise InputError("--ray-address: only with --engine ray")
+    check_outputs([("--png", args.png)], inputs=[])  # before an evaluation of minutes
 
 
 def parse_sweep_args(items: list[str] | None) -> list[tuple[str, list[Any]]]:

@@ -9,6 +9,7 @@ stays cheap (see ``missionlog bench``: ``mcap_read_msgs_per_s``).
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,9 +17,11 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from missionlog.errors import RecordingError, one_line
+from missionlog.errors import CorruptRecordingError, RecordingError, one_line
+from missionlog.limits import MAX_RECORDING_BYTES
 from missionlog.log import _mcap
 from missionlog.log.envelope import Envelope
+from missionlog.log.integrity import IntegrityChecker
 from missionlog.log.upcast import UPCASTERS, UpcastRegistry
 from missionlog.log.writer import METADATA_NAME
 from missionlog.schemas import MODELS, MissionOutcome, MissionStart, schema_version
@@ -30,16 +33,28 @@ _Decoder = Callable[[bytes, int], LogModel]
 
 
 def _load(path: str | Path) -> bytes:
-    """The whole file; RecordingError when missing or not MCAP."""
+    """The whole file; RecordingError when missing, not MCAP or over :data:`MAX_RECORDING_BYTES`.
+
+    The magic bytes are read first, so a device or a stranger's file is refused at once.
+    """
     p = Path(path)
     try:
-        buf = p.read_bytes()
+        with open(p, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > MAX_RECORDING_BYTES:
+                raise RecordingError(f"{p}: {size} bytes, over the limit of {MAX_RECORDING_BYTES} for a recording")
+            head = fh.read(len(_mcap.MAGIC))
+            if head != _mcap.MAGIC:
+                raise RecordingError(f"{p}: not an MCAP file (does not start with the MCAP magic bytes)")
+            buf = head + fh.read(MAX_RECORDING_BYTES + 1 - len(head))
     except FileNotFoundError:
         raise RecordingError(f"{p}: no such recording") from None
     except IsADirectoryError:
         raise RecordingError(f"{p}: is a directory, not a recording") from None
     except OSError as exc:
         raise RecordingError(f"{p}: cannot read ({exc.strerror})") from None
+    if len(buf) > MAX_RECORDING_BYTES:
+        raise RecordingError(f"{p}: over the limit of {MAX_RECORDING_BYTES} bytes for a recording")
     try:
         _mcap.parse_header(buf)
     except _mcap.McapFormatError as exc:
@@ -101,6 +116,8 @@ class _Scan:
     verify_crc: bool = False
     topic_of: dict[int, str] = field(default_factory=dict)  # channel id -> topic
     chunks: int = 0  # chunks decoded so far
+    check: Callable[[Envelope], None] | None = None  # IntegrityChecker.check, called before each yield
+    hidden: str | None = None  # a topic decoded and checked but not yielded (/mission/start, for the grid)
 
     def decoder(self, channel_id: int) -> _Decoder | None:
         """The channel's decoder, or None when its topic is filtered out."""
@@ -137,6 +154,8 @@ class _Scan:
         msg_head = _mcap.MSG_HEADER.unpack_from
         hsize = _mcap.MESSAGE_HEADER_SIZE
         decoders = self.decoders
+        check = self.check
+        hidden = self.hidden
         topic_of = self.topic_of
         hi = end_ns if end_ns is not None else 1 << 64
         while pos < end:
@@ -156,7 +175,12 @@ class _Scan:
                     dec = self.decoder(channel_id)
                 if dec is None:
                     continue
-                yield Envelope(topic_of[channel_id], log_time, seq, dec(buf[body + hsize : pos], seq))
+                env = Envelope(topic_of[channel_id], log_time, seq, dec(buf[body + hsize : pos], seq))
+                if check is not None:
+                    check(env)
+                    if env.topic == hidden:
+                        continue
+                yield env
             elif op == _mcap.OP_SCHEMA:
                 rec = _mcap.parse_schema(buf, body, pos)
                 self.schemas[rec.id] = rec
@@ -177,24 +201,40 @@ def iter_mission(
     end_ns: int | None = None,
     *,
     allow_incomplete: bool = False,
-    verify_crc: bool = False,
+    verify_crc: bool = True,
+    checked: bool = True,
     upcasters: UpcastRegistry = UPCASTERS,
 ) -> Iterator[Envelope]:
     """Yield every message of the recording (only ``topics`` if given, log time in
     [start_ns, end_ns)) as :class:`Envelope` in the total order, upcast to the current schemas.
 
     RecordingError for a missing, non-MCAP, non-missionlog or (unless ``allow_incomplete``)
-    unfinished file, or for a message that does not validate. ``verify_crc`` also checks each
-    chunk's CRC (off by default, as in the mcap readers; ``recover`` always checks).
+    unfinished file, or for a message that does not validate; CorruptRecordingError for a
+    chunk whose CRC fails (``verify_crc``) or that cannot be decompressed; IntegrityError for a
+    value out of range (``checked``: cells in the grid, steps strictly increasing, see
+    :mod:`missionlog.log.integrity`).
     """
     p = Path(path)
     buf = _load(p)
-    scan = _Scan(p, upcasters, frozenset(topics) if topics is not None else None, verify_crc=verify_crc)
+    wanted = frozenset(topics) if topics is not None else None
+    if checked and wanted is not None and MISSION_START not in wanted:
+        # the grid of /mission/start is needed to range-check cells; it is read, not yielded
+        return _iter_mission(p, buf, wanted | {MISSION_START}, start_ns, end_ns, allow_incomplete, verify_crc,
+                             upcasters, checked=True, hidden=MISSION_START)
+    return _iter_mission(p, buf, wanted, start_ns, end_ns, allow_incomplete, verify_crc, upcasters, checked=checked)
+
+
+def _iter_mission(p: Path, buf: bytes, wanted: frozenset[str] | None, start_ns: int | None, end_ns: int | None,
+                  allow_incomplete: bool, verify_crc: bool, upcasters: UpcastRegistry, *, checked: bool,
+                  hidden: str | None = None) -> Iterator[Envelope]:
+    """The messages of :func:`iter_mission` (each through an :class:`IntegrityChecker` when ``checked``)."""
+    scan = _Scan(p, upcasters, wanted, verify_crc=verify_crc,
+                 check=IntegrityChecker(p).check if checked else None, hidden=hidden)
     lo = start_ns if start_ns is not None else 0
     try:
         summary = _mcap.read_summary(buf)
     except _mcap.McapFormatError as exc:
-        raise RecordingError(f"{p}: corrupt MCAP summary ({exc})") from None
+        raise CorruptRecordingError(f"{p}: corrupt MCAP summary ({exc}); `missionlog recover` keeps the intact chunks") from None
     if summary is None:
         if not allow_incomplete:
             raise RecordingError(
@@ -225,7 +265,9 @@ def _iter_indexed(buf: bytes, scan: _Scan, summary: _mcap.Summary, lo: int, end_
                 raise _mcap.McapFormatError(f"chunk index points to offset {off}, which holds no chunk")
             yield from scan.chunk_messages(buf, _mcap.parse_chunk(buf, off, off + 9, stop), lo, end_ns)
     except _mcap.McapFormatError as exc:
-        raise RecordingError(f"{scan.path}: corrupt MCAP ({exc})") from None
+        raise CorruptRecordingError(
+            f"{scan.path}: corrupt MCAP ({exc}): the file is damaged, not a planner divergence; "
+            f"`missionlog recover {scan.path} -o OUT.mcap` keeps the intact chunks") from None
 
 
 def _require_missionlog(path: Path, schemas: Iterable[_mcap.SchemaRecord]) -> None:
@@ -335,7 +377,7 @@ def summarize(path: str | Path) -> RecordingInfo:
     try:
         summary = _mcap.read_summary(buf)
     except _mcap.McapFormatError as exc:
-        raise RecordingError(f"{p}: corrupt MCAP summary ({exc})") from None
+        raise CorruptRecordingError(f"{p}: corrupt MCAP summary ({exc}); `missionlog recover` keeps the intact chunks") from None
     counts: dict[str, int] = {}
     start: MissionStart | None = None
     outcome: MissionOutcome | None = None
