@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 
 SUITES: tuple[str, ...] = ("fusion", "planner", "log", "mission", "export", "search",
-                           "engine", "live")
+                           "engine", "distributed", "live")
 
 
 def median_time_s(fn: Callable[[], object], *, repeats: int = 7, warmup: int = 1) -> float:
