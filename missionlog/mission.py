@@ -55,10 +55,14 @@ from missionlog.schemas.foxglove import (
     geojson,
     grid_message,
     location_fix,
+    operator_geojson,
     sketch_feature,
+    uas_transform,
     waypoint_feature,
 )
 from missionlog.step_json import StepEncoder
+from missionlog.terrain import DEFAULT_AGL_M, ViewFrame
+from missionlog.timeline import default_view, iso_utc, mission_clock, terrain_label, view_of_spec
 from planner import POLICY_NAMES, make_policy, make_updater
 from planner.belief import Belief, Updater
 from planner.config import PlannerSettings
@@ -109,6 +113,9 @@ class MissionSpec:
     mode: Mode = "simulate"
     step_seconds: float = 1.0  # mission-clock seconds a step (live: wall seconds)
     start_ns: int = 0  # mission-clock time of step 0
+    clock: str = "default-epoch"  # where start_ns came from (MissionStart.clock)
+    ground_speed_m_s: float | None = None  # step_seconds = ground cell / this (None: step_seconds as given)
+    agl_m: float = DEFAULT_AGL_M  # flying height above the terrain (the UAS altitude in the views)
     record_timing: bool = False  # wall-clock figures on /timing (makes the file non-reproducible)
     target: tuple[int, int] | None = None  # a fixed target (replan); None: drawn from the truth model
     target_drawn_from: str | None = None  # how a fixed target was chosen ("source:truth-model")
@@ -150,6 +157,7 @@ def make_spec(
     if rescuer is not None:
         scenario.rescuer_file(rescuer)  # InputError when absent
     resolve_settings(preset, overrides)  # validate now: unknown key or bad value -> exit 2
+    kwargs.update(mission_clock(scenario, kwargs))
     return MissionSpec(
         scenario=scenario, planner=planner, start=cell, start_name=name, rescuer=rescuer, preset=preset,
         overrides=dict(overrides or {}), seed=seed, features=features, **kwargs,  # type: ignore[arg-type]
@@ -353,6 +361,7 @@ def draw_target(scenario: Scenario, mission_seed: int) -> tuple[tuple[int, int],
 def mission_start_message(spec: MissionSpec) -> MissionStart:
     """The ``/mission/start`` message of ``spec``."""
     g = spec.scenario.grid
+    sc = spec.scenario
     settings = spec.settings
     extra: dict[str, Any] = {"overrides": _jsonable(dict(spec.overrides))}
     if spec.initial_inputs is not None:
@@ -361,7 +370,8 @@ def mission_start_message(spec: MissionSpec) -> MissionStart:
         scenario_name=spec.scenario.name,
         scenario_hash=spec.scenario.content_hash,
         grid=GridInfo(rows=g.rows, cols=g.cols, cell_size_m=g.cell_size_m, origin_east_m=g.origin_east_m,
-                      origin_north_m=g.origin_north_m, crs=g.crs, row_0_is=g.row_0_is),
+                      origin_north_m=g.origin_north_m, crs=g.crs, row_0_is=g.row_0_is,
+                      ground_cell_size_m=sc.ground_cell_size_m),
         start_name=spec.start_name,
         start_row=spec.start[0],
         start_col=spec.start[1],
@@ -378,6 +388,11 @@ def mission_start_message(spec: MissionSpec) -> MissionStart:
         mode=spec.mode,
         source_recording_hash=spec.source_recording_hash,
         settings=extra,
+        start_time=iso_utc(spec.start_ns),
+        clock=spec.clock,  # type: ignore[arg-type]
+        ground_speed_m_s=spec.ground_speed_m_s,
+        agl_m=spec.agl_m,
+        terrain=terrain_label(sc),
     )
 
 
@@ -439,8 +454,12 @@ def belief_message(step: int, belief: Belief, prior: np.ndarray, visited: np.nda
     return PlannerBelief(step=step, probabilities=Grid2D.from_numpy(p), entropy_nats=entropy, searched_mass=searched)
 
 
-def geojson_message(scenario: Scenario, rev: MapRevision) -> GeoJSON:
-    """The operator's sketches and waypoints of a revision as a GeoJSON FeatureCollection (lon/lat)."""
+def geojson_message(scenario: Scenario, rev: MapRevision, view: ViewFrame | None = None) -> GeoJSON:
+    """The operator's sketches and waypoints of a revision as a GeoJSON FeatureCollection (lon/lat);
+    with names and styles, the search area and the launch points (missionlog.schemas.foxglove),
+    except for a legacy recording's view, rebuilt as it was logged."""
+    if view is None or not view.legacy:
+        return operator_geojson(scenario, rev.result, revision=rev.revision)
     feats = []
     res = rev.result
     if res is not None:
@@ -457,21 +476,26 @@ def geojson_message(scenario: Scenario, rev: MapRevision) -> GeoJSON:
     return geojson(feats)
 
 
-def step_views(scenario: Scenario, obs: UasObservation, belief: PlannerBelief, time_ns: int
-               ) -> tuple[LocationFix, FoxgloveGrid]:
-    """The Foxglove views of a step: the UAS position and the belief as a grid, stamped ``time_ns``."""
+def step_views(scenario: Scenario, obs: UasObservation, belief: PlannerBelief, time_ns: int,
+               view: ViewFrame | None = None) -> tuple[LocationFix, FoxgloveGrid]:
+    """The Foxglove views of a step: the UAS position (altitude AMSL when the terrain is known) and
+    the belief as a grid of ground-metre cells, stamped ``time_ns``."""
     g = scenario.grid
-    fix = location_fix(log_time_ns=time_ns, lat_deg=obs.lat_deg, lon_deg=obs.lon_deg)
-    grid = grid_message(belief.probabilities.to_numpy(), log_time_ns=time_ns, cell_size_m=g.cell_size_m,
+    view = view or default_view(scenario)
+    fix = location_fix(log_time_ns=time_ns, lat_deg=obs.lat_deg, lon_deg=obs.lon_deg,
+                       altitude_m=view.altitude_at(obs.robot_row, obs.robot_col))
+    grid = grid_message(belief.probabilities.to_numpy(), log_time_ns=time_ns, cell_size_m=view.cell_size_m,
                         row_0_is=g.row_0_is)
     return fix, grid
 
 
-def revision_views(scenario: Scenario, rev: MapRevision, time_ns: int) -> tuple[FoxgloveGrid, GeoJSON]:
+def revision_views(scenario: Scenario, rev: MapRevision, time_ns: int,
+                   view: ViewFrame | None = None) -> tuple[FoxgloveGrid, GeoJSON]:
     """The Foxglove views of a map revision: the reward as a grid, sketches and waypoints as GeoJSON."""
     g = scenario.grid
-    grid = grid_message(rev.reward, log_time_ns=time_ns, cell_size_m=g.cell_size_m, row_0_is=g.row_0_is)
-    return grid, geojson_message(scenario, rev)
+    view = view or default_view(scenario)
+    grid = grid_message(rev.reward, log_time_ns=time_ns, cell_size_m=view.cell_size_m, row_0_is=g.row_0_is)
+    return grid, geojson_message(scenario, rev, view)
 
 
 # --------------------------------------------------------------------------------------------
@@ -531,12 +555,14 @@ class InputObserver(Protocol):
 class Recorder:
     """Writes the loop's messages to a MissionWriter, or drops them when there is none (``writer=None``)."""
 
-    def __init__(self, writer: MissionWriter | None, scenario: Scenario, *, record_timing: bool) -> None:
+    def __init__(self, writer: MissionWriter | None, scenario: Scenario, *, record_timing: bool,
+                 view: ViewFrame | None = None) -> None:
         self.writer = writer
         self.scenario = scenario
+        self.view = view or default_view(scenario)
         self.record_timing = record_timing and writer is not None
         self.n_inputs = 0
-        self._steps = StepEncoder(scenario) if writer is not None else None
+        self._steps = StepEncoder(scenario, self.view) if writer is not None else None
 
     @property
     def active(self) -> bool:
@@ -548,7 +574,7 @@ class Recorder:
 
     def start(self, msg: MissionStart) -> None:
         if self.writer is not None:
-            self.writer.start(msg)
+            self.writer.start(msg, scenario=self.scenario)
 
     def truth(self, target: tuple[int, int], drawn_from: str, seed: int | None) -> None:
         if self.writer is None:
@@ -571,7 +597,7 @@ class Recorder:
             return
         msg = fusion_map_message(rev)
         self._w(topics.FUSION_MAP, msg, step)
-        grid, geo = revision_views(self.scenario, rev, self.writer.step_time_ns(step))
+        grid, geo = revision_views(self.scenario, rev, self.writer.step_time_ns(step), self.view)
         self._w(topics.FUSION_REWARD_GRID, grid, step)
         self._w(topics.OPERATOR_GEOJSON, geo, step)
         if self.record_timing and fusion_ms is not None:
@@ -587,6 +613,8 @@ class Recorder:
         assert self._steps is not None
         for topic, model, data in self._steps.encode(state, decision, adv, prior, self.writer.step_time_ns(t)):
             self.writer.write_json(topic, model, data, step=t)
+        self._w(topics.UAS_TRANSFORM, uas_transform(self.scenario, self.view, adv.state.robot,
+                                                    self.writer.step_time_ns(t)), t)
         if self.record_timing and timing is not None:
             self._w(topics.TIMING, Timing(step=t, plan_ms=timing["plan_ms"], update_ms=timing["update_ms"],
                                           write_ms=timing.get("write_ms"), step_ms=timing.get("step_ms")), t)
@@ -684,7 +712,7 @@ def run_mission(
     scenario = spec.scenario
     settings = spec.settings
     source = inputs if inputs is not None else TimedInputs()
-    rec = Recorder(writer, scenario, record_timing=spec.record_timing)
+    rec = Recorder(writer, scenario, record_timing=spec.record_timing, view=view_of_spec(spec))
     rec.start(mission_start_message(spec))
 
     # The hidden target (simulation ground truth, never shown to the planner).

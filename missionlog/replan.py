@@ -48,6 +48,7 @@ from missionlog.replay import (
     settings_of,
 )
 from missionlog.scenario import Scenario
+from missionlog.terrain import DEFAULT_AGL_M
 from missionlog.schemas import MissionOutcome, SimTruth
 from planner import POLICY_NAMES, make_updater
 from planner.model import SearchProblem
@@ -143,7 +144,7 @@ def replan(source: str | Path, output: str | Path, *, planner: str | None = None
     if out.suffix != ".mcap":
         raise InputError(f"-o: {str(out)!r} must end in .mcap")
     rec = load_recording(src)
-    sc = scenario_of(rec.start, scenario)
+    sc = scenario_of(rec.start, scenario, src)
     name = _check_planner(planner, rec)
     label, merged = new_settings_overrides(rec, preset, overrides)
     digest = file_sha256(src)
@@ -153,6 +154,8 @@ def replan(source: str | Path, output: str | Path, *, planner: str | None = None
         scenario=sc, planner=name, start=(st.start_row, st.start_col), start_name=st.start_name, rescuer=st.rescuer,
         preset=label, overrides=merged, seed=st.seed, features=st.fusion_features, mode="replan",
         step_seconds=st.step_seconds, start_ns=st.start_ns, source_recording_hash=digest,
+        clock=st.clock if st.clock != "legacy" else "given", ground_speed_m_s=st.ground_speed_m_s,
+        agl_m=st.agl_m or DEFAULT_AGL_M,
         initial_inputs=tuple(dict(m.raw_input) for m in rec.inputs if m.source == "rescuer-file"),
     )
     if truth is not None:

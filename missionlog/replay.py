@@ -42,7 +42,9 @@ from missionlog.mission import (
     revision_views,
     step_views,
 )
-from missionlog.scenario import Scenario, load_scenario
+from missionlog.scenario import Scenario
+from missionlog.scenario_archive import recording_scenario
+from missionlog.timeline import view_of_start
 from missionlog.schemas import (
     FoxgloveGrid,
     FusionMap,
@@ -181,15 +183,10 @@ def settings_of_source(start: MissionStart) -> PlannerSettings:
         raise RecordingError(f"settings.source_planner_config: missing or invalid ({exc})") from None
 
 
-def scenario_of(start: MissionStart, scenario: str | Path | None = None) -> Scenario:
-    """The recording's scenario (by its logged name unless given); RecordingError when its hash differs."""
-    sc = load_scenario(scenario if scenario is not None else start.scenario_name)
-    if sc.content_hash != start.scenario_hash:
-        raise RecordingError(
-            f"scenario_hash: recording made on {start.scenario_name} {start.scenario_hash[:12]}, "
-            f"but {sc.name} is {sc.content_hash[:12]} (pass --scenario with the recording's scenario)"
-        )
-    return sc
+def scenario_of(start: MissionStart, scenario: str | Path | None = None, path: str | Path | None = None) -> Scenario:
+    """The recording's scenario: given, installed or attached to the recording at ``path``, checked
+    by content hash (missionlog.scenario_archive.recording_scenario); RecordingError otherwise."""
+    return recording_scenario(start, path, scenario)
 
 
 # --------------------------------------------------------------------------------------------
@@ -333,7 +330,7 @@ def replay_maps(rec: LoggedMission, scenario: Scenario, report: ReplayReport | N
                                                        topic=f"{topics.FUSION_MAP}[{rev.revision}]"))
             if rev.revision < min(len(rec.reward_grids), len(rec.geojsons)):
                 at = step_time_ns(start.start_ns, start.step_seconds, max(rev.applies_from_step - 1, 0))
-                grid, geo = revision_views(scenario, rev, at)
+                grid, geo = revision_views(scenario, rev, at, view_of_start(start, scenario))
                 report.divergences.extend(compare_messages(rec.reward_grids[rev.revision], grid, step=rev.applies_from_step,
                                                            topic=f"{topics.FUSION_REWARD_GRID}[{rev.revision}]"))
                 report.divergences.extend(compare_messages(rec.geojsons[rev.revision], geo, step=rev.applies_from_step,
@@ -357,7 +354,7 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     report = ReplayReport(path=Path(path))
     start = rec.start
     try:
-        sc = scenario_of(start, scenario)
+        sc = scenario_of(start, scenario, path)
     except RecordingError as exc:
         report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
         return report
@@ -428,7 +425,7 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
             divs += compare_messages(bel, replayed_bel, step=t, topic=topics.PLANNER_BELIEF)
         if t < min(len(rec.locations), len(rec.belief_grids)):
             fix, grid = step_views(sc, observation_message(sc, t, adv), replayed_bel,
-                                   step_time_ns(start.start_ns, start.step_seconds, t))
+                                   step_time_ns(start.start_ns, start.step_seconds, t), view_of_start(start, sc))
             divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
             divs += compare_messages(rec.belief_grids[t], grid, step=t, topic=topics.PLANNER_BELIEF_GRID)
         if divs:

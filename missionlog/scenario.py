@@ -24,10 +24,13 @@ from pyproj import CRS
 
 from fusion.grid import Grid
 from missionlog.errors import InputError
+from missionlog.terrain import ground_cell_size_m
 
 EMBEDDED = "walker-ranch"
 #: How far (in cells, per axis) a cell's or start's lon/lat may lie from the cell grid.json defines.
 LONLAT_TOLERANCE_CELLS = 0.5
+#: Default name of the terrain elevation column of cells.csv (metres AMSL; Walker Ranch has it).
+DEFAULT_ELEVATION_COLUMN = "elevation_m"
 
 
 class _Strict(BaseModel):
@@ -66,6 +69,8 @@ class GridSpec(BaseModel):
     row_0_is: Literal["north", "south"] = "north"
     layers: list[str] = Field(min_length=1)
     starts: list[StartSpec] = Field(default_factory=list)
+    #: The cells.csv column holding terrain elevation (metres above mean sea level, one value a cell).
+    elevation_column: str = Field(default=DEFAULT_ELEVATION_COLUMN, min_length=1)
 
     @field_validator("layers")
     @classmethod
@@ -117,6 +122,18 @@ class Scenario:
     truth: np.ndarray | None  # probability over cells (sums to 1), or None when absent
     rescuer_files: dict[int, Path] = field(default_factory=dict)
     content_hash: str = ""
+    elevation_m: np.ndarray | None = None  # (rows, cols) terrain, metres above mean sea level; None: unknown
+    ground_cell_size_m: float = 0.0  # a cell's edge on the ground (missionlog.terrain), metres
+
+    @property
+    def has_terrain(self) -> bool:
+        """Whether the scenario knows the terrain elevation of every cell."""
+        return self.elevation_m is not None
+
+    @property
+    def first_start(self) -> str | None:
+        """Name of the first launch point listed in grid.json (the default start), None without any."""
+        return self.spec.starts[0].name if self.spec.starts else None
 
     @property
     def layers(self) -> list[str]:
@@ -307,6 +324,24 @@ def _check_lonlat(grid: Grid, lon: np.ndarray, lat: np.ndarray, spec: GridSpec) 
             raise InputError(f"grid.json: starts.{s.name}: lon/lat ({s.lon}, {s.lat}) are not in cell ({s.row}, {s.col})")
 
 
+def _elevation(cols: dict[str, np.ndarray], spec: GridSpec) -> np.ndarray | None:
+    """The terrain column (``elevation_column``), None when the folder has none; InputError when
+    it is named explicitly but missing, or has gaps or values no terrain on Earth has."""
+    name = spec.elevation_column
+    arr = cols.get(name)
+    if arr is None:
+        if name != DEFAULT_ELEVATION_COLUMN:
+            raise InputError(f"grid.json: elevation_column: cells.csv has no numeric column {name!r}")
+        return None
+    if np.isnan(arr).any():
+        r, c = np.argwhere(np.isnan(arr))[0]
+        raise InputError(f"cells.csv: {name} is empty for cell ({r}, {c}) (terrain needs every cell)")
+    if (arr < -500).any() or (arr > 9000).any():
+        r, c = np.argwhere((arr < -500) | (arr > 9000))[0]
+        raise InputError(f"cells.csv: {name} = {arr[r, c]:g} at cell ({r}, {c}) is not an elevation in metres")
+    return arr
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load and validate a scenario by embedded name or folder path (InputError on bad data)."""
     root = resolve_scenario_path(name_or_path)
@@ -358,6 +393,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             if stem.isdigit():
                 rescuers[int(stem)] = p
     return Scenario(
+        elevation_m=_elevation(cols, spec),
+        ground_cell_size_m=ground_cell_size_m(grid),
         name=spec.name,
         root=root,
         spec=spec,

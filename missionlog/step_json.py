@@ -55,7 +55,11 @@ def _optional_int(value: Any) -> bytes:
 class StepEncoder:
     """Encodes one recorded step's five messages for a scenario (grid shape, cell size, lon/lat)."""
 
-    def __init__(self, scenario: Any) -> None:
+    def __init__(self, scenario: Any, view: Any = None) -> None:
+        from missionlog.timeline import default_view  # the views' cell size and UAS altitudes
+
+        view = view or default_view(scenario)
+        self._view = view
         self._lon = scenario.lon_deg
         self._lat = scenario.lat_deg
         grid = scenario.grid
@@ -63,7 +67,7 @@ class StepEncoder:
         rows, cols = int(self._lon.shape[0]), int(self._lon.shape[1])
         self._grid_head = b'"probabilities":{"shape":' + to_json([rows, cols]) + b',"dtype":"float32","data_b64":"'
         # The Foxglove grid's constant middle, cut from a real one so that it cannot drift.
-        probe = grid_message(np.zeros((rows, cols)), log_time_ns=0, cell_size_m=grid.cell_size_m,
+        probe = grid_message(np.zeros((rows, cols)), log_time_ns=0, cell_size_m=view.cell_size_m,
                              row_0_is=grid.row_0_is).model_dump_json().encode()
         start = probe.index(b',"frame_id":')
         end = probe.index(b',"data":"') + len(b',"data":"')
@@ -118,7 +122,8 @@ class StepEncoder:
         stamp = b'{"timestamp":{"sec":' + _num(sec) + b',"nsec":' + _num(nsec) + b"}"
         fix = b"".join((
             stamp, self._fix_tail, b',"latitude":', lat, b',"longitude":', lon,
-            b',"altitude":0.0,"position_covariance":[0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0],'
+            b',"altitude":', _num(self._view.altitude_at(r, c)),
+            b',"position_covariance":[0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0],'
             b'"position_covariance_type":0}',
         ))
         view = np.ascontiguousarray(enc[::-1]) if self._north_up else enc

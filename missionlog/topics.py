@@ -22,6 +22,7 @@ from missionlog.schemas import (
     Timing,
     UasObservation,
 )
+from missionlog.schemas.foxglove import FrameTransform
 
 MISSION_START = "/mission/start"
 OPERATOR_INPUT = "/operator/input"
@@ -38,6 +39,7 @@ UAS_LOCATION = "/uas/location"
 OPERATOR_GEOJSON = "/operator/geojson"
 FUSION_REWARD_GRID = "/fusion/reward_grid"
 PLANNER_BELIEF_GRID = "/planner/belief_grid"
+UAS_TRANSFORM = "/tf"  # foxglove.FrameTransform: the UAS ("uas") over the grids ("search_area")
 
 TOPIC_MODELS: dict[str, type[LogModel]] = {
     MISSION_START: MissionStart,
@@ -53,11 +55,12 @@ TOPIC_MODELS: dict[str, type[LogModel]] = {
     OPERATOR_GEOJSON: GeoJSON,
     FUSION_REWARD_GRID: FoxgloveGrid,
     PLANNER_BELIEF_GRID: FoxgloveGrid,
+    UAS_TRANSFORM: FrameTransform,
 }
 """The model each standard topic must carry (the writer checks it)."""
 
 FOXGLOVE_TOPICS: frozenset[str] = frozenset(
-    {UAS_LOCATION, OPERATOR_GEOJSON, FUSION_REWARD_GRID, PLANNER_BELIEF_GRID}
+    {UAS_LOCATION, OPERATOR_GEOJSON, FUSION_REWARD_GRID, PLANNER_BELIEF_GRID, UAS_TRANSFORM}
 )
 WALL_CLOCK_TOPICS: frozenset[str] = frozenset({TIMING})
 REPRODUCIBLE_TOPICS: frozenset[str] = frozenset(TOPIC_MODELS) - WALL_CLOCK_TOPICS

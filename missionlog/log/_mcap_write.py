@@ -20,6 +20,7 @@ from typing import BinaryIO, Literal
 
 from missionlog.log._mcap import (
     MAGIC,
+    OP_ATTACHMENT,
     OP_ATTACHMENT_INDEX,
     OP_CHANNEL,
     OP_CHUNK,
@@ -128,6 +129,7 @@ class McapWriter:
         self._channels: list[bytes] = []
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
+        self._attachment_indexes: list[bytes] = []
         self._channel_counts: dict[int, int] = {}
         self._message_count = 0
         self._metadata_count = 0
@@ -150,6 +152,19 @@ class McapWriter:
         self._metadata_count += 1
         self._metadata_indexes.append(_record(OP_METADATA_INDEX, _U64.pack(offset) + _U64.pack(len(record))
                                               + _string(name)))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, *, log_time: int, create_time: int) -> None:
+        """An Attachment record in the data section (outside chunks), indexed in the summary."""
+        offset = self._position + len(self._pending)
+        head = (_U64.pack(log_time) + _U64.pack(create_time) + _string(name) + _string(media_type)
+                + _U64.pack(len(data)))
+        body = head + data
+        body += _U32.pack(zlib.crc32(data, zlib.crc32(head)))
+        record = _record(OP_ATTACHMENT, body)
+        self._pending += record
+        self._attachment_indexes.append(_record(
+            OP_ATTACHMENT_INDEX, _U64.pack(offset) + _U64.pack(len(record)) + _U64.pack(log_time)
+            + _U64.pack(create_time) + _U64.pack(len(data)) + _string(name) + _string(media_type)))
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         """A Schema record (ids from 1), in the open chunk and the summary."""
@@ -224,11 +239,11 @@ class McapWriter:
         group(OP_CHANNEL, self._channels)
         counts = b"".join(_U16.pack(c) + _U64.pack(n) for c, n in self._channel_counts.items())
         statistics = struct.pack("<QHIIIIQQI", self._message_count, len(self._schemas), len(self._channels),
-                                 0, self._metadata_count, self._chunk_count, self._start_time,
+                                 len(self._attachment_indexes), self._metadata_count, self._chunk_count, self._start_time,
                                  self._end_time, len(counts)) + counts
         group(OP_STATISTICS, [_record(OP_STATISTICS, statistics)])
         group(OP_CHUNK_INDEX, self._chunk_indexes)
-        group(OP_ATTACHMENT_INDEX, [])
+        group(OP_ATTACHMENT_INDEX, self._attachment_indexes)
         group(OP_METADATA_INDEX, self._metadata_indexes)
         summary_offset_start = summary_start + len(summary)
         summary += offsets

@@ -105,6 +105,21 @@ def _chunk_records(chunk: _mcap.ChunkRecord) -> bytes | None:
     return data
 
 
+def _copy_attachment(writer: McapWriter, att: tuple[bytes, bytes]) -> None:
+    """Re-write an Attachment record (the recording's scenario) read from the damaged file."""
+    import struct
+
+    from missionlog.scenario_archive import parse_attachment
+
+    body = att[1]
+    log_time, create_time = struct.unpack_from("<QQ", body, 0)
+    name, data = parse_attachment(body)
+    (n,) = struct.unpack_from("<I", body, 16)
+    (m,) = struct.unpack_from("<I", body, 20 + n)
+    media = body[24 + n: 24 + n + m].decode()
+    writer.add_attachment(name, media, data, log_time=log_time, create_time=create_time)
+
+
 def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
     """Write every message of every complete chunk of ``in_path`` to ``out_path`` (finished MCAP)."""
     src, dst = Path(in_path), Path(out_path)
@@ -130,6 +145,7 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
             writer: McapWriter | None = None
             copier: _Copier | None = None
             metadata: list[tuple[str, dict[str, str]]] = []
+            attachments: list[tuple[bytes, bytes]] = []  # (head fields, record body) kept as written
 
             def ensure_writer(comp: Compression) -> _Copier:
                 nonlocal writer, copier
@@ -138,6 +154,8 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
                     writer.start(profile=profile, library=LIBRARY)
                     for name, values in metadata:
                         writer.add_metadata(name, values)
+                    for att in attachments:
+                        _copy_attachment(writer, att)
                     copier = _Copier(writer, report)
                 assert copier is not None
                 return copier
@@ -164,6 +182,12 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
                             metadata.append(item)
                         else:
                             writer.add_metadata(*item)
+                    elif op == _mcap.OP_ATTACHMENT:
+                        att = (b"", bytes(buf[body:stop]))
+                        if writer is None:
+                            attachments.append(att)
+                        else:
+                            _copy_attachment(writer, att)
                     elif op in (_mcap.OP_SCHEMA, _mcap.OP_CHANNEL, _mcap.OP_MESSAGE):
                         ensure_writer(compression or "zstd").records(buf, good_end, stop)
                     elif op == _mcap.OP_DATA_END:

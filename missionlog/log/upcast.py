@@ -61,6 +61,21 @@ class UpcastRegistry:
 
 
 UPCASTERS = UpcastRegistry()
-"""The registry the reader uses. No schema has an old version yet: every schema is at v1."""
+"""The registry the reader uses."""
 
 register_upcaster = UPCASTERS.register
+
+
+@register_upcaster("missionlog.MissionStart", 1)
+def _mission_start_v1(payload: dict[str, Any]) -> dict[str, Any]:
+    """v1 (missionlog 0.1.0) had no clock, flight or terrain fields: stated defaults, nothing guessed.
+
+    ``clock`` becomes "legacy" (step 0 at the logged ``start_ns``, 0 = 1970), ``start_time``,
+    ``ground_speed_m_s``, ``agl_m``, ``terrain`` and ``grid.ground_cell_size_m`` stay None; readers
+    take the ground cell size from the CRS and the terrain from the scenario when they need them.
+    """
+    out = dict(payload)
+    out.setdefault("clock", "legacy")
+    for key in ("start_time", "ground_speed_m_s", "agl_m", "terrain"):
+        out.setdefault(key, None)
+    return out

@@ -16,6 +16,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Literal
 
+from missionlog import __version__
 from missionlog.errors import InputError, RecordingError
 from missionlog.log._mcap_write import McapWriter
 from missionlog.log.envelope import Envelope
@@ -23,7 +24,7 @@ from missionlog.schemas import MODELS, MissionStart, schema_bytes, schema_name, 
 from missionlog.schemas.base import LogModel
 from missionlog.topics import MISSION_START, TOPIC_MODELS
 
-LIBRARY = "missionlog"  # MCAP header library string: fixed, so files do not depend on versions
+LIBRARY = f"missionlog {__version__}"  # MCAP header library string: names the writing version
 METADATA_NAME = "missionlog"  # MCAP metadata record holding the mission start
 PART_SUFFIX = ".part"
 _COMPRESSION = ("lz4", "none", "zstd")
@@ -117,8 +118,9 @@ class MissionWriter:
         self._state: Literal["new", "open", "finished", "aborted"] = "new"
 
     # --- lifecycle ---------------------------------------------------------------------------
-    def start(self, mission_start: MissionStart) -> Envelope:
-        """Open ``<path>.part``, write the header, the metadata and ``/mission/start`` (step 0)."""
+    def start(self, mission_start: MissionStart, *, scenario: object | None = None) -> Envelope:
+        """Open ``<path>.part``, write the header, the metadata, the scenario attachment (when
+        ``scenario`` is given: missionlog.scenario_archive) and ``/mission/start`` (step 0)."""
         if self._state != "new":
             raise RecordingError(f"{self.path}: start() called twice")
         if not isinstance(mission_start, MissionStart):
@@ -131,7 +133,15 @@ class MissionWriter:
             raise RecordingError(f"{self.path}: cannot write ({exc.strerror})") from None
         self._writer = McapWriter(self._stream, compression=self._compression, chunk_size=self._chunk_size)
         self._writer.start(profile="", library=LIBRARY)
-        self._writer.add_metadata(METADATA_NAME, mission_metadata(mission_start))
+        meta = mission_metadata(mission_start)
+        if scenario is not None:
+            from missionlog.scenario_archive import ATTACHMENT_NAME, MEDIA_TYPE, pack_scenario
+
+            meta["scenario_attachment"] = ATTACHMENT_NAME  # its content hash is scenario_hash
+        self._writer.add_metadata(METADATA_NAME, dict(sorted(meta.items())))
+        if scenario is not None:
+            self._writer.add_attachment(ATTACHMENT_NAME, MEDIA_TYPE, pack_scenario(scenario),  # type: ignore[arg-type]
+                                        log_time=mission_start.start_ns, create_time=mission_start.start_ns)
         self._start_ns = mission_start.start_ns
         self._step_seconds = mission_start.step_seconds
         self._state = "open"

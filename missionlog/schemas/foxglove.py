@@ -250,7 +250,31 @@ class FoxgloveGrid(LogModel):
         return arr[::-1] if row_0_is == "north" else arr
 
 
-FOXGLOVE_MODELS: tuple[type[LogModel], ...] = (LocationFix, GeoJSON, FoxgloveGrid)
+class FrameTransform(LogModel):
+    """``foxglove.FrameTransform``: places ``child_frame_id`` (the UAS) in ``parent_frame_id``."""
+
+    SCHEMA_NAME: ClassVar[str] = "foxglove.FrameTransform"
+    FOXGLOVE_SCHEMA: ClassVar[dict[str, Any]] = {
+        "title": "foxglove.FrameTransform",
+        "description": "A transform between two reference frames in 3D space",
+        "type": "object",
+        "properties": {
+            "timestamp": _time_schema("Timestamp of transform"),
+            "parent_frame_id": {"type": "string", "description": "Name of the parent frame"},
+            "child_frame_id": {"type": "string", "description": "Name of the child frame"},
+            "translation": _vector_schema("foxglove.Vector3", "Translation component of the transform", "xyz"),
+            "rotation": _vector_schema("foxglove.Quaternion", "Rotation component of the transform", "xyzw"),
+        },
+    }
+
+    timestamp: FoxgloveTime
+    parent_frame_id: str = GRID_FRAME_ID
+    child_frame_id: str = UAS_FRAME_ID
+    translation: Vector3 = Field(default_factory=Vector3)
+    rotation: Quaternion = Field(default_factory=Quaternion)
+
+
+FOXGLOVE_MODELS: tuple[type[LogModel], ...] = (LocationFix, GeoJSON, FoxgloveGrid, FrameTransform)
 
 
 # --- builders ------------------------------------------------------------------------------
@@ -324,3 +348,86 @@ def grid_message(values: np.ndarray, *, log_time_ns: int, cell_size_m: float,
         fields=[PackedElementField(name="value", offset=0, type=7)],
         data=pybase64.b64encode_as_string(enc),
     )
+
+
+# --- views that explain themselves ---------------------------------------------------------
+#: ``properties.style`` of the GeoJSON features (Foxglove's Map panel reads ``name`` and ``style``).
+STYLES: dict[str, dict[str, Any]] = {
+    "visit": {"color": "#1a9850", "fillColor": "#1a9850", "fillOpacity": 0.8, "weight": 2, "opacity": 1.0},
+    "avoid": {"color": "#d73027", "fillColor": "#d73027", "fillOpacity": 0.8, "weight": 2, "opacity": 1.0},
+    "sketch": {"color": "#ff7f00", "fillColor": "#ff7f00", "fillOpacity": 0.1, "weight": 2, "opacity": 1.0},
+    "area": {"color": "#ffffff", "fillOpacity": 0.0, "weight": 2, "opacity": 0.9, "dashArray": "6 4"},
+    "launch": {"color": "#2166ac", "fillColor": "#2166ac", "fillOpacity": 1.0, "weight": 2, "opacity": 1.0},
+}
+
+
+def _ring(lonlat: np.ndarray) -> list[list[float]]:
+    ring = [[float(lon), float(lat)] for lon, lat in np.asarray(lonlat, dtype=float).reshape(-1, 2)]
+    if ring and ring[0] != ring[-1]:
+        ring.append(list(ring[0]))
+    return ring
+
+
+def area_feature(outline_lonlat: np.ndarray, name: str) -> dict[str, Any]:
+    """The search area's outline as a styled GeoJSON Polygon."""
+    return {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [_ring(outline_lonlat)]},
+            "properties": {"name": f"search area {name}", "kind": "area", "style": STYLES["area"]}}
+
+
+def launch_feature(name: str, lon_deg: float, lat_deg: float, row: int, col: int) -> dict[str, Any]:
+    """A named launch point as a styled GeoJSON Point."""
+    return {"type": "Feature", "geometry": {"type": "Point", "coordinates": [float(lon_deg), float(lat_deg)]},
+            "properties": {"name": f"launch {name}", "kind": "launch", "row": int(row), "col": int(col),
+                           "style": STYLES["launch"]}}
+
+
+def _sketch_label(name: str, observations: Sequence[str]) -> str:
+    return f"{name} ({', '.join(observations)})" if observations else name
+
+
+def operator_geojson(scenario: Any, result: Any, *, revision: int) -> GeoJSON:
+    """A revision's operator inputs as styled, named GeoJSON, with the area outline and the launches.
+
+    Sketches are labelled with the observations made about them (``Bridge (N, inside)``), visit
+    waypoints green, avoid waypoints red (:data:`STYLES`).
+    """
+    from missionlog.export.geo import area_outline_lonlat  # local: export imports schemas
+
+    g = scenario.grid
+    feats: list[dict[str, Any]] = [area_feature(area_outline_lonlat(g), scenario.name)]
+    for sname, (r, c) in scenario.starts.items():
+        feats.append(launch_feature(sname, float(scenario.lon_deg[r, c]), float(scenario.lat_deg[r, c]), r, c))
+    if result is not None:
+        observed: dict[str, list[str]] = {}
+        for fname in result.feature_names:  # observation features are named "label(sketch)"
+            label, sep, rest = str(fname).partition("(")
+            if sep and rest.endswith(")") and rest[:-1] in result.sketches:
+                observed.setdefault(rest[:-1], []).append(label)
+        for name, verts in result.sketches.items():
+            v = np.asarray(verts, dtype=float).reshape(-1, 2)
+            lon, lat = g.cell_to_lonlat(v[:, 0], v[:, 1])
+            f = sketch_feature(_sketch_label(name, observed.get(name, [])),
+                               list(zip(np.atleast_1d(lon).tolist(), np.atleast_1d(lat).tolist(), strict=True)),
+                               revision=revision, sketch=name, style=STYLES["sketch"])
+            feats.append(f)
+        for cells, visit in ((result.visit_cells, True), (result.avoid_cells, False)):
+            for r, c in np.asarray(cells, dtype=np.int64).reshape(-1, 2):
+                label = "visit" if visit else "avoid"
+                feats.append(waypoint_feature(float(scenario.lon_deg[r, c]), float(scenario.lat_deg[r, c]),
+                                              visit=visit, name=f"{label} ({int(r)}, {int(c)})", row=int(r),
+                                              col=int(c), style=STYLES[label]))
+    return geojson(feats)
+
+
+def uas_position_m(grid: Any, cell_size_m: float, row: int, col: int) -> tuple[float, float]:
+    """(x east, y north) in metres of a cell's centre in the ``search_area`` frame (origin: the
+    outer south-west corner, as the grids' pose)."""
+    y_rows = (grid.rows - 1 - row) if grid.row_0_is == "north" else row
+    return (col + 0.5) * cell_size_m, (y_rows + 0.5) * cell_size_m
+
+
+def uas_transform(scenario: Any, view: Any, cell: tuple[int, int], log_time_ns: int) -> FrameTransform:
+    """The UAS over cell ``cell`` in the grids' frame, at its height above the terrain (z)."""
+    x, y = uas_position_m(scenario.grid, view.cell_size_m, int(cell[0]), int(cell[1]))
+    z = float(view.agl_m) if view.agl_m is not None else 0.0
+    return FrameTransform(timestamp=FoxgloveTime.from_ns(log_time_ns), translation=Vector3(x=x, y=y, z=z))

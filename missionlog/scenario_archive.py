@@ -1,0 +1,174 @@
+"""Self-contained recordings: the scenario a mission ran on, attached to its MCAP file.
+
+:func:`pack_scenario` zips the scenario folder's files (the ``.json`` and ``.csv`` files the
+content hash covers, plus ``README.md`` for provenance and licence) deterministically: sorted
+names, a fixed date, fixed modes, so the same scenario always gives the same bytes. The writer
+stores the zip as the MCAP attachment :data:`ATTACHMENT_NAME` (media type ``application/zip``)
+with the scenario's content hash in the ``missionlog`` metadata.
+
+:func:`recording_scenario` is how replay, replan, export and flightplan find a recording's
+scenario: an explicit one or the installed one when its content hash matches the recording's;
+otherwise the attachment, unpacked to a private temporary folder, loaded and checked against the
+same hash. Nothing inside a recording names a path that is followed.
+"""
+
+from __future__ import annotations
+
+import atexit
+import io
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+from missionlog.errors import InputError, RecordingError
+from missionlog.scenario import Scenario, load_scenario
+
+ATTACHMENT_NAME = "scenario.zip"
+MEDIA_TYPE = "application/zip"
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+_SUFFIXES = {".json", ".csv"}
+_MAX_ARCHIVE_BYTES = 256 * 1024 * 1024  # unpacked size a recording's scenario may claim
+_unpacked: dict[str, Scenario] = {}  # content hash -> scenario unpacked in this process
+
+
+def scenario_files(root: Path) -> list[Path]:
+    """The files of a scenario folder that travel with a recording, sorted by relative path."""
+    files = [p for p in root.rglob("*") if p.is_file() and (p.suffix in _SUFFIXES or p.name == "README.md")]
+    return sorted(files, key=lambda p: p.relative_to(root).as_posix())
+
+
+def pack_scenario(scenario: Scenario) -> bytes:
+    """The scenario folder as a deterministic zip (same scenario, same bytes)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for p in scenario_files(scenario.root):
+            info = zipfile.ZipInfo(p.relative_to(scenario.root).as_posix(), date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            info.create_system = 3
+            zf.writestr(info, p.read_bytes(), compresslevel=6)
+    return buf.getvalue()
+
+
+def _safe_members(zf: zipfile.ZipFile) -> list[zipfile.ZipInfo]:
+    """The archive's members; RecordingError on absolute or parent paths, links or a zip bomb."""
+    total = 0
+    for info in zf.infolist():
+        name = info.filename
+        parts = Path(name).parts
+        if name.startswith(("/", "\\")) or ".." in parts or ":" in name or (info.external_attr >> 16) & 0o170000 == 0o120000:
+            raise RecordingError(f"attachment {ATTACHMENT_NAME}: unsafe member name {name!r}")
+        total += info.file_size
+        if total > _MAX_ARCHIVE_BYTES:
+            raise RecordingError(f"attachment {ATTACHMENT_NAME}: unpacks to more than {_MAX_ARCHIVE_BYTES} bytes")
+    return zf.infolist()
+
+
+def unpack_scenario(data: bytes, expected_hash: str) -> Scenario:
+    """Load the attached scenario (unpacked to a private temporary folder removed at exit);
+    RecordingError when it is not a scenario or its content hash is not ``expected_hash``."""
+    cached = _unpacked.get(expected_hash)
+    if cached is not None:
+        return cached
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(data))
+    except zipfile.BadZipFile:
+        raise RecordingError(f"attachment {ATTACHMENT_NAME}: not a zip archive") from None
+    root = Path(tempfile.mkdtemp(prefix="missionlog-scenario-"))
+    atexit.register(shutil.rmtree, root, True)
+    with zf:
+        for info in _safe_members(zf):
+            if info.is_dir():
+                continue
+            target = root / info.filename
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with zf.open(info) as src, open(target, "xb") as dst:
+                shutil.copyfileobj(src, dst)
+    try:
+        sc = load_scenario(root)
+    except InputError as exc:
+        raise RecordingError(f"attachment {ATTACHMENT_NAME}: not a valid scenario ({exc})") from None
+    if sc.content_hash != expected_hash:
+        raise RecordingError(
+            f"attachment {ATTACHMENT_NAME}: content hash {sc.content_hash[:12]} is not the recording's "
+            f"scenario_hash {expected_hash[:12]}")
+    _unpacked[expected_hash] = sc
+    return sc
+
+
+def read_attachment(mcap_path: str | Path) -> bytes | None:
+    """The bytes of the recording's scenario attachment, None when it has none (0.1.0 recordings)."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(mcap_path, "rb") as fh:
+            reader = make_reader(fh)
+            for att in reader.iter_attachments():
+                if att.name == ATTACHMENT_NAME:
+                    return bytes(att.data)
+    except OSError as exc:
+        raise RecordingError(f"{mcap_path}: cannot read ({exc.strerror})") from None
+    except Exception:  # noqa: BLE001 - an unfinished or damaged file: scan the data section instead
+        return _scan_attachment(Path(mcap_path))
+    return None
+
+
+def _scan_attachment(path: Path) -> bytes | None:
+    """The attachment found by walking the records from the start (files without a summary)."""
+    from missionlog.log import _mcap
+
+    buf = path.read_bytes()
+    try:
+        _, _, pos = _mcap.parse_header(buf)
+        for op, body, stop in _mcap.records(buf, pos, len(buf)):
+            if op == _mcap.OP_ATTACHMENT:
+                name, data = parse_attachment(buf[body:stop])
+                if name == ATTACHMENT_NAME:
+                    return data
+            elif op == _mcap.OP_CHUNK:
+                return None  # attachments are written before the first chunk
+    except _mcap.McapFormatError:
+        return None
+    return None
+
+
+def parse_attachment(body: bytes) -> tuple[str, bytes]:
+    """(name, data) of an Attachment record's body."""
+    import struct
+
+    pos = 16
+    (n,) = struct.unpack_from("<I", body, pos)
+    name = body[pos + 4: pos + 4 + n].decode()
+    pos += 4 + n
+    (m,) = struct.unpack_from("<I", body, pos)
+    pos += 4 + m
+    (size,) = struct.unpack_from("<Q", body, pos)
+    pos += 8
+    return name, bytes(body[pos: pos + size])
+
+
+def recording_scenario(start: object, mcap_path: str | Path | None, scenario: str | Path | None = None, *,
+                       warn: Callable[[str], None] | None = None) -> Scenario:
+    """The scenario of a recording (see the module docstring); RecordingError when none fits."""
+    name = getattr(start, "scenario_name")
+    digest = getattr(start, "scenario_hash")
+    problem = None
+    try:
+        sc = load_scenario(scenario if scenario is not None else name)
+        if sc.content_hash == digest:
+            return sc
+        problem = (f"scenario_hash: recording made on {name} {digest[:12]}, but {sc.name} is "
+                   f"{sc.content_hash[:12]}")
+    except InputError as exc:
+        if scenario is not None:
+            raise
+        problem = f"scenario: {name!r} is not installed ({exc})"
+    data = read_attachment(mcap_path) if mcap_path is not None else None
+    if data is None:
+        raise RecordingError(f"{problem}, and the recording has no scenario attachment "
+                             "(pass --scenario with the recording's scenario)")
+    if warn is not None and scenario is not None:
+        warn(f"{problem}; using the scenario attached to the recording")
+    return unpack_scenario(data, digest)
