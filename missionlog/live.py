@@ -16,7 +16,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +24,13 @@ from typing import IO, Any
 
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput, parse_line
-from missionlog.mission import InputObserver, MissionResult, MissionSpec, record_mission
+from missionlog.mission import (
+    InputObserver,
+    MissionResult,
+    MissionSpec,
+    TimedInputs,
+    record_mission,
+)
 
 
 class LineFeed:
@@ -157,8 +163,24 @@ class LiveInputs:
         return out
 
 
+class _WithTimed:
+    """Live inputs plus the timed inputs of an inputs file (each arriving during its ``at_step``)."""
+
+    def __init__(self, live: LiveInputs, timed: Sequence[TimedInput]) -> None:
+        self.source = live.source
+        self._live = live
+        self._timed = TimedInputs(timed, "inputs-file")
+
+    def arrivals(self, step: int) -> list[TimedInput]:
+        return self._timed.arrivals(step) + self._live.arrivals(step)
+
+    def leftovers(self, step: int) -> list[TimedInput]:
+        return self._timed.leftovers(step) + self._live.leftovers(step)
+
+
 def run_live(spec: MissionSpec, output: str | Path, *, stream: IO[str] | None = None,
-             on_input: InputObserver | None = None, stop: StopFlag | None = None) -> MissionResult:
+             on_input: InputObserver | None = None, stop: StopFlag | None = None,
+             timed: Sequence[TimedInput] = ()) -> MissionResult:
     """Fly ``spec`` in real time (``spec.step_seconds`` a step), reading inputs from ``stream`` (stdin).
 
     SIGINT/SIGTERM (or ``stop``) end the mission after the step in flight with the outcome
@@ -170,4 +192,5 @@ def run_live(spec: MissionSpec, output: str | Path, *, stream: IO[str] | None = 
     feed = LineFeed(stream if stream is not None else sys.stdin).start()
     with stop_on_signals(flag):
         source = LiveInputs(feed, StepPacer(spec.step_seconds, flag))
-        return record_mission(spec, output, inputs=source, stop=flag, on_input=on_input)
+        inputs = _WithTimed(source, timed) if timed else source
+        return record_mission(spec, output, inputs=inputs, stop=flag, on_input=on_input)

@@ -48,8 +48,8 @@ from missionlog.replay import (
     settings_of,
 )
 from missionlog.scenario import Scenario
-from missionlog.terrain import DEFAULT_AGL_M
 from missionlog.schemas import MissionOutcome, SimTruth
+from missionlog.terrain import DEFAULT_AGL_M
 from planner import POLICY_NAMES, make_updater
 from planner.model import SearchProblem
 

@@ -44,7 +44,6 @@ from missionlog.mission import (
 )
 from missionlog.scenario import Scenario
 from missionlog.scenario_archive import recording_scenario
-from missionlog.timeline import view_of_start
 from missionlog.schemas import (
     FoxgloveGrid,
     FusionMap,
@@ -59,6 +58,7 @@ from missionlog.schemas import (
     UasObservation,
 )
 from missionlog.schemas.base import LogModel
+from missionlog.timeline import view_of_start
 from planner import make_updater
 from planner.belief import BeliefImpossibleError
 from planner.config import PlannerSettings

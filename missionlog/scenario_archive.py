@@ -21,6 +21,7 @@ import tempfile
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from missionlog.errors import InputError, RecordingError
 from missionlog.scenario import Scenario, load_scenario
@@ -149,11 +150,11 @@ def parse_attachment(body: bytes) -> tuple[str, bytes]:
     return name, bytes(body[pos: pos + size])
 
 
-def recording_scenario(start: object, mcap_path: str | Path | None, scenario: str | Path | None = None, *,
+def recording_scenario(start: Any, mcap_path: str | Path | None, scenario: str | Path | None = None, *,
                        warn: Callable[[str], None] | None = None) -> Scenario:
     """The scenario of a recording (see the module docstring); RecordingError when none fits."""
-    name = getattr(start, "scenario_name")
-    digest = getattr(start, "scenario_hash")
+    name = start.scenario_name
+    digest = start.scenario_hash
     problem = None
     try:
         sc = load_scenario(scenario if scenario is not None else name)

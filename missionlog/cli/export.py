@@ -10,9 +10,14 @@ from missionlog.cli._common import add_json_arg, print_json
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``export`` verb."""
-    p = sub.add_parser("export", help="write a Rerun .rrd (and optionally the trajectory PNG) from a recording")
+    p = sub.add_parser("export", help="write a Rerun .rrd (and optionally the trajectory PNG) or a Foxglove layout "
+                       "from a recording")
     p.add_argument("recording", help="mission recording (.mcap)")
-    p.add_argument("-o", "--output", required=True, help="the .rrd file to write (open it with `rerun FILE`)")
+    p.add_argument("-o", "--output", required=True,
+                   help="the file to write: .rrd (open it with `rerun FILE`) or, with --format foxglove-layout, JSON")
+    p.add_argument("--format", choices=("rrd", "foxglove-layout"), default="rrd",
+                   help="rrd (default) or foxglove-layout (the shipped Foxglove layout fitted to the recording; "
+                   "import it in Foxglove, then open the .mcap)")
     p.add_argument("--compare", default=None, metavar="OTHER.mcap",
                    help="a second recording of the same incident, shown side by side")
     p.add_argument("--png", default=None, metavar="FILE", help="also write the trajectory figure (paper Figure 7)")
@@ -26,6 +31,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Export the .rrd (and PNG), print a short summary; exit code."""
+    if args.format == "foxglove-layout":
+        from missionlog.export.foxglove_layout import write_layout
+
+        out = write_layout(args.recording, args.output)
+        if args.json:
+            print_json({"layout": str(out), "format": "foxglove-layout"})
+        else:
+            print(f"wrote {out}; in Foxglove: Layouts > Import from file, then open {args.recording}")
+        return 0
     from missionlog.export.rerun_export import export_rrd
     from missionlog.figures.trajectory import plot_trajectory
 

@@ -7,9 +7,15 @@ import sys
 import time
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
-from missionlog.cli.simulate import add_planner_args, add_seed_arg, format_result
+from missionlog.cli.simulate import (
+    add_flight_args,
+    add_planner_args,
+    add_seed_arg,
+    format_result,
+    resolve_start,
+)
 from missionlog.errors import InputError
-from missionlog.inputs_file import TimedInput
+from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.live import run_live
 from missionlog.mission import make_spec
 from missionlog.scenario import load_scenario
@@ -24,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_seed_arg(p)
     p.add_argument("--step-seconds", type=float, default=1.0, help="wall-clock seconds per planner step (default 1)")
     p.add_argument("--features", choices=("all", "geographic"), default="all", help="fusion features")
+    p.add_argument("--inputs-file", default=None,
+                   help="JSONL of timed operator inputs (each with at_step), arriving beside those on stdin")
+    add_flight_args(p, start_time=False)
     p.add_argument("--record-timing", action="store_true", help="also log wall-clock timings on /timing")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
     add_json_arg(p)
@@ -41,21 +50,18 @@ def _report(*, index: int, item: TimedInput, accepted: bool, reason: str | None)
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    if args.start is None:
-        if not scenario.starts:
-            raise InputError("--start: the scenario has no named launch points")
-        start = next(iter(scenario.starts))
-    else:
-        start = args.start
+    start = resolve_start(scenario, args.start)
     if not args.step_seconds > 0:
         raise InputError(f"--step-seconds: must be > 0, got {args.step_seconds}")
     spec = make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,
                      preset=args.preset or "default", overrides=parse_set_args(args.set_items), seed=args.seed,
                      features=args.features, mode="live", step_seconds=args.step_seconds,
-                     start_ns=time.time_ns(), record_timing=args.record_timing)
+                     start_ns=time.time_ns(), clock="wall-clock", record_timing=args.record_timing,
+                     agl_m=args.agl, ground_speed_m_s=args.ground_speed)
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
-    result = run_live(spec, args.output, on_input=_report)
+    timed = read_inputs_file(args.inputs_file) if args.inputs_file else []
+    result = run_live(spec, args.output, on_input=_report, timed=timed)
     if args.json:
         print_json(result.summary())
     else:

@@ -11,7 +11,9 @@ from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.live import StopFlag, stop_on_signals
 from missionlog.mission import MissionResult, TimedInputs, make_spec, record_mission
-from missionlog.scenario import load_scenario
+from missionlog.scenario import Scenario, load_scenario
+from missionlog.terrain import DEFAULT_AGL_M, DEFAULT_GROUND_SPEED_M_S
+from missionlog.timeline import DEFAULT_START_TIME, parse_start_time
 from planner import POLICY_NAMES
 from planner.presets import preset_names
 
@@ -57,8 +59,9 @@ def format_result(result: MissionResult) -> str:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate a mission and record it to MCAP")
     add_scenario_arg(p)
-    p.add_argument("--rescuer", type=int, required=True, help="the rescuer whose shipped inputs arrive at step 0")
-    p.add_argument("--start", required=True, help="named launch point of the scenario (e.g. north)")
+    p.add_argument("--rescuer", type=int, default=None,
+                   help="the rescuer whose shipped inputs arrive at step 0 (required without --inputs-file)")
+    p.add_argument("--start", default=None, help="named launch point of the scenario (default: its first)")
     add_planner_args(p)
     add_seed_arg(p)
     p.add_argument("--inputs-file", default=None, help="JSONL of timed operator inputs (each with at_step)")
@@ -66,17 +69,45 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fusion features: all (geographic + semantic) or geographic only")
     p.add_argument("--record-timing", action="store_true",
                    help="also log wall-clock timings on /timing (the file is then not reproducible)")
+    add_flight_args(p, start_time=True)
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
     add_json_arg(p)
     p.set_defaults(func=run)
 
 
+def add_flight_args(p: argparse.ArgumentParser, *, start_time: bool) -> None:
+    """``--start-time`` (simulate), ``--ground-speed`` and ``--agl`` (simulate and live)."""
+    if start_time:
+        p.add_argument("--start-time", default=None, metavar="ISO8601",
+                       help=f"mission-clock time of step 0, e.g. 2024-05-01T14:30:00Z (default: the fixed epoch "
+                       f"{DEFAULT_START_TIME}, so that recordings are reproducible)")
+    p.add_argument("--ground-speed", type=float, default=None, metavar="M_S",
+                   help=f"UAS ground speed, m/s: a step lasts one ground cell at it (default {DEFAULT_GROUND_SPEED_M_S:g})")
+    p.add_argument("--agl", type=float, default=DEFAULT_AGL_M, metavar="M",
+                   help=f"flying height above the terrain, m (the UAS altitude in the views; default {DEFAULT_AGL_M:g})")
+
+
+def resolve_start(scenario: Scenario, start: str | None) -> str:
+    """The named start, or the scenario's first launch point; InputError when it has none."""
+    if start is not None:
+        return start
+    first = scenario.first_start
+    if first is None:
+        raise InputError("--start: the scenario has no named launch points; pass --start")
+    return first
+
+
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    if args.rescuer is None and not args.inputs_file:
+        raise InputError("--rescuer: give a rescuer (its shipped inputs) or --inputs-file (or both)")
     overrides: dict[str, Any] = parse_set_args(args.set_items)
-    spec = make_spec(scenario, planner=args.planner or "pomcp", start=args.start, rescuer=args.rescuer,
-                     preset=args.preset or "default", overrides=overrides, seed=args.seed,
-                     features=args.features, record_timing=args.record_timing)
+    clock: dict[str, Any] = {"agl_m": args.agl, "ground_speed_m_s": args.ground_speed}
+    if args.start_time is not None:
+        clock.update(start_ns=parse_start_time(args.start_time), clock="given")
+    spec = make_spec(scenario, planner=args.planner or "pomcp", start=resolve_start(scenario, args.start),
+                     rescuer=args.rescuer, preset=args.preset or "default", overrides=overrides, seed=args.seed,
+                     features=args.features, record_timing=args.record_timing, **clock)
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     timed = read_inputs_file(args.inputs_file) if args.inputs_file else []

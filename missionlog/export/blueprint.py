@@ -35,8 +35,9 @@ def _map_view(root: str, name: str, base: Sequence[str]) -> rrb.Spatial2DView:
     return rrb.Spatial2DView(origin=origin, contents=contents, name=name)
 
 
-def mission_column(root: str, title: str, layer_names: Sequence[str] = ()) -> rrb.Vertical:
-    """The views of one recording whose entities live under ``root``."""
+def mission_column(root: str, title: str, layer_names: Sequence[str] = (), *, timing: bool = True) -> rrb.Vertical:
+    """The views of one recording whose entities live under ``root`` (the timing view only when
+    the recording has wall-clock timings: an empty view explains nothing)."""
     tabs: list[rrb.View] = [
         _map_view(root, f"{title}: belief", ["belief"]),
         _map_view(root, f"{title}: reward mean", ["reward/mean"]),
@@ -44,22 +45,25 @@ def mission_column(root: str, title: str, layer_names: Sequence[str] = ()) -> rr
     ]
     tabs += [_map_view(root, f"{title}: layer {layer}", [f"layers/{layer}"]) for layer in layer_names]
     tabs.append(rrb.MapView(origin=entity(root, GEO), name=f"{title}: map", zoom=13.0))
+    bottom: list[rrb.View] = [rrb.TextLogView(origin=entity(root, LOG), name=f"{title}: log")]
+    if timing:
+        bottom.append(rrb.TimeSeriesView(origin=entity(root, TIMING), name=f"{title}: timing (ms)"))
     return rrb.Vertical(
         rrb.Tabs(*tabs, active_tab=0),
         rrb.TimeSeriesView(origin=entity(root, SERIES), name=f"{title}: time series"),
-        rrb.Tabs(
-            rrb.TextLogView(origin=entity(root, LOG), name=f"{title}: log"),
-            rrb.TimeSeriesView(origin=entity(root, TIMING), name=f"{title}: timing (ms)"),
-        ),
+        rrb.Tabs(*bottom),
         row_shares=[3, 2, 2],
     )
 
 
-def mission_blueprint(columns: Sequence[tuple[str, str, Sequence[str]]]) -> rrb.Blueprint:
-    """The default blueprint: one column per ``(root, title, layer_names)``, side by side."""
+def mission_blueprint(columns: Sequence[tuple[str, str, Sequence[str]]],
+                      timing: Sequence[bool] | None = None) -> rrb.Blueprint:
+    """The default blueprint: one column per ``(root, title, layer_names)``, side by side;
+    ``timing[i]`` says whether recording i has timings (default: all)."""
     if not columns:
         raise ValueError("columns: at least one recording is needed")
-    cols = [mission_column(root, title, layers) for root, title, layers in columns]
+    flags = list(timing) if timing is not None else [True] * len(columns)
+    cols = [mission_column(root, title, layers, timing=t) for (root, title, layers), t in zip(columns, flags, strict=True)]
     return rrb.Blueprint(
         rrb.Horizontal(*cols),
         rrb.TimePanel(state="expanded"),

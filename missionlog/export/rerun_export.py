@@ -40,9 +40,10 @@ from missionlog import topics
 from missionlog.cli._common import atomic_path
 from missionlog.errors import InputError, RecordingError
 from missionlog.export.blueprint import GEO, LOG, MAP, SERIES, TIMING, entity, mission_blueprint
-from missionlog.export.flightplan import area_outline_lonlat
+from missionlog.export.geo import area_outline_lonlat
 from missionlog.log import iter_mission, read_mission_start
 from missionlog.scenario import Scenario, load_scenario
+from missionlog.scenario_archive import recording_scenario
 from missionlog.schemas import (
     FusionMap,
     MissionOutcome,
@@ -61,6 +62,7 @@ APPLICATION_ID = "missionlog"
 STEP_TIMELINE = "step"
 MAX_TRAJECTORY_ROWS = 2000  # trajectory rows per recording (growing strips: quadratic size)
 TIME_TIMELINE = "mission_time"
+UTC_TIMELINE = "utc_time"  # the mission clock (start_ns + step * step_seconds) as a date
 
 # Topics the export reads (the Foxglove views duplicate these and are skipped).
 EXPORT_TOPICS: tuple[str, ...] = (
@@ -92,6 +94,7 @@ class ExportContext:
     """Per-recording export state: entity root, grid, and what the time series accumulate."""
 
     root: str = ""  # entity root ("" for a single recording, "/label" side by side)
+    mcap_path: Path | None = None  # the recording (for its attached scenario)
     start: MissionStart | None = None
     grid: Grid | None = None
     scenario: Scenario | None = None  # for the map layers; None when missing (layers skipped)
@@ -144,9 +147,12 @@ class ExportContext:
 
 # --- helpers -----------------------------------------------------------------------------------
 def _at(rec: rr.RecordingStream, ctx: ExportContext, step: int) -> None:
-    """Set both timelines to planner step ``step``."""
+    """Set the timelines to planner step ``step`` (mission time rounded to the microsecond)."""
     rec.set_time(STEP_TIMELINE, sequence=int(step))
-    rec.set_time(TIME_TIMELINE, duration=float(step) * ctx.step_seconds)
+    rec.set_time(TIME_TIMELINE, duration=round(float(step) * ctx.step_seconds, 6))
+    if ctx.start is not None:
+        ns = ctx.start.start_ns + round(step * ctx.step_seconds * 1e6) * 1000
+        rec.set_time(UTC_TIMELINE, timestamp=np.datetime64(int(ns), "ns"))
 
 
 def _xy(rows: np.ndarray | float, cols: np.ndarray | float) -> np.ndarray:
@@ -171,6 +177,20 @@ def colorize(values: np.ndarray, cmap: str, *, vmin: float | None = None, vmax: 
 def _image(rgb: np.ndarray, order: float) -> rr.Image:
     """An RGB image archetype drawn at ``order`` in the 2D views."""
     return rr.Image(rgb, draw_order=order)
+
+
+def value_image(values: np.ndarray, order: float, *, colormap: str, lo: float | None = None,
+                hi: float | None = None) -> rr.DepthImage:
+    """A float image of the values themselves (shown on hover) with a colour map and its range.
+
+    Rerun's DepthImage is its float image with a colour map and a value range (``depth_range``,
+    shown with the map in the selection panel); ``meter=1`` makes the values read as they are."""
+    v = np.ascontiguousarray(values, dtype=np.float32)
+    a = float(np.min(v)) if lo is None else lo
+    b = float(np.max(v)) if hi is None else hi
+    if not b > a:
+        b = a + 1e-12
+    return rr.DepthImage(v, meter=1.0, colormap=colormap, depth_range=(a, b), draw_order=order)
 
 
 def _config_value(config: dict, key: str, default: object) -> object:
@@ -246,7 +266,7 @@ def log_mission_start(rec: rr.RecordingStream, msg: MissionStart, ctx: ExportCon
                                                  radii=rr.components.Radius.ui_points(8.0)), static=True)
     for name, dist in _scenario_layers(ctx, msg).items():
         phi = np.exp(-np.asarray(dist, dtype=np.float64) / 100.0)  # paper III-A feature exp(-d/100)
-        rec.log(ctx.path(MAP, "layers", name), _image(colorize(phi, "Greens", vmin=0.0, vmax=1.0), _ORDER["layers"]),
+        rec.log(ctx.path(MAP, "layers", name), value_image(phi, _ORDER["layers"], colormap="viridis", lo=0.0, hi=1.0),
                 static=True)
     _at(rec, ctx, 0)
     rec.log(ctx.path(LOG, "mission"), rr.TextLog(
@@ -264,8 +284,8 @@ def resolve_scenario(ctx: ExportContext, msg: MissionStart) -> Scenario | None:
     ctx.scenario = None
     if scen is None:
         try:
-            scen = load_scenario(msg.scenario_name)
-        except InputError as exc:
+            scen = recording_scenario(msg, ctx.mcap_path)
+        except (InputError, RecordingError) as exc:
             ctx.warn(f"scenario: {msg.scenario_name!r} not found, map layers skipped ({exc})")
             return None
     if scen.content_hash != msg.scenario_hash:
@@ -341,8 +361,8 @@ def log_fusion_map(rec: rr.RecordingStream, msg: FusionMap, ctx: ExportContext) 
     var = np.asarray(msg.reward_var.to_numpy(), dtype=np.float64)
     ctx.maps[msg.revision] = mean
     _at(rec, ctx, msg.applies_from_step)
-    rec.log(ctx.path(MAP, "reward", "mean"), _image(colorize(mean, "viridis"), _ORDER["reward"]))
-    rec.log(ctx.path(MAP, "reward", "var"), _image(colorize(var, "magma", vmin=0.0), _ORDER["reward"]))
+    rec.log(ctx.path(MAP, "reward", "mean"), value_image(mean, _ORDER["reward"], colormap="viridis"))
+    rec.log(ctx.path(MAP, "reward", "var"), value_image(var, _ORDER["reward"], colormap="magma", lo=0.0))
     weights = ", ".join(f"{n}={w:.3g}" for n, w in zip(msg.feature_names, msg.weights_mean, strict=True))
     rec.log(ctx.path(LOG, "maps"), rr.TextLog(
         f"map revision {msg.revision} from step {msg.applies_from_step}: inputs {msg.input_indices}; "
@@ -388,7 +408,7 @@ def log_planner_belief(rec: rr.RecordingStream, msg: PlannerBelief, ctx: ExportC
     ctx.n_beliefs += 1
     p = np.asarray(msg.probabilities.to_numpy(), dtype=np.float64)
     _at(rec, ctx, msg.step)
-    rec.log(ctx.path(MAP, "belief"), _image(colorize(p, "viridis", vmin=0.0), _ORDER["belief"]))
+    rec.log(ctx.path(MAP, "belief"), value_image(p, _ORDER["belief"], colormap="viridis", lo=0.0))
     ctx.belief_steps.append(msg.step)
     ctx.entropy.append(float(msg.entropy_nats))
     ctx.searched_mass.append(msg.searched_mass)
@@ -623,7 +643,7 @@ def export_rrd(
         titles = [_title(s, p) for s, p in zip(starts, paths, strict=True)]
         if titles[0] == titles[1]:
             titles = labels
-    contexts = [ExportContext(root=root, scenario=scen) for root in roots]
+    contexts = [ExportContext(root=root, scenario=scen, mcap_path=p) for root, p in zip(roots, paths, strict=True)]
     if compare is not None and starts[0].scenario_hash != starts[1].scenario_hash:
         contexts[1].warn(f"compare: {paths[0].name} ({starts[0].scenario_name}) and {paths[1].name} "
                          f"({starts[1].scenario_name}) are of different scenarios (content hash)")
@@ -631,7 +651,8 @@ def export_rrd(
     for ctx, st in zip(contexts, starts, strict=True):
         found = resolve_scenario(ctx, st)  # type: ignore[arg-type]
         layers.append(list(found.layers) if found is not None else [])
-    blueprint = mission_blueprint(list(zip(roots, titles, layers, strict=True)))
+    timed = [has_topic(p, topics.TIMING) for p in paths]
+    blueprint = mission_blueprint(list(zip(roots, titles, layers, strict=True)), timing=timed)
     out = Path(rrd_path)
     with atomic_path(out, suffix=".rrd") as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=_recording_id(paths), make_default=False,
@@ -657,6 +678,21 @@ def export_rrd(
         inputs=[c.n_inputs for c in contexts],
         warnings=[w for c in contexts for w in c.warnings],
     )
+
+
+def has_topic(path: Path, topic: str) -> bool:
+    """Whether the recording has messages on ``topic`` (True when its summary cannot tell)."""
+    from mcap.reader import make_reader
+
+    try:
+        with path.open("rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except Exception:  # noqa: BLE001 - an unfinished file: keep the view
+        return True
+    if summary is None or summary.statistics is None:
+        return True
+    ids = [cid for cid, ch in summary.channels.items() if ch.topic == topic]
+    return any(summary.statistics.channel_message_counts.get(cid, 0) > 0 for cid in ids)
 
 
 def _title(start: MissionStart | None, path: Path) -> str:
