@@ -32,6 +32,7 @@ _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _SUFFIXES = {".json", ".csv"}
 _MAX_ARCHIVE_BYTES = 256 * 1024 * 1024  # unpacked size a recording's scenario may claim
 _unpacked: dict[str, Scenario] = {}  # content hash -> scenario unpacked in this process
+_packed: dict[tuple[str, str], bytes] = {}  # (root, content hash) -> zip bytes
 
 
 def scenario_files(root: Path) -> list[Path]:
@@ -41,7 +42,15 @@ def scenario_files(root: Path) -> list[Path]:
 
 
 def pack_scenario(scenario: Scenario) -> bytes:
-    """The scenario folder as a deterministic zip (same scenario, same bytes)."""
+    """The scenario folder as a deterministic zip (same scenario, same bytes; cached by content hash)."""
+    key = (str(scenario.root), scenario.content_hash)
+    cached = _packed.get(key)
+    if cached is None:
+        cached = _packed[key] = _pack(scenario)
+    return cached
+
+
+def _pack(scenario: Scenario) -> bytes:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for p in scenario_files(scenario.root):

@@ -11,8 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import shapely
-from shapely.geometry import MultiPoint, Point, Polygon
 
 from fusion.grid import Grid
 from missionlog.errors import InputError
@@ -55,6 +53,12 @@ def geofence_polygon(outline_lonlat: np.ndarray, *, margin_m: float = 10.0,
     vertices) by the simplification tolerance plus ``margin_m``; the result is checked to
     contain every outline point.
     """
+    from shapely.geometry import (  # local: the mission loop imports this module
+        MultiPoint,
+        Point,
+        Polygon,
+    )
+
     if max_vertices < 3:
         raise InputError(f"max_vertices: a fence needs at least 3 vertices, got {max_vertices}")
     pts = np.asarray(outline_lonlat, dtype=float).reshape(-1, 2)
@@ -76,5 +80,8 @@ def geofence_polygon(outline_lonlat: np.ndarray, *, margin_m: float = 10.0,
 
 def fence_contains(fence_lonlat: np.ndarray, lon: np.ndarray, lat: np.ndarray) -> np.ndarray:
     """Whether each point lies inside (or on) the fence polygon, in plain lon/lat."""
+    import shapely
+    from shapely.geometry import Polygon
+
     poly = Polygon(np.asarray(fence_lonlat, dtype=float))
     return shapely.covers(poly, shapely.points(np.asarray(lon, float), np.asarray(lat, float)))

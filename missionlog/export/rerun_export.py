@@ -149,9 +149,10 @@ class ExportContext:
 def _at(rec: rr.RecordingStream, ctx: ExportContext, step: int) -> None:
     """Set the timelines to planner step ``step`` (mission time rounded to the microsecond)."""
     rec.set_time(STEP_TIMELINE, sequence=int(step))
-    rec.set_time(TIME_TIMELINE, duration=round(float(step) * ctx.step_seconds, 6))
+    us = round(float(step) * ctx.step_seconds * 1e6)  # whole microseconds, as _index
+    rec.set_time(TIME_TIMELINE, duration=np.timedelta64(us, "us"))
     if ctx.start is not None:
-        ns = ctx.start.start_ns + round(step * ctx.step_seconds * 1e6) * 1000
+        ns = ctx.start.start_ns + us * 1000
         rec.set_time(UTC_TIMELINE, timestamp=np.datetime64(int(ns), "ns"))
 
 
@@ -481,10 +482,15 @@ def log_message(rec: rr.RecordingStream, msg: object, ctx: ExportContext) -> boo
 def _index(ctx: ExportContext, steps: Sequence[int]) -> list[rr.TimeColumn]:
     """Time columns (step, mission_time) of ``steps`` for send_columns."""
     s = np.asarray(steps, dtype=np.int64)
-    return [
+    us = np.round(s.astype(np.float64) * ctx.step_seconds * 1e6).astype(np.int64)  # whole microseconds
+    cols = [
         rr.TimeColumn(STEP_TIMELINE, sequence=s),
-        rr.TimeColumn(TIME_TIMELINE, duration=s.astype(np.float64) * ctx.step_seconds),
+        rr.TimeColumn(TIME_TIMELINE, duration=us.astype("timedelta64[us]")),
     ]
+    if ctx.start is not None:
+        ns = ctx.start.start_ns + us * 1000
+        cols.append(rr.TimeColumn(UTC_TIMELINE, timestamp=ns.astype("datetime64[ns]")))
+    return cols
 
 
 def _send_series(rec: rr.RecordingStream, ctx: ExportContext, path: str, name: str, steps: Sequence[int],

@@ -31,7 +31,15 @@ from missionlog.schemas import (
     UasObservation,
 )
 from missionlog.schemas.base import LogModel
-from missionlog.schemas.foxglove import geojson, grid_message, location_fix, waypoint_feature
+from missionlog.schemas.foxglove import (
+    FoxgloveTime,
+    FrameTransform,
+    Vector3,
+    geojson,
+    grid_message,
+    location_fix,
+    waypoint_feature,
+)
 
 FEATURES = ("structures", "roads", "trails", "tree_canopy", "water_bodies", "streams")
 _MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1), (0, 0))
@@ -79,6 +87,8 @@ def one_of_each() -> list[tuple[str, LogModel]]:
                                                      lat_deg=39.9, observation=3)),
         (topics.PLANNER_BELIEF, PlannerBelief(step=1, probabilities=g, entropy_nats=1.25, searched_mass=0.5)),
         (topics.UAS_LOCATION, location_fix(log_time_ns=1_000_000_001, lat_deg=39.9, lon_deg=-105.3)),
+        (topics.UAS_TRANSFORM, FrameTransform(timestamp=FoxgloveTime.from_ns(1_000_000_001),
+                                              translation=Vector3(x=150.0, y=50.0, z=60.0))),
         (topics.TIMING, Timing(step=1, plan_ms=12.5, other_ms={"belief": 0.5})),
         (topics.MISSION_OUTCOME, MissionOutcome(found=True, steps=2, reason="found", discounted_reward=12.5,
                                                 undiscounted_reward=20.0, final_row=1, final_col=1, battery=994)),

@@ -131,15 +131,18 @@ def test_trajectory_and_positions(single) -> None:
 
 
 def test_belief_heatmap(single) -> None:
+    """The belief is a float image of the probabilities themselves, with a colour map and its range."""
     rrd, _ = single
     row = rrd.temporal["/map/belief"][-1]
-    fmt = row["Image:format"][0]
+    fmt = row["DepthImage:format"][0]
     assert (fmt["height"], fmt["width"]) == (44, 59)
-    img = np.frombuffer(bytes(row["Image:buffer"][0]), dtype=np.uint8).reshape(44, 59, 3)
-    assert np.array_equal(img, colorize(beliefs()[-1], "viridis", vmin=0.0))
-    # visited cells (probability 0) get the colormap's low end, the rest its high end
-    lut = (matplotlib.colormaps["viridis"](np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)
-    assert img[START].tolist() == lut[0].tolist() and img[0, 0].tolist() == lut[255].tolist()
+    img = np.frombuffer(bytes(row["DepthImage:buffer"][0]), dtype=np.float32).reshape(44, 59)
+    assert np.array_equal(img, beliefs()[-1].astype(np.float32))
+    assert img[START] == 0.0
+    lo, hi = row["DepthImage:depth_range"][0]
+    assert lo == 0.0 and hi == pytest.approx(float(beliefs()[-1].max()), rel=1e-6)
+    assert row["DepthImage:meter"][0] == 1.0
+    assert row["DepthImage:colormap"][0] is not None
 
 
 def test_text_log(single) -> None:

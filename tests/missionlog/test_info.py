@@ -12,7 +12,7 @@ from mcap.reader import SeekingReader
 from missionlog import topics
 from missionlog.cli import main
 from missionlog.errors import RecordingError
-from missionlog.log import iter_mission
+from missionlog.log import LIBRARY, iter_mission
 from missionlog.log.reader import summarize
 from missionlog.log.synthetic import write_synthetic_mission
 
@@ -96,7 +96,7 @@ def test_recover_cli(recording: Path, capsys: pytest.CaptureFixture[str], tmp_pa
 
 def test_recover_cli_nothing_to_recover(recording: Path, capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     part = tmp_path / "early.mcap.part"
-    part.write_bytes(recording.read_bytes()[:40])  # header only
+    part.write_bytes(recording.read_bytes()[:8 + 17 + len(LIBRARY)])  # header only
     assert main(["recover", str(part), "-o", str(tmp_path / "o.mcap")]) == 1
     assert "nothing recovered" in capsys.readouterr().err
 

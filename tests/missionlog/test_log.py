@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.writer import CompressionType, Writer
 
-from missionlog import topics
+from missionlog import __version__, topics
 from missionlog.errors import InputError, RecordingError
 from missionlog.log import (
     MissionWriter,
@@ -77,7 +77,7 @@ def test_independent_mcap_readers_accept_the_file(tmp_path: Path) -> None:
         summary = reader.get_summary()
         header = reader.get_header()
         meta = list(reader.iter_metadata())
-    assert header.library == "missionlog" and header.profile == ""
+    assert header.library == f"missionlog {__version__}" and header.profile == ""
     assert summary.statistics.message_count == len(msgs)
     assert summary.statistics.channel_count == len(msgs)  # one topic each
     assert summary.statistics.message_start_time == 0

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from mcap.reader import SeekingReader
 
 from missionlog.errors import InputError, RecordingError
-from missionlog.log import iter_mission
+from missionlog.log import LIBRARY, iter_mission
 from missionlog.log.recover import recover
 from missionlog.log.synthetic import write_synthetic_mission
 
@@ -32,7 +32,7 @@ def expected_after_cut(cut: int, messages: list, chunks: list[tuple[int, int, in
     return [m for m in messages if any(lo <= m.log_time_ns <= hi for lo, hi in keep)]
 
 
-HEADER_END = 8 + 1 + 8 + 4 + 0 + 4 + len("missionlog")  # magic, Header(opcode, length, profile, library)
+HEADER_END = 8 + 1 + 8 + 4 + 0 + 4 + len(LIBRARY)  # magic, Header(opcode, length, profile, library)
 
 
 def check_cut(tmp: Path, data: bytes, cut: int, messages: list, chunks: list) -> None:

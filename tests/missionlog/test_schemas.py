@@ -48,7 +48,7 @@ def test_every_model_is_sampled_and_on_its_topic() -> None:
         assert isinstance(msg, topics.TOPIC_MODELS[topic])
 
 
-@pytest.mark.parametrize("index", range(12))
+@pytest.mark.parametrize("index", range(13))
 def test_json_round_trip(index: int) -> None:
     _, msg = one_of_each()[index]
     text = msg.model_dump_json()
@@ -61,9 +61,10 @@ def test_schema_names_and_versions() -> None:
     assert schema_name(PlannerStep) == "missionlog.PlannerStep"
     assert schema_name(LocationFix) == "foxglove.LocationFix"
     assert schema_name(FoxgloveGrid) == "foxglove.Grid"
+    current = {"MissionStart": 2}  # v2: clock, flight and terrain fields (v1 is upcast)
     for model in MESSAGE_MODELS:
-        assert model.SCHEMA_VERSION == 1
-        assert model.model_fields["schema_version"].default == 1
+        assert model.SCHEMA_VERSION == current.get(model.__name__, 1)
+        assert model.model_fields["schema_version"].default == model.SCHEMA_VERSION
 
 
 @pytest.mark.parametrize("model", list(MODELS.values()), ids=lambda m: m.__name__)
