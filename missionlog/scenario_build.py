@@ -58,7 +58,7 @@ _GEOMETRY_TYPES = {
     "Polygon": "polygons",
     "MultiPolygon": "polygons",
 }
-LayerKind = Literal["points", "lines", "polygons"]
+LayerKind = Literal["points", "lines", "polygons", "mixed"]
 DistanceFrom = Literal["cell", "point"]
 
 
@@ -67,13 +67,17 @@ class BuildSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     name: str = Field(min_length=1, max_length=200)
-    layers: dict[str, Path] = Field(min_length=1)  # layer name -> GeoJSON file, in column order
+    layers: dict[str, Path] = Field(default_factory=dict)  # layer name -> GeoJSON file, in column order
     bbox: tuple[float, float, float, float]  # west, south, east, north (degrees, WGS84)
     cell_size_m: float = Field(gt=0, allow_inf_nan=False)
     starts: dict[str, tuple[float, float]] = Field(default_factory=dict)  # name -> (lon, lat)
     crs: str | None = None  # None: the local UTM zone of the bbox centre
     distance_from: DistanceFrom = "cell"
     truth: Path | None = None  # GeoJSON of where the target may be -> truth_model.json
+    osm: Path | None = None  # an OpenStreetMap extract (.osm.pbf) -> the six layers (scenario_osm)
+    osm_layers: dict[str, str] = Field(default_factory=dict)  # layer name -> tag filter (overrides)
+    dem: Path | None = None  # a GeoTIFF DEM -> elevation_m (scenario_dem)
+    elevation_column: str | None = None  # FILE.csv[:COLUMN] -> elevation_m
 
     @field_validator("layers")
     @classmethod
@@ -110,6 +114,16 @@ class BuildSpec(BaseModel):
         return v
 
     @model_validator(mode="after")
+    def _some_layers(self) -> BuildSpec:
+        if not self.layers and self.osm is None:
+            raise ValueError("layers: give at least one --layer NAME=FILE or --osm FILE")
+        if self.osm_layers and self.osm is None:
+            raise ValueError("osm_layers: --osm-layer needs --osm")
+        if self.dem is not None and self.elevation_column is not None:
+            raise ValueError("dem: give --dem or --elevation-column, not both")
+        return self
+
+    @model_validator(mode="after")
     def _bbox_holds_starts(self) -> BuildSpec:
         w, s, e, n = self.bbox
         for name, (lon, lat) in self.starts.items():
@@ -120,13 +134,25 @@ class BuildSpec(BaseModel):
 
 @dataclass(frozen=True)
 class Layer:
-    """One layer's features, projected into the scenario CRS."""
+    """One layer's features, projected into the scenario CRS; a layer may mix kinds."""
 
     name: str
-    kind: LayerKind
+    kinds: tuple[str, ...]  # sorted subset of points, lines, polygons
     geometries: np.ndarray  # shapely geometries, projected metres
     repaired: int  # invalid polygons repaired with shapely.make_valid
     dropped: int  # degenerate polygons (no area even after repair) left out
+    source: str = ""  # file name (GeoJSON) or "osm:<file>"
+
+    @property
+    def kind(self) -> LayerKind:
+        """The layer's one kind, or "mixed"."""
+        return self.kinds[0] if len(self.kinds) == 1 else "mixed"  # type: ignore[return-value]
+
+    def of_kind(self, kind: str) -> np.ndarray:
+        """The geometries of one kind."""
+        names = {"points": ("Point", "MultiPoint"), "lines": ("LineString", "MultiLineString"),
+                 "polygons": ("Polygon", "MultiPolygon")}[kind]
+        return np.asarray([g for g in self.geometries if g.geom_type in names], dtype=object)
 
 
 def local_utm_crs(lon_deg: float, lat_deg: float) -> str:
@@ -219,9 +245,6 @@ def read_geojson_layer(name: str, path: Path) -> list[tuple[str, BaseGeometry]]:
     geoms = [(where, _to_shapely(where, g)) for where, g in _iter_geometries(obj, label)]
     if not geoms:
         raise InputError(f"{label}: {Path(path).name} holds no features")
-    kinds = {_GEOMETRY_TYPES[g.geom_type] for _, g in geoms}
-    if len(kinds) > 1:
-        raise InputError(f"{label}: mixes {' and '.join(sorted(kinds))}; put each kind in its own layer")
     return geoms
 
 
@@ -245,26 +268,34 @@ def _project(geoms: list[BaseGeometry], to_xy: Transformer) -> np.ndarray:
 
 
 def load_layer(name: str, path: Path, to_xy: Transformer) -> Layer:
-    """Read, check, project and (for polygons) repair one layer."""
-    items = read_geojson_layer(name, path)
-    kind: LayerKind = _GEOMETRY_TYPES[items[0][1].geom_type]  # type: ignore[assignment]
+    """Read, check, project and (for polygons) repair one GeoJSON layer."""
+    return make_layer(name, read_geojson_layer(name, path), to_xy, source=Path(path).name)
+
+
+def make_layer(name: str, items: list[tuple[str, BaseGeometry]], to_xy: Transformer, *, source: str) -> Layer:
+    """Project lon/lat geometries (any mix of kinds) and repair the polygons of one layer."""
+    if not items:
+        raise InputError(f"layers.{name}: {source} holds no features for this layer")
     projected = _project([g for _, g in items], to_xy)
     if not np.isfinite(shapely.get_coordinates(projected)).all():
         raise InputError(f"layers.{name}: coordinates cannot be projected into the scenario CRS")
     repaired = dropped = 0
-    if kind == "polygons":
-        fixed = []
-        for g in projected:
-            p = _polygonal(g)
-            if p is None:
-                dropped += 1  # e.g. a sliver clipped at an extract's edge: real data has them
-                continue
-            repaired += p is not g
-            fixed.append(p)
-        if not fixed:
-            raise InputError(f"layers.{name}: no polygon has an area (all {dropped} are degenerate)")
-        projected = np.asarray(fixed, dtype=object)
-    return Layer(name=name, kind=kind, geometries=projected, repaired=repaired, dropped=dropped)
+    fixed = []
+    for g in projected:
+        if _GEOMETRY_TYPES[g.geom_type] != "polygons":
+            fixed.append(g)
+            continue
+        p = _polygonal(g)
+        if p is None:
+            dropped += 1  # e.g. a sliver clipped at an extract's edge: real data has them
+            continue
+        repaired += p is not g
+        fixed.append(p)
+    if not fixed:
+        raise InputError(f"layers.{name}: no feature is left (all {dropped} polygons are degenerate)")
+    kinds = tuple(sorted({_GEOMETRY_TYPES[g.geom_type] for g in fixed}))
+    return Layer(name=name, kinds=kinds, geometries=np.asarray(fixed, dtype=object), repaired=repaired,
+                 dropped=dropped, source=source)
 
 
 # --- the grid and the per-cell columns ----------------------------------------------------
@@ -315,13 +346,15 @@ def layer_columns(layer: Layer, grid: Grid, *, distance_from: DistanceFrom = "ce
     d[idx[0]] = dist
     out = {f"{layer.name}_dist_m": d.reshape(grid.shape)}
     box_tree = shapely.STRtree(boxes)
-    geom_i, box_i = box_tree.query(layer.geometries, predicate="intersects")
+    _, box_i = box_tree.query(layer.geometries, predicate="intersects")
     count = np.bincount(box_i, minlength=grid.n_cells).astype(float)
-    if layer.kind != "points":
-        pieces = shapely.intersection(layer.geometries[geom_i], boxes[box_i])
-        amount = shapely.length(pieces) if layer.kind == "lines" else shapely.area(pieces)
-        suffix = "length_m" if layer.kind == "lines" else "area_m2"
-        out[f"{layer.name}_{suffix}"] = np.bincount(box_i, weights=amount, minlength=grid.n_cells).reshape(grid.shape)
+    for kind, suffix, measure in (("lines", "length_m", shapely.length), ("polygons", "area_m2", shapely.area)):
+        if kind not in layer.kinds:
+            continue
+        geoms = layer.of_kind(kind)
+        g_i, b_i = box_tree.query(geoms, predicate="intersects")
+        amount = measure(shapely.intersection(geoms[g_i], boxes[b_i]))
+        out[f"{layer.name}_{suffix}"] = np.bincount(b_i, weights=amount, minlength=grid.n_cells).reshape(grid.shape)
     out[f"{layer.name}_count"] = count.reshape(grid.shape)
     return out
 
@@ -424,11 +457,13 @@ def _grid_json(spec: BuildSpec, grid: Grid, layers: list[Layer], starts: list[di
             "tool": "missionlog scenario build",
             "bbox_lonlat": list(spec.bbox),
             "distance_from": spec.distance_from,
-            "layer_kinds": {layer.name: layer.kind for layer in layers},
+            "layer_kinds": {layer.name: layer.kind if len(layer.kinds) == 1 else list(layer.kinds) for layer in layers},
             "layer_features": {layer.name: len(layer.geometries) for layer in layers},
             "polygons_repaired": {layer.name: layer.repaired for layer in layers if layer.repaired},
             "polygons_dropped": {layer.name: layer.dropped for layer in layers if layer.dropped},
-            "layer_files": {name: Path(p).name for name, p in spec.layers.items()},
+            "layer_files": {layer.name: layer.source for layer in layers},
+            "terrain": terrain_source(spec),
+            **({"osm_tag_filters": osm_filters(spec)} if spec.osm is not None else {}),
         },
     }
 
@@ -459,10 +494,14 @@ def _readme(spec: BuildSpec, grid: Grid, layers: list[Layer]) -> str:
         "Built by `missionlog scenario build` from these GeoJSON layers (cite their sources and",
         "licences when you share this folder):",
         "",
-        *[f"- `{layer.name}` ({layer.kind}, {len(layer.geometries)} features"
+        *[f"- `{layer.name}` ({'+'.join(layer.kinds)}, {len(layer.geometries)} features"
           + (f", {layer.repaired} invalid polygons repaired" if layer.repaired else "")
           + (f", {layer.dropped} degenerate polygons dropped" if layer.dropped else "")
-          + f"): `{Path(spec.layers[layer.name]).name}`" for layer in layers],
+          + f"): `{layer.source}`" for layer in layers],
+        *(["", "OpenStreetMap data (c) OpenStreetMap contributors, ODbL 1.0 (https://www.openstreetmap.org/copyright)."]
+          if spec.osm is not None else []),
+        "",
+        f"Terrain: {terrain_source(spec) or 'none (flight plans need --altitude-reference launch)'}.",
         "",
         f"Grid: {grid.rows} x {grid.cols} cells of {grid.cell_size_m:g} m in {grid.crs}, row 0 north,",
         f"covering the lon/lat box {', '.join(f'{v:g}' for v in spec.bbox)} (W, S, E, N).",
@@ -482,9 +521,14 @@ def build_scenario(spec: BuildSpec, output: str | Path) -> Path:
         raise InputError(f"output: {str(out)!r} exists and is not an empty folder")
     grid = make_grid(spec)
     layers = [load_layer(name, path, grid._to_xy) for name, path in spec.layers.items()]
+    if spec.osm is not None:
+        layers += osm_layer_list(spec, grid, exclude={layer.name for layer in layers})
     columns: dict[str, np.ndarray] = {}
     for layer in layers:
         columns.update(layer_columns(layer, grid, distance_from=spec.distance_from))
+    elevation = build_elevation(spec, grid)
+    if elevation is not None:
+        columns = {"elevation_m": elevation, **columns}
     starts = []
     for name, (lon, lat) in spec.starts.items():
         row, col = (float(v) for v in grid.lonlat_to_cell(lon, lat))
@@ -513,6 +557,54 @@ def build_scenario(spec: BuildSpec, output: str | Path) -> Path:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def osm_filters(spec: BuildSpec) -> dict[str, str]:
+    """The tag filter of every OSM layer (defaults with the overrides)."""
+    from missionlog.scenario_osm import DEFAULT_OSM_LAYERS
+
+    merged = {**DEFAULT_OSM_LAYERS, **spec.osm_layers}
+    return {k: v for k, v in merged.items() if v.strip() != "none"}
+
+
+def osm_layer_list(spec: BuildSpec, grid: Grid, *, exclude: set[str]) -> list[Layer]:
+    """The OSM extract's layers (those not also given as GeoJSON); a layer no feature matches is an error."""
+    from missionlog.scenario_osm import read_osm_layers
+
+    assert spec.osm is not None
+    found = read_osm_layers(spec.osm, spec.bbox, spec.osm_layers)
+    out = []
+    for name, items in found.items():
+        if name in exclude:
+            continue
+        if not _LAYER_NAME.match(name):
+            raise InputError(f"osm_layers: layer name {name!r} must start with a letter and hold only letters, digits and '_'")
+        if not items:
+            raise InputError(f"layers.{name}: no OpenStreetMap feature in {spec.osm.name} near the bbox matches "
+                             f"{osm_filters(spec)[name]!r} (change it with --osm-layer {name}=TAG_FILTER, or drop it "
+                             f"with --osm-layer {name}=none)")
+        out.append(make_layer(name, items, grid._to_xy, source=f"osm:{spec.osm.name}"))
+    return out
+
+
+def terrain_source(spec: BuildSpec) -> str | None:
+    """Where the built scenario's elevation_m comes from (None: no terrain)."""
+    if spec.dem is not None:
+        return f"dem:{Path(spec.dem).name} (highest pixel in each cell)"
+    if spec.elevation_column is not None:
+        return f"csv:{Path(str(spec.elevation_column).split(':')[0]).name}"
+    return None
+
+
+def build_elevation(spec: BuildSpec, grid: Grid) -> np.ndarray | None:
+    """The per-cell terrain from --dem or --elevation-column, None without either."""
+    from missionlog.scenario_dem import csv_elevation, dem_elevation
+
+    if spec.dem is not None:
+        return dem_elevation(spec.dem, grid)
+    if spec.elevation_column is not None:
+        return csv_elevation(spec.elevation_column, grid)
+    return None
 
 
 def make_spec(**fields: Any) -> BuildSpec:

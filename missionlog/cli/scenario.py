@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.errors import InputError
 from missionlog.scenario import embedded_scenarios, load_scenario
-from missionlog.scenario_build import build_scenario, make_spec
+from missionlog.scenario_build import build_scenario, make_spec, terrain_source
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,8 +24,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         "bbox into square cells and compute, per cell and layer, the exact distance to the nearest "
         "feature, the amount inside the cell and the feature count.",
     )
-    b.add_argument("--layer", action="append", required=True, metavar="NAME=FILE",
-                   help="a layer: name and GeoJSON file (lon/lat); repeat for each layer")
+    b.add_argument("--layer", action="append", default=[], metavar="NAME=FILE",
+                   help="a layer: name and GeoJSON file (lon/lat; points, lines and polygons may mix); repeat")
+    b.add_argument("--osm", default=None, metavar="FILE.osm.pbf",
+                   help="an OpenStreetMap extract: the six layers by the documented tag mapping (docs/scenario.md)")
+    b.add_argument("--osm-layer", action="append", default=[], metavar="NAME=TAG_FILTER",
+                   help="change (or add, or drop with NAME=none) an OSM layer's tag filter, e.g. "
+                   "trails=highway=path,footway;route=hiking; repeatable")
+    b.add_argument("--dem", default=None, metavar="FILE.tif",
+                   help="a GeoTIFF DEM (rasterio): elevation_m = the highest DEM pixel in each cell, metres AMSL")
+    b.add_argument("--elevation-column", default=None, metavar="FILE.csv[:COLUMN]",
+                   help="terrain from a CSV with row, col and COLUMN (default elevation_m) for every cell")
     b.add_argument("--bbox", required=True, metavar="W,S,E,N", help="area in degrees: west,south,east,north")
     b.add_argument("--cell-size", type=float, default=100.0, metavar="M", help="cell size in metres (default 100)")
     b.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to create (must not exist or be empty)")
@@ -61,6 +71,22 @@ def _floats(text: str, n: int, flag: str, what: str) -> tuple[float, ...]:
     return vals
 
 
+NO_TERRAIN = ("missionlog scenario: warning: no terrain elevation (pass --dem FILE.tif or --elevation-column "
+              "FILE.csv): flight plans of this scenario can only fly above the launch point "
+              "(--altitude-reference launch), unchecked against terrain")
+
+
+def _osm_pairs(items: list[str]) -> list[tuple[str, str]]:
+    """``NAME=TAG_FILTER`` items (the filter may hold '=' itself)."""
+    out = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise InputError(f"--osm-layer: {item!r} must be NAME=TAG_FILTER")
+        out.append((name.strip(), value.strip()))
+    return out
+
+
 def _pairs(items: list[str], flag: str) -> list[tuple[str, str]]:
     out = []
     for item in items:
@@ -78,6 +104,7 @@ def _pairs(items: list[str], flag: str) -> list[tuple[str, str]]:
 def run_build(args: argparse.Namespace) -> int:
     """Build the folder and print a one-line summary (or JSON)."""
     layers = dict(_pairs(args.layer, "--layer"))
+    osm_layers = dict(_osm_pairs(args.osm_layer))
     starts = {name: _floats(v, 2, f"--start {name}", "LON,LAT") for name, v in _pairs(args.start, "--start")}
     bbox = _floats(args.bbox, 4, "--bbox", "W,S,E,N")
     out = args.output.rstrip("/") or args.output
@@ -90,6 +117,10 @@ def run_build(args: argparse.Namespace) -> int:
         crs=args.crs,
         distance_from=args.distance_from,
         truth=args.truth,
+        osm=args.osm,
+        osm_layers=osm_layers,
+        dem=args.dem,
+        elevation_column=args.elevation_column,
     )
     path = build_scenario(spec, out)
     scen = load_scenario(path)
@@ -103,7 +134,11 @@ def run_build(args: argparse.Namespace) -> int:
         "layers": scen.layers,
         "starts": {k: list(v) for k, v in scen.starts.items()},
         "truth_cells": 0 if scen.truth is None else int((scen.truth > 0).sum()),
+        "terrain": terrain_source(spec),
+        "ground_cell_size_m": scen.ground_cell_size_m,
     }
+    if summary["terrain"] is None:
+        print(NO_TERRAIN, file=sys.stderr)
     if args.json:
         print_json(summary)
     else:
@@ -137,6 +172,9 @@ def describe(name_or_path: str) -> dict:
         "truth_cells": 0 if s.truth is None else int((s.truth > 0).sum()),
         "rescuers": sorted(s.rescuer_files),
         "content_hash": s.content_hash,
+        "ground_cell_size_m": s.ground_cell_size_m,
+        "terrain": None if s.elevation_m is None else {
+            "column": s.spec.elevation_column, "min_m": float(s.elevation_m.min()), "max_m": float(s.elevation_m.max())},
     }
 
 
