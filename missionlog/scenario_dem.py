@@ -49,8 +49,12 @@ def dem_elevation(path: str | Path, grid: Grid) -> np.ndarray:
         ys = np.concatenate([(north - h).ravel(), (north + h).ravel()])
         dx, dy = to_dem.transform(xs, ys)
         win = from_bounds(float(np.min(dx)), float(np.min(dy)), float(np.max(dx)), float(np.max(dy)), src.transform)
-        win = win.round_offsets("floor").round_lengths("ceil")
-        win = win.intersection(Window(0, 0, src.width, src.height))
+        c0, r0 = max(0, math.floor(win.col_off) - 1), max(0, math.floor(win.row_off) - 1)
+        c1 = min(src.width, math.ceil(win.col_off + win.width) + 1)
+        r1 = min(src.height, math.ceil(win.row_off + win.height) + 1)
+        if c1 <= c0 or r1 <= r0:
+            raise InputError(f"dem: {p.name} does not cover the bbox")
+        win = Window(c0, r0, c1 - c0, r1 - r0)
         if win.width * win.height > _MAX_PIXELS:
             raise InputError(f"dem: the area covers {int(win.width * win.height)} pixels; resample the DEM")
         band = src.read(1, window=win, masked=True).astype(np.float64)
