@@ -1,0 +1,193 @@
+"""Self-contained recordings: the scenario attached to the MCAP; a recording outlives its scenario folder.
+
+Also: what must not move (Walker Ranch's fused maps, planner steps and Table II, byte for byte
+against a recording and a table made with missionlog 0.1.0), and 0.1.0 recordings still read,
+replay and export with stated defaults.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import shutil
+import zipfile
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from missionlog.cli import main
+from missionlog.log import iter_mission, read_mission_start
+from missionlog.scenario import hash_folder
+from missionlog.scenario_archive import ATTACHMENT_NAME, read_attachment
+
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+OSM = Path(__file__).resolve().parents[1] / "fixtures" / "osm"
+V010 = FIXTURES / "walker-ranch-v0.1.0.mcap"
+V010_TABLE = FIXTURES / "walker-ranch-v0.1.0-table.json"
+# the command that made V010 with missionlog 0.1.0 (git archive of the commit before ground metres)
+V010_ARGS = ["--rescuer", "2", "--start", "west", "--planner", "lawnmower", "--seed", "4", "--set", "max_steps=25"]
+V010_INPUTS = [
+    {"at_step": 3, "kind": "waypoint", "row": 12, "col": 30, "visit": True},
+    {"at_step": 5, "kind": "sketch", "name": "Bridge", "vertices": [{"lon": -105.335, "lat": 39.944},
+                                                                    {"lon": -105.331, "lat": 39.944},
+                                                                    {"lon": -105.331, "lat": 39.941}]},
+    {"at_step": 6, "kind": "observation", "sketch": "Bridge", "label": "N"},
+]
+# The messages whose bytes must not move: inputs, fused maps, planner steps, observations, beliefs, truth, outcome.
+FIXED_TOPICS = ("/operator/input", "/fusion/map", "/planner/step", "/uas/observation", "/planner/belief",
+                "/sim/truth", "/mission/outcome")
+
+
+def _raw(path: Path) -> dict[str, list[bytes]]:
+    out: dict[str, list[bytes]] = {}
+    with path.open("rb") as fh:
+        for _, channel, message in make_reader(fh).iter_messages():
+            out.setdefault(channel.topic, []).append(bytes(message.data))
+    return out
+
+
+def test_walker_ranch_maps_and_steps_do_not_move(tmp_path: Path) -> None:
+    inputs = tmp_path / "inputs.jsonl"
+    inputs.write_text("".join(json.dumps(o) + "\n" for o in V010_INPUTS))
+    out = tmp_path / "now.mcap"
+    assert main(["simulate", *V010_ARGS, "--inputs-file", str(inputs), "-o", str(out)]) == 0
+    old, new = _raw(V010), _raw(out)
+    for topic in FIXED_TOPICS:
+        assert old[topic] == new[topic], topic
+    # what did change, on purpose: the clock (a realistic step), the ground cell size of the views
+    start = read_mission_start(out)
+    assert start.step_seconds == pytest.approx(start.grid.ground_cell_size_m / 5.0)
+    assert start.grid.ground_cell_size_m == pytest.approx(100.0 * 0.7664, rel=2e-3)
+
+
+def test_table_ii_does_not_move(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["evaluate", "search", "--runs-per-start", "1", "--rescuers", "3", "--planners", "lawnmower,greedy",
+                 "--max-steps", "60", "--workers", "1", "--no-progress", "--json"]) == 0
+    now = json.loads(capsys.readouterr().out)
+    old = json.loads(V010_TABLE.read_text())
+    for doc in (now, old):  # wall-clock figures are not results
+        doc.pop("timing", None)
+        doc["settings"].pop("wall_s", None)
+    assert now == old
+
+
+def test_v010_recording_reads_replays_and_exports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    start = read_mission_start(V010)
+    assert start.software_version == "0.1.0"
+    assert start.clock == "legacy" and start.start_time is None and start.agl_m is None  # stated by the upcaster
+    assert start.grid.ground_cell_size_m is None and start.terrain is None
+    assert main(["replay", str(V010), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["identical"] is True
+    assert main(["export", str(V010), "-o", str(tmp_path / "old.rrd")]) == 0
+    assert main(["flightplan", str(V010), "-o", str(tmp_path / "old.gpx")]) == 0  # terrain from the installed scenario
+    assert read_attachment(V010) is None
+
+
+def _build_area(tmp: Path) -> Path:
+    """A scenario of one's own: OSM GeoJSON layers, terrain from a CSV, a truth model, no rescuers."""
+    area = tmp / "area"
+    assert main(["scenario", "build", "--layer", f"roads={OSM / 'roads.geojson'}", "--layer",
+                 f"paths={OSM / 'paths.geojson'}", "--bbox", "26.93,60.52,26.97,60.54", "--start", "centre=26.95,60.53",
+                 "--start", "east=26.965,60.53", "--truth", str(OSM / "woods.geojson"), "-o", str(area)]) == 0
+    grid = json.loads((area / "grid.json").read_text())
+    elev = tmp / "elev.csv"
+    elev.write_text("row,col,elevation_m\n" + "".join(
+        f"{r},{c},{20 + r + 0.5 * c}\n" for r in range(grid["rows"]) for c in range(grid["cols"])))
+    shutil.rmtree(area)
+    assert main(["scenario", "build", "--layer", f"roads={OSM / 'roads.geojson'}", "--layer",
+                 f"paths={OSM / 'paths.geojson'}", "--bbox", "26.93,60.52,26.97,60.54", "--start", "centre=26.95,60.53",
+                 "--start", "east=26.965,60.53", "--truth", str(OSM / "woods.geojson"), "--elevation-column", str(elev),
+                 "-o", str(area)]) == 0
+    return area
+
+
+def test_recording_outlives_its_scenario_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    area = _build_area(tmp_path)
+    digest = hash_folder(area)
+    inputs = tmp_path / "inputs.jsonl"
+    inputs.write_text('{"at_step": 0, "kind": "priority", "name": "paths"}\n'
+                      '{"at_step": 2, "kind": "waypoint", "row": 5, "col": 5, "visit": true}\n')
+    rec = tmp_path / "m.mcap"
+    # no --rescuer (the inputs file brings the inputs), no --start (the scenario's first launch point)
+    assert main(["simulate", "--scenario", str(area), "--inputs-file", str(inputs), "--planner", "greedy",
+                 "--set", "max_steps=30", "-o", str(rec)]) == 0
+    start = read_mission_start(rec)
+    assert start.start_name == "centre" and start.rescuer is None
+    with rec.open("rb") as fh:
+        reader = make_reader(fh)
+        atts = list(reader.iter_attachments())
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert [a.name for a in atts] == [ATTACHMENT_NAME] and atts[0].media_type == "application/zip"
+    assert meta["missionlog"]["scenario_attachment"] == ATTACHMENT_NAME
+    with zipfile.ZipFile(io.BytesIO(atts[0].data)) as zf:
+        names = sorted(zf.namelist())
+        assert {"grid.json", "cells.csv", "truth_model.json", "README.md"} <= set(names)
+        for name in names:
+            assert zf.read(name) == (area / name).read_bytes()
+    assert start.scenario_hash == digest
+    shutil.rmtree(area)
+    capsys.readouterr()
+    assert main(["replay", str(rec), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["identical"] is True
+    assert main(["replan", str(rec), "--planner", "lawnmower", "-o", str(tmp_path / "r.mcap")]) == 0
+    capsys.readouterr()
+    assert main(["export", str(rec), "-o", str(tmp_path / "m.rrd"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["warnings"] == []  # the layers came from the attachment
+    assert main(["flightplan", str(rec), "-o", str(tmp_path / "m.plan")]) == 0
+    doc = json.loads((tmp_path / "m.plan").read_text())
+    home = doc["mission"]["plannedHomePosition"]
+    r0, c0 = start.start_row, start.start_col
+    assert home[2] == pytest.approx(20 + r0 + 0.5 * c0)  # the terrain travelled with the recording
+    # the replan carries the attachment on
+    assert read_attachment(tmp_path / "r.mcap") == read_attachment(rec)
+
+
+def test_installed_scenario_with_another_hash_falls_back_to_the_attachment(tmp_path: Path,
+                                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    area = _build_area(tmp_path)
+    rec = tmp_path / "m.mcap"
+    inputs = tmp_path / "inputs.jsonl"
+    inputs.write_text('{"at_step": 0, "kind": "priority", "name": "roads"}\n')
+    assert main(["simulate", "--scenario", str(area), "--inputs-file", str(inputs), "--planner", "greedy",
+                 "--set", "max_steps=10", "-o", str(rec)]) == 0
+    (area / "cells.csv").write_text((area / "cells.csv").read_text().replace("centre", "centre"))
+    grid = json.loads((area / "grid.json").read_text())
+    grid["starts"][0]["name"] = "moved"
+    (area / "grid.json").write_text(json.dumps(grid))  # same folder, other content: the hash differs
+    capsys.readouterr()
+    assert main(["replay", str(rec), "--scenario", str(area), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["identical"] is True
+
+
+def test_damaged_attachment_is_refused(tmp_path: Path) -> None:
+    from missionlog.errors import RecordingError
+    from missionlog.scenario_archive import unpack_scenario
+
+    area = _build_area(tmp_path)
+    rec = tmp_path / "m.mcap"
+    inputs = tmp_path / "i.jsonl"
+    inputs.write_text('{"at_step": 0, "kind": "priority", "name": "roads"}\n')
+    assert main(["simulate", "--scenario", str(area), "--inputs-file", str(inputs), "--planner", "greedy",
+                 "--set", "max_steps=5", "-o", str(rec)]) == 0
+    data = read_attachment(rec)
+    assert data is not None
+    with pytest.raises(RecordingError, match="is not the recording's scenario_hash"):
+        unpack_scenario(data, hashlib.sha256(b"other").hexdigest())
+    with pytest.raises(RecordingError, match="not a zip archive"):
+        unpack_scenario(b"junk", "x")
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("../evil.json", "{}")
+    with pytest.raises(RecordingError, match="unsafe member name"):
+        unpack_scenario(buf.getvalue(), "y")
+
+
+def test_recorded_scenario_messages_stay_reproducible(tmp_path: Path) -> None:
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    for out in (a, b):
+        assert main(["simulate", "--rescuer", "1", "--planner", "greedy", "--set", "max_steps=5", "-o", str(out)]) == 0
+    assert a.read_bytes() == b.read_bytes()
+    envs = list(iter_mission(a))
+    assert envs[0].topic == "/mission/start"
