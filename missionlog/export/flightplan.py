@@ -351,12 +351,20 @@ def _kml_coords(lon: Sequence[float], lat: Sequence[float], alt: Sequence[float]
     return " ".join(f"{float(lo):.8f},{float(la):.8f},{a:.3f}" for lo, la, a in zip(lon, lat, alts, strict=True))
 
 
-def _kml_placemark(parent: ET.Element, name: str, style: str, description: str = "") -> ET.Element:
-    """A named Placemark with a style reference under ``parent``."""
+def _kml_placemark(parent: ET.Element, name: str, style: str, description: str = "", *,
+                   when_ns: int | None = None, span_ns: tuple[int, int] | None = None) -> ET.Element:
+    """A named Placemark (with its time, then its style: the schema's order) under ``parent``."""
     pm = ET.SubElement(parent, f"{{{KML_NS}}}Placemark")
     ET.SubElement(pm, f"{{{KML_NS}}}name").text = name
     if description:
         ET.SubElement(pm, f"{{{KML_NS}}}description").text = description
+    if when_ns is not None:
+        ts = ET.SubElement(pm, f"{{{KML_NS}}}TimeStamp")
+        ET.SubElement(ts, f"{{{KML_NS}}}when").text = _iso(int(when_ns))
+    if span_ns is not None:
+        span = ET.SubElement(pm, f"{{{KML_NS}}}TimeSpan")
+        ET.SubElement(span, f"{{{KML_NS}}}begin").text = _iso(int(span_ns[0]))
+        ET.SubElement(span, f"{{{KML_NS}}}end").text = _iso(int(span_ns[1]))
     ET.SubElement(pm, f"{{{KML_NS}}}styleUrl").text = f"#{style}"
     return pm
 
@@ -405,11 +413,9 @@ def kml_text(path: FlightPath, opts: PlanOptions | None = None) -> str:
     _kml_style(doc, "waypoint", icon_abgr="ff00ffff")
     _kml_style(doc, "truth", icon_abgr="ffff00ff")
     seq = [(prof.home.lon, prof.home.lat, prof.takeoff_alt_m), *((p.lon, p.lat, p.alt_m) for p in prof.points)]
-    pm = _kml_placemark(doc, "Flight path", "path", f"{len(prof.points)} waypoints, {_height_text(prof)}")
-    if path.times_ns is not None:
-        span = ET.SubElement(pm, f"{{{KML_NS}}}TimeSpan")
-        ET.SubElement(span, f"{{{KML_NS}}}begin").text = _iso(int(path.times_ns[0]))
-        ET.SubElement(span, f"{{{KML_NS}}}end").text = _iso(int(path.times_ns[-1]))
+    span = None if path.times_ns is None else (int(path.times_ns[0]), int(path.times_ns[-1]))
+    pm = _kml_placemark(doc, "Flight path", "path", f"{len(prof.points)} waypoints, {_height_text(prof)}",
+                        span_ns=span)
     ls = ET.SubElement(pm, f"{{{KML_NS}}}LineString")
     ET.SubElement(ls, f"{{{KML_NS}}}tessellate").text = "1"
     ET.SubElement(ls, f"{{{KML_NS}}}altitudeMode").text = mode
@@ -418,10 +424,7 @@ def kml_text(path: FlightPath, opts: PlanOptions | None = None) -> str:
     folder = ET.SubElement(doc, f"{{{KML_NS}}}Folder")
     ET.SubElement(folder, f"{{{KML_NS}}}name").text = "Waypoints"
     for p in prof.points:
-        wp = _kml_placemark(folder, f"{p.kind} {p.cell[0]},{p.cell[1]}", "waypoint")
-        if p.time_ns is not None:
-            ts = ET.SubElement(wp, f"{{{KML_NS}}}TimeStamp")
-            ET.SubElement(ts, f"{{{KML_NS}}}when").text = _iso(int(p.time_ns))
+        wp = _kml_placemark(folder, f"{p.kind} {p.cell[0]},{p.cell[1]}", "waypoint", when_ns=p.time_ns)
         _kml_point(wp, p.lon, p.lat, p.alt_m, mode)
 
     if path.area_lon_lat is not None:
