@@ -51,7 +51,7 @@ def _messages(path: Path) -> list[tuple[str, str, dict, int]]:
 
 def test_foxglove_messages_validate_against_the_official_schemas(rec: Path) -> None:
     seen = set()
-    for topic, schema, data, _ in _messages(rec):
+    for _topic, schema, data, _ in _messages(rec):
         if schema.startswith("foxglove."):
             jsonschema.validate(data, SCHEMAS[schema.removeprefix("foxglove.")])
             seen.add(schema)
