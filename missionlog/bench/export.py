@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 
 from missionlog.bench import median_time_s
-from missionlog.export.flightplan import write_flightplan
+from missionlog.export.flightplan import PlanOptions, write_flightplan
 from missionlog.export.rerun_export import export_rrd
 from missionlog.figures.trajectory import plot_trajectory
 from missionlog.log.synthetic import write_synthetic_mission
@@ -30,7 +30,8 @@ def run(quick: bool) -> dict[str, float]:
         size_mb = rrd.stat().st_size / 1e6
         compare_s = median_time_s(lambda: export_rrd(a, Path(tmp) / "ab.rrd", compare=b), repeats=max(1, repeats // 2))
         png_s = median_time_s(lambda: plot_trajectory([a, b], Path(tmp) / "ab.png"), repeats=max(1, repeats // 2))
-        plan_s = median_time_s(lambda: write_flightplan(a, Path(tmp) / "a.plan", "plan"), repeats=repeats)
+        opts = PlanOptions(reference="launch")  # the synthetic recording has no scenario, so no terrain
+        plan_s = median_time_s(lambda: write_flightplan(a, Path(tmp) / "a.plan", "plan", opts), repeats=repeats)
     return {
         "rrd_export_s": export_s,
         "rrd_export_steps_per_s": STEPS / export_s,

@@ -6,7 +6,7 @@ submodule does not load Rerun or matplotlib)::
 
     export_rrd(mcap_path, rrd_path, *, compare=None, scenario=None, allow_incomplete=False)
     plot_trajectory(mcap_paths, png_path)
-    write_flightplan(mcap_path, out_path, fmt, *, altitude_m=60.0, planned=False, merge_straight=False)
+    write_flightplan(mcap_path, out_path, fmt, PlanOptions(agl_m=60.0), *, planned=False, merge_straight=False)
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ _ENTRY_POINTS = {
     "plot_trajectory": "missionlog.figures.trajectory",
     "write_flightplan": "missionlog.export.flightplan",
     "read_flight_path": "missionlog.export.flightplan",
+    "PlanOptions": "missionlog.export.flightplan",
 }
 
 __all__ = sorted(_ENTRY_POINTS)

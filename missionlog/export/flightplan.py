@@ -241,6 +241,10 @@ def build_flight_path(
 
 def path_profile(path: FlightPath, opts: PlanOptions) -> Profile:
     """The vertical profile of ``path`` under ``opts`` (InputError without terrain in terrain mode)."""
+    problem = path.extra.get("scenario_problem")
+    if problem and opts.reference == "terrain" and path.elevation_m is None:
+        raise InputError(f"terrain: the recording's scenario cannot be found ({problem}); pass --scenario, or "
+                         "--altitude-reference launch to fly a constant height above the launch point")
     return build_profile(path.cells, path.lon_deg, path.lat_deg, path.times_ns, path.elevation_m,
                          agl_m=opts.agl_m, clearance_m=opts.clearance_m, reference=opts.reference)
 
@@ -563,12 +567,17 @@ def read_flight_path(mcap_path: str | Path, *, planned: bool = False, merge_stra
             cells.append((r, c))
     if start is None:
         raise RecordingError(f"{path}: no {topics.MISSION_START} message")
-    sc = recording_scenario(start, path, scenario)
+    elevation, problem = None, ""
+    try:
+        elevation = recording_scenario(start, path, scenario).elevation_m
+    except (InputError, RecordingError) as exc:
+        problem = str(exc)  # only terrain-relative output needs the scenario: say why it is missing
     where = start.start_name or f"({start.start_row}, {start.start_col})"
     kind = "planned" if planned else "flown"
     return build_flight_path(
         grid_of(start), cells, name=f"{start.planner} from {where} ({kind})", times_ns=_cell_times(start, len(cells)),
-        target_cell=target, merge_straight=merge_straight, elevation_m=sc.elevation_m, start_name=start.start_name,
+        target_cell=target, merge_straight=merge_straight, elevation_m=elevation, start_name=start.start_name,
+        extra={"scenario_problem": problem} if problem else {},
         description=(f"missionlog {kind} path of {path.name}: scenario {start.scenario_name}, planner {start.planner} "
                      f"({start.preset}), seed {start.seed}, {len(cells) - 1} moves"),
     )

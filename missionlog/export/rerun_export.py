@@ -419,7 +419,7 @@ def log_sim_truth(rec: rr.RecordingStream, msg: SimTruth, ctx: ExportContext) ->
     """The simulated target (static), in 2D and on the map."""
     ctx.truth = msg
     rec.log(ctx.path(MAP, "target"), rr.Points2D(_xy(msg.target_row, msg.target_col), colors=[_COLORS["target"]],
-                                                 radii=[0.6], labels=["target"], draw_order=_ORDER["target"]),
+                                                 radii=[0.6], labels=["simulated target"], draw_order=_ORDER["target"]),
             static=True)
     rec.log(ctx.path(GEO, "target"), rr.GeoPoints(lat_lon=[[msg.lat_deg, msg.lon_deg]], colors=[_COLORS["target"]],
                                                   radii=rr.components.Radius.ui_points(8.0)), static=True)
