@@ -30,6 +30,11 @@ def format_info(info: RecordingInfo) -> str:
             f"start {start}, rescuer {ms.rescuer}, planner {ms.planner}/{ms.preset}, seed {ms.seed}, "
             f"{ms.mode}, missionlog {ms.software_version}"
         )
+        clock = ms.start_time or "not recorded (missionlog 0.1.0: log times from 1970-01-01)"
+        cell = f"{ms.grid.ground_cell_size_m:.1f} m cells on the ground" if ms.grid.ground_cell_size_m else "cell size in CRS units"
+        speed = f", {ms.ground_speed_m_s:g} m/s" if ms.ground_speed_m_s else ""
+        agl = f", {ms.agl_m:g} m above terrain ({ms.terrain})" if ms.agl_m else ""
+        lines.append(f"  start {clock} ({ms.clock}), {ms.step_seconds:.3g} s a step{speed}, {cell}{agl}")
     oc = info.outcome
     if oc is not None:
         lines.append(

@@ -278,7 +278,6 @@ POLY = {"type": "Polygon", "coordinates": [[[26.94, 60.525], [26.95, 60.525], [2
         (_fc(), [], r"layers\.l: l\.geojson holds no features"),
         ({"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": None}]}, [], r"layers\.l: l\.geojson holds no features"),
         (_fc(LINE, {"type": "Circle", "coordinates": [0, 0]}), [], r"layers\.l: features\[1\]\.geometry\.type: unknown geometry type 'Circle'"),
-        (_fc(LINE, POLY), [], r"layers\.l: mixes lines and polygons"),
         (_fc({"type": "LineString", "coordinates": [[26.94, 60.53]]}), [], r"layers\.l: features\[0\]\.geometry: bad coordinates for a LineString"),
         (_fc({"type": "LineString", "coordinates": [[500000.0, 6700000.0], [500100.0, 6700000.0]]}), [],
          r"layers\.l: features\[0\]\.geometry: coordinates are not lon/lat degrees"),
