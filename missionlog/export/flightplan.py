@@ -207,6 +207,7 @@ def build_flight_path(
     description: str = "",
     elevation_m: np.ndarray | None = None,
     start_name: str | None = None,
+    extra: dict[str, str] | None = None,
 ) -> FlightPath:
     """A FlightPath over ``grid`` from cells in flight order; repeats dropped, straight runs merged on request."""
     arr = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
@@ -235,7 +236,7 @@ def build_flight_path(
         name=name, cells=kept, lon_deg=np.atleast_1d(np.asarray(lon, dtype=float)),
         lat_deg=np.atleast_1d(np.asarray(lat, dtype=float)), times_ns=t, target_lon_lat=target,
         area_lon_lat=area_outline_lonlat(grid), description=description, elevation_m=elevation_m,
-        start_name=start_name,
+        start_name=start_name, extra=dict(extra or {}),
     )
 
 
@@ -262,6 +263,9 @@ def plan_report(path: FlightPath, opts: PlanOptions) -> PlanReport:
     if minutes > opts.endurance_min:
         warnings.insert(0, f"estimated flight time {minutes:.1f} min exceeds the endurance of {opts.endurance_min:g} min: "
                         "split the plan or fly it in several sorties")
+    if path.extra.get("clock") == "legacy":
+        warnings.append("the recording has no start time (missionlog 0.1.0): GPX/KML times count from its logged "
+                        "start_ns, 1970-01-01T00:00:00Z, one step a logged step_seconds")
     if not prof.terrain_known:
         warnings.append("altitudes are above the launch point and NOT checked against terrain (the scenario has none)")
     else:
@@ -577,7 +581,7 @@ def read_flight_path(mcap_path: str | Path, *, planned: bool = False, merge_stra
     return build_flight_path(
         grid_of(start), cells, name=f"{start.planner} from {where} ({kind})", times_ns=_cell_times(start, len(cells)),
         target_cell=target, merge_straight=merge_straight, elevation_m=elevation, start_name=start.start_name,
-        extra={"scenario_problem": problem} if problem else {},
+        extra={**({"scenario_problem": problem} if problem else {}), "clock": start.clock},
         description=(f"missionlog {kind} path of {path.name}: scenario {start.scenario_name}, planner {start.planner} "
                      f"({start.preset}), seed {start.seed}, {len(cells) - 1} moves"),
     )

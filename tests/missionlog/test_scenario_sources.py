@@ -41,7 +41,7 @@ def _features(name: str) -> list:
 def write_pbf(path: Path, extra_water: bool = True) -> Path:
     """An .osm.pbf written with pyosmium from the GeoJSON fixtures, plus a lake polygon and a spring."""
     import osmium
-    from osmium.osm.mutable import Node, Way
+    from osmium.osm.mutable import Node, Relation, Way
 
     w = osmium.SimpleWriter(str(path))
     ids = {"node": 0, "way": 0}
@@ -65,11 +65,36 @@ def write_pbf(path: Path, extra_water: bool = True) -> Path:
         lake = [node(26.955, 60.532), node(26.958, 60.532), node(26.958, 60.534), node(26.955, 60.534)]
         ways.append((lake + lake[:1], {"natural": "water"}))
         node(26.94, 60.525, {"natural": "spring"})
+    # a multipolygon relation: a pond with an island (outer and inner ways without tags)
+    outer = [node(*p) for p in POND_OUTER]
+    inner = [node(*p) for p in POND_INNER]
+    ways.append((outer + outer[:1], {}))
+    ways.append((inner + inner[:1], {}))
     for nodes, tags in ways:
         ids["way"] += 1
         w.add_way(Way(id=ids["way"], nodes=nodes, tags=tags))
+    w.add_relation(Relation(id=1, members=[("w", ids["way"] - 1, "outer"), ("w", ids["way"], "inner")],
+                            tags={"type": "multipolygon", "natural": "water"}))
     w.close()
     return path
+
+
+POND_OUTER = [(26.935, 60.523), (26.945, 60.523), (26.945, 60.528), (26.935, 60.528)]
+POND_INNER = [(26.938, 60.525), (26.941, 60.525), (26.941, 60.526), (26.938, 60.526)]
+
+
+def test_osm_multipolygon_relation_keeps_its_hole(osm_built: Path) -> None:
+    from shapely.geometry import Polygon
+
+    sc = load_scenario(osm_built)
+    lake = Polygon([(26.955, 60.532), (26.958, 60.532), (26.958, 60.534), (26.955, 60.534)])
+    pond = Polygon(POND_OUTER, [POND_INNER])
+    want = _brute(sc, [lake, pond])
+    np.testing.assert_allclose(sc.columns["water_bodies_area_m2"], want["area"], rtol=1e-5, atol=5e-3)  # osmium stores 1e-7 degrees
+    t = Transformer.from_crs("EPSG:4326", sc.grid.crs, always_xy=True)
+    x, y = t.transform(26.9395, 60.5255)  # on the island: not water, but near it
+    r, c = (int(round(float(v))) for v in sc.grid.xy_to_cell(x, y))
+    assert sc.columns["water_bodies_area_m2"][r, c] < sc.grid.cell_size_m ** 2 - 1.0
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +149,7 @@ def test_osm_layers_match_brute_force(osm_built: Path, layer: str) -> None:
     if any(g.geom_type.endswith("LineString") for g in geoms):
         np.testing.assert_allclose(sc.columns[f"{layer}_length_m"], want["length"], atol=2e-3)
     if any(g.geom_type.endswith("Polygon") for g in geoms):
-        np.testing.assert_allclose(sc.columns[f"{layer}_area_m2"], want["area"], atol=5e-3)
+        np.testing.assert_allclose(sc.columns[f"{layer}_area_m2"], want["area"], rtol=1e-5, atol=5e-3)  # osmium stores 1e-7 degrees
 
 
 def test_osm_layer_override_and_drop(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -167,7 +192,7 @@ def test_geojson_layer_may_mix_kinds(tmp_path: Path) -> None:
     want = _brute(sc, [shape(f["geometry"]) for f in feats])
     np.testing.assert_allclose(sc.columns["mix_dist_m"], want["dist"], atol=2e-3)
     np.testing.assert_allclose(sc.columns["mix_length_m"], want["length"], atol=2e-3)
-    np.testing.assert_allclose(sc.columns["mix_area_m2"], want["area"], atol=5e-3)
+    np.testing.assert_allclose(sc.columns["mix_area_m2"], want["area"], rtol=1e-5, atol=5e-3)  # osmium stores 1e-7 degrees
 
 
 # --- terrain ----------------------------------------------------------------------------------

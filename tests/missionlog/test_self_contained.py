@@ -81,7 +81,9 @@ def test_v010_recording_reads_replays_and_exports(tmp_path: Path, capsys: pytest
     assert main(["replay", str(V010), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["identical"] is True
     assert main(["export", str(V010), "-o", str(tmp_path / "old.rrd")]) == 0
+    capsys.readouterr()
     assert main(["flightplan", str(V010), "-o", str(tmp_path / "old.gpx")]) == 0  # terrain from the installed scenario
+    assert "has no start time (missionlog 0.1.0)" in capsys.readouterr().err  # the stated default, not a guess
     assert read_attachment(V010) is None
 
 
@@ -191,3 +193,29 @@ def test_recorded_scenario_messages_stay_reproducible(tmp_path: Path) -> None:
     assert a.read_bytes() == b.read_bytes()
     envs = list(iter_mission(a))
     assert envs[0].topic == "/mission/start"
+
+
+def test_recover_keeps_the_attachment(tmp_path: Path) -> None:
+    rec = tmp_path / "m.mcap"
+    assert main(["simulate", "--rescuer", "1", "--planner", "greedy", "--set", "max_steps=20", "-o", str(rec)]) == 0
+    data = rec.read_bytes()
+    part = tmp_path / "cut.mcap.part"
+    part.write_bytes(data[: len(data) * 2 // 3])  # a crash: no summary, the tail lost
+    out = tmp_path / "recovered.mcap"
+    assert main(["recover", str(part), "-o", str(out)]) == 0
+    assert read_attachment(out) == read_attachment(rec) is not None
+
+
+def test_live_takes_an_inputs_file_without_rescuer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setattr(sys, "stdin", io.StringIO(""))
+    inputs = tmp_path / "i.jsonl"
+    inputs.write_text('{"at_step": 1, "kind": "priority", "name": "trails"}\n')
+    out = tmp_path / "live.mcap"
+    assert main(["live", "--inputs-file", str(inputs), "--planner", "greedy", "--set", "max_steps=4",
+                 "--step-seconds", "0.01", "-o", str(out)]) == 0
+    start = read_mission_start(out)
+    assert start.start_name == "north" and start.clock == "wall-clock" and start.rescuer is None
+    msgs = [e.message for e in iter_mission(out, topics=["/operator/input"])]
+    assert [(m.source, m.accepted, m.at_step) for m in msgs] == [("live", True, 1)]  # a live mission's inputs
