@@ -106,14 +106,21 @@ def test_mission_clock(rec: Path) -> None:
     assert start.start_ns == int(t0) * 1_000_000_000
 
 
-def test_default_epoch_is_fixed(tmp_path: Path) -> None:
+def test_default_epoch_is_fixed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "d.mcap"
     assert main(["simulate", "--rescuer", "2", "--planner", "greedy", "--set", "max_steps=3", "-o", str(out)]) == 0
     start = read_mission_start(out)
     assert start.clock == "default-epoch" and start.start_time.startswith(DEFAULT_START_TIME[:19])
-    assert main(["simulate", "--rescuer", "2", "--planner", "greedy", "--start-time", "yesterday",
-                 "-o", str(tmp_path / "x.mcap")]) == 2
-    assert not (tmp_path / "x.mcap").exists()
+    for bad, field in ((["--start-time", "yesterday"], "start_time"), (["--start-time", "2024-05-01T14:30:00"], "start_time"),
+                       (["--ground-speed", "0"], "ground_speed"), (["--agl", "-3"], "agl")):
+        capsys.readouterr()
+        assert main(["simulate", "--rescuer", "2", "--planner", "greedy", *bad, "-o", str(tmp_path / "x.mcap")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"missionlog simulate: error: {field}:") and "\n" not in err
+    assert not list(tmp_path.glob("x.mcap*"))
+    capsys.readouterr()
+    assert main(["simulate", "--planner", "greedy", "-o", str(tmp_path / "y.mcap")]) == 2
+    assert "--rescuer: give a rescuer" in capsys.readouterr().err
 
 
 def test_gpx_times_give_the_ground_speed(rec: Path, tmp_path: Path) -> None:
