@@ -23,14 +23,10 @@ from pathlib import Path
 from typing import IO, Any
 
 from missionlog.errors import InputError
+from missionlog.input_sources import InputObserver, TimedInputs
 from missionlog.inputs_file import TimedInput, parse_line
-from missionlog.mission import (
-    InputObserver,
-    MissionResult,
-    MissionSpec,
-    TimedInputs,
-    record_mission,
-)
+from missionlog.mission import MissionParts, MissionResult, record_mission
+from missionlog.mission_spec import MissionSpec
 
 
 class LineFeed:
@@ -180,11 +176,12 @@ class _WithTimed:
 
 def run_live(spec: MissionSpec, output: str | Path, *, stream: IO[str] | None = None,
              on_input: InputObserver | None = None, stop: StopFlag | None = None,
-             timed: Sequence[TimedInput] = ()) -> MissionResult:
+             parts: MissionParts | None = None, timed: Sequence[TimedInput] = ()) -> MissionResult:
     """Fly ``spec`` in real time (``spec.step_seconds`` a step), reading inputs from ``stream`` (stdin).
 
     SIGINT/SIGTERM (or ``stop``) end the mission after the step in flight with the outcome
-    "interrupted"; the recording is finished properly either way.
+    "interrupted"; the recording is finished properly either way. ``parts`` plugs a vehicle, a
+    detector or viewers into the engine (default: the simulated UAS and sensor).
     """
     if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
         raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
@@ -193,4 +190,4 @@ def run_live(spec: MissionSpec, output: str | Path, *, stream: IO[str] | None = 
     with stop_on_signals(flag):
         source = LiveInputs(feed, StepPacer(spec.step_seconds, flag))
         inputs = _WithTimed(source, timed) if timed else source
-        return record_mission(spec, output, inputs=inputs, stop=flag, on_input=on_input)
+        return record_mission(spec, output, inputs=inputs, stop=flag, on_input=on_input, parts=parts)

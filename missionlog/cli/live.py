@@ -17,7 +17,7 @@ from missionlog.cli.simulate import (
 from missionlog.errors import InputError
 from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.live import run_live
-from missionlog.mission import make_spec
+from missionlog.mission_spec import make_spec
 from missionlog.scenario import load_scenario
 
 
