@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from missionlog.errors import InputError, RecordingError
-from missionlog.scenario import Scenario, load_scenario
+from missionlog.scenario import Scenario, embedded_scenarios, load_scenario
 
 ATTACHMENT_NAME = "scenario.zip"
 MEDIA_TYPE = "application/zip"
@@ -159,26 +159,61 @@ def parse_attachment(body: bytes) -> tuple[str, bytes]:
     return name, bytes(body[pos: pos + size])
 
 
+def attached_scenario(recording: str | Path | None, expected_hash: str | None = None) -> Scenario | None:
+    """The scenario stored inside ``recording`` (its MCAP attachment), None when it has none; read
+    from the file's bytes, never from a path the file names. With ``expected_hash`` it must match."""
+    if recording is None:
+        return None
+    data = read_attachment(recording)
+    if data is None:
+        return None
+    if expected_hash is None:
+        expected_hash = _hash_of(data)
+    return unpack_scenario(data, expected_hash)
+
+
+def _hash_of(data: bytes) -> str:
+    """The content hash of an attached scenario (unpacked to a scratch folder, hashed, removed)."""
+    from missionlog.scenario import hash_folder
+
+    with tempfile.TemporaryDirectory(prefix="missionlog-hash-") as tmp, zipfile.ZipFile(io.BytesIO(data)) as zf:
+        for info in _safe_members(zf):
+            if not info.is_dir():
+                target = Path(tmp) / info.filename
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(zf.read(info))
+        return hash_folder(Path(tmp))
+
+
 def recording_scenario(start: Any, mcap_path: str | Path | None, scenario: str | Path | None = None, *,
                        warn: Callable[[str], None] | None = None) -> Scenario:
-    """The scenario of a recording (see the module docstring); RecordingError when none fits."""
+    """The scenario of a recording (see the module docstring); RecordingError when none fits.
+
+    1. ``scenario`` (the user's ``--scenario``): it must have the recorded content hash;
+    2. the embedded scenario the recording names, when its content hash matches (a name is only
+       ever looked up among the embedded scenarios: a path written in a recording is never followed);
+    3. the scenario attached to the recording, checked against the same hash.
+    """
     name = start.scenario_name
     digest = start.scenario_hash
-    problem = None
-    try:
-        sc = load_scenario(scenario if scenario is not None else name)
+    if scenario is not None:
+        sc = load_scenario(scenario)
+        if sc.content_hash != digest:
+            attached = " (the recording carries its own: leave out --scenario)" if mcap_path is not None and \
+                read_attachment(mcap_path) is not None else ""
+            raise RecordingError(f"scenario_hash: recording made on {name} {digest[:12]}, but {sc.name} is "
+                                 f"{sc.content_hash[:12]}{attached}")
+        return sc
+    problem = f"scenario: {name!r} is not an embedded scenario"
+    if name in embedded_scenarios():
+        sc = load_scenario(name)
         if sc.content_hash == digest:
             return sc
-        problem = (f"scenario_hash: recording made on {name} {digest[:12]}, but {sc.name} is "
-                   f"{sc.content_hash[:12]}")
-    except InputError as exc:
-        if scenario is not None:
-            raise
-        problem = f"scenario: {name!r} is not installed ({exc})"
-    data = read_attachment(mcap_path) if mcap_path is not None else None
-    if data is None:
+        problem = f"scenario_hash: recording made on {name} {digest[:12]}, but the installed one is {sc.content_hash[:12]}"
+    found = attached_scenario(mcap_path, digest)
+    if found is None:
         raise RecordingError(f"{problem}, and the recording has no scenario attachment "
                              "(pass --scenario with the recording's scenario)")
-    if warn is not None and scenario is not None:
+    if warn is not None and name in embedded_scenarios():
         warn(f"{problem}; using the scenario attached to the recording")
-    return unpack_scenario(data, digest)
+    return found

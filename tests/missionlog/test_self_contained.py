@@ -146,21 +146,36 @@ def test_recording_outlives_its_scenario_folder(tmp_path: Path, capsys: pytest.C
     assert read_attachment(tmp_path / "r.mcap") == read_attachment(rec)
 
 
-def test_installed_scenario_with_another_hash_falls_back_to_the_attachment(tmp_path: Path,
-                                                                          capsys: pytest.CaptureFixture[str]) -> None:
+def test_scenario_choice_and_hash_checks(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     area = _build_area(tmp_path)
     rec = tmp_path / "m.mcap"
     inputs = tmp_path / "inputs.jsonl"
     inputs.write_text('{"at_step": 0, "kind": "priority", "name": "roads"}\n')
     assert main(["simulate", "--scenario", str(area), "--inputs-file", str(inputs), "--planner", "greedy",
                  "--set", "max_steps=10", "-o", str(rec)]) == 0
-    (area / "cells.csv").write_text((area / "cells.csv").read_text().replace("centre", "centre"))
     grid = json.loads((area / "grid.json").read_text())
     grid["starts"][0]["name"] = "moved"
     (area / "grid.json").write_text(json.dumps(grid))  # same folder, other content: the hash differs
     capsys.readouterr()
-    assert main(["replay", str(rec), "--scenario", str(area), "--json"]) == 0
+    # an explicit --scenario must match: the wrong one is refused, naming the way out
+    assert main(["replay", str(rec), "--scenario", str(area), "--json"]) != 0
+    out = capsys.readouterr()
+    assert "carries its own: leave out --scenario" in out.out + out.err
+    # the recording names its scenario by a folder path: never followed, the attachment is used
+    start = read_mission_start(rec)
+    assert not start.scenario_name.startswith("/")
+    assert main(["replay", str(rec), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["identical"] is True
+
+
+def test_a_name_in_a_recording_is_never_followed_as_a_path(tmp_path: Path) -> None:
+    from missionlog.errors import RecordingError
+    from missionlog.scenario_archive import recording_scenario
+
+    area = _build_area(tmp_path)
+    start = read_mission_start(V010).model_copy(update={"scenario_name": str(area), "scenario_hash": hash_folder(area)})
+    with pytest.raises(RecordingError, match="is not an embedded scenario, and the recording has no scenario attachment"):
+        recording_scenario(start, V010)
 
 
 def test_damaged_attachment_is_refused(tmp_path: Path) -> None:
