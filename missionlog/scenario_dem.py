@@ -61,7 +61,9 @@ def dem_elevation(path: str | Path, grid: Grid) -> np.ndarray:
         wt = src.window_transform(win)
         out = np.full(grid.shape, -np.inf)
         rr_, cc_ = np.meshgrid(np.arange(band.shape[0]), np.arange(band.shape[1]), indexing="ij")
-        px, py = wt * (cc_.ravel() + 0.5, rr_.ravel() + 0.5)
+        cx_pix, cy_pix = cc_.ravel() + 0.5, rr_.ravel() + 0.5  # pixel centres, then the affine map by hand
+        px = wt.a * cx_pix + wt.b * cy_pix + wt.c
+        py = wt.d * cx_pix + wt.e * cy_pix + wt.f
         gx, gy = Transformer.from_crs(src.crs, grid.crs, always_xy=True).transform(px, py)
         fr, fc = grid.xy_to_cell(gx, gy)
         r, c = np.floor(fr + 0.5).astype(np.int64), np.floor(fc + 0.5).astype(np.int64)
