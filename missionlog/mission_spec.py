@@ -16,7 +16,7 @@ from missionlog.scenario import Scenario
 from missionlog.terrain import DEFAULT_AGL_M
 from missionlog.timeline import mission_clock
 from planner import POLICY_NAMES
-from planner.config import PlannerSettings
+from planner.config import PlannerSettings, settings_overrides
 from planner.presets import settings_for
 
 Mode = Literal["simulate", "live", "replan"]
@@ -24,12 +24,8 @@ Features = Literal["all", "geographic"]
 
 
 def flat_overrides(settings: PlannerSettings) -> dict[str, Any]:
-    """Every field of ``settings`` as dotted overrides (``"pomcp.c": 20.0``) that rebuild it exactly."""
-    out: dict[str, Any] = {}
-    for section, values in settings.model_dump().items():
-        for key, value in values.items():
-            out[f"{section}.{key}"] = value
-    return out
+    """Every field of ``settings`` as overrides (``"pomcp.c": 20.0``) that rebuild it exactly."""
+    return settings_overrides(settings)
 
 
 def resolve_settings(preset: str, overrides: Mapping[str, Any] | None) -> PlannerSettings:

@@ -40,7 +40,6 @@ import numpy as np
 
 from fusion.grid import Grid
 from missionlog import topics
-from missionlog.cli._common import write_atomic
 from missionlog.errors import InputError, RecordingError
 from missionlog.export.geo import area_outline_lonlat, geofence_polygon
 from missionlog.export.profile import (
@@ -51,10 +50,12 @@ from missionlog.export.profile import (
     flight_time_s,
     leg_cells,
 )
+from missionlog.files import write_atomic
 from missionlog.log import iter_mission
 from missionlog.schemas import MissionStart, PlannerStep, SimTruth, UasObservation
 from missionlog.terrain import DEFAULT_AGL_M, DEFAULT_GROUND_SPEED_M_S
 from missionlog.timeline import validate_speed
+from planner.model import ACTION_DELTAS
 
 __all__ = ["area_outline_lonlat"]  # re-exported (it lived here first)
 
@@ -524,7 +525,6 @@ def write_flight_path(path: FlightPath, out_path: str | Path, fmt: str, opts: Pl
 
 
 # --- from a recording ----------------------------------------------------------------------
-_DELTAS = ((-1, 0), (1, 0), (0, -1), (0, 1), (0, 0))  # planner actions: north, south, west, east, stay
 
 
 def grid_of(start: MissionStart) -> Grid:
@@ -565,7 +565,7 @@ def read_flight_path(mcap_path: str | Path, *, planned: bool = False, merge_stra
         elif isinstance(msg, UasObservation):
             cells.append((msg.robot_row, msg.robot_col))
         elif isinstance(msg, PlannerStep) and start is not None:
-            dr, dc = _DELTAS[msg.action]
+            dr, dc = (int(d) for d in ACTION_DELTAS[msg.action])
             r = min(max(msg.robot_row + dr, 0), start.grid.rows - 1)
             c = min(max(msg.robot_col + dc, 0), start.grid.cols - 1)
             cells.append((r, c))

@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from missionlog.cli._common import write_atomic
+from missionlog.files import write_atomic
 from missionlog.errors import InputError
 from missionlog.log import read_mission_start
 

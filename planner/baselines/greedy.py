@@ -1,4 +1,4 @@
-"""A greedy map-follower: the simple heuristic any POMCP must beat (issue 3, "greedy").
+"""A greedy map-follower: the simple heuristic any POMCP must beat.
 
 Each step it picks a goal among the cells the belief still allows (posterior > 0: a cell the
 sensor has seen without a detection has posterior zero under the exact Bayes filter) and that it
@@ -183,3 +183,8 @@ class GreedyPolicy:
             return step_toward_x_first(robot, self.start), {"queries": 0, "mode": mode}
         action = step_toward(robot, goal, self.weights, posterior > 0)
         return action, {"queries": 0, "mode": mode, "goal": goal}
+
+
+def make_greedy(problem: Any, settings: Any, context: Any) -> GreedyPolicy:
+    """The registry's factory (planner.registry): the greedy map-follower with the ``greedy`` settings."""
+    return GreedyPolicy(problem, **settings.greedy.model_dump())
