@@ -16,8 +16,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from missionlog.files import write_atomic
 from missionlog.errors import InputError
+from missionlog.files import write_atomic
 from missionlog.log import read_mission_start
 
 LAYOUT_FILE = "foxglove-mission.json"
