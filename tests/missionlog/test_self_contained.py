@@ -70,7 +70,22 @@ def test_table_ii_does_not_move(capsys: pytest.CaptureFixture[str]) -> None:
     for doc in (now, old):  # wall-clock figures are not results
         doc.pop("timing", None)
         doc["settings"].pop("wall_s", None)
-    assert now == old
+
+    def holds(new: object, ref: object, where: str = "") -> None:
+        """Every value of the 0.1.0 table is in today's, unchanged (today's may add keys)."""
+        if isinstance(ref, dict):
+            assert isinstance(new, dict), where
+            for k, v in ref.items():
+                assert k in new, f"{where}.{k} is missing"
+                holds(new[k], v, f"{where}.{k}")
+        elif isinstance(ref, list):
+            assert isinstance(new, list) and len(new) == len(ref), where
+            for i, (u, v) in enumerate(zip(new, ref, strict=True)):
+                holds(u, v, f"{where}[{i}]")
+        else:
+            assert new == ref, f"{where}: {new!r} != {ref!r}"
+
+    holds(now, old)
 
 
 def test_v010_recording_reads_replays_and_exports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
