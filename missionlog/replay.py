@@ -43,8 +43,8 @@ from missionlog.messages import (
     step_views,
 )
 from missionlog.mission import build_policy
+from missionlog.recording_scenario import scenario_for_recording
 from missionlog.scenario import Scenario
-from missionlog.scenario_archive import recording_scenario
 from missionlog.schemas import (
     FoxgloveGrid,
     FusionMap,
@@ -199,10 +199,10 @@ def settings_of_source(start: MissionStart) -> PlannerSettings:
         raise RecordingError(f"settings.source_planner_config: missing or invalid ({exc})") from None
 
 
-def scenario_of(start: MissionStart, scenario: str | Path | None = None, path: str | Path | None = None) -> Scenario:
-    """The recording's scenario: given, installed or attached to the recording at ``path``, checked
-    by content hash (missionlog.scenario_archive.recording_scenario); RecordingError otherwise."""
-    return recording_scenario(start, path, scenario)
+def scenario_of(start: MissionStart, scenario: str | Path | None = None, *,
+                recording: str | Path | None = None) -> Scenario:
+    """The recording's scenario (see :func:`missionlog.recording_scenario.scenario_for_recording`)."""
+    return scenario_for_recording(start, scenario, recording=recording)
 
 
 # --------------------------------------------------------------------------------------------
@@ -521,7 +521,7 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     start = rec.start
     report.recorded_planner_version = planner_version(start.software_version, start.planner, start.planner_config)
     try:
-        sc = scenario_of(start, scenario, path)
+        sc = scenario_of(start, scenario, recording=path)
     except RecordingError as exc:
         report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
         return report

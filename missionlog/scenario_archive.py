@@ -6,10 +6,10 @@ names, a fixed date, fixed modes, so the same scenario always gives the same byt
 stores the zip as the MCAP attachment :data:`ATTACHMENT_NAME` (media type ``application/zip``)
 with the scenario's content hash in the ``missionlog`` metadata.
 
-:func:`recording_scenario` is how replay, replan, export and flightplan find a recording's
-scenario: an explicit one or the installed one when its content hash matches the recording's;
-otherwise the attachment, unpacked to a private temporary folder, loaded and checked against the
-same hash. Nothing inside a recording names a path that is followed.
+:func:`attached_scenario` is the attachment case of the one resolver,
+:func:`missionlog.recording_scenario.scenario_for_recording` (replay, replan, export and
+flightplan): the attachment is unpacked to a private temporary folder, loaded and checked against
+the recorded content hash. Nothing inside a recording names a path that is followed.
 """
 
 from __future__ import annotations
@@ -19,12 +19,10 @@ import io
 import shutil
 import tempfile
 import zipfile
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from missionlog.errors import InputError, RecordingError
-from missionlog.scenario import Scenario, embedded_scenarios, load_scenario
+from missionlog.scenario import Scenario, load_scenario
 
 ATTACHMENT_NAME = "scenario.zip"
 MEDIA_TYPE = "application/zip"
@@ -183,37 +181,3 @@ def _hash_of(data: bytes) -> str:
                 target.parent.mkdir(parents=True, exist_ok=True)
                 target.write_bytes(zf.read(info))
         return hash_folder(Path(tmp))
-
-
-def recording_scenario(start: Any, mcap_path: str | Path | None, scenario: str | Path | None = None, *,
-                       warn: Callable[[str], None] | None = None) -> Scenario:
-    """The scenario of a recording (see the module docstring); RecordingError when none fits.
-
-    1. ``scenario`` (the user's ``--scenario``): it must have the recorded content hash;
-    2. the embedded scenario the recording names, when its content hash matches (a name is only
-       ever looked up among the embedded scenarios: a path written in a recording is never followed);
-    3. the scenario attached to the recording, checked against the same hash.
-    """
-    name = start.scenario_name
-    digest = start.scenario_hash
-    if scenario is not None:
-        sc = load_scenario(scenario)
-        if sc.content_hash != digest:
-            attached = " (the recording carries its own: leave out --scenario)" if mcap_path is not None and \
-                read_attachment(mcap_path) is not None else ""
-            raise RecordingError(f"scenario_hash: recording made on {name} {digest[:12]}, but {sc.name} is "
-                                 f"{sc.content_hash[:12]}{attached}")
-        return sc
-    problem = f"scenario: {name!r} is not an embedded scenario"
-    if name in embedded_scenarios():
-        sc = load_scenario(name)
-        if sc.content_hash == digest:
-            return sc
-        problem = f"scenario_hash: recording made on {name} {digest[:12]}, but the installed one is {sc.content_hash[:12]}"
-    found = attached_scenario(mcap_path, digest)
-    if found is None:
-        raise RecordingError(f"{problem}, and the recording has no scenario attachment "
-                             "(pass --scenario with the recording's scenario)")
-    if warn is not None and name in embedded_scenarios():
-        warn(f"{problem}; using the scenario attached to the recording")
-    return found

@@ -10,6 +10,7 @@ from missionlog.cli._common import add_json_arg, print_json
 from missionlog.errors import InputError
 from missionlog.export.flightplan import DEFAULT_ENDURANCE_MIN, FORMATS
 from missionlog.export.profile import DEFAULT_CLEARANCE_M
+from missionlog.safe_files import check_outputs
 from missionlog.terrain import DEFAULT_AGL_M, DEFAULT_GROUND_SPEED_M_S
 
 
@@ -51,6 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Write the flight plan, print a short summary and the warnings; exit code."""
     from missionlog.export.flightplan import PlanOptions, write_flightplan
+
+    check_outputs([("-o", args.output)], inputs=[("recording", args.recording)])
 
     fmt = args.format or Path(args.output).suffix.lstrip(".").lower()
     if fmt not in FORMATS:

@@ -7,12 +7,13 @@ import sys
 from typing import Any
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
-from missionlog.errors import InputError
+from missionlog.errors import InputError, printable
 from missionlog.input_sources import TimedInputs
 from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.live import StopFlag, stop_on_signals
 from missionlog.mission import MissionResult, record_mission
 from missionlog.mission_spec import make_spec
+from missionlog.safe_files import check_recording_output
 from missionlog.scenario import Scenario, load_scenario
 from missionlog.terrain import DEFAULT_AGL_M, DEFAULT_GROUND_SPEED_M_S
 from missionlog.timeline import DEFAULT_START_TIME, parse_start_time
@@ -31,6 +32,12 @@ def add_planner_args(p: argparse.ArgumentParser, *, required: bool = False) -> N
                    help="override a planner setting, e.g. --set tree_queries=200 or --set pomcp.c=10 (repeatable)")
 
 
+def add_force_arg(p: argparse.ArgumentParser) -> None:
+    """``--force``: discard an ``OUT.mcap.part`` left by a crash (otherwise refused: recover it first)."""
+    p.add_argument("--force", action="store_true",
+                   help="discard an OUT.mcap.part left by a crashed run (default: refuse; save it with missionlog recover)")
+
+
 def add_seed_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="mission seed (all randomness derives from it; default 0)")
 
@@ -38,7 +45,7 @@ def add_seed_arg(p: argparse.ArgumentParser) -> None:
 def report_input(*, index: int, item: TimedInput, accepted: bool, reason: str | None) -> None:
     """Print a rejected input on stderr, one line (the mission goes on)."""
     if not accepted:
-        print(f"missionlog: input {index} (line {item.line}, step {item.at_step}) rejected: {reason}",
+        print(f"missionlog: input {index} (line {item.line}, step {item.at_step}) rejected: {printable(reason or '')}",
               file=sys.stderr)
 
 
@@ -75,6 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also log wall-clock timings on /timing (the file is then not reproducible)")
     add_flight_args(p, start_time=True)
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
+    add_force_arg(p)
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -115,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     timed = read_inputs_file(args.inputs_file) if args.inputs_file else []
+    check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
     stop = StopFlag()
     with stop_on_signals(stop):  # Ctrl-C / SIGTERM: finish the step in flight, log "interrupted", close the file
         result = record_mission(spec, args.output, inputs=TimedInputs(timed, "inputs-file"), stop=stop,

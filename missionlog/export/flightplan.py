@@ -546,7 +546,7 @@ def read_flight_path(mcap_path: str | Path, *, planned: bool = False, merge_stra
     """The flown path (launch cell + ``/uas/observation`` cells) or, with ``planned``, the cells
     the planner chose (``/planner/step``: its cell moved by its action, clamped to the grid); the
     terrain from the recording's scenario (installed, given or attached)."""
-    from missionlog.scenario_archive import recording_scenario
+    from missionlog.recording_scenario import scenario_for_recording
 
     path = Path(mcap_path)
     if not path.is_file():
@@ -573,7 +573,7 @@ def read_flight_path(mcap_path: str | Path, *, planned: bool = False, merge_stra
         raise RecordingError(f"{path}: no {topics.MISSION_START} message")
     elevation, problem = None, ""
     try:
-        elevation = recording_scenario(start, path, scenario).elevation_m
+        elevation = scenario_for_recording(start, scenario, recording=path).elevation_m
     except (InputError, RecordingError) as exc:
         problem = str(exc)  # only terrain-relative output needs the scenario: say why it is missing
     where = start.start_name or f"({start.start_row}, {start.start_col})"

@@ -172,10 +172,10 @@ def test_scenario_choice_and_hash_checks(tmp_path: Path, capsys: pytest.CaptureF
     grid["starts"][0]["name"] = "moved"
     (area / "grid.json").write_text(json.dumps(grid))  # same folder, other content: the hash differs
     capsys.readouterr()
-    # an explicit --scenario must match: the wrong one is refused, naming the way out
+    # an explicit --scenario must match: the wrong one is refused
     assert main(["replay", str(rec), "--scenario", str(area), "--json"]) != 0
     out = capsys.readouterr()
-    assert "carries its own: leave out --scenario" in out.out + out.err
+    assert "scenario_hash: recording made on" in out.out + out.err
     # the recording names its scenario by a folder path: never followed, the attachment is used
     start = read_mission_start(rec)
     assert not start.scenario_name.startswith("/")
@@ -184,13 +184,13 @@ def test_scenario_choice_and_hash_checks(tmp_path: Path, capsys: pytest.CaptureF
 
 
 def test_a_name_in_a_recording_is_never_followed_as_a_path(tmp_path: Path) -> None:
-    from missionlog.errors import RecordingError
-    from missionlog.scenario_archive import recording_scenario
+    from missionlog.errors import InputError
+    from missionlog.recording_scenario import scenario_for_recording
 
     area = _build_area(tmp_path)
     start = read_mission_start(V010).model_copy(update={"scenario_name": str(area), "scenario_hash": hash_folder(area)})
-    with pytest.raises(RecordingError, match="is not an embedded scenario, and the recording has no scenario attachment"):
-        recording_scenario(start, V010)
+    with pytest.raises(InputError, match="which is not an embedded scenario"):
+        scenario_for_recording(start, recording=V010)  # V010 has no attachment, and the path is not followed
 
 
 def test_damaged_attachment_is_refused(tmp_path: Path) -> None:
