@@ -19,6 +19,7 @@ import io
 import shutil
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 
 from missionlog.errors import InputError, RecordingError
@@ -86,14 +87,18 @@ def unpack_scenario(data: bytes, expected_hash: str) -> Scenario:
         raise RecordingError(f"attachment {ATTACHMENT_NAME}: not a zip archive") from None
     root = Path(tempfile.mkdtemp(prefix="missionlog-scenario-"))
     atexit.register(shutil.rmtree, root, True)
-    with zf:
-        for info in _safe_members(zf):
-            if info.is_dir():
-                continue
-            target = root / info.filename
-            target.parent.mkdir(parents=True, exist_ok=True)
-            with zf.open(info) as src, open(target, "xb") as dst:
-                shutil.copyfileobj(src, dst)
+    try:
+        with zf:
+            for info in _safe_members(zf):
+                if info.is_dir():
+                    continue
+                target = root / info.filename
+                target.parent.mkdir(parents=True, exist_ok=True)
+                with zf.open(info) as src, open(target, "xb") as dst:
+                    shutil.copyfileobj(src, dst)
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, UnicodeDecodeError) as exc:
+        shutil.rmtree(root, ignore_errors=True)
+        raise RecordingError(f"attachment {ATTACHMENT_NAME}: damaged ({exc})") from None
     try:
         sc = load_scenario(root)
     except InputError as exc:
@@ -174,10 +179,13 @@ def _hash_of(data: bytes) -> str:
     """The content hash of an attached scenario (unpacked to a scratch folder, hashed, removed)."""
     from missionlog.scenario import hash_folder
 
-    with tempfile.TemporaryDirectory(prefix="missionlog-hash-") as tmp, zipfile.ZipFile(io.BytesIO(data)) as zf:
-        for info in _safe_members(zf):
-            if not info.is_dir():
-                target = Path(tmp) / info.filename
-                target.parent.mkdir(parents=True, exist_ok=True)
-                target.write_bytes(zf.read(info))
-        return hash_folder(Path(tmp))
+    try:
+        with tempfile.TemporaryDirectory(prefix="missionlog-hash-") as tmp, zipfile.ZipFile(io.BytesIO(data)) as zf:
+            for info in _safe_members(zf):
+                if not info.is_dir():
+                    target = Path(tmp) / info.filename
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    target.write_bytes(zf.read(info))
+            return hash_folder(Path(tmp))
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as exc:
+        raise RecordingError(f"attachment {ATTACHMENT_NAME}: damaged ({exc})") from None

@@ -31,7 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Export the .rrd (and PNG), print a short summary; exit code."""
+    """Export the .rrd (and PNG) or the Foxglove layout, print a short summary; exit code."""
+    check_outputs([("-o", args.output), ("--png", args.png)],
+                  inputs=[("recording", args.recording), ("--compare", args.compare)])
     if args.format == "foxglove-layout":
         from missionlog.export.foxglove_layout import write_layout
 
@@ -43,9 +45,6 @@ def run(args: argparse.Namespace) -> int:
         return 0
     from missionlog.export.rerun_export import export_rrd
     from missionlog.figures.trajectory import plot_trajectory
-
-    check_outputs([("-o", args.output), ("--png", args.png)],
-                  inputs=[("recording", args.recording), ("--compare", args.compare)])
 
     summary = export_rrd(args.recording, args.output, compare=args.compare, scenario=args.scenario,
                          allow_incomplete=args.allow_incomplete)

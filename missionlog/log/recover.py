@@ -250,7 +250,10 @@ class _Scanner:
     def run(self, pos: int) -> None:
         """Scan from ``pos`` to DataEnd or the end of the bytes."""
         buf, n = self.buf, len(self.buf)
-        self.anchor = pos  # end of the last verified chunk (or of the header): framing after it is unproven
+        # End of the last verified chunk: framing after it is unproven. The header has no CRC (a flipped
+        # length lands the scan anywhere, e.g. inside the first chunks of a file with an attachment),
+        # so before the first verified chunk the anchor is the end of the magic.
+        self.anchor = min(pos, len(_mcap.MAGIC))
         while pos < n:
             if pos + 9 > n:
                 break
