@@ -49,6 +49,7 @@ VERB_MODULES: tuple[str, ...] = (
     "export",
     "flightplan",
     "evaluate",
+    "batch",
     "bench",
 )
 
