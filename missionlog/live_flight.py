@@ -34,7 +34,8 @@ from missionlog.detections import Calibration
 from missionlog.errors import InputError
 from missionlog.feeds import Feed, MergedFeed, PushFeed, open_feed
 from missionlog.input_sources import InputObserver
-from missionlog.live import StepPacer, StopFlag, stop_on_signals
+from missionlog.inputs_file import TimedInput
+from missionlog.live import StepPacer, StopFlag, _WithTimed, stop_on_signals
 from missionlog.live_parts import BeliefTracker, FeedInputs, FlownVehicle, LiveDetections
 from missionlog.live_recorder import LiveRecorder
 from missionlog.log import MissionWriter
@@ -202,9 +203,10 @@ def fly_live(spec: MissionSpec, output: str | Path, opts: LiveOptions, *, stdin:
              stop: StopFlag | None = None, on_input: InputObserver | None = None,
              on_report: Callable[[int, Any], None] | None = None,
              on_ready: Callable[[dict[str, str]], None] | None = None,
-             listeners: Sequence[Listener] = ()) -> LiveResult:
+             listeners: Sequence[Listener] = (), timed: Sequence[TimedInput] = ()) -> LiveResult:
     """Fly ``spec`` live (see the module docstring); ``on_ready(urls)`` is told the viewers' addresses,
-    ``listeners`` are more engine listeners (after the recorder)."""
+    ``listeners`` are more engine listeners (after the recorder), ``timed`` the inputs of an inputs
+    file (each arriving during its ``at_step``, beside the live ones)."""
     out = Path(output)
     if out.suffix != ".mcap":
         raise InputError(f"-o: {str(out)!r} must end in .mcap")
@@ -218,13 +220,13 @@ def fly_live(spec: MissionSpec, output: str | Path, opts: LiveOptions, *, stdin:
                                on_ready=on_ready)
         with MissionWriter(out) as writer:
             return _record(spec, opts, session, TeeWriter(writer, session.listeners), flag, on_input, on_report,
-                           list(listeners))
+                           list(listeners), timed)
     raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any, flag: StopFlag,
             on_input: InputObserver | None, on_report: Callable[[int, Any], None] | None,
-            extra: list[Listener]) -> LiveResult:
+            extra: list[Listener], timed: Sequence[TimedInput] = ()) -> LiveResult:
     """Record the mission on ``writer`` through :func:`run_mission`, the session's parts plugged in."""
     flight = session.flight
     beliefs = BeliefTracker()
@@ -242,8 +244,9 @@ def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any
     parts = MissionParts(vehicle=vehicle, sensor=sensor, listeners=[beliefs, *extra], recorder=recorder,
                          start_settings={"live": opts.settings_json(flight)})
     pacer = StepPacer(spec.step_seconds, flag) if flight is None else None
-    mission = run_mission(spec, writer=writer, inputs=FeedInputs(session.inputs, pacer), stop=flag,
-                          on_input=on_input, parts=parts)
+    live_inputs = FeedInputs(session.inputs, pacer)
+    inputs = _WithTimed(live_inputs, timed) if timed else live_inputs  # type: ignore[arg-type]
+    mission = run_mission(spec, writer=writer, inputs=inputs, stop=flag, on_input=on_input, parts=parts)
     why = None
     if mission.reason == "vehicle":  # the pilot, the battery, the link or the operator stopped the flight
         mission = replace(mission, reason="interrupted")

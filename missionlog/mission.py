@@ -37,6 +37,7 @@ from missionlog.messages import mission_start_message
 from missionlog.mission_spec import MissionSpec
 from missionlog.recorder import Recorder
 from missionlog.scenario import Scenario
+from missionlog.timeline import view_of_spec
 from planner import make_policy, make_updater
 from planner.config import PlannerSettings
 from planner.engine import (
@@ -201,7 +202,7 @@ def run_mission(
     settings = spec.settings
     parts = parts if parts is not None else MissionParts()
     rec = (parts.recorder(writer) if parts.recorder is not None
-           else Recorder(writer, spec.scenario, record_timing=spec.record_timing))
+           else Recorder(writer, spec.scenario, record_timing=spec.record_timing, view=view_of_spec(spec)))
     start = mission_start_message(spec)
     if parts.start_settings:
         start = start.model_copy(update={"settings": {**start.settings, **parts.start_settings}})

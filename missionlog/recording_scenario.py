@@ -21,13 +21,13 @@ from missionlog.scenario import Scenario, embedded_scenarios, load_scenario
 from missionlog.schemas import MissionStart
 
 
-def attached_scenario(recording: str | Path | None) -> Scenario | None:
-    """The scenario stored inside ``recording`` (an MCAP attachment), or None when it has none.
+def attached_scenario(recording: str | Path | None, expected_hash: str | None = None) -> Scenario | None:
+    """The scenario stored inside ``recording`` (its MCAP attachment ``scenario.zip``), or None when
+    it has none: read from the file's bytes, never from a path the file names
+    (:func:`missionlog.scenario_archive.attached_scenario`; with ``expected_hash`` it must match)."""
+    from missionlog.scenario_archive import attached_scenario as from_attachment
 
-    The hook for recordings that carry their scenario: read it from the file's bytes, never
-    from a path the file names.
-    """
-    return None
+    return from_attachment(recording, expected_hash)
 
 
 def scenario_for_recording(start: MissionStart, explicit: str | Path | None = None, *,
@@ -40,7 +40,7 @@ def scenario_for_recording(start: MissionStart, explicit: str | Path | None = No
     if explicit is not None:
         sc = load_scenario(explicit)
     else:
-        found = attached_scenario(recording)
+        found = attached_scenario(recording, start.scenario_hash)
         if found is None:
             name = start.scenario_name
             if name not in embedded_scenarios():  # the user must say which: bad input, exit 2

@@ -60,6 +60,7 @@ from missionlog.schemas import (
     UasObservation,
 )
 from missionlog.schemas.base import LogModel
+from missionlog.timeline import view_of_start
 from planner import make_updater
 from planner.belief import Belief, BeliefImpossibleError
 from planner.config import PlannerSettings
@@ -404,7 +405,7 @@ def replay_maps(rec: LoggedMission, scenario: Scenario, report: ReplayReport | N
                                                        topic=f"{topics.FUSION_MAP}[{rev.revision}]"))
             if rev.revision < min(len(rec.reward_grids), len(rec.geojsons)):
                 at = step_time_ns(start.start_ns, start.step_seconds, max(rev.applies_from_step - 1, 0))
-                grid, geo = revision_views(scenario, rev, at)
+                grid, geo = revision_views(scenario, rev, at, view_of_start(start, scenario))
                 report.divergences.extend(compare_messages(rec.reward_grids[rev.revision], grid, step=rev.applies_from_step,
                                                            topic=f"{topics.FUSION_REWARD_GRID}[{rev.revision}]"))
                 report.divergences.extend(compare_messages(rec.geojsons[rev.revision], geo, step=rev.applies_from_step,
@@ -513,7 +514,8 @@ class _Checker(Listener):
         if t in rec.beliefs:
             divs += compare_messages(rec.beliefs[t], replayed_bel, step=t, topic=topics.PLANNER_BELIEF)
         if t < min(len(rec.locations), len(rec.belief_grids)):
-            fix, grid = step_views(sc, obs_msg, replayed_bel, step_time_ns(s.start_ns, s.step_seconds, t))
+            fix, grid = step_views(sc, obs_msg, replayed_bel, step_time_ns(s.start_ns, s.step_seconds, t),
+                                   view_of_start(s, sc))
             if not self.flown:  # a flown vehicle's fix is its own report, not derived from the step
                 divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
             divs += compare_messages(rec.belief_grids[t], grid, step=t, topic=topics.PLANNER_BELIEF_GRID)

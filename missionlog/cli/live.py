@@ -16,10 +16,17 @@ import time
 from collections.abc import Iterator
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
-from missionlog.cli.simulate import add_force_arg, add_planner_args, add_seed_arg, format_result
+from missionlog.cli.simulate import (
+    add_flight_args,
+    add_force_arg,
+    add_planner_args,
+    add_seed_arg,
+    format_result,
+    resolve_start,
+)
 from missionlog.detections import load_calibration
 from missionlog.errors import InputError, printable
-from missionlog.inputs_file import TimedInput
+from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.limits import MAX_LINE_CHARS, MAX_STEP_SECONDS
 from missionlog.live_flight import LiveOptions, fly_live, live_overrides
 from missionlog.mission_spec import make_spec
@@ -42,6 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--step-seconds", type=float, default=1.0,
                    help="wall-clock seconds per planner step of the simulated vehicle (default 1)")
     p.add_argument("--features", choices=("all", "geographic"), default="all", help="fusion features")
+    p.add_argument("--inputs-file", default=None,
+                   help="JSONL of timed operator inputs (each with at_step), arriving beside the live ones")
+    add_flight_args(p, start_time=False)  # --agl (also the flown vehicle's height) and --ground-speed
     p.add_argument("--record-timing", action="store_true", help="also log wall-clock timings on /timing")
     v = p.add_argument_group("vehicle")
     v.add_argument("--vehicle", default="sim", help="sim (default) or mavlink:URL with a pymavlink connection "
@@ -50,12 +60,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--link-lost", type=float, default=5.0,
                    help="seconds without a HEARTBEAT mid-flight that count as a lost link (5)")
     v.add_argument("--takeoff", action="store_true", help="arm and climb to --agl (else expect an airborne vehicle)")
-    v.add_argument("--agl", type=float, default=60.0, help="mission height above the ground, metres (60)")
     v.add_argument("--tolerance", type=float, default=None,
                    help="arrival tolerance in ground metres (default: a quarter of the cell)")
     v.add_argument("--leg-timeout", type=float, default=60.0, help="seconds before a leg ends as a timeout (60)")
     v.add_argument("--min-battery", type=float, default=25.0, help="stop below this battery percentage (25)")
-    v.add_argument("--speed", type=float, default=None, help="ground speed m/s asked of the vehicle (its own)")
     s = p.add_argument_group("sensor and inputs")
     s.add_argument("--sensor", choices=("sim", "detections"), default=None,
                    help="sim (default with --vehicle sim) or detections (default with a MAVLink vehicle)")
@@ -143,11 +151,13 @@ def _ready(urls: dict[str, str]) -> None:
 
 def options_from(args: argparse.Namespace) -> LiveOptions:
     """The live options of the parsed flags (InputError naming the flag when bad)."""
+    vehicle = parse_vehicle(args.vehicle)
     flight = FlightSettings(agl_m=args.agl, takeoff=args.takeoff, tolerance_m=args.tolerance,
                             leg_timeout_s=args.leg_timeout, link_timeout_s=args.link_timeout,
-                            link_lost_s=args.link_lost, min_battery_pct=args.min_battery, speed_mps=args.speed)
+                            link_lost_s=args.link_lost, min_battery_pct=args.min_battery,
+                            speed_mps=args.ground_speed if vehicle.kind == "mavlink" else None)  # asked when given
     opts = LiveOptions(
-        vehicle=parse_vehicle(args.vehicle), flight=flight, sensor=args.sensor, detections=args.detections,
+        vehicle=vehicle, flight=flight, sensor=args.sensor, detections=args.detections,
         calibration=load_calibration(args.calibration), clear_after_s=args.clear_after, inputs=args.inputs,
         foxglove=parse_host_port(args.foxglove, "--foxglove") if args.foxglove is not None else None,
         rerun=parse_host_port(args.rerun, "--rerun") if args.rerun is not None else None,
@@ -159,26 +169,23 @@ def options_from(args: argparse.Namespace) -> LiveOptions:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    if args.start is None:
-        if not scenario.starts:
-            raise InputError("--start: the scenario has no named launch points")
-        start = next(iter(scenario.starts))
-    else:
-        start = args.start
+    start = resolve_start(scenario, args.start)
     if not (math.isfinite(args.step_seconds) and 0 < args.step_seconds <= MAX_STEP_SECONDS):
         raise InputError(f"--step-seconds: must be in (0, {MAX_STEP_SECONDS:g}], got {args.step_seconds!r}")
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     opts = options_from(args)
-    check_recording_output(args.output, force=args.force)
     spec = make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,
                      preset=args.preset or "default", seed=args.seed,
                      overrides=live_overrides(parse_set_args(args.set_items), opts.sensor_kind),
                      features=args.features, mode="live", step_seconds=args.step_seconds,
-                     start_ns=time.time_ns(), record_timing=args.record_timing)
+                     start_ns=time.time_ns(), clock="wall-clock", record_timing=args.record_timing,
+                     agl_m=args.agl, ground_speed_m_s=args.ground_speed)
+    timed = read_inputs_file(args.inputs_file) if args.inputs_file else []
+    check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
     try:
         result = fly_live(spec, args.output, opts, stdin=stdin_lines(), on_input=_report,  # type: ignore[arg-type]
-                          on_report=_report_detection, on_ready=_ready)
+                          on_report=_report_detection, on_ready=_ready, timed=timed)
     except KeyboardInterrupt:  # a second Ctrl-C: stop now, the steps flushed so far stay in the .part
         part = part_of(args.output)
         if not part.exists():

@@ -39,7 +39,7 @@ from fusion.grid import Grid
 from missionlog import topics
 from missionlog.errors import InputError, RecordingError
 from missionlog.export.blueprint import GEO, LOG, MAP, SERIES, TIMING, entity, mission_blueprint
-from missionlog.export.flightplan import area_outline_lonlat
+from missionlog.export.geo import area_outline_lonlat
 from missionlog.files import atomic_path
 from missionlog.log import iter_mission, read_mission_start
 from missionlog.recording_scenario import scenario_for_recording
@@ -62,6 +62,7 @@ APPLICATION_ID = "missionlog"
 STEP_TIMELINE = "step"
 MAX_TRAJECTORY_ROWS = 2000  # trajectory rows per recording (growing strips: quadratic size)
 TIME_TIMELINE = "mission_time"
+UTC_TIMELINE = "utc_time"  # the mission clock (start_ns + step * step_seconds) as a date
 
 # Topics the export reads (the Foxglove views duplicate these and are skipped).
 EXPORT_TOPICS: tuple[str, ...] = (
@@ -146,9 +147,13 @@ class ExportContext:
 
 # --- helpers -----------------------------------------------------------------------------------
 def _at(rec: rr.RecordingStream, ctx: ExportContext, step: int) -> None:
-    """Set both timelines to planner step ``step``."""
+    """Set the timelines to planner step ``step`` (mission time rounded to the microsecond)."""
     rec.set_time(STEP_TIMELINE, sequence=int(step))
-    rec.set_time(TIME_TIMELINE, duration=float(step) * ctx.step_seconds)
+    us = round(float(step) * ctx.step_seconds * 1e6)  # whole microseconds, as _index
+    rec.set_time(TIME_TIMELINE, duration=np.timedelta64(us, "us"))
+    if ctx.start is not None:
+        ns = ctx.start.start_ns + us * 1000
+        rec.set_time(UTC_TIMELINE, timestamp=np.datetime64(int(ns), "ns"))
 
 
 def _xy(rows: np.ndarray | float, cols: np.ndarray | float) -> np.ndarray:
@@ -173,6 +178,20 @@ def colorize(values: np.ndarray, cmap: str, *, vmin: float | None = None, vmax: 
 def _image(rgb: np.ndarray, order: float) -> rr.Image:
     """An RGB image archetype drawn at ``order`` in the 2D views."""
     return rr.Image(rgb, draw_order=order)
+
+
+def value_image(values: np.ndarray, order: float, *, colormap: str, lo: float | None = None,
+                hi: float | None = None) -> rr.DepthImage:
+    """A float image of the values themselves (shown on hover) with a colour map and its range.
+
+    Rerun's DepthImage is its float image with a colour map and a value range (``depth_range``,
+    shown with the map in the selection panel); ``meter=1`` makes the values read as they are."""
+    v = np.ascontiguousarray(values, dtype=np.float32)
+    a = float(np.min(v)) if lo is None else lo
+    b = float(np.max(v)) if hi is None else hi
+    if not b > a:
+        b = a + 1e-12
+    return rr.DepthImage(v, meter=1.0, colormap=colormap, depth_range=(a, b), draw_order=order)
 
 
 def _config_value(config: dict, key: str, default: object) -> object:
@@ -248,7 +267,7 @@ def log_mission_start(rec: rr.RecordingStream, msg: MissionStart, ctx: ExportCon
                                                  radii=rr.components.Radius.ui_points(8.0)), static=True)
     for name, dist in _scenario_layers(ctx, msg).items():
         phi = np.exp(-np.asarray(dist, dtype=np.float64) / 100.0)  # paper III-A feature exp(-d/100)
-        rec.log(ctx.path(MAP, "layers", name), _image(colorize(phi, "Greens", vmin=0.0, vmax=1.0), _ORDER["layers"]),
+        rec.log(ctx.path(MAP, "layers", name), value_image(phi, _ORDER["layers"], colormap="viridis", lo=0.0, hi=1.0),
                 static=True)
     _at(rec, ctx, 0)
     rec.log(ctx.path(LOG, "mission"), rr.TextLog(
@@ -343,8 +362,8 @@ def log_fusion_map(rec: rr.RecordingStream, msg: FusionMap, ctx: ExportContext) 
     var = np.asarray(msg.reward_var.to_numpy(), dtype=np.float64)
     ctx.maps[msg.revision] = mean
     _at(rec, ctx, msg.applies_from_step)
-    rec.log(ctx.path(MAP, "reward", "mean"), _image(colorize(mean, "viridis"), _ORDER["reward"]))
-    rec.log(ctx.path(MAP, "reward", "var"), _image(colorize(var, "magma", vmin=0.0), _ORDER["reward"]))
+    rec.log(ctx.path(MAP, "reward", "mean"), value_image(mean, _ORDER["reward"], colormap="viridis"))
+    rec.log(ctx.path(MAP, "reward", "var"), value_image(var, _ORDER["reward"], colormap="magma", lo=0.0))
     weights = ", ".join(f"{n}={w:.3g}" for n, w in zip(msg.feature_names, msg.weights_mean, strict=True))
     rec.log(ctx.path(LOG, "maps"), rr.TextLog(
         f"map revision {msg.revision} from step {msg.applies_from_step}: inputs {msg.input_indices}; "
@@ -390,7 +409,7 @@ def log_planner_belief(rec: rr.RecordingStream, msg: PlannerBelief, ctx: ExportC
     ctx.n_beliefs += 1
     p = np.asarray(msg.probabilities.to_numpy(), dtype=np.float64)
     _at(rec, ctx, msg.step)
-    rec.log(ctx.path(MAP, "belief"), _image(colorize(p, "viridis", vmin=0.0), _ORDER["belief"]))
+    rec.log(ctx.path(MAP, "belief"), value_image(p, _ORDER["belief"], colormap="viridis", lo=0.0))
     ctx.belief_steps.append(msg.step)
     ctx.entropy.append(float(msg.entropy_nats))
     ctx.searched_mass.append(msg.searched_mass)
@@ -400,7 +419,7 @@ def log_sim_truth(rec: rr.RecordingStream, msg: SimTruth, ctx: ExportContext) ->
     """The simulated target (static), in 2D and on the map."""
     ctx.truth = msg
     rec.log(ctx.path(MAP, "target"), rr.Points2D(_xy(msg.target_row, msg.target_col), colors=[_COLORS["target"]],
-                                                 radii=[0.6], labels=["target"], draw_order=_ORDER["target"]),
+                                                 radii=[0.6], labels=["simulated target"], draw_order=_ORDER["target"]),
             static=True)
     rec.log(ctx.path(GEO, "target"), rr.GeoPoints(lat_lon=[[msg.lat_deg, msg.lon_deg]], colors=[_COLORS["target"]],
                                                   radii=rr.components.Radius.ui_points(8.0)), static=True)
@@ -463,10 +482,15 @@ def log_message(rec: rr.RecordingStream, msg: object, ctx: ExportContext) -> boo
 def _index(ctx: ExportContext, steps: Sequence[int]) -> list[rr.TimeColumn]:
     """Time columns (step, mission_time) of ``steps`` for send_columns."""
     s = np.asarray(steps, dtype=np.int64)
-    return [
+    us = np.round(s.astype(np.float64) * ctx.step_seconds * 1e6).astype(np.int64)  # whole microseconds
+    cols = [
         rr.TimeColumn(STEP_TIMELINE, sequence=s),
-        rr.TimeColumn(TIME_TIMELINE, duration=s.astype(np.float64) * ctx.step_seconds),
+        rr.TimeColumn(TIME_TIMELINE, duration=us.astype("timedelta64[us]")),
     ]
+    if ctx.start is not None:
+        ns = ctx.start.start_ns + us * 1000
+        cols.append(rr.TimeColumn(UTC_TIMELINE, timestamp=ns.astype("datetime64[ns]")))
+    return cols
 
 
 def _send_series(rec: rr.RecordingStream, ctx: ExportContext, path: str, name: str, steps: Sequence[int],
@@ -633,7 +657,8 @@ def export_rrd(
     for ctx, st in zip(contexts, starts, strict=True):
         found = resolve_scenario(ctx, st)  # type: ignore[arg-type]
         layers.append(list(found.layers) if found is not None else [])
-    blueprint = mission_blueprint(list(zip(roots, titles, layers, strict=True)))
+    timed = [has_topic(p, topics.TIMING) for p in paths]
+    blueprint = mission_blueprint(list(zip(roots, titles, layers, strict=True)), timing=timed)
     out = Path(rrd_path)
     with atomic_path(out, suffix=".rrd") as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=_recording_id(paths), make_default=False,
@@ -659,6 +684,21 @@ def export_rrd(
         inputs=[c.n_inputs for c in contexts],
         warnings=[w for c in contexts for w in c.warnings],
     )
+
+
+def has_topic(path: Path, topic: str) -> bool:
+    """Whether the recording has messages on ``topic`` (True when its summary cannot tell)."""
+    from mcap.reader import make_reader
+
+    try:
+        with path.open("rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except Exception:  # noqa: BLE001 - an unfinished file: keep the view
+        return True
+    if summary is None or summary.statistics is None:
+        return True
+    ids = [cid for cid, ch in summary.channels.items() if ch.topic == topic]
+    return any(summary.statistics.channel_message_counts.get(cid, 0) > 0 for cid in ids)
 
 
 def _title(start: MissionStart | None, path: Path) -> str:

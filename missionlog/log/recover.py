@@ -224,6 +224,7 @@ class _Scanner:
         self.writer: McapWriter | None = None
         self.copier: _Copier | None = None
         self.metadata: list[tuple[str, dict[str, str]]] = []
+        self.attachments: list[bytes] = []  # Attachment record bodies (the recording's scenario), as written
         self.compression: Compression | None = None
         self.anchor = 0
         try:
@@ -237,6 +238,8 @@ class _Scanner:
             self.writer.start(profile=self.profile, library=LIBRARY)
             for name, values in self.metadata:
                 self.writer.add_metadata(name, values)
+            for body in self.attachments:
+                _copy_attachment(self.writer, body)
             self.copier = _Copier(self.writer, self.report, self.fallback)
         assert self.copier is not None
         return self.copier
@@ -248,7 +251,10 @@ class _Scanner:
         """Scan from ``pos`` to DataEnd or the end of the bytes; a resync looks again from ``anchor``
         (default ``pos``), the last offset whose framing is proven."""
         buf, n = self.buf, len(self.buf)
-        self.anchor = pos if anchor is None else min(anchor, pos)  # framing after it is unproven
+        # End of the last verified chunk: framing after it is unproven. The header has no CRC (a flipped
+        # length lands the scan anywhere, e.g. inside the first chunks of a file with an attachment),
+        # so before the first verified chunk the anchor is the end of the magic.
+        self.anchor = min(pos, len(_mcap.MAGIC))
         while pos < n:
             if pos + 9 > n:
                 break
@@ -306,12 +312,45 @@ class _Scanner:
                 self.metadata.append(item)
             else:
                 self.writer.add_metadata(*item)
+        elif op == _mcap.OP_ATTACHMENT:
+            body = bytes(buf[pos + 9:stop])
+            if not _attachment_intact(body):
+                self.skip(pos, stop - pos, "attachment", "CRC mismatch")
+            elif self.writer is None:
+                self.attachments.append(body)
+            else:
+                _copy_attachment(self.writer, body)
         elif op in (_mcap.OP_SCHEMA, _mcap.OP_CHANNEL, _mcap.OP_MESSAGE):
             try:
                 self.ensure_writer().records(buf, pos, stop)
             except _mcap.McapFormatError as exc:
                 self.skip(pos, stop - pos, "records", str(exc))
         return stop
+
+
+def _attachment_intact(body: bytes) -> bool:
+    """Whether an Attachment record's CRC (over everything before it) holds."""
+    import struct
+    import zlib
+
+    if len(body) < 4:
+        return False
+    (crc,) = struct.unpack_from("<I", body, len(body) - 4)
+    return crc == 0 or zlib.crc32(body[:-4]) == crc
+
+
+def _copy_attachment(writer: McapWriter, body: bytes) -> None:
+    """Re-write an Attachment record (the recording's scenario) read from the damaged file."""
+    import struct
+
+    from missionlog.scenario_archive import parse_attachment
+
+    log_time, create_time = struct.unpack_from("<QQ", body, 0)
+    name, data = parse_attachment(body)
+    (n,) = struct.unpack_from("<I", body, 16)
+    (m,) = struct.unpack_from("<I", body, 20 + n)
+    media = body[24 + n: 24 + n + m].decode()
+    writer.add_attachment(name, media, data, log_time=log_time, create_time=create_time)
 
 
 def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:

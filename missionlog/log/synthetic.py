@@ -33,7 +33,15 @@ from missionlog.schemas import (
     UasState,
 )
 from missionlog.schemas.base import LogModel
-from missionlog.schemas.foxglove import geojson, grid_message, location_fix, waypoint_feature
+from missionlog.schemas.foxglove import (
+    FoxgloveTime,
+    FrameTransform,
+    Vector3,
+    geojson,
+    grid_message,
+    location_fix,
+    waypoint_feature,
+)
 from planner.model import ACTION_DELTAS
 
 FEATURES = ("structures", "roads", "trails", "tree_canopy", "water_bodies", "streams")
@@ -88,6 +96,8 @@ def one_of_each() -> list[tuple[str, LogModel]]:
                                     timed_out=False, leg_s=4.25, frames_in=120, frames_out=9)),
         (topics.MAVLINK_IN, MavlinkFrame(wall_time_ns=1_700_000_000_000_000_001, step=1, msg_id=0, msg_name="HEARTBEAT",
                                          sysid=1, compid=1, data_b64="/QkAAAABAQAAAAQAAAACA4EEAwNW")),  # a real MAVLink 2 HEARTBEAT
+        (topics.UAS_TRANSFORM, FrameTransform(timestamp=FoxgloveTime.from_ns(1_000_000_001),
+                                              translation=Vector3(x=150.0, y=50.0, z=60.0))),
         (topics.TIMING, Timing(step=1, plan_ms=12.5, other_ms={"belief": 0.5})),
         (topics.MISSION_OUTCOME, MissionOutcome(found=True, steps=2, reason="found", discounted_reward=12.5,
                                                 undiscounted_reward=20.0, final_row=1, final_col=1, battery=994)),

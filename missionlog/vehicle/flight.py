@@ -57,7 +57,7 @@ class FlightSettings:
         if not (math.isfinite(self.min_battery_pct) and 0 <= self.min_battery_pct < 100):
             raise InputError(f"--min-battery: must be in [0, 100), got {self.min_battery_pct!r}")
         if self.speed_mps is not None and not (math.isfinite(self.speed_mps) and 0 < self.speed_mps <= 30):
-            raise InputError(f"--speed: must be in (0, 30] m/s, got {self.speed_mps!r}")
+            raise InputError(f"--ground-speed: a flown vehicle is asked at most 30 m/s, got {self.speed_mps!r}")
 
 
 @dataclass(frozen=True)
