@@ -41,6 +41,7 @@ from missionlog.live_recorder import LiveRecorder
 from missionlog.log import MissionWriter
 from missionlog.mission import MissionParts, MissionResult, run_mission
 from missionlog.mission_spec import MissionSpec
+from missionlog.timeline import view_of_spec
 from missionlog.vehicle import FlightSettings, MavlinkFlight, MavlinkLink, Terrain, VehicleSpec
 from missionlog.viewers import TeeWriter
 from planner.engine import Listener
@@ -239,7 +240,8 @@ def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any
     def recorder(w: Any) -> LiveRecorder:
         return LiveRecorder(w, spec.scenario, record_timing=spec.record_timing, flight=flight,
                             legs=vehicle.legs if vehicle is not None else None,
-                            reports=sensor.records if sensor is not None else None, sensor_label=opts.sensor_kind)
+                            reports=sensor.records if sensor is not None else None, sensor_label=opts.sensor_kind,
+                            view=view_of_spec(spec))
 
     parts = MissionParts(vehicle=vehicle, sensor=sensor, listeners=[beliefs, *extra], recorder=recorder,
                          start_settings={"live": opts.settings_json(flight)})

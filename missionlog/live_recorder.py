@@ -19,7 +19,7 @@ from missionlog import topics
 from missionlog.messages import observation_message
 from missionlog.recorder import Recorder
 from missionlog.schemas import LocationFix, MavlinkFrame, UasState
-from missionlog.schemas.foxglove import location_fix
+from missionlog.schemas.foxglove import location_fix, uas_transform
 from missionlog.schemas.vehicle import DetectionRecord
 from missionlog.vehicle.flight import Leg, MavlinkFlight
 from missionlog.vehicle.link import Frame
@@ -32,8 +32,8 @@ class LiveRecorder(Recorder):
 
     def __init__(self, writer: Any, scenario: Any, *, record_timing: bool, flight: MavlinkFlight | None,
                  legs: dict[int, Leg] | None, reports: dict[int, list[DetectionRecord]] | None,
-                 sensor_label: str) -> None:
-        super().__init__(writer, scenario, record_timing=record_timing)
+                 sensor_label: str, view: Any = None) -> None:
+        super().__init__(writer, scenario, record_timing=record_timing, view=view)
         self.flight = flight
         self.legs = legs if legs is not None else {}
         self.reports = reports
@@ -94,6 +94,7 @@ class LiveRecorder(Recorder):
                 self._w(topic, _fix(leg, time_ns), t)
             else:
                 self.writer.write_json(topic, model, data, step=t)
+        self._w(topics.UAS_TRANSFORM, uas_transform(self.scenario, self.view, adv.state.robot, time_ns), t)
         if self.record_timing and timing is not None:
             from missionlog.schemas import Timing
 

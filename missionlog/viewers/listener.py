@@ -46,8 +46,8 @@ class TeeWriter:
                 print(f"missionlog live: viewer {type(lis).__name__} stopped ({type(exc).__name__}: {exc})",
                       file=sys.stderr, flush=True)
 
-    def start(self, msg: LogModel) -> Any:
-        out = self._writer.start(msg)
+    def start(self, msg: LogModel, **kwargs: Any) -> Any:
+        out = self._writer.start(msg, **kwargs)
         self._tell("/mission/start", type(msg), msg.__pydantic_serializer__.to_json(msg))
         return out
 
