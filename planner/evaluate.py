@@ -34,6 +34,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from scipy import stats
 
 from planner.errors import PlannerConfigError
+from planner.search_theory import pos_along
 
 PlannerName = Literal["pomcp", "lawnmower", "greedy"]
 PLANNERS: tuple[str, ...] = ("pomcp", "lawnmower", "greedy")
@@ -44,6 +45,10 @@ METRIC_KEYS: tuple[str, ...] = (
     "mean_steps_to_find",
 )
 _MASK63 = (1 << 63) - 1
+POS_STEPS: tuple[int, ...] = (100, 250, 500)
+"""Steps at which ``pos_at_steps`` reports the mean cumulative POS (planner.search_theory)."""
+POS_EVERY = 10
+"""Each episode keeps its cumulative POS every this many steps (``EpisodeOutcome.pos_curve``)."""
 
 Cell = tuple[int, int]
 
@@ -132,6 +137,15 @@ class EpisodeOutcome:
     reward_per_step: float  # discounted return / steps
     baseline_score_per_step: float  # discounted operator reward of new cells / steps
     wall_s: float  # wall time of the episode, seconds
+    # cumulative POS under the truth model (the share of its mass the looks covered) at steps
+    # 0, POS_EVERY, 2 POS_EVERY, ...; held at its last value after the episode ended
+    pos_curve: tuple[float, ...] = ()
+
+    def pos_at(self, step: int) -> float:
+        """Cumulative POS at ``step`` (a multiple of POS_EVERY; the last value beyond the curve)."""
+        if not self.pos_curve:
+            return 0.0
+        return self.pos_curve[min(step // POS_EVERY, len(self.pos_curve) - 1)]
 
     def key(self, order: Mapping[str, int]) -> tuple[int, int, int, int]:
         """Sort key: rescuer, start name, run, planner order."""
@@ -224,6 +238,8 @@ class _Episodes:
             max_steps=s.max_steps,
         )
         score = baseline_style_score(np.asarray(problem.op_reward), res.path, problem.config.discount)
+        horizon = max(s.max_steps or problem.config.max_steps, max(POS_STEPS))
+        pos = pos_along(problem.config, self.truth, res.path, horizon=horizon)[::POS_EVERY]
         return EpisodeOutcome(
             rescuer=rescuer,
             start=start,
@@ -236,6 +252,7 @@ class _Episodes:
             reward_per_step=float(res.reward_per_step),
             baseline_score_per_step=score / res.steps if res.steps else 0.0,
             wall_s=time.perf_counter() - t0,
+            pos_curve=tuple(float(x) for x in pos),
         )
 
 
@@ -293,6 +310,15 @@ class SearchEvaluation:
         if not runs:
             return np.zeros(horizon + 1)
         return np.cumsum(counts)[: horizon + 1] / len(runs)
+
+    def pos_curve(self, planner: str, rescuer: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(steps, mean cumulative POS at those steps) of ``planner``'s runs (every POS_EVERY steps)."""
+        runs = self.select(planner=planner, rescuer=rescuer)
+        n = max((len(o.pos_curve) for o in runs), default=0)
+        if not runs or n == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        grid = np.arange(n, dtype=np.int64) * POS_EVERY
+        return grid, np.array([np.mean([o.pos_at(int(t)) for o in runs]) for t in grid])
 
     def summary(self) -> dict[str, Any]:
         """The Table II JSON object (docs/search.md): per rescuer, average, settings."""
@@ -445,6 +471,9 @@ def planner_metrics(runs: Sequence[EpisodeOutcome]) -> dict[str, Any]:
         "baseline_score_per_step_sem": sem(bps),
         "n_runs": int(found.size),
         "n_found": int(found.sum()),
+        "pos_at_steps": {str(t): float(np.mean([o.pos_at(t) for o in runs])) if runs else 0.0 for t in POS_STEPS},
+        "found_at_steps": {str(t): float(np.mean([o.found and o.steps <= t for o in runs])) if runs else 0.0
+                           for t in POS_STEPS},
     }
 
 
@@ -487,6 +516,8 @@ def summarize(ev: SearchEvaluation) -> dict[str, Any]:
             "baseline_score_per_step": float(np.mean([m["baseline_score_per_step"] for m in per])),
             "n_runs": int(sum(m["n_runs"] for m in per)),
             "n_found": int(sum(m["n_found"] for m in per)),
+            **{key: {str(t): float(np.mean([m[key][str(t)] for m in per])) for t in POS_STEPS}
+               for key in ("pos_at_steps", "found_at_steps")},
         }
     if "pomcp" in planners and "lawnmower" in planners:
         average.update(_comparisons(ev.select(planner="pomcp"), ev.select(planner="lawnmower")))

@@ -13,11 +13,14 @@ from planner.config import BeliefConfig, PlannerSettings, PomcpConfig, SearchCon
 from planner.errors import PlannerConfigError
 
 PRESETS: dict[str, PlannerSettings] = {
-    # The paper's runs (HIPPO.jl, Sept. 2023): 10000 queries or 0.2 s, c = 5, depth 20, random
-    # rollouts, 10000-particle bootstrap filter, |reward map|, uniform initial belief.
+    # The paper's runs (HIPPO.jl, Sept. 2023): 10000 queries or 0.2 s a step, c = 5, depth 20,
+    # random rollouts, 10000-particle bootstrap filter, |reward map|, uniform initial belief.
+    # Here a query budget stands in for the clock: on this machine 10000 queries take 10-14 ms
+    # (0.2 s would allow over 100000), so the 10000-query cap always decided first and the clock
+    # never did; without it a recording replays step for step (docs/search.md, "The paper's POMCP").
     "paper": PlannerSettings(
         search=SearchConfig(abs_reward=True),
-        pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.2, c=5.0, max_depth=20, rollout="random"),
+        pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.0, c=5.0, max_depth=20, rollout="random"),
         belief=BeliefConfig(kind="particle", n_particles=10000),
     ),
     # Ours (docs/planner.md): exact Bayes posterior; operator reward credited when a cell is first

@@ -1,8 +1,10 @@
 """The Table II figure: every planner per rescuer, and how soon each finds the target.
 
-Three panels: localization ratio per rescuer (bars, one per planner), mean steps to find per
-rescuer (bars with the standard error), and the cumulative share of runs that found the target
-against steps (all rescuers pooled, one line per planner). Matplotlib, Agg backend, headless.
+Four panels: localization ratio per rescuer (bars, one per planner), mean steps to find per
+rescuer (bars with the standard error), the cumulative share of runs that found the target
+against steps (all rescuers pooled, one line per planner), and the mean cumulative probability
+of success (POS: the share of the truth model's mass the sensor has covered) against steps.
+Matplotlib, Agg backend, headless.
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ def search_figure(ev: SearchEvaluation) -> Figure:
     """The figure of an evaluation (see the module docstring)."""
     planners = list(ev.settings.planners)
     rescuers = list(ev.rescuers)
-    fig = Figure(figsize=(15, 4.6), dpi=110)
-    ax_loc, ax_steps, ax_cdf = fig.subplots(1, 3)
+    fig = Figure(figsize=(19.5, 4.6), dpi=110)
+    ax_loc, ax_steps, ax_cdf, ax_pos = fig.subplots(1, 4)
     x = np.arange(len(rescuers), dtype=float)
     width = 0.8 / len(planners)
     for i, p in enumerate(planners):
@@ -40,6 +42,8 @@ def search_figure(ev: SearchEvaluation) -> Figure:
         ax_steps.bar(offs, steps, width, yerr=errs, capsize=2, label=p, color=color)
         curve = ev.found_curve(p)
         ax_cdf.plot(np.arange(curve.size), 100 * curve, label=p, color=color, lw=1.8)
+        pos_steps, pos = ev.pos_curve(p)
+        ax_pos.plot(pos_steps, 100 * pos, label=p, color=color, lw=1.8)
     for ax in (ax_loc, ax_steps):
         ax.set_xticks(x, [str(k) for k in rescuers])
         ax.set_xlabel("rescuer")
@@ -54,6 +58,11 @@ def search_figure(ev: SearchEvaluation) -> Figure:
     ax_cdf.set_title("Cumulative probability of having found the target")
     ax_cdf.grid(alpha=0.3)
     ax_cdf.legend(fontsize=8, loc="lower right", title="planner (all panels)", title_fontsize=8)
+    ax_pos.set_xlabel("steps")
+    ax_pos.set_ylabel("mean cumulative POS (%)")
+    ax_pos.set_ylim(0, 100)
+    ax_pos.set_title("POS: truth mass the sensor covered (held after a flight ends)", fontsize=9)
+    ax_pos.grid(alpha=0.3)
     s = ev.settings
     fig.suptitle(
         f"Table II: {s.runs_per_start} runs x {len(ev.starts)} starts per rescuer, preset {s.preset}, seed {s.seed}",

@@ -26,7 +26,9 @@ def test_json_has_the_contract_keys_and_png(tmp_path, capsys) -> None:
         assert set(m) >= {"localization_ratio", "reward_per_step", "reward_per_step_sem", "mean_steps_to_find"}
         assert 0.0 <= m["localization_ratio"] <= 1.0
         assert m["n_runs"] == 2
-        assert set(out["average"][planner]) >= {"localization_ratio", "reward_per_step"}
+        assert set(out["average"][planner]) >= {"localization_ratio", "reward_per_step", "pos_at_steps"}
+        pos = m["pos_at_steps"]
+        assert list(pos) == ["100", "250", "500"] and 0.0 <= pos["100"] <= pos["250"] <= pos["500"] <= 1.0
     assert 0.0 <= row["p_localization"] <= 1.0 and 0.0 <= row["p_reward"] <= 1.0
     assert out["settings"]["starts"] == ["west"]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -207,3 +207,46 @@ def test_settings_validation_names_the_field() -> None:
         settings_from({"runs_per_start": 0})
     with pytest.raises(PlannerConfigError, match="^colour"):
         settings_from({"runs_per_start": 1, "colour": "red"})
+
+
+# --- search theory: pos_at_steps -------------------------------------------------------------------
+def test_pos_at_steps_by_hand() -> None:
+    # POS every 10 steps; the second run ended at step 120 (held at 0.4 beyond)
+    curve_a = tuple(min(1.0, t / 1000) for t in range(0, 1001, 10))
+    curve_b = tuple(min(0.4, t / 300) for t in range(0, 130, 10))
+    outs = [
+        EpisodeOutcome(rescuer=1, start="north", run=r, planner="greedy", target=(0, 0), found=r == 1,
+                       steps=1000 if r == 0 else 120, discounted_reward=0.0, reward_per_step=0.0,
+                       baseline_score_per_step=0.0, wall_s=0.0, pos_curve=c)
+        for r, c in enumerate((curve_a, curve_b))
+    ]
+    ev = SearchEvaluation(settings=settings_from({"runs_per_start": 2, "planners": ["greedy"]}),
+                          rescuers=(1,), starts=("north",), outcomes=tuple(outs))
+    row = summarize(ev)["rescuers"][0]["greedy"]
+    assert row["pos_at_steps"] == pytest.approx({"100": (0.1 + 1 / 3) / 2, "250": (0.25 + 0.4) / 2, "500": 0.45})
+    assert row["found_at_steps"] == {"100": 0.0, "250": 0.5, "500": 0.5}
+    assert summarize(ev)["average"]["greedy"]["pos_at_steps"] == pytest.approx(row["pos_at_steps"])
+    steps, mean = ev.pos_curve("greedy")
+    assert steps[10] == 100 and mean[10] == pytest.approx((0.1 + 1 / 3) / 2)
+
+
+def test_episode_pos_is_the_truth_mass_its_looks_covered() -> None:
+    from planner import make_problem, make_updater
+    from planner.baselines.lawnmower import LawnmowerPolicy
+    from planner.simulate import run_episode
+
+    cases, starts, truth = _tiny_cases()
+    s = settings_from({**TINY, "planners": ["lawnmower"], "runs_per_start": 1})
+    ev = evaluate_search(cases[:1], {"a": starts["a"]}, truth, s, workers=1)
+    (o,) = ev.outcomes
+    # an independent replay of the same episode: cells within d_obs = 1 of every cell entered
+    problem = make_problem(cases[0].reward, starts["a"], overrides=TINY["overrides"])
+    pol = LawnmowerPolicy(problem, visit_cells=cases[0].visit_cells, sketch_polygons=list(cases[0].sketch_polygons))
+    res = run_episode(problem, pol, make_updater(), o.target, seed=mission_seed(5, 1, "a", 0), max_steps=60)
+    covered = np.zeros(truth.shape, dtype=bool)
+    for r, c in res.path[1:]:
+        for dr, dc in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
+            if 0 <= r + dr < 5 and 0 <= c + dc < 6:
+                covered[r + dr, c + dc] = True
+    assert o.pos_at(500) == pytest.approx(float(truth[covered].sum()), abs=1e-12)
+    assert all(b >= a for a, b in zip(o.pos_curve, o.pos_curve[1:], strict=False))

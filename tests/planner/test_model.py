@@ -168,7 +168,7 @@ def test_config_validation_and_overrides():
 def test_paper_preset_is_the_papers_settings():
     s = settings_for("paper")
     assert (s.pomcp.tree_queries, s.pomcp.max_time_s, s.pomcp.c, s.pomcp.max_depth, s.pomcp.rollout) == (
-        10000, 0.2, 5.0, 20, "random")
+        10000, 0.0, 5.0, 20, "random")
     assert s.belief.kind == "particle" and s.belief.n_particles == 10000
     assert s.search.abs_reward and s.search.discount == 0.95 and s.search.battery_max == 1000
     assert (s.search.d_obs, s.search.z_true, s.search.z_prox, s.search.r_time, s.search.r_target) == (
