@@ -137,8 +137,8 @@ class EpisodeOutcome:
     reward_per_step: float  # discounted return / steps
     baseline_score_per_step: float  # discounted operator reward of new cells / steps
     wall_s: float  # wall time of the episode, seconds
-    # cumulative POS under the truth model (the share of its mass the looks covered) at steps
-    # 0, POS_EVERY, 2 POS_EVERY, ...; held at its last value after the episode ended
+    # cumulative POS at steps 0, POS_EVERY, 2 POS_EVERY, ...: the share of the truth model's mass
+    # the looks covered (held when the flight ended unsuccessfully), 1 from the find on
     pos_curve: tuple[float, ...] = ()
 
     def pos_at(self, step: int) -> float:
@@ -239,7 +239,10 @@ class _Episodes:
         )
         score = baseline_style_score(np.asarray(problem.op_reward), res.path, problem.config.discount)
         horizon = max(s.max_steps or problem.config.max_steps, max(POS_STEPS))
-        pos = pos_along(problem.config, self.truth, res.path, horizon=horizon)[::POS_EVERY]
+        pos = pos_along(problem.config, self.truth, res.path, horizon=horizon)
+        if res.found:
+            pos[res.steps :] = 1.0  # the search succeeded: its probability of success is 1 from the find on
+        pos = pos[::POS_EVERY]
         return EpisodeOutcome(
             rescuer=rescuer,
             start=start,

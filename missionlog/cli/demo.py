@@ -4,6 +4,11 @@ It runs the public verbs in order, so the demo exercises exactly what a user run
 five Walker Ranch rescuers' inputs (Figure 5 PNGs), simulate a mission with POMCP and one with
 the lawnmower baseline for the same incident, replay the POMCP recording in a second process,
 export both to a Rerun ``.rrd`` side by side with the Figure 7 PNG, and write the flight plan.
+Then a small evaluation (rescuer 1, the four launch points, five runs each, every planner, seed
+0) prints its table and writes the cumulative found-against-steps figure, so that a single
+incident is not mistaken for the result. The incident (rescuer 1, north launch, mission seed 7)
+and the evaluation's seed were fixed before any outcome was looked at; neither is chosen by how
+it turns out (docs/search.md, "The demo").
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rescuer", type=int, default=1, help="rescuer whose inputs drive the missions (default 1)")
     p.add_argument("--start", default="north", help="launch point (default north)")
     p.add_argument("--seed", type=int, default=7, help="mission seed (default 7)")
+    p.add_argument("--eval-runs", type=int, default=5,
+                   help="runs per launch point of the small evaluation (default 5; 0 skips it)")
     p.set_defaults(func=run)
 
 
@@ -75,9 +82,28 @@ def run(args: argparse.Namespace) -> int:
     _verb("flightplan", str(pomcp), "--format", "kml", "-o", str(out / "demo-pomcp.kml"))
     _verb("flightplan", str(pomcp), "--format", "gpx", "-o", str(out / "demo-pomcp.gpx"))
 
+    if args.eval_runs > 0:
+        _small_evaluation(scen, args, out)
+
     print("\nDone. Written to", out.resolve())
     print(f"  recordings : {pomcp}  {lawn}  (open in Foxglove/Lichtblick, or `missionlog info`)")
     print(f"  rerun      : {rrd}   -> open with:  rerun {rrd}")
     print(f"  figures    : {png}  {out}/fusion-rescuer-*.png")
     print(f"  flight plan: {plan} (QGroundControl), .kml, .gpx")
+    if args.eval_runs > 0:
+        print(f"  evaluation : {out / 'demo-evaluation.png'} (found against steps, POS against steps)")
     return 0
+
+
+def _small_evaluation(scen: list[str], args: argparse.Namespace, out: Path) -> None:
+    """Section 5: one rescuer, every launch point, a few runs each, all planners; how it relates to Table II."""
+    n = 4 * args.eval_runs
+    print(f"\n== 5. A small evaluation: rescuer {args.rescuer}, every launch point, {args.eval_runs} runs each, "
+          "all planners, seed 0")
+    _verb("evaluate", "search", *scen, "--rescuers", str(args.rescuer), "--runs-per-start", str(args.eval_runs),
+          "--seed", "0", "--no-progress", "--png", str(out / "demo-evaluation.png"))
+    print(f"How this relates to the full table: these are {n} targets per planner, drawn from the truth model "
+          f"as in Table II (docs/search.md: 400 per rescuer, all five rescuers, seeds 0-2). At N = {n} a "
+          f"localization ratio is uncertain by up to {100 * 0.5 / n ** 0.5:.0f} points (one standard error) and mean "
+          "steps by tens of steps: read it as a sample of that table, not as its result; the single incident "
+          "above is one draw.")

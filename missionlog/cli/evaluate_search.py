@@ -166,4 +166,12 @@ def format_table(table: dict[str, Any]) -> str:
     for row in table["rescuers"]:
         lines.append(line(str(row["rescuer"]), row))
     lines.append(line("average", table["average"]))
+    pos = [
+        f"{p} " + "/".join(f"{100 * v:.0f}%" for v in table["average"][p]["pos_at_steps"].values())
+        for p in planners
+        if "pos_at_steps" in table["average"][p]
+    ]
+    if pos:
+        steps = "/".join(table["average"][planners[0]]["pos_at_steps"])
+        lines.append(f"mean cumulative POS (truth mass the sensor covered) at steps {steps}: " + ", ".join(pos))
     return "\n".join(lines)

@@ -3,7 +3,8 @@
 Four panels: localization ratio per rescuer (bars, one per planner), mean steps to find per
 rescuer (bars with the standard error), the cumulative share of runs that found the target
 against steps (all rescuers pooled, one line per planner), and the mean cumulative probability
-of success (POS: the share of the truth model's mass the sensor has covered) against steps.
+of success (POS: the share of the truth model's mass the sensor has covered, 1 once found)
+against steps.
 Matplotlib, Agg backend, headless.
 """
 
@@ -61,7 +62,7 @@ def search_figure(ev: SearchEvaluation) -> Figure:
     ax_pos.set_xlabel("steps")
     ax_pos.set_ylabel("mean cumulative POS (%)")
     ax_pos.set_ylim(0, 100)
-    ax_pos.set_title("POS: truth mass the sensor covered (held after a flight ends)", fontsize=9)
+    ax_pos.set_title("Mean cumulative POS (truth mass covered; 1 once found)", fontsize=9)
     ax_pos.grid(alpha=0.3)
     s = ev.settings
     fig.suptitle(

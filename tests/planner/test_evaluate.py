@@ -211,9 +211,9 @@ def test_settings_validation_names_the_field() -> None:
 
 # --- search theory: pos_at_steps -------------------------------------------------------------------
 def test_pos_at_steps_by_hand() -> None:
-    # POS every 10 steps; the second run ended at step 120 (held at 0.4 beyond)
+    # POS every 10 steps; the second run found its target at step 120 (1 from there on, as evaluate writes it)
     curve_a = tuple(min(1.0, t / 1000) for t in range(0, 1001, 10))
-    curve_b = tuple(min(0.4, t / 300) for t in range(0, 130, 10))
+    curve_b = tuple(min(0.4, t / 300) if t < 120 else 1.0 for t in range(0, 130, 10))
     outs = [
         EpisodeOutcome(rescuer=1, start="north", run=r, planner="greedy", target=(0, 0), found=r == 1,
                        steps=1000 if r == 0 else 120, discounted_reward=0.0, reward_per_step=0.0,
@@ -223,7 +223,7 @@ def test_pos_at_steps_by_hand() -> None:
     ev = SearchEvaluation(settings=settings_from({"runs_per_start": 2, "planners": ["greedy"]}),
                           rescuers=(1,), starts=("north",), outcomes=tuple(outs))
     row = summarize(ev)["rescuers"][0]["greedy"]
-    assert row["pos_at_steps"] == pytest.approx({"100": (0.1 + 1 / 3) / 2, "250": (0.25 + 0.4) / 2, "500": 0.45})
+    assert row["pos_at_steps"] == pytest.approx({"100": (0.1 + 1 / 3) / 2, "250": (0.25 + 1) / 2, "500": 0.75})
     assert row["found_at_steps"] == {"100": 0.0, "250": 0.5, "500": 0.5}
     assert summarize(ev)["average"]["greedy"]["pos_at_steps"] == pytest.approx(row["pos_at_steps"])
     steps, mean = ev.pos_curve("greedy")
@@ -236,17 +236,29 @@ def test_episode_pos_is_the_truth_mass_its_looks_covered() -> None:
     from planner.simulate import run_episode
 
     cases, starts, truth = _tiny_cases()
-    s = settings_from({**TINY, "planners": ["lawnmower"], "runs_per_start": 1})
-    ev = evaluate_search(cases[:1], {"a": starts["a"]}, truth, s, workers=1)
-    (o,) = ev.outcomes
-    # an independent replay of the same episode: cells within d_obs = 1 of every cell entered
-    problem = make_problem(cases[0].reward, starts["a"], overrides=TINY["overrides"])
-    pol = LawnmowerPolicy(problem, visit_cells=cases[0].visit_cells, sketch_polygons=list(cases[0].sketch_polygons))
-    res = run_episode(problem, pol, make_updater(), o.target, seed=mission_seed(5, 1, "a", 0), max_steps=60)
-    covered = np.zeros(truth.shape, dtype=bool)
-    for r, c in res.path[1:]:
-        for dr, dc in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
-            if 0 <= r + dr < 5 and 0 <= c + dc < 6:
-                covered[r + dr, c + dc] = True
-    assert o.pos_at(500) == pytest.approx(float(truth[covered].sum()), abs=1e-12)
-    assert all(b >= a for a, b in zip(o.pos_curve, o.pos_curve[1:], strict=False))
+    s = settings_from({**TINY, "planners": ["lawnmower"], "runs_per_start": 3})
+    ev = evaluate_search(cases[:1], starts, truth, s, workers=1)
+    assert {o.found for o in ev.outcomes} == {True, False}  # both kinds are checked
+    for o in ev.outcomes:
+        # an independent replay of the same episode: cells within d_obs = 1 of every cell entered
+        problem = make_problem(cases[0].reward, starts[o.start], overrides=TINY["overrides"])
+        pol = LawnmowerPolicy(problem, visit_cells=cases[0].visit_cells,
+                              sketch_polygons=list(cases[0].sketch_polygons))
+        res = run_episode(problem, pol, make_updater(), o.target, seed=mission_seed(5, 1, o.start, o.run),
+                          max_steps=60)
+        assert res.steps == o.steps
+
+        def covered_mass(t: int, path=res.path) -> float:
+            covered = np.zeros(truth.shape, dtype=bool)
+            for r, c in path[1 : t + 1]:
+                for dr, dc in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
+                    if 0 <= r + dr < 5 and 0 <= c + dc < 6:
+                        covered[r + dr, c + dc] = True
+            return float(truth[covered].sum())
+
+        for i, t in enumerate(range(0, 501, 10)):
+            if o.found and t >= o.steps:
+                assert o.pos_curve[i] == 1.0
+            else:
+                assert o.pos_curve[i] == pytest.approx(covered_mass(min(t, o.steps)), abs=1e-12)
+        assert all(b >= a for a, b in zip(o.pos_curve, o.pos_curve[1:], strict=False))
