@@ -30,7 +30,7 @@ from missionlog.log import iter_mission
 from missionlog.schemas import FusionMap, MissionStart, UasObservation
 from planner.config import SearchConfig
 from planner.errors import PlannerConfigError
-from planner.search_theory import POA_PRIORS, SearchTracker, poa_prior
+from planner.search_theory import POA_PRIORS, SearchTracker, map_poa, poa_prior
 
 PoaFormat = Literal["geojson", "kml", "csv"]
 POA_FORMATS: tuple[str, ...] = get_args(PoaFormat)
@@ -143,12 +143,19 @@ def poa_snapshot(recording: str | Path, *, step: int | None = None, prior: str =
         raise InputError(f"--poa-prior: {exc}") from None
     tracker = SearchTracker(search_config_of(start), p0)
     curve = [0.0]
+    shown = fmap.revision if fmap is not None else None
     for o in sorted(looks, key=lambda o: o.step):
         if o.step > at:
             break
         if not (o.robot_row < grid.rows and o.robot_col < grid.cols):
             raise RecordingError(f"{path}: /uas/observation step {o.step}: cell outside the grid")
+        now = _map_at(maps, o.step) if prior == "map" else None
+        if now is not None and now.revision != shown:  # the curve follows the map in force, as recorded
+            tracker.rebase(map_poa(now.reward_mean.to_numpy()))
+            shown = now.revision
         curve.append(tracker.look((o.robot_row, o.robot_col), o.observation))
+    if prior == "map" and fmap is not None and shown != fmap.revision:
+        tracker.rebase(p0)
     return PoaSnapshot(
         recording=str(path), scenario=start.scenario_name, grid=grid, prior=prior, step=at, last_step=last,
         map_revision=fmap.revision if fmap is not None and prior == "map" else None, poa=tracker.poa(),

@@ -18,6 +18,7 @@ from missionlog.schemas import (
     OperatorInputMsg,
     PlannerBelief,
     PlannerStep,
+    SearchPos,
     SimTruth,
     Timing,
     UasObservation,
@@ -31,6 +32,7 @@ UAS_OBSERVATION = "/uas/observation"
 PLANNER_BELIEF = "/planner/belief"
 SIM_TRUTH = "/sim/truth"
 MISSION_OUTCOME = "/mission/outcome"
+SEARCH_POS = "/search/pos"  # cumulative POS and per-cell POA (missionlog.search_pos)
 TIMING = "/timing"
 
 # Foxglove well-known views of the same data
@@ -49,6 +51,7 @@ TOPIC_MODELS: dict[str, type[LogModel]] = {
     SIM_TRUTH: SimTruth,
     MISSION_OUTCOME: MissionOutcome,
     TIMING: Timing,
+    SEARCH_POS: SearchPos,
     UAS_LOCATION: LocationFix,
     OPERATOR_GEOJSON: GeoJSON,
     FUSION_REWARD_GRID: FoxgloveGrid,

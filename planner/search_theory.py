@@ -117,10 +117,11 @@ def look_pod(config: SearchConfig, robot: tuple[int, int], shape: tuple[int, int
 
 
 class SearchTracker:
-    """Cumulative POD, POA and POS of one search under a fixed prior, one look at a time.
+    """Cumulative POD, POA and POS of one search under a prior, one look at a time.
 
     ``look(robot, obs)`` takes the drone's cell after a move and the observation made there.
-    ``pos`` never decreases; ``poa()`` sums to 1 (the prior, shifted by every look).
+    ``pos`` never decreases while the prior stays; ``rebase(prior)`` puts a new prior (a new
+    consensus POA, e.g. a new fused map) under the same looks. ``poa()`` sums to 1.
     """
 
     def __init__(self, config: SearchConfig, prior: np.ndarray) -> None:
@@ -129,25 +130,38 @@ class SearchTracker:
         self.prior = _normalised(prior, "prior")
         self.shape: tuple[int, int] = self.prior.shape  # type: ignore[assignment]
         self._miss = np.ones(self.shape, dtype=np.float64)  # prod over looks of (1 - POD)
-        self._weights = np.array(self.prior, dtype=np.float64)  # unnormalised posterior
+        self._lik = np.ones(self.shape, dtype=np.float64)  # prod over looks of P(obs | cell), rescaled
         self._problem: SearchProblem | None = None
         self.pos = 0.0
         self.looks = 0
         self.last_look: tuple[np.ndarray, np.ndarray, np.ndarray] = look_window(config, (0, 0), (0, 0))
+        self.last_increment = 0.0
 
     def look(self, robot: tuple[int, int], obs: int = Obs.NONE) -> float:
         """Apply one look from ``robot`` that saw ``obs``; returns the cumulative POS after it."""
         r, c, p = look_window(self.config, robot, self.shape)
         miss = self._miss[r, c]
-        self.pos += float(np.sum(self.prior[r, c] * miss * p))
+        self.last_increment = float(np.sum(self.prior[r, c] * miss * p))
+        self.pos = min(self.pos + self.last_increment, 1.0)
         self._miss[r, c] = miss * (1.0 - p)
-        self.pos = min(self.pos, 1.0)
         if int(obs) == Obs.NONE:
-            self._weights[r, c] *= 1.0 - p
+            self._lik[r, c] *= 1.0 - p
         else:
-            self._weights *= self._likelihood(robot, int(obs))
+            self._lik *= self._likelihood(robot, int(obs))
+            top = float(self._lik.max())
+            if top > 0.0:
+                self._lik /= top  # a common factor: keeps the product away from underflow
         self.looks += 1
         self.last_look = (r, c, p)
+        return self.pos
+
+    def rebase(self, prior: np.ndarray) -> float:
+        """Put ``prior`` under the looks made so far; returns the cumulative POS under it."""
+        new = _normalised(prior, "prior")
+        if new.shape != self.shape:
+            raise PlannerConfigError(f"prior: shape {new.shape} != grid {self.shape}")
+        self.prior = new
+        self.pos = float(min(1.0, np.sum(new * (1.0 - self._miss))))
         return self.pos
 
     def _likelihood(self, robot: tuple[int, int], obs: int) -> np.ndarray:
@@ -166,10 +180,11 @@ class SearchTracker:
 
     def poa(self) -> np.ndarray:
         """(rows, cols) current POA: the prior shifted by the looks (sums to 1)."""
-        total = float(self._weights.sum())
+        w = self.prior * self._lik
+        total = float(w.sum())
         if total <= 0.0:  # the looks contradict the prior (a detection where it has no mass)
             return self.prior.copy()
-        return self._weights / total
+        return w / total
 
 
 def pos_along(config: SearchConfig, prior: np.ndarray, path: np.ndarray, *, horizon: int | None = None

@@ -6,6 +6,7 @@ import argparse
 
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.log.reader import RecordingInfo, summarize
+from missionlog.search_pos import pos_series
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,10 +47,26 @@ def format_info(info: RecordingInfo) -> str:
     return "\n".join(lines)
 
 
+def pos_lines(prior: str, steps: list[int], pos: list[float], *, points: int = 8) -> list[str]:
+    """POS against time in a few lines: the cumulative POS at evenly spaced steps and at the end."""
+    if not steps:
+        return []
+    idx = sorted({round(i * (len(steps) - 1) / (points - 1)) for i in range(points)}) if len(steps) > 1 else [0]
+    series = ", ".join(f"{steps[i]}: {pos[i]:.3f}" for i in idx)
+    return [f"  cumulative POS ({prior} prior) against step: {series}"]
+
+
 def run(args: argparse.Namespace) -> int:
     info = summarize(args.recording)
+    search = None
+    if info.finished and info.mission_start is not None:
+        prior, steps, pos = pos_series(args.recording)
+        search = {"prior": prior, "steps": steps.tolist(), "pos": pos.tolist()}
     if args.json:
-        print_json(info.model_dump(mode="json"))
+        print_json({**info.model_dump(mode="json"), "search_pos": search})
     else:
-        print(format_info(info))
+        text = format_info(info)
+        if search is not None:
+            text += "\n" + "\n".join(pos_lines(search["prior"], search["steps"], search["pos"]))
+        print(text.rstrip("\n"))
     return 0

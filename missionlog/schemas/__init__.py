@@ -17,6 +17,7 @@ from missionlog.schemas.fusion import FusionMap
 from missionlog.schemas.mission import GridInfo, MissionOutcome, MissionStart
 from missionlog.schemas.operator import OperatorInputMsg
 from missionlog.schemas.planner import ACTION_NAMES, PlannerBelief, PlannerStep
+from missionlog.schemas.search import SearchPos
 from missionlog.schemas.sim import SimTruth
 from missionlog.schemas.timing import Timing
 from missionlog.schemas.uas import OBSERVATION_NAMES, UasObservation
@@ -31,6 +32,7 @@ MESSAGE_MODELS: tuple[type[Message], ...] = (
     SimTruth,
     MissionOutcome,
     Timing,
+    SearchPos,
 )
 
 
@@ -74,6 +76,7 @@ __all__ = [
     "OperatorInputMsg",
     "PlannerBelief",
     "PlannerStep",
+    "SearchPos",
     "SimTruth",
     "Timing",
     "UasObservation",

@@ -138,3 +138,13 @@ def test_pos_is_monotone_and_reaches_the_truth_mass_of_the_covered_cells(shape, 
         tr.look(cell)
     assert tr.pos == pytest.approx(curve[-1], abs=1e-12)
     np.testing.assert_array_equal(tr.searched(), covered)
+
+
+def test_rebase_puts_a_new_prior_under_the_same_looks():
+    tr = SearchTracker(CFG, poa_prior("uniform", (3, 3)))
+    tr.look((1, 1))
+    prior = np.zeros((3, 3))
+    prior[0, 0], prior[1, 1] = 3.0, 1.0  # 3/4 in an unsearched corner, 1/4 in the searched centre
+    assert tr.rebase(prior) == pytest.approx(0.25)
+    np.testing.assert_allclose(tr.poa()[0, 0], 1.0)
+    assert tr.look((0, 1)) == pytest.approx(1.0)  # the corner is now searched too

@@ -1,0 +1,72 @@
+"""Each step's search-theory record (``/search/pos``) and the POS-against-time series of a recording.
+
+:class:`PosLog` turns the look of every step (the drone's cell after the move, the observation)
+into a :class:`missionlog.schemas.SearchPos` message under a fixed kind of prior: ``map`` (the
+fused map in force, as probabilities; a new map revision re-bases the POA and the POS on it, the
+looks stay), ``truth`` (the scenario's truth model, simulation only) or ``uniform``.
+``pos_series(recording)`` reads the logged series back (or, for a recording without the topic,
+rebuilds it from the looks under the map prior) for ``missionlog info`` and the Rerun export.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from missionlog import topics
+from missionlog.errors import InputError
+from missionlog.log import iter_mission
+from missionlog.schemas import Grid2D, SearchPos
+from planner.config import SearchConfig
+from planner.errors import PlannerConfigError
+from planner.search_theory import POA_PRIORS, SearchTracker, map_poa, poa_prior
+
+
+class PosLog:
+    """Cumulative POD / POA / POS of one mission, one ``SearchPos`` message a step."""
+
+    def __init__(self, config: SearchConfig, prior: str, shape: tuple[int, int], *,
+                 truth: np.ndarray | None = None) -> None:
+        """``prior``: "map" | "truth" | "uniform" (``truth`` needs the truth model)."""
+        if prior not in POA_PRIORS:
+            raise InputError(f"--poa-prior: unknown prior {prior!r}; use one of {', '.join(POA_PRIORS)}")
+        try:
+            first = poa_prior(prior, shape, truth=truth) if prior != "map" else np.ones(shape)
+        except PlannerConfigError as exc:
+            raise InputError(f"--poa-prior: {exc}") from None
+        self.prior = prior
+        self.tracker = SearchTracker(config, first)
+        self.revision: int | None = None
+
+    def step(self, step: int, robot: tuple[int, int], obs: int, *, revision: int, reward: np.ndarray) -> SearchPos:
+        """The message after the look of ``step`` from ``robot`` that saw ``obs`` (map ``revision``)."""
+        if self.prior == "map" and revision != self.revision:
+            self.tracker.rebase(map_poa(reward))
+            self.revision = revision
+        self.tracker.look((int(robot[0]), int(robot[1])), int(obs))
+        r, c, p = self.tracker.last_look
+        return SearchPos(
+            step=step, prior=self.prior, map_revision=self.revision if self.prior == "map" else None,  # type: ignore[arg-type]
+            pos=float(min(max(self.tracker.pos, 0.0), 1.0)),
+            pos_increment=float(min(max(self.tracker.last_increment, 0.0), 1.0)),
+            poa=Grid2D.from_numpy(self.tracker.poa(), dtype="float64"),
+            look_rows=[int(x) for x in r], look_cols=[int(x) for x in c], look_pod=[float(x) for x in p],
+        )
+
+
+def pos_series(recording: str | Path) -> tuple[str, np.ndarray, np.ndarray]:
+    """(prior, steps, cumulative POS) of a recording: ``/search/pos`` if logged, else from its looks (map prior)."""
+    steps, pos, prior = [], [], None
+    for env in iter_mission(recording, topics=[topics.SEARCH_POS]):
+        msg = env.message
+        if isinstance(msg, SearchPos):
+            steps.append(msg.step)
+            pos.append(msg.pos)
+            prior = msg.prior
+    if prior is not None:
+        return prior, np.asarray(steps, dtype=np.int64), np.asarray(pos, dtype=np.float64)
+    from missionlog.poa import poa_snapshot
+
+    snap = poa_snapshot(recording, prior="map")
+    return "map", np.arange(snap.pos_curve.size - 1, dtype=np.int64), snap.pos_curve[1:]

@@ -1,0 +1,50 @@
+"""``/search/pos`` messages (missionlog.search_pos) and POS against time in ``missionlog info``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from _mission_helpers import spec
+
+from missionlog.cli import main
+from missionlog.errors import InputError
+from missionlog.log import MissionWriter
+from missionlog.mission import run_mission
+from missionlog.schemas import SearchPos
+from missionlog.search_pos import PosLog, pos_series
+from planner.config import SearchConfig
+from planner.model import Obs
+
+
+def test_poslog_by_hand_and_rebased_by_a_new_map() -> None:
+    log = PosLog(SearchConfig(), "map", (1, 4))
+    reward = np.array([[1.0, 1.0, 0.0, 0.0]])  # map POA 1.01, 1.01, 0.01, 0.01 over 2.04
+    m0 = log.step(0, (0, 0), Obs.NONE, revision=0, reward=reward)
+    assert m0.pos == pytest.approx(2.02 / 2.04) and m0.pos_increment == m0.pos
+    assert (m0.look_rows, m0.look_cols, m0.look_pod) == ([0, 0], [0, 1], [1.0, 1.0])
+    # a new map puts its mass on the cells not yet searched: POS re-based, then the look adds
+    m1 = log.step(1, (0, 3), Obs.NONE, revision=1, reward=np.array([[0.0, 0.0, 0.0, 1.0]]))
+    assert m1.map_revision == 1 and m1.pos == pytest.approx(1.0)
+    assert m1.poa.to_numpy().sum() == pytest.approx(1.0)
+    assert SearchPos.model_validate_json(m1.model_dump_json()) == m1
+
+
+def test_poslog_truth_needs_a_truth_model() -> None:
+    with pytest.raises(InputError, match="^--poa-prior: poa_prior: prior 'truth' needs a truth model"):
+        PosLog(SearchConfig(), "truth", (3, 3))
+
+
+def test_info_shows_pos_against_time(tmp_path, capsys) -> None:
+    path = tmp_path / "m.mcap"
+    with MissionWriter(path) as w:
+        run_mission(spec("greedy", steps=30, seed=1, target=(43, 0)), writer=w)
+    assert main(["info", str(path)]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("  cumulative POS (map prior) against step: 0: ") and ", 29: " in line
+    assert main(["info", str(path), "--json"]) == 0
+    search = json.loads(capsys.readouterr().out)["search_pos"]
+    prior, steps, pos = pos_series(path)
+    assert search == {"prior": prior, "steps": steps.tolist(), "pos": pos.tolist()}
+    assert steps.tolist() == list(range(30)) and np.all(np.diff(pos) >= 0)
