@@ -50,6 +50,7 @@ from missionlog.schemas import (
     OperatorInputMsg,
     PlannerBelief,
     PlannerStep,
+    SearchPos,
     SimTruth,
     Timing,
     UasObservation,
@@ -73,6 +74,7 @@ EXPORT_TOPICS: tuple[str, ...] = (
     topics.SIM_TRUTH,
     topics.MISSION_OUTCOME,
     topics.TIMING,
+    topics.SEARCH_POS,
 )
 
 # Draw order in the 2D views: images below, overlays above.
@@ -116,6 +118,9 @@ class ExportContext:
     belief_steps: list[int] = field(default_factory=list)
     entropy: list[float] = field(default_factory=list)
     searched_mass: list[float | None] = field(default_factory=list)
+    pos_prior: str | None = None  # /search/pos: the POA prior, and the cumulative POS a step
+    pos_steps: list[int] = field(default_factory=list)
+    pos: list[float] = field(default_factory=list)
     timing: dict[str, tuple[list[int], list[float]]] = field(default_factory=dict)
     sketches: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (k, 2) fractional (row, col)
     waypoints: list[tuple[float, float, bool]] = field(default_factory=list)  # (row, col, visit)
@@ -432,6 +437,13 @@ def log_timing(rec: rr.RecordingStream, msg: Timing, ctx: ExportContext) -> None
         vals.append(float(value))
 
 
+def log_search_pos(rec: rr.RecordingStream, msg: SearchPos, ctx: ExportContext) -> None:
+    """The cumulative POS of a step, accumulated for the POS series."""
+    ctx.pos_prior = msg.prior
+    ctx.pos_steps.append(msg.step)
+    ctx.pos.append(float(msg.pos))
+
+
 LOGGERS = {
     MissionStart: log_mission_start,
     OperatorInputMsg: log_operator_input,
@@ -442,6 +454,7 @@ LOGGERS = {
     SimTruth: log_sim_truth,
     MissionOutcome: log_mission_outcome,
     Timing: log_timing,
+    SearchPos: log_search_pos,
 }
 """Message class -> its log function."""
 
@@ -501,6 +514,8 @@ def finish(rec: rr.RecordingStream, ctx: ExportContext) -> None:
     _send_series(rec, ctx, ctx.path(SERIES, "cumulative_reward"), "cumulative reward", ctx.obs_steps,
                  ctx.reward_cum, (255, 80, 80))
     _send_series(rec, ctx, ctx.path(SERIES, "found"), "found", ctx.obs_steps, ctx.found, (255, 0, 255))
+    _send_series(rec, ctx, ctx.path(SERIES, "pos"), f"cumulative POS ({ctx.pos_prior} prior)", ctx.pos_steps,
+                 ctx.pos, (160, 90, 255))
     for name, (steps, vals) in sorted(ctx.timing.items()):
         _send_series(rec, ctx, ctx.path(TIMING, name), name, steps, vals, (180, 180, 180))
     # Sketches and waypoints: one row a step at which they changed (not one an input).
@@ -567,6 +582,12 @@ def log_recording(rec: rr.RecordingStream, mcap_path: str | Path, ctx: ExportCon
         raise InputError(f"recording: {str(path)!r} does not exist")
     for msg in _read_messages(path, allow_incomplete=allow_incomplete):
         log_message(rec, msg, ctx)
+    if not ctx.pos_steps and ctx.obs_steps and not allow_incomplete:
+        # an older recording without /search/pos: its POS rebuilt from the looks (map prior)
+        from missionlog.search_pos import pos_series
+
+        prior, steps, pos = pos_series(path)
+        ctx.pos_prior, ctx.pos_steps, ctx.pos = prior, steps.tolist(), pos.tolist()
     finish(rec, ctx)
     return ctx
 

@@ -86,7 +86,7 @@ def test_entities_and_row_counts(single) -> None:
         "/map/sketches": 1, "/geo/sketches": 1, "/map/waypoints": 1, "/geo/waypoints": 1,
         "/log/inputs": len(INPUTS), "/log/maps": 2, "/log/mission": 3,  # start, found, end
         "/series/battery": N, "/series/belief_entropy": N, "/series/p_found": N,
-        "/series/cumulative_reward": N, "/series/found": N, "/timing/plan_ms": N,
+        "/series/cumulative_reward": N, "/series/found": N, "/series/pos": N, "/timing/plan_ms": N,
     }
     assert rrd.n_recordings == 1 and rrd.n_blueprints == 1
 
@@ -109,6 +109,17 @@ def test_series_values(single) -> None:
     assert rrd.scalars("/series/p_found") == pytest.approx([v / (44 * 59) for v in visited])
     assert rrd.scalars("/series/found").tolist() == [0, 0, 0, 0, 0, 1]
     assert rrd.scalars("/timing/plan_ms").tolist() == [10.0 + k for k in range(N)]
+
+
+def test_pos_series(single, recording) -> None:
+    from missionlog.search_pos import pos_series
+
+    rrd, _ = single
+    # the fixture has no /search/pos: the export rebuilds POS from the looks under the map prior
+    prior, steps, pos = pos_series(recording)
+    assert prior == "map" and steps.tolist() == list(range(N))
+    assert rrd.scalars("/series/pos") == pytest.approx(pos)
+    assert np.all(np.diff(pos) >= 0) and 0 < pos[-1] <= 1
 
 
 def test_trajectory_and_positions(single) -> None:
