@@ -1,0 +1,50 @@
+"""planner.gapfill: one-cell gaps between swaths, found by hand, filled by one move."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner import make_problem, make_updater
+from planner.belief import DiscreteBelief
+from planner.gapfill import GapFill, gap_cells
+from planner.model import AgentState
+
+
+def test_gap_cells_by_hand() -> None:
+    sensed = np.zeros((5, 6), dtype=bool)
+    sensed[:, 0:2] = True
+    sensed[:, 3:5] = True  # column 2 lies between two swaths; column 5 between a swath and the edge
+    open_ = np.ones((5, 6), dtype=bool)
+    open_[4, 2] = False  # the belief already rules this one out
+    expected = np.zeros((5, 6), dtype=bool)
+    expected[:4, 2] = True
+    expected[:, 5] = True
+    np.testing.assert_array_equal(gap_cells(sensed, open_), expected)
+    assert not gap_cells(np.zeros((3, 3), dtype=bool), np.ones((3, 3), dtype=bool)).any()
+
+
+class _West:
+    def plan(self, state, belief, *, seed):
+        return 2, {"queries": 0}
+
+
+def test_one_move_senses_the_gap() -> None:
+    problem = make_problem(np.ones((5, 7)), (4, 3), overrides={"battery_max": 100})
+    visited = np.zeros((5, 7), dtype=bool)
+    visited[:, 1] = True  # a lane down column 1 (senses columns 0-2)
+    visited[:, 5] = True  # and one down column 5 (senses 4-6): column 3 is a gap
+    visited[:, 3] = False
+    state = AgentState(robot=(2, 4), battery=60, visited=visited, step=30)
+    probs = np.ones((5, 7))
+    probs[:, [0, 1, 2, 4, 5, 6]] = 0.0  # the exact belief: only the unsensed column is open
+    belief = DiscreteBelief.from_weights(probs)
+    pol = GapFill(_West(), problem)
+    action, info = pol.plan(state, belief, seed=0)
+    assert action == 2 and not info["gap_fill"]  # west into (2, 3) is the wrapped move and senses 3 gap cells
+    state_e = AgentState(robot=(2, 2), battery=60, visited=visited, step=30)
+    pol_e = GapFill(_West(), problem)
+    action, info = pol_e.plan(state_e, belief, seed=0)
+    assert action == 3 and info["gap_fill"]  # east into the gap instead of west
+    # with too little battery it does not deviate
+    low = AgentState(robot=(2, 2), battery=4, visited=visited, step=30)
+    assert pol_e.plan(low, make_updater().initial(problem), seed=0)[0] == 2
