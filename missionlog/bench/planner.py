@@ -2,7 +2,9 @@
 
 Setting (issue 3): Walker Ranch, rescuer 1's fused map, north start, uniform belief, one core.
 ``pomcp_sims_per_s`` runs random rollouts at depth 20 (the paper's solver settings, with a query
-budget instead of the 0.2 s cap); ``pomcp_step_ms`` is one step of the ``default`` preset. The
+budget instead of the 0.2 s cap); ``pomcp_step_ms`` is one step of the ``default`` preset;
+``paper_step_ms`` one step of the ``paper`` preset (its 10000 queries) and ``paper_queries_in_0_2s``
+how many of those simulations 0.2 s would allow (why the query cap, not the clock, decides). The
 same-run baseline is the textbook pure-Python POMCP of ``tests/planner/naive.py`` (drawing the
 same random numbers) on the same problem, when the test tree is present.
 """
@@ -71,6 +73,12 @@ def run(quick: bool = False) -> dict[str, float]:
     dstate = dproblem.initial_state()
     dbelief = make_updater("default").initial(dproblem)
     out["pomcp_step_ms"] = 1e3 * median_time_s(lambda: dpolicy.plan(dstate, dbelief, seed=next(seeds)), repeats=repeats)
+
+    # the paper preset's step: its 10000-query budget stands in for the 0.2 s cap (docs/search.md)
+    ppolicy = make_policy("pomcp", problem, preset="paper")
+    pbelief = make_updater("paper").initial(problem)
+    out["paper_step_ms"] = 1e3 * median_time_s(lambda: ppolicy.plan(state, pbelief, seed=next(seeds)), repeats=repeats)
+    out["paper_queries_in_0_2s"] = 0.2 * out["pomcp_sims_per_s"]
 
     updater = make_updater("default")
     b0 = updater.initial(dproblem)
