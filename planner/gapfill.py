@@ -19,7 +19,7 @@ import numpy as np
 from planner.handover import covered_cells
 from planner.model import N_ACTIONS, AgentState, SearchProblem
 from planner.policy import Policy
-from planner.search_theory import look_window
+from planner.search_theory import look_window, map_poa
 
 
 def gap_cells(sensed: np.ndarray, open_: np.ndarray) -> np.ndarray:
@@ -33,11 +33,15 @@ def gap_cells(sensed: np.ndarray, open_: np.ndarray) -> np.ndarray:
 class GapFill:
     """``primary``'s move, unless one move senses gap cells (then the move that senses most)."""
 
-    def __init__(self, primary: Policy, problem: SearchProblem, *, battery_reserve: int = 2) -> None:
-        """``battery_reserve``: only deviate while more than this is left above the fly-home need."""
+    def __init__(self, primary: Policy, problem: SearchProblem, *, battery_reserve: int = 2,
+                 after_map_pos: float = 0.0) -> None:
+        """``battery_reserve``: only deviate while more than this is left above the fly-home need;
+        ``after_map_pos``: only once the looks covered this share of the map's POA (0: always)."""
         self.primary = primary
         self.problem = problem
         self.battery_reserve = int(battery_reserve)
+        self.after_map_pos = float(after_map_pos)
+        self._poa = map_poa(problem.op_reward) if self.after_map_pos > 0 else None
 
     def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict[str, Any]]:
         """The gap-filling move (``info["gap_fill"]``) or the wrapped policy's."""
@@ -46,8 +50,11 @@ class GapFill:
         if info.get("opening"):
             return int(action), info
         p = self.problem
+        sensed = covered_cells(state.visited, p.config.d_obs)
+        if self._poa is not None and float(self._poa[sensed].sum()) < self.after_map_pos:
+            return int(action), info
         probs = np.asarray(belief.probabilities())  # type: ignore[attr-defined]
-        gaps = gap_cells(covered_cells(state.visited, p.config.d_obs), probs > 0)
+        gaps = gap_cells(sensed, probs > 0)
         if not gaps.any():
             return int(action), info
         counts = np.zeros(N_ACTIONS, dtype=np.int64)
@@ -65,6 +72,6 @@ class GapFill:
         return int(np.flatnonzero(counts == best)[0]), {**info, "gap_fill": True}
 
 
-def gap_fill(primary: Policy, problem: SearchProblem, battery_reserve: int = 2) -> GapFill:
-    """Factory: ``GapFill(primary, problem, battery_reserve=battery_reserve)``."""
-    return GapFill(primary, problem, battery_reserve=battery_reserve)
+def gap_fill(primary: Policy, problem: SearchProblem, battery_reserve: int = 2, after_map_pos: float = 0.0) -> GapFill:
+    """Factory: ``GapFill(primary, problem, battery_reserve=..., after_map_pos=...)``."""
+    return GapFill(primary, problem, battery_reserve=battery_reserve, after_map_pos=after_map_pos)
