@@ -44,7 +44,7 @@ def mission_start_message(spec: MissionSpec) -> MissionStart:
     """The ``/mission/start`` message of ``spec``."""
     g = spec.scenario.grid
     settings = spec.settings
-    extra: dict[str, Any] = {"overrides": _jsonable(dict(spec.overrides))}
+    extra: dict[str, Any] = {"overrides": _jsonable(dict(spec.overrides)), "poa_prior": spec.poa_prior}
     if spec.initial_inputs is not None:
         extra["initial_inputs"] = "source-recording"
     return MissionStart(

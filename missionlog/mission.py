@@ -37,6 +37,7 @@ from missionlog.messages import mission_start_message
 from missionlog.mission_spec import MissionSpec, flat_overrides
 from missionlog.recorder import Recorder
 from missionlog.scenario import Scenario
+from missionlog.search_pos import PosRecorder
 from planner import make_policy, make_updater
 from planner.config import PlannerSettings
 from planner.engine import (
@@ -204,11 +205,13 @@ def run_mission(
     rev, n_shipped = _revision_zero(spec, rec, book)
     feed = OperatorArrivals(inputs if inputs is not None else TimedInputs(), book, n_shipped, on_input)
     parts = parts if parts is not None else MissionParts()
+    # /search/pos before the recorder, which flushes the step: both land in the step's chunk
+    pos = [pos_recorder(writer, spec, settings)] if writer is not None else []
     engine = Engine(
         build=lambda r: build_policy(spec.planner, r, spec.start, settings), updater=make_updater(settings=settings),
         moves=PolicyMoves(spec.seed), vehicle=parts.vehicle if parts.vehicle is not None else GridVehicle(),
         sensor=parts.sensor if parts.sensor is not None else SimulatedSensor(target, spec.seed),
-        mission_seed=spec.seed, arrivals=feed, listeners=[rec, *parts.listeners], stop=stop,
+        mission_seed=spec.seed, arrivals=feed, listeners=[*pos, rec, *parts.listeners], stop=stop,
     )
     res = engine.run(rev, settings.search.max_steps)
     out_path = writer.finish() if writer is not None else None
@@ -219,6 +222,12 @@ def run_mission(
         map_revisions=len(book.revisions), inputs_accepted=feed.next_index - feed.rejected,
         inputs_rejected=feed.rejected, output=out_path,
     )
+
+
+def pos_recorder(writer: MissionWriter | None, spec: MissionSpec, settings: PlannerSettings) -> PosRecorder:
+    """The ``/search/pos`` listener of a mission (POA prior ``spec.poa_prior``, the mission's sensor)."""
+    truth = spec.scenario.truth if spec.poa_prior == "truth" else None
+    return PosRecorder(writer, settings.search, spec.poa_prior, spec.scenario.grid.shape, truth=truth)
 
 
 def record_mission(spec: MissionSpec, output: str | Path, *, inputs: InputSource | None = None,

@@ -16,6 +16,7 @@ from missionlog.scenario import Scenario
 from planner import POLICY_NAMES
 from planner.config import PlannerSettings
 from planner.presets import settings_for
+from planner.search_theory import POA_PRIORS
 
 Mode = Literal["simulate", "live", "replan"]
 Features = Literal["all", "geographic"]
@@ -57,6 +58,7 @@ class MissionSpec:
     target_seed: int | None = None  # the seed a fixed target was once drawn with, when known
     source_recording_hash: str | None = None  # replan: sha256 of the source recording
     initial_inputs: tuple[dict[str, Any], ...] | None = None  # replan: the source's rescuer inputs
+    poa_prior: str = "map"  # the prior of /search/pos: "map" | "truth" | "uniform" (docs/search.md)
 
     @property
     def settings(self) -> PlannerSettings:
@@ -92,6 +94,11 @@ def make_spec(
     if rescuer is not None:
         scenario.rescuer_file(rescuer)  # InputError when absent
     resolve_settings(preset, overrides)  # validate now: unknown key or bad value -> exit 2
+    prior = kwargs.get("poa_prior", "map")
+    if prior not in POA_PRIORS:
+        raise InputError(f"--poa-prior: unknown prior {prior!r}; use one of {', '.join(POA_PRIORS)}")
+    if prior == "truth" and scenario.truth is None:
+        raise InputError(f"--poa-prior: truth needs a truth model; scenario {scenario.name!r} has none (use map or uniform)")
     return MissionSpec(
         scenario=scenario, planner=planner, start=cell, start_name=name, rescuer=rescuer, preset=preset,
         overrides=dict(overrides or {}), seed=seed, features=features, **kwargs,  # type: ignore[arg-type]

@@ -113,6 +113,15 @@ def _read(path: Path) -> tuple[MissionStart, list[FusionMap], list[UasObservatio
     return start, maps, looks
 
 
+def logged_prior(recording: str | Path) -> str:
+    """The POA prior a recording logged (``/mission/start`` settings ``poa_prior``), else ``map``."""
+    from missionlog.log import read_mission_start
+
+    start = read_mission_start(recording)
+    prior = start.settings.get("poa_prior") if isinstance(start.settings, dict) else None
+    return str(prior) if prior in POA_PRIORS else "map"
+
+
 def _map_at(maps: list[FusionMap], step: int) -> FusionMap | None:
     """The fused map revision in force at ``step`` (the last one applying from a step <= it)."""
     current = None

@@ -24,7 +24,7 @@ from missionlog.inputs_file import TimedInput, parse_input_object
 from missionlog.log import MissionWriter, iter_mission
 from missionlog.map_revisions import UNPARSED_KEY, MapRevision
 from missionlog.messages import mission_start_message
-from missionlog.mission import MissionResult, build_policy, record_mission
+from missionlog.mission import MissionResult, build_policy, pos_recorder, record_mission
 from missionlog.mission_spec import MissionSpec, flat_overrides, resolve_settings
 from missionlog.recorder import Recorder
 from missionlog.replay import (
@@ -38,7 +38,7 @@ from missionlog.replay import (
     settings_of,
 )
 from missionlog.scenario import Scenario
-from missionlog.schemas import SimTruth
+from missionlog.schemas import MissionStart, SimTruth
 from planner import POLICY_NAMES, make_updater
 from planner.engine import (
     Engine,
@@ -52,6 +52,7 @@ from planner.engine import (
 )
 from planner.model import AgentState, SearchProblem
 from planner.policy import Policy
+from planner.search_theory import POA_PRIORS
 
 
 @dataclass
@@ -155,6 +156,7 @@ def replan(source: str | Path, output: str | Path, *, planner: str | None = None
         preset=label, overrides=merged, seed=st.seed, features=st.fusion_features, mode="replan",
         step_seconds=st.step_seconds, start_ns=st.start_ns, source_recording_hash=digest,
         initial_inputs=tuple(dict(m.raw_input) for m in rec.inputs if m.source == "rescuer-file"),
+        poa_prior=_poa_prior_of(st, sc),
     )
     if truth is not None:
         spec = replace(spec, target=(truth.target_row, truth.target_col),
@@ -164,6 +166,14 @@ def replan(source: str | Path, output: str | Path, *, planner: str | None = None
         return ReplanReport(source=src, source_hash=digest, output=out, mode="resimulated",
                             source_summary=_source_summary(rec), replanned_summary=_result_summary(name, label, result))
     return _counterfactual(rec, sc, spec, out, digest)
+
+
+def _poa_prior_of(start: MissionStart, scenario: Scenario) -> str:
+    """The source's /search/pos prior (map for recordings made before it existed, or without a truth model)."""
+    prior = start.settings.get("poa_prior", "map") if isinstance(start.settings, dict) else "map"
+    if prior not in POA_PRIORS or (prior == "truth" and scenario.truth is None):
+        return "map"
+    return str(prior)
 
 
 def _result_summary(planner: str, preset: str, r: MissionResult) -> dict[str, Any]:
@@ -232,10 +242,11 @@ def _counterfactual(rec: LoggedMission, sc: Scenario, spec: MissionSpec, out: Pa
         recorder.arrived(0, arrivals.shipped())
         recorder.revision(book.revisions[0], 0, None)
         recorder.flush()
+        pos = pos_recorder(writer, spec, source_settings)  # the logged flight's looks, as the source saw them
         engine = Engine(build=build, updater=make_updater(settings=source_settings), moves=PolicyMoves(start.seed),
                         vehicle=_LoggedFlight(rec), sensor=LoggedObservations(
                             {t: rec.observations[t].observation for t in range(n)}),
-                        mission_seed=start.seed, arrivals=arrivals, listeners=[recorder, agreement])
+                        mission_seed=start.seed, arrivals=arrivals, listeners=[pos, recorder, agreement])
         engine.run(book.revisions[0], n)
     agree = agreement.agree
     summary = {"steps": n, "same_action": agree, "share": agree / n if n else 1.0,

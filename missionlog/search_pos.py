@@ -19,6 +19,7 @@ from missionlog.errors import InputError
 from missionlog.log import iter_mission
 from missionlog.schemas import Grid2D, SearchPos
 from planner.config import SearchConfig
+from planner.engine import Listener, StepRecord
 from planner.errors import PlannerConfigError
 from planner.search_theory import POA_PRIORS, SearchTracker, map_poa, poa_prior
 
@@ -72,7 +73,7 @@ def pos_series(recording: str | Path) -> tuple[str, np.ndarray, np.ndarray]:
     return "map", np.arange(snap.pos_curve.size - 1, dtype=np.int64), snap.pos_curve[1:]
 
 
-class PosRecorder:
+class PosRecorder(Listener):
     """An engine listener that writes each step's ``/search/pos`` message to a MissionWriter.
 
     List it before the mission's recorder, which flushes the step: the message then lands in the
@@ -84,20 +85,10 @@ class PosRecorder:
         self.writer = writer
         self.log = PosLog(config, prior, shape, truth=truth)
 
-    def on_start(self, start: object) -> None:
-        """Nothing before step 0 (no look yet: POS 0)."""
-
-    def on_step(self, record: object) -> None:
+    def on_step(self, record: StepRecord) -> None:
         """The look of the step: the cell reached, the observation, under the step's map revision."""
-        adv = record.advance  # type: ignore[attr-defined]
-        msg = self.log.step(record.step, adv.state.robot, adv.obs,  # type: ignore[attr-defined]
-                            revision=record.decision.map_revision,  # type: ignore[attr-defined]
-                            reward=np.asarray(record.problem.reward_map))  # type: ignore[attr-defined]
+        adv = record.advance
+        msg = self.log.step(record.step, adv.state.robot, adv.obs, revision=record.decision.map_revision,
+                            reward=np.asarray(record.problem.reward_map))
         if self.writer is not None:
             self.writer.write(topics.SEARCH_POS, msg, step=record.step)  # type: ignore[attr-defined]
-
-    def on_arrivals(self, step: int, arrivals: object) -> None:
-        """New maps take effect through the step records' revisions."""
-
-    def on_end(self, result: object) -> None:
-        """Nothing after the last step."""

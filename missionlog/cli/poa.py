@@ -12,7 +12,7 @@ from pathlib import Path
 
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.errors import InputError
-from missionlog.poa import POA_FORMATS, poa_snapshot, write_poa
+from missionlog.poa import POA_FORMATS, logged_prior, poa_snapshot, write_poa
 from planner.search_theory import POA_PRIORS
 
 
@@ -23,9 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "a prior, shifted by the looks flown so far; cumulative POD; searched cells; cumulative POS.")
     p.add_argument("recording", help="mission recording (.mcap)")
     p.add_argument("--step", type=int, default=None, help="after the look of this step (default: the last)")
-    p.add_argument("--poa-prior", choices=POA_PRIORS, default="map",
-                   help="map: the operator's fused map as probabilities (default); truth: the scenario's "
-                   "truth model (simulation); uniform")
+    p.add_argument("--poa-prior", choices=POA_PRIORS, default=None,
+                   help="map: the operator's fused map as probabilities; truth: the scenario's truth model "
+                   "(simulation); uniform (default: the prior the recording logged, else map)")
     p.add_argument("--format", choices=POA_FORMATS, default=None,
                    help="geojson, kml or csv (default: from the output's suffix)")
     p.add_argument("-o", "--output", required=True, help="file to write")
@@ -51,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"-o: {args.output!r} is the input recording")
     if args.step is not None and args.step < 0:
         raise InputError(f"--step: must be >= 0, got {args.step}")
-    snap = poa_snapshot(args.recording, step=args.step, prior=args.poa_prior)
+    prior = args.poa_prior or logged_prior(args.recording)
+    snap = poa_snapshot(args.recording, step=args.step, prior=prior)
     write_poa(snap, out, fmt)
     if args.json:
         print_json({**snap.summary(), "output": str(out), "format": fmt})

@@ -16,6 +16,7 @@ from missionlog.mission_spec import make_spec
 from missionlog.scenario import load_scenario
 from planner import POLICY_NAMES
 from planner.presets import preset_names
+from planner.search_theory import POA_PRIORS
 
 
 def add_planner_args(p: argparse.ArgumentParser, *, required: bool = False) -> None:
@@ -66,6 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--inputs-file", default=None, help="JSONL of timed operator inputs (each with at_step)")
     p.add_argument("--features", choices=("all", "geographic"), default="all",
                    help="fusion features: all (geographic + semantic) or geographic only")
+    p.add_argument("--poa-prior", choices=POA_PRIORS, default="map",
+                   help="prior of the per-step POA/POS log (/search/pos): map (the fused map, default), truth "
+                   "(the scenario's truth model) or uniform")
     p.add_argument("--record-timing", action="store_true",
                    help="also log wall-clock timings on /timing (the file is then not reproducible)")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
@@ -78,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = parse_set_args(args.set_items)
     spec = make_spec(scenario, planner=args.planner or "pomcp", start=args.start, rescuer=args.rescuer,
                      preset=args.preset or "default", overrides=overrides, seed=args.seed,
-                     features=args.features, record_timing=args.record_timing)
+                     features=args.features, record_timing=args.record_timing, poa_prior=args.poa_prior)
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     timed = read_inputs_file(args.inputs_file) if args.inputs_file else []

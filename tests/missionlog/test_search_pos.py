@@ -48,3 +48,39 @@ def test_info_shows_pos_against_time(tmp_path, capsys) -> None:
     prior, steps, pos = pos_series(path)
     assert search == {"prior": prior, "steps": steps.tolist(), "pos": pos.tolist()}
     assert steps.tolist() == list(range(30)) and np.all(np.diff(pos) >= 0)
+
+
+def _recorded(tmp_path, name, **kw):
+    from missionlog import topics
+    from missionlog.log import read_messages
+
+    path = tmp_path / f"{name}.mcap"
+    with MissionWriter(path) as w:
+        run_mission(spec("greedy", steps=40, seed=2, **kw), writer=w)
+    return path, read_messages(path, topics.SEARCH_POS, SearchPos)
+
+
+@pytest.mark.parametrize("prior", ["map", "truth", "uniform"])
+def test_every_recorded_step_logs_pos_and_poa(tmp_path, prior) -> None:
+    from missionlog.poa import poa_snapshot
+
+    path, msgs = _recorded(tmp_path, prior, target=(43, 0), poa_prior=prior)
+    assert [m.step for m in msgs] == list(range(40)) and {m.prior for m in msgs} == {prior}
+    assert all(b.pos >= a.pos for a, b in zip(msgs, msgs[1:], strict=False))  # one map revision
+    for m in (msgs[0], msgs[17], msgs[-1]):
+        snap = poa_snapshot(path, step=m.step, prior=prior)  # a second computation, from the logged looks
+        np.testing.assert_allclose(m.poa.to_numpy(), snap.poa, rtol=1e-5, atol=1e-12)
+        assert m.pos == pytest.approx(snap.pos, rel=1e-6)
+        assert m.poa.to_numpy().sum() == pytest.approx(1.0)
+        assert len(m.look_rows) == len(m.look_pod) >= 3 and set(m.look_pod) == {1.0}
+
+
+def test_pos_log_is_reproducible_and_an_unknown_prior_is_rejected(tmp_path) -> None:
+    a, _ = _recorded(tmp_path, "a", poa_prior="truth")
+    b, _ = _recorded(tmp_path, "b", poa_prior="truth")
+    assert a.read_bytes() == b.read_bytes()
+    from missionlog.mission_spec import make_spec
+    from missionlog.scenario import load_scenario
+
+    with pytest.raises(InputError, match="^--poa-prior: unknown prior 'best'"):
+        make_spec(load_scenario("walker-ranch"), planner="greedy", start="north", poa_prior="best")
