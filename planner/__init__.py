@@ -78,7 +78,7 @@ def make_policy(
         if cfg.gap_fill:
             from planner.gapfill import GapFill
 
-            policy = GapFill(policy, problem)
+            policy = GapFill(policy, problem, after_map_pos=cfg.gap_fill_after_map_pos)
         return policy
     if name == "lawnmower":
         module = importlib.import_module("planner.baselines.lawnmower")

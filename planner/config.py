@@ -126,6 +126,10 @@ class PomcpConfig(_Frozen):
         description="wrap the planner in planner.gapfill.GapFill: when one move senses one-cell gaps "
         "left between sensed swaths, take it (a candidate, docs/planner.md)",
     )
+    gap_fill_after_map_pos: float = Field(
+        0.0, ge=0.0, le=1.0, allow_inf_nan=False,
+        description="gap_fill only once the looks covered this share of the map's POA (0 = from launch)",
+    )
     handover_threshold: float | None = Field(
         None,
         gt=0.0,
