@@ -69,17 +69,7 @@ def make_policy(
     if name == "pomcp":
         from planner.pomcp import POMCPPlanner
 
-        cfg = settings_for(preset, overrides).pomcp
-        policy: Policy = POMCPPlanner(problem, cfg)
-        if cfg.handover_threshold is not None:  # candidates of docs/planner.md, off in every preset
-            from planner.handover import LateHandover
-
-            policy = LateHandover(policy, problem, threshold=cfg.handover_threshold)
-        if cfg.gap_fill:
-            from planner.gapfill import GapFill
-
-            policy = GapFill(policy, problem, after_map_pos=cfg.gap_fill_after_map_pos)
-        return policy
+        return POMCPPlanner(problem, settings_for(preset, overrides).pomcp)
     if name == "lawnmower":
         module = importlib.import_module("planner.baselines.lawnmower")
         cells = np.zeros((0, 2), dtype=np.int64) if visit_cells is None else np.asarray(visit_cells)

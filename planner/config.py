@@ -121,23 +121,6 @@ class PomcpConfig(_Frozen):
         "long as nothing was sensed; needs the exact belief from a uniform prior; 0 = none",
     )
     opening_width: int = Field(256, ge=1, description="launch opening: beam width of its path search")
-    gap_fill: bool = Field(
-        False,
-        description="wrap the planner in planner.gapfill.GapFill: when one move senses one-cell gaps "
-        "left between sensed swaths, take it (a candidate, docs/planner.md)",
-    )
-    gap_fill_after_map_pos: float = Field(
-        0.0, ge=0.0, le=1.0, allow_inf_nan=False,
-        description="gap_fill only once the looks covered this share of the map's POA (0 = from launch)",
-    )
-    handover_threshold: float | None = Field(
-        None,
-        gt=0.0,
-        le=1.0,
-        allow_inf_nan=False,
-        description="wrap the planner in planner.handover.LateHandover: the greedy baseline once the "
-        "looks covered this share of the map's POA; None = never (a candidate, docs/planner.md)",
-    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )

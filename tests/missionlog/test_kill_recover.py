@@ -18,7 +18,7 @@ from missionlog.schemas import PlannerStep
 
 BASE = ["simulate", "--rescuer", "1", "--start", "south", "--planner", "lawnmower",
         "--set", "max_steps=1000", "--set", "battery_max=3000"]
-STEP_TOPICS = (topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.UAS_LOCATION,
+STEP_TOPICS = (topics.SEARCH_POS, topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.UAS_LOCATION,
                topics.PLANNER_BELIEF_GRID)
 
 
@@ -75,7 +75,7 @@ def test_sigkill_then_recover_loses_at_most_the_step_in_flight(tmp_path, full_ru
         assert sum(1 for t, *_ in got if t == topic) == len(steps), topic
     # The first message after the recovered ones in the full run belongs to the next step (or its arrivals).
     nxt = full[len(got)]
-    assert nxt[0] in (topics.PLANNER_STEP, topics.OPERATOR_INPUT, topics.MISSION_OUTCOME)
+    assert nxt[0] in (topics.SEARCH_POS, topics.PLANNER_STEP, topics.OPERATOR_INPUT, topics.MISSION_OUTCOME)
     # And replay works on the recovered file, in another process.
     run = cli("replay", str(rec), "--json")
     assert run.returncode == 0, run.stdout + run.stderr
