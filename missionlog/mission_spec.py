@@ -14,7 +14,7 @@ from typing import Any, Literal
 from missionlog.errors import InputError
 from missionlog.scenario import Scenario
 from planner import POLICY_NAMES
-from planner.config import PlannerSettings
+from planner.config import PlannerSettings, settings_overrides
 from planner.presets import settings_for
 from planner.search_theory import POA_PRIORS
 
@@ -23,12 +23,8 @@ Features = Literal["all", "geographic"]
 
 
 def flat_overrides(settings: PlannerSettings) -> dict[str, Any]:
-    """Every field of ``settings`` as dotted overrides (``"pomcp.c": 20.0``) that rebuild it exactly."""
-    out: dict[str, Any] = {}
-    for section, values in settings.model_dump().items():
-        for key, value in values.items():
-            out[f"{section}.{key}"] = value
-    return out
+    """Every field of ``settings`` as overrides (``"pomcp.c": 20.0``) that rebuild it exactly."""
+    return settings_overrides(settings)
 
 
 def resolve_settings(preset: str, overrides: Mapping[str, Any] | None) -> PlannerSettings:
