@@ -106,5 +106,6 @@ def _small_evaluation(scen: list[str], args: argparse.Namespace, out: Path) -> N
           f"as in Table II (docs/search.md: 400 per rescuer, all five rescuers, seeds 0-2). At N = {n} a "
           f"localization ratio is uncertain by up to {100 * 0.5 / n ** 0.5:.0f} points (one standard error) and mean "
           "steps by tens of steps: read it as a sample of that table, not as its result; the single incident "
-          "above is one draw. (Rescuer 1 in the full table, seed 0, 400 targets: POMCP 98.2% after 119 steps, "
-          "greedy 98.0% after 160, lawnmower 52.8% after 141.)")
+          "above is one draw." + (" (Rescuer 1 in the full table, seed 0, 400 targets: POMCP 98.2% after 119 "
+                                  "steps, greedy 98.0% after 160, lawnmower 52.8% after 141.)"
+                                  if args.rescuer == 1 and args.scenario == "walker-ranch" else ""))
