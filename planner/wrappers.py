@@ -14,6 +14,9 @@ are the model: the solver stays the solver, the heuristics are separate objects.
   :mod:`planner.opening` while nothing has been sensed (``info["opening"]``); it needs the exact
   belief from a uniform prior, and hands over near the end of the battery.
 
+- ``gap_fill`` / ``gap_fill_late`` (:mod:`planner.gapfill`) and ``late_handover``
+  (:mod:`planner.handover`): candidates measured in docs/planner.md, in no preset.
+
 ``PlannerSettings.wrappers`` says which wrappers a planner gets, innermost first; presets fill it.
 """
 
@@ -128,7 +131,23 @@ WRAPPERS: dict[str, WrapperFactory] = {
     "launch_opening": lambda inner, problem, settings, context: LaunchOpening(
         inner, problem, settings.launch_opening.steps, settings.launch_opening.width
     ),
+    # candidates of docs/planner.md ("Where POMCP loses the targets greedy finds"), in no preset
+    "gap_fill": lambda inner, problem, settings, context: _gapfill().GapFill(inner, problem),
+    "gap_fill_late": lambda inner, problem, settings, context: _gapfill().GapFill(inner, problem, after_map_pos=0.5),
+    "late_handover": lambda inner, problem, settings, context: _handover().LateHandover(inner, problem, threshold=0.6),
 }
+
+
+def _gapfill() -> Any:
+    import planner.gapfill
+
+    return planner.gapfill
+
+
+def _handover() -> Any:
+    import planner.handover
+
+    return planner.handover
 
 
 def wrap_policy(policy: Policy, names: tuple[str, ...], problem: SearchProblem, settings: PlannerSettings,

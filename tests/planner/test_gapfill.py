@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from planner import make_problem, make_updater
 from planner.belief import DiscreteBelief
 from planner.gapfill import GapFill, gap_cells
 from planner.model import AgentState
+from planner.simulate import run_episode
 
 
 def test_gap_cells_by_hand() -> None:
@@ -48,3 +50,19 @@ def test_one_move_senses_the_gap() -> None:
     # with too little battery it does not deviate
     low = AgentState(robot=(2, 2), battery=4, visited=visited, step=30)
     assert pol_e.plan(low, make_updater().initial(problem), seed=0)[0] == 2
+
+
+@pytest.mark.parametrize("name", ["gap_fill", "gap_fill_late", "late_handover"])
+def test_candidates_are_registered_wrappers(name) -> None:
+    from planner.gapfill import GapFill
+    from planner.handover import LateHandover
+    from planner.presets import settings_for
+    from planner.registry import build_policy
+
+    s = settings_for("default", {"wrappers.pomcp": f"greedy_fallback,launch_opening,{name}", "tree_queries": 50})
+    problem = make_problem(np.ones((6, 7)), (0, 0), overrides={"battery_max": 60, "max_steps": 40})
+    pol = build_policy("pomcp", problem, s)
+    assert isinstance(pol, LateHandover if name == "late_handover" else GapFill)
+    a = run_episode(problem, pol, make_updater(), (5, 6), seed=3)
+    b = run_episode(problem, build_policy("pomcp", problem, s), make_updater(), (5, 6), seed=3)
+    assert np.array_equal(a.path, b.path)  # a pure function of state and belief: reproducible
