@@ -20,6 +20,7 @@ from pathlib import Path
 
 from missionlog.cli._common import add_scenario_arg
 from missionlog.errors import InputError
+from missionlog.safe_files import check_output_folder
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -45,7 +46,9 @@ def _verb(*argv: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    out = Path(args.out)
+    if args.eval_runs < 0:
+        raise InputError(f"--eval-runs: must be >= 0, got {args.eval_runs}")
+    out = check_output_folder(args.out, flag="--out")
     out.mkdir(parents=True, exist_ok=True)
     scen = ["--scenario", args.scenario]
     from missionlog.scenario import load_scenario
