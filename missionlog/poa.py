@@ -24,8 +24,8 @@ import numpy as np
 
 from fusion.grid import Grid
 from missionlog import topics
-from missionlog.cli._common import write_atomic
 from missionlog.errors import InputError, RecordingError
+from missionlog.files import write_atomic
 from missionlog.log import iter_mission
 from missionlog.schemas import FusionMap, MissionStart, UasObservation
 from planner.config import SearchConfig

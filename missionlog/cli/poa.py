@@ -13,6 +13,7 @@ from pathlib import Path
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.errors import InputError
 from missionlog.poa import POA_FORMATS, logged_prior, poa_snapshot, write_poa
+from missionlog.safe_files import check_outputs
 from planner.search_theory import POA_PRIORS
 
 
@@ -47,8 +48,7 @@ def run(args: argparse.Namespace) -> int:
     """Compute the snapshot, write the file, print a short summary."""
     fmt = _format(args)
     out = Path(args.output)
-    if out.exists() and out.resolve() == Path(args.recording).resolve():
-        raise InputError(f"-o: {args.output!r} is the input recording")
+    check_outputs([("-o", args.output)], inputs=[("recording", args.recording)])
     if args.step is not None and args.step < 0:
         raise InputError(f"--step: must be >= 0, got {args.step}")
     prior = args.poa_prior or logged_prior(args.recording)

@@ -144,3 +144,11 @@ class _noop:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_the_output_is_never_the_recording(rec, capsys) -> None:
+    before = rec.read_bytes()
+    assert main(["poa", str(rec), "--format", "csv", "-o", str(rec)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("missionlog poa: error: -o") and "\n" not in err
+    assert rec.read_bytes() == before
