@@ -56,9 +56,11 @@ from missionlog.schemas import (
     OperatorInputMsg,
     PlannerBelief,
     PlannerStep,
+    SearchPos,
     UasObservation,
 )
 from missionlog.schemas.base import LogModel
+from missionlog.search_pos import PosLog
 from planner import make_updater
 from planner.belief import Belief, BeliefImpossibleError
 from planner.config import PlannerSettings
@@ -96,6 +98,7 @@ REPLAY_TOPICS: tuple[str, ...] = (
     topics.PLANNER_BELIEF_GRID,
     topics.FUSION_REWARD_GRID,
     topics.OPERATOR_GEOJSON,
+    topics.SEARCH_POS,
 )
 
 
@@ -117,6 +120,7 @@ class LoggedMission:
     belief_grids: list[FoxgloveGrid] = field(default_factory=list)
     reward_grids: list[FoxgloveGrid] = field(default_factory=list)
     geojsons: list[GeoJSON] = field(default_factory=list)
+    search_pos: dict[int, SearchPos] = field(default_factory=dict)  # /search/pos (absent before it existed)
 
     @property
     def n_steps(self) -> int:
@@ -153,6 +157,8 @@ def load_recording(path: str | Path, *, allow_incomplete: bool = False) -> Logge
             rec.beliefs[msg.step] = msg
         elif isinstance(msg, MissionOutcome):
             rec.outcome = msg
+        elif isinstance(msg, SearchPos):
+            rec.search_pos[msg.step] = msg
         elif isinstance(msg, LocationFix):
             rec.locations.append(msg)
         elif isinstance(msg, GeoJSON):
@@ -462,6 +468,12 @@ class _Checker(Listener):
         self.prior = np.zeros(sc.grid.shape)
         self.stopped = False
         self.next_step = 0
+        self.pos: PosLog | None = None  # rebuilds /search/pos from the looks, when the recording has it
+        if rec.search_pos:
+            first = rec.search_pos[min(rec.search_pos)]
+            truth = sc.truth if first.prior == "truth" else None
+            config = settings_of_source(rec.start).search if _follows_log(rec.start) else settings_of(rec.start).search
+            self.pos = PosLog(config, first.prior, sc.grid.shape, truth=truth)
 
     def is_set(self) -> bool:
         return self.stopped
@@ -507,9 +519,19 @@ class _Checker(Listener):
             fix, grid = step_views(sc, obs_msg, replayed_bel, step_time_ns(s.start_ns, s.step_seconds, t))
             divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
             divs += compare_messages(rec.belief_grids[t], grid, step=t, topic=topics.PLANNER_BELIEF_GRID)
+        if self.pos is not None:
+            mine_pos = self.pos.step(t, adv.state.robot, adv.obs, revision=record.decision.map_revision,
+                                     reward=np.asarray(record.problem.reward_map))
+            if t in rec.search_pos:
+                divs += compare_messages(rec.search_pos[t], mine_pos, step=t, topic=topics.SEARCH_POS)
         self._fail(divs)
         if not self.stopped:
             self.report.steps = t + 1
+
+
+def _follows_log(start: MissionStart) -> bool:
+    """A counterfactual replan: the logged flight, scored with the source's settings."""
+    return start.mode == "replan" and start.settings.get("replan") == COUNTERFACTUAL
 
 
 def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomplete: bool = False) -> ReplayReport:
@@ -527,7 +549,7 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     report.running_planner_version = planner_version(__version__, start.planner, settings.model_dump(mode="json"))
     # A counterfactual replan scores and tracks the belief with the source's settings (the UAS
     # flew the source's mission); its policy is the new one.
-    follow_log = start.mode == "replan" and start.settings.get("replan") == COUNTERFACTUAL
+    follow_log = _follows_log(start)
     score_settings = settings_of_source(start) if follow_log else settings
     book = replay_maps(rec, sc, report)
     if report.divergences:

@@ -332,5 +332,5 @@ def format_table(table: dict[str, Any]) -> str:
     ]
     if pos:
         steps = "/".join(table["average"][planners[0]]["pos_at_steps"])
-        lines.append(f"mean cumulative POS (truth mass the sensor covered) at steps {steps}: " + ", ".join(pos))
+        lines.append(f"mean cumulative POS (truth mass the sensor covered, 1 once found) at steps {steps}: " + ", ".join(pos))
     return "\n".join(lines)

@@ -84,3 +84,44 @@ def test_pos_log_is_reproducible_and_an_unknown_prior_is_rejected(tmp_path) -> N
 
     with pytest.raises(InputError, match="^--poa-prior: unknown prior 'best'"):
         make_spec(load_scenario("walker-ranch"), planner="greedy", start="north", poa_prior="best")
+
+
+def test_replay_rebuilds_search_pos_and_names_a_tampered_step(tmp_path, capsys) -> None:
+    from _mission_helpers import rewrite
+
+    from missionlog import topics
+    from missionlog.replay import replay
+
+    path, _ = _recorded(tmp_path, "src", target=(43, 0), poa_prior="truth")
+    assert replay(path).integrity
+
+    def tamper(env):
+        if env.topic == topics.SEARCH_POS and env.message.step == 5:
+            return env._replace(message=env.message.model_copy(update={"pos": env.message.pos / 2}))
+        return env
+
+    bad = rewrite(path, tmp_path / "bad.mcap", tamper)
+    report = replay(bad)
+    assert not report.integrity
+    first = report.divergences[0]
+    assert (first.step, first.topic) == (5, topics.SEARCH_POS)
+
+
+def test_search_pos_follows_a_new_map_and_replays(tmp_path) -> None:
+    from missionlog import topics
+    from missionlog.input_sources import TimedInputs
+    from missionlog.inputs_file import TimedInput, parse_input_object
+    from missionlog.log import read_messages
+    from missionlog.replay import replay
+
+    raw = {"kind": "priority", "name": "streams"}
+    parsed, error = parse_input_object(raw)
+    assert error is None
+    items = [TimedInput(line=1, at_step=10, raw=json.dumps({**raw, "at_step": 10}), payload=raw, parsed=parsed,
+                        error=None)]
+    path = tmp_path / "rev.mcap"
+    with MissionWriter(path) as w:
+        run_mission(spec("greedy", steps=30, seed=2, target=(43, 0)), writer=w, inputs=TimedInputs(items))
+    msgs = read_messages(path, topics.SEARCH_POS, SearchPos)
+    assert [m.map_revision for m in msgs][:11] == [0] * 11 and msgs[-1].map_revision == 1
+    assert replay(path).integrity
