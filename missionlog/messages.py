@@ -31,9 +31,12 @@ from missionlog.schemas.foxglove import (
     geojson,
     grid_message,
     location_fix,
+    operator_geojson,
     sketch_feature,
     waypoint_feature,
 )
+from missionlog.terrain import ViewFrame
+from missionlog.timeline import default_view, iso_utc, terrain_label
 from planner.belief import Belief
 from planner.engine import Advance, Decision
 from planner.model import AgentState
@@ -43,6 +46,7 @@ from planner.seeding import step_seed
 def mission_start_message(spec: MissionSpec) -> MissionStart:
     """The ``/mission/start`` message of ``spec``."""
     g = spec.scenario.grid
+    sc = spec.scenario
     settings = spec.settings
     extra: dict[str, Any] = {"overrides": _jsonable(dict(spec.overrides)), "poa_prior": spec.poa_prior}
     if spec.initial_inputs is not None:
@@ -51,7 +55,8 @@ def mission_start_message(spec: MissionSpec) -> MissionStart:
         scenario_name=spec.scenario.name,
         scenario_hash=spec.scenario.content_hash,
         grid=GridInfo(rows=g.rows, cols=g.cols, cell_size_m=g.cell_size_m, origin_east_m=g.origin_east_m,
-                      origin_north_m=g.origin_north_m, crs=g.crs, row_0_is=g.row_0_is),
+                      origin_north_m=g.origin_north_m, crs=g.crs, row_0_is=g.row_0_is,
+                      ground_cell_size_m=sc.ground_cell_size_m),
         start_name=spec.start_name,
         start_row=spec.start[0],
         start_col=spec.start[1],
@@ -68,6 +73,11 @@ def mission_start_message(spec: MissionSpec) -> MissionStart:
         mode=spec.mode,
         source_recording_hash=spec.source_recording_hash,
         settings=extra,
+        start_time=iso_utc(spec.start_ns),
+        clock=spec.clock,  # type: ignore[arg-type]
+        ground_speed_m_s=spec.ground_speed_m_s,
+        agl_m=spec.agl_m,
+        terrain=terrain_label(sc),
     )
 
 
@@ -129,8 +139,12 @@ def belief_message(step: int, belief: Belief, prior: np.ndarray, visited: np.nda
     return PlannerBelief(step=step, probabilities=Grid2D.from_numpy(p), entropy_nats=entropy, searched_mass=searched)
 
 
-def geojson_message(scenario: Scenario, rev: MapRevision) -> GeoJSON:
-    """The operator's sketches and waypoints of a revision as a GeoJSON FeatureCollection (lon/lat)."""
+def geojson_message(scenario: Scenario, rev: MapRevision, view: ViewFrame | None = None) -> GeoJSON:
+    """The operator's sketches and waypoints of a revision as a GeoJSON FeatureCollection (lon/lat);
+    with names and styles, the search area and the launch points (missionlog.schemas.foxglove),
+    except for a legacy recording's view, rebuilt as it was logged."""
+    if view is None or not view.legacy:
+        return operator_geojson(scenario, rev.result, revision=rev.revision)
     feats = []
     res = rev.result
     if res is not None:
@@ -147,18 +161,23 @@ def geojson_message(scenario: Scenario, rev: MapRevision) -> GeoJSON:
     return geojson(feats)
 
 
-def step_views(scenario: Scenario, obs: UasObservation, belief: PlannerBelief, time_ns: int
-               ) -> tuple[LocationFix, FoxgloveGrid]:
-    """The Foxglove views of a step: the UAS position and the belief as a grid, stamped ``time_ns``."""
+def step_views(scenario: Scenario, obs: UasObservation, belief: PlannerBelief, time_ns: int,
+               view: ViewFrame | None = None) -> tuple[LocationFix, FoxgloveGrid]:
+    """The Foxglove views of a step: the UAS position (altitude AMSL when the terrain is known) and
+    the belief as a grid of ground-metre cells, stamped ``time_ns``."""
     g = scenario.grid
-    fix = location_fix(log_time_ns=time_ns, lat_deg=obs.lat_deg, lon_deg=obs.lon_deg)
-    grid = grid_message(belief.probabilities.to_numpy(), log_time_ns=time_ns, cell_size_m=g.cell_size_m,
+    view = view or default_view(scenario)
+    fix = location_fix(log_time_ns=time_ns, lat_deg=obs.lat_deg, lon_deg=obs.lon_deg,
+                       altitude_m=view.altitude_at(obs.robot_row, obs.robot_col))
+    grid = grid_message(belief.probabilities.to_numpy(), log_time_ns=time_ns, cell_size_m=view.cell_size_m,
                         row_0_is=g.row_0_is)
     return fix, grid
 
 
-def revision_views(scenario: Scenario, rev: MapRevision, time_ns: int) -> tuple[FoxgloveGrid, GeoJSON]:
+def revision_views(scenario: Scenario, rev: MapRevision, time_ns: int,
+                   view: ViewFrame | None = None) -> tuple[FoxgloveGrid, GeoJSON]:
     """The Foxglove views of a map revision: the reward as a grid, sketches and waypoints as GeoJSON."""
     g = scenario.grid
-    grid = grid_message(rev.reward, log_time_ns=time_ns, cell_size_m=g.cell_size_m, row_0_is=g.row_0_is)
-    return grid, geojson_message(scenario, rev)
+    view = view or default_view(scenario)
+    grid = grid_message(rev.reward, log_time_ns=time_ns, cell_size_m=view.cell_size_m, row_0_is=g.row_0_is)
+    return grid, geojson_message(scenario, rev, view)

@@ -38,6 +38,7 @@ from missionlog.mission_spec import MissionSpec
 from missionlog.recorder import Recorder
 from missionlog.scenario import Scenario
 from missionlog.search_pos import PosRecorder
+from missionlog.timeline import view_of_spec
 from planner import make_policy, make_updater
 from planner.config import PlannerSettings
 from planner.engine import (
@@ -197,7 +198,7 @@ def run_mission(
     sensor and more listeners (default: the simulated grid and sensor). Returns how the mission ended.
     """
     settings = spec.settings
-    rec = Recorder(writer, spec.scenario, record_timing=spec.record_timing)
+    rec = Recorder(writer, spec.scenario, record_timing=spec.record_timing, view=view_of_spec(spec))
     rec.start(mission_start_message(spec))
     target, drawn_from, target_seed = _target(spec)
     rec.truth(target, drawn_from, target_seed)

@@ -32,7 +32,15 @@ from missionlog.schemas import (
     UasObservation,
 )
 from missionlog.schemas.base import LogModel
-from missionlog.schemas.foxglove import geojson, grid_message, location_fix, waypoint_feature
+from missionlog.schemas.foxglove import (
+    FoxgloveTime,
+    FrameTransform,
+    Vector3,
+    geojson,
+    grid_message,
+    location_fix,
+    waypoint_feature,
+)
 from planner.model import ACTION_DELTAS
 
 FEATURES = ("structures", "roads", "trails", "tree_canopy", "water_bodies", "streams")
@@ -84,6 +92,8 @@ def one_of_each() -> list[tuple[str, LogModel]]:
                                                             dtype="float64"),
                                       look_rows=[1, 0, 1], look_cols=[2, 2, 1], look_pod=[1.0, 1.0, 1.0])),
         (topics.UAS_LOCATION, location_fix(log_time_ns=1_000_000_001, lat_deg=39.9, lon_deg=-105.3)),
+        (topics.UAS_TRANSFORM, FrameTransform(timestamp=FoxgloveTime.from_ns(1_000_000_001),
+                                              translation=Vector3(x=150.0, y=50.0, z=60.0))),
         (topics.TIMING, Timing(step=1, plan_ms=12.5, other_ms={"belief": 0.5})),
         (topics.MISSION_OUTCOME, MissionOutcome(found=True, steps=2, reason="found", discounted_reward=12.5,
                                                 undiscounted_reward=20.0, final_row=1, final_col=1, battery=994)),
