@@ -18,6 +18,7 @@ from missionlog.timeline import mission_clock
 from planner import POLICY_NAMES
 from planner.config import PlannerSettings, settings_overrides
 from planner.presets import settings_for
+from planner.search_theory import POA_PRIORS
 
 Mode = Literal["simulate", "live", "replan"]
 Features = Literal["all", "geographic"]
@@ -58,6 +59,7 @@ class MissionSpec:
     target_seed: int | None = None  # the seed a fixed target was once drawn with, when known
     source_recording_hash: str | None = None  # replan: sha256 of the source recording
     initial_inputs: tuple[dict[str, Any], ...] | None = None  # replan: the source's rescuer inputs
+    poa_prior: str = "map"  # the prior of /search/pos: "map" | "truth" | "uniform" (docs/search.md)
 
     @property
     def settings(self) -> PlannerSettings:
@@ -93,6 +95,11 @@ def make_spec(
     if rescuer is not None:
         scenario.rescuer_file(rescuer)  # InputError when absent
     resolve_settings(preset, overrides)  # validate now: unknown key or bad value -> exit 2
+    prior = kwargs.get("poa_prior", "map")
+    if prior not in POA_PRIORS:
+        raise InputError(f"--poa-prior: unknown prior {prior!r}; use one of {', '.join(POA_PRIORS)}")
+    if prior == "truth" and scenario.truth is None:
+        raise InputError(f"--poa-prior: truth needs a truth model; scenario {scenario.name!r} has none (use map or uniform)")
     kwargs.update(mission_clock(scenario, kwargs))
     return MissionSpec(
         scenario=scenario, planner=planner, start=cell, start_name=name, rescuer=rescuer, preset=preset,

@@ -55,6 +55,7 @@ def outcome_record(outcome: EpisodeOutcome, *, values: Mapping[str, Any], seed: 
         "mission_seed": mission_seed,
         "wall_s": outcome.wall_s,
         "set": dict(values),
+        "pos_curve": list(outcome.pos_curve),  # cumulative POS every planner.evaluate.POS_EVERY steps
     }
 
 
@@ -73,6 +74,7 @@ def outcome_of(rec: Mapping[str, Any]) -> EpisodeOutcome:
         baseline_score_per_step=float(rec["baseline_score_per_step"]),
         wall_s=float(rec["wall_s"]),
         end_reason=str(rec["outcome"]),
+        pos_curve=tuple(float(x) for x in rec.get("pos_curve", ())),
     )
 
 

@@ -19,6 +19,7 @@ from missionlog.schemas import (
     OperatorInputMsg,
     PlannerBelief,
     PlannerStep,
+    SearchPos,
     SimTruth,
     Timing,
     UasObservation,
@@ -34,6 +35,7 @@ UAS_OBSERVATION = "/uas/observation"
 PLANNER_BELIEF = "/planner/belief"
 SIM_TRUTH = "/sim/truth"
 MISSION_OUTCOME = "/mission/outcome"
+SEARCH_POS = "/search/pos"  # cumulative POS and per-cell POA (missionlog.search_pos)
 TIMING = "/timing"
 # a flown vehicle (live missions with --vehicle mavlink:URL); wall-clock times inside
 UAS_STATE = "/uas/state"
@@ -60,6 +62,7 @@ TOPIC_MODELS: dict[str, type[LogModel]] = {
     UAS_STATE: UasState,
     MAVLINK_IN: MavlinkFrame,
     MAVLINK_OUT: MavlinkFrame,
+    SEARCH_POS: SearchPos,
     UAS_LOCATION: LocationFix,
     OPERATOR_GEOJSON: GeoJSON,
     FUSION_REWARD_GRID: FoxgloveGrid,

@@ -23,10 +23,13 @@ from planner.errors import PlannerConfigError
 PRESETS: dict[str, PlannerSettings] = {
     # The paper's runs (section IV; the solver settings of the authors' HIPPO.jl, docs/reference.md):
     # 10000 queries or 0.2 s, c = 5, depth 20, random rollouts, 10000-particle bootstrap filter,
-    # |reward map|, uniform initial belief; POMCP alone, no wrappers.
+    # |reward map|, uniform initial belief; POMCP alone, no wrappers. Here the 10000-query budget
+    # stands in for the clock: on this machine 10000 queries take 10-14 ms (0.2 s would allow tens
+    # to hundreds of thousands), so the query cap always decided first and the clock never did;
+    # without it a recording replays step for step (docs/search.md, "The paper's POMCP").
     "paper": PlannerSettings(
         search=SearchConfig(abs_reward=True),
-        pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.2, c=5.0, max_depth=20, rollout="random"),
+        pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.0, c=5.0, max_depth=20, rollout="random"),
         belief=BeliefConfig(kind="particle", n_particles=10000),
     ),
     # Ours (docs/planner.md): exact Bayes posterior; operator reward credited when a cell is first

@@ -48,6 +48,7 @@ VERB_MODULES: tuple[str, ...] = (
     "recover",
     "export",
     "flightplan",
+    "poa",
     "evaluate",
     "batch",
     "bench",

@@ -19,6 +19,7 @@ from missionlog.terrain import DEFAULT_AGL_M, DEFAULT_GROUND_SPEED_M_S
 from missionlog.timeline import DEFAULT_START_TIME, parse_start_time
 from planner import planner_names
 from planner.presets import preset_names
+from planner.search_theory import POA_PRIORS
 
 
 def add_planner_args(p: argparse.ArgumentParser, *, required: bool = False) -> None:
@@ -78,6 +79,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--inputs-file", default=None, help="JSONL of timed operator inputs (each with at_step)")
     p.add_argument("--features", choices=("all", "geographic"), default="all",
                    help="fusion features: all (geographic + semantic) or geographic only")
+    p.add_argument("--poa-prior", choices=POA_PRIORS, default="map",
+                   help="prior of the per-step POA/POS log (/search/pos): map (the fused map, default), truth "
+                   "(the scenario's truth model) or uniform")
     p.add_argument("--record-timing", action="store_true",
                    help="also log wall-clock timings on /timing (the file is then not reproducible)")
     add_flight_args(p, start_time=True)
@@ -119,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         clock.update(start_ns=parse_start_time(args.start_time), clock="given")
     spec = make_spec(scenario, planner=args.planner or "pomcp", start=resolve_start(scenario, args.start),
                      rescuer=args.rescuer, preset=args.preset or "default", overrides=overrides, seed=args.seed,
-                     features=args.features, record_timing=args.record_timing, **clock)
+                     features=args.features, record_timing=args.record_timing, poa_prior=args.poa_prior, **clock)
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     timed = read_inputs_file(args.inputs_file) if args.inputs_file else []

@@ -22,7 +22,8 @@ SETTINGS = {"scenario": "walker-ranch", "seed": 0, "preset": "default", "overrid
 def _outcome(run: int = 0, reward: float = 1.5, planner: str = "pomcp") -> EpisodeOutcome:
     return EpisodeOutcome(rescuer=1, start="north", run=run, planner=planner, target=(3, 4), found=True,
                           steps=17, discounted_reward=reward, reward_per_step=reward / 17,
-                          baseline_score_per_step=0.25, wall_s=0.01, end_reason="found")
+                          baseline_score_per_step=0.25, wall_s=0.01, end_reason="found",
+                          pos_curve=(0.0, 0.125, 0.5, 1.0))
 
 
 @settings(max_examples=200, deadline=None)
