@@ -162,6 +162,12 @@ class RerunLive:
         self._series("p_found", ctx.belief_steps, ctx.searched_mass)
         self._series("cumulative_reward", ctx.obs_steps, ctx.reward_cum)
         self._series("found", ctx.obs_steps, ctx.found)
+        pos_steps, pos = getattr(ctx, "pos_steps", []), getattr(ctx, "pos", [])
+        if pos_steps and "pos" not in self._sent:  # /search/pos: the cumulative probability of success
+            self.rec.log(ctx.path(SERIES, "pos"), rr.SeriesLines(names=[f"cumulative POS ({ctx.pos_prior} prior)"],
+                                                               colors=[(160, 90, 255)]), static=True)
+        if pos_steps:
+            self._series("pos", pos_steps, pos)
         n, done = len(ctx.obs_steps), self._sent.get("uas", 0)
         if n == done:
             return

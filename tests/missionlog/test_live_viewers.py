@@ -173,7 +173,7 @@ def test_the_live_rerun_stream_has_the_entities_and_series_of_the_rrd_export(tmp
     live.close()
     exported, streamed = _rrd(tmp_path / "export.rrd"), _rrd(tmp_path / "live.rrd")
     assert set(exported) == set(streamed)
-    for series in ("battery", "cumulative_reward", "belief_entropy", "found"):
+    for series in ("battery", "cumulative_reward", "belief_entropy", "found", "pos"):
         def values(rows):
             return [r["Scalars:scalars"][0] for r in rows if r.get("Scalars:scalars")]
         assert values(streamed[f"/series/{series}"]) == values(exported[f"/series/{series}"]), series
