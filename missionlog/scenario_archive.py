@@ -148,17 +148,24 @@ def _scan_attachment(path: Path) -> bytes | None:
 
 
 def parse_attachment(body: bytes) -> tuple[str, bytes]:
-    """(name, data) of an Attachment record's body."""
+    """(name, data) of an Attachment record's body; McapFormatError when its lengths do not fit."""
     import struct
 
-    pos = 16
-    (n,) = struct.unpack_from("<I", body, pos)
-    name = body[pos + 4: pos + 4 + n].decode()
-    pos += 4 + n
-    (m,) = struct.unpack_from("<I", body, pos)
-    pos += 4 + m
-    (size,) = struct.unpack_from("<Q", body, pos)
-    pos += 8
+    from missionlog.log import _mcap
+
+    try:
+        pos = 16
+        (n,) = struct.unpack_from("<I", body, pos)
+        name = bytes(body[pos + 4: pos + 4 + n]).decode()
+        pos += 4 + n
+        (m,) = struct.unpack_from("<I", body, pos)
+        pos += 4 + m
+        (size,) = struct.unpack_from("<Q", body, pos)
+        pos += 8
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise _mcap.McapFormatError(f"attachment record: damaged ({exc})") from None
+    if pos + size > len(body):
+        raise _mcap.McapFormatError("attachment record: data length past the record's end")
     return name, bytes(body[pos: pos + size])
 
 

@@ -316,6 +316,8 @@ class _Scanner:
             body = bytes(buf[pos + 9:stop])
             if not _attachment_intact(body):
                 self.skip(pos, stop - pos, "attachment", "CRC mismatch")
+            elif not _attachment_parses(body):
+                self.skip(pos, stop - pos, "attachment", "lengths do not fit the record")
             elif self.writer is None:
                 self.attachments.append(body)
             else:
@@ -337,6 +339,22 @@ def _attachment_intact(body: bytes) -> bool:
         return False
     (crc,) = struct.unpack_from("<I", body, len(body) - 4)
     return crc == 0 or zlib.crc32(body[:-4]) == crc
+
+
+def _attachment_parses(body: bytes) -> bool:
+    """Whether an Attachment record's name, media type and data lengths fit inside it."""
+    import struct
+
+    from missionlog.scenario_archive import parse_attachment
+
+    try:
+        parse_attachment(body)
+        (n,) = struct.unpack_from("<I", body, 16)
+        (m,) = struct.unpack_from("<I", body, 20 + n)
+        body[24 + n: 24 + n + m].decode()
+    except (_mcap.McapFormatError, struct.error, UnicodeDecodeError):
+        return False
+    return True
 
 
 def _copy_attachment(writer: McapWriter, body: bytes) -> None:
