@@ -58,8 +58,9 @@ def test_a_tampered_action_fails_integrity_and_names_the_step(tmp_path, capsys):
     assert "integrity FAILS at step 5" in out
 
 
-def test_other_decisions_with_integrity_exit_0_unless_strict(tmp_path, capsys):
+def test_other_decisions_with_integrity_exit_0_unless_strict(tmp_path, capsys, monkeypatch):
     """Changed visit counts: the log still follows from itself, but this planner did not decide that."""
+    monkeypatch.setattr(replay_module, "__version__", "0.1.0")  # the fixture's version: comparable
     bad = rewrite(FIXTURES / "pomcp-inputs.mcap", tmp_path / "other.mcap",
                   _edit_step(3, action_visits=lambda m: [v + 1 for v in m.action_visits]))
     assert main(["replay", str(bad), "--json"]) == 0
