@@ -28,6 +28,7 @@ VERB_MODULES: tuple[str, ...] = (
     "recover",
     "export",
     "flightplan",
+    "console",
     "evaluate",
     "bench",
 )

@@ -1,0 +1,118 @@
+"""``missionlog console``: the operator's browser page to sketch, prioritise, watch a live mission and replay.
+
+``--live`` takes the rest of the command line as ``missionlog live``'s own flags (``missionlog
+console --port 8750 --live --rescuer 2 --step-seconds 1 -o live.mcap``): the console flies that
+mission, records it, and takes its inputs from the page.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import webbrowser
+from pathlib import Path
+
+from missionlog.cli._common import add_scenario_arg, parse_set_args
+from missionlog.errors import InputError
+
+# missionlog live's flags the console's live mission honours; any other one given is refused.
+LIVE_FLAGS = {"scenario", "rescuer", "start", "planner", "preset", "set_items", "seed", "step_seconds",
+              "features", "record_timing", "output", "json", "verb", "func"}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``console`` verb."""
+    p = sub.add_parser("console", help="serve the operator console (a local web page): sketch, watch live, replay")
+    add_scenario_arg(p)
+    p.add_argument("--rescuer", type=int, default=None, help="start from rescuer K's shipped inputs")
+    p.add_argument("--features", choices=("all", "geographic"), default="all", help="fusion features")
+    p.add_argument("--recording", action="append", default=[], metavar="FILE.mcap",
+                   help="a recording to replay (give it twice to compare two side by side)")
+    p.add_argument("--tiles", default=None, metavar="URL",
+                   help="basemap tile URL template, e.g. http://127.0.0.1:8080/{z}/{x}/{y}.png (default: none)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8750, help="port (default 8750; 0 picks a free one)")
+    p.add_argument("--allow-remote", action="store_true", help="allow a --host other than loopback (no login!)")
+    p.add_argument("--open", action="store_true", help="open the page in the default browser")
+    p.add_argument("--live", nargs=argparse.REMAINDER, default=None, metavar="LIVE-FLAGS",
+                   help="fly a live mission; the rest of the line are `missionlog live` flags (-o OUT.mcap required)")
+    p.set_defaults(func=run)
+
+
+def parse_live_flags(flags: list[str], console_args: argparse.Namespace) -> argparse.Namespace:
+    """``missionlog live``'s parser applied to ``flags``; the console's --scenario/--rescuer fill in what they leave out."""
+    from missionlog.cli import live as live_cli
+
+    parser = argparse.ArgumentParser(prog="missionlog console --live", add_help=False)
+    sub = parser.add_subparsers(dest="verb")
+    live_cli.register(sub)
+    live_parser = sub.choices["live"]
+    live_parser.prog = "missionlog console --live"
+    if any(f in ("-h", "--help") for f in flags):
+        live_parser.print_help()
+        raise SystemExit(0)
+    try:
+        args = live_parser.parse_args(flags)
+    except SystemExit as exc:
+        raise InputError("--live: bad `missionlog live` flags (see `missionlog live --help`)") from exc
+    defaults = vars(live_parser.parse_args(["-o", "x.mcap"]))
+    for dest, value in vars(args).items():
+        if dest not in LIVE_FLAGS and value != defaults.get(dest):
+            raise InputError(f"--live: --{dest.replace('_', '-')} is not supported by the console's live mission yet")
+    if args.scenario == defaults["scenario"]:
+        args.scenario = console_args.scenario
+    if args.rescuer is None:
+        args.rescuer = console_args.rescuer
+    return args
+
+
+def _live_spec(args: argparse.Namespace, scenario: object):
+    from missionlog.mission import make_spec
+
+    start = args.start if args.start is not None else next(iter(scenario.starts), None)  # type: ignore[attr-defined]
+    if start is None:
+        raise InputError("--start: the scenario has no named launch points")
+    if not args.step_seconds > 0:
+        raise InputError(f"--step-seconds: must be > 0, got {args.step_seconds}")
+    return make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,  # type: ignore[arg-type]
+                     preset=args.preset or "default", overrides=parse_set_args(args.set_items), seed=args.seed,
+                     features=args.features, mode="live", step_seconds=args.step_seconds,
+                     start_ns=time.time_ns(), record_timing=args.record_timing)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the flags, build the console, serve it until Ctrl-C."""
+    from missionlog.console.app import build_app
+    from missionlog.console.server import bind_socket, check_bind, make_server, url_of
+    from missionlog.console.session import Console, ConsoleConfig
+    from missionlog.scenario import load_scenario
+
+    warning = check_bind(args.host, args.port, allow_remote=args.allow_remote)
+    for rec in args.recording:
+        if not Path(rec).is_file():
+            raise InputError(f"--recording: {rec!r} does not exist")
+    if args.tiles is not None and not all(k in args.tiles for k in ("{z}", "{x}", "{y}")):
+        raise InputError(f"--tiles: {args.tiles!r} must hold {{z}}, {{x}} and {{y}}")
+    live = parse_live_flags(args.live, args) if args.live is not None else None
+    scenario = load_scenario(live.scenario if live is not None else args.scenario)
+    config = ConsoleConfig(scenario=scenario, rescuer=args.rescuer, features=args.features,
+                           recordings=[Path(r) for r in args.recording], tiles=args.tiles)
+    if live is not None:
+        config.live_spec = _live_spec(live, scenario)
+        config.live_output = Path(live.output)
+    console = Console(config)
+    sock = bind_socket(args.host, args.port)
+    app = build_app(console, allowed_hosts=None if warning is None else ["*"])
+    url = url_of(sock)
+    if warning is not None:
+        print(warning, file=sys.stderr, flush=True)
+    print(f"missionlog console: {url}/ ({console.view.mode}; Ctrl-C stops"
+          f"{' and finishes ' + str(config.live_output) if live is not None else ''})", flush=True)
+    if args.open:
+        webbrowser.open(f"{url}/")
+    make_server(app, sock).run(sockets=[sock])
+    if console.live is not None and console.live.result is not None:
+        res = console.live.result
+        print(f"missionlog console: mission {res.reason} after {res.steps} steps, recorded to {res.output}", flush=True)
+    return 0

@@ -1,0 +1,272 @@
+"""The console's web application (Starlette): the page, its static files, the HTTP API and ``/ws``.
+
+API (docs/console.md has the full contract):
+``GET /api/scenario``, ``GET /api/state``, ``POST /api/inputs`` (one input object, the inputs-file
+form without ``at_step``: 200 ``{"accepted": true, "revision": N}`` or 422 ``{"accepted": false,
+"error": "<field>: <problem>"}``; 400 for a body that is not JSON text, 413 past
+``MAX_BODY_BYTES``), ``POST /api/undo``, ``POST /api/detections/{step}`` (``{"verdict":
+"confirm"|"reject"}``), downloads under ``/api/export/``, recordings under ``/api/recordings/``,
+and the WebSocket ``/ws`` streaming every message the mission logs.
+
+Every response carries a Content-Security-Policy that lets the page load nothing from anywhere
+but the console itself (plus the ``--tiles`` host, when given), and requests from another
+origin (a web page in the same browser) are refused: only the console's own page may post inputs.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
+
+from starlette.applications import Starlette
+from starlette.middleware import Middleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, PlainTextResponse, Response
+from starlette.routing import Mount, Route, WebSocketRoute
+from starlette.staticfiles import StaticFiles
+from starlette.types import ASGIApp, Receive, Scope, Send
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from missionlog.console.planning import InputAnswer
+from missionlog.console.session import Console
+from missionlog.errors import BAD_INPUT_ERRORS, one_line
+from missionlog.export.flightplan import FORMATS
+from missionlog.inputs_file import MAX_LINE_CHARS
+
+STATIC_DIR = Path(__file__).with_name("static")
+MAX_BODY_BYTES = MAX_LINE_CHARS  # the longest inputs-file line, in bytes
+_FLIGHTPLAN_MEDIA = {"plan": "application/json", "kml": "application/vnd.google-earth.kml+xml",
+                     "gpx": "application/gpx+xml"}
+
+
+class BodyTooLarge(Exception):
+    """The request body is over MAX_BODY_BYTES."""
+
+
+async def read_body(request: Request, limit: int = MAX_BODY_BYTES) -> bytes:
+    """The request body, refusing (early, by its length header, or while streaming) past ``limit`` bytes."""
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > limit:
+        raise BodyTooLarge
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise BodyTooLarge
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def _too_large() -> JSONResponse:
+    return JSONResponse({"accepted": False, "error": f"body: larger than {MAX_BODY_BYTES} bytes"}, status_code=413)
+
+
+def _answer(answer: InputAnswer) -> JSONResponse:
+    return JSONResponse(answer.body(), status_code=200 if answer.accepted else 422)
+
+
+def _bad_request(error: str, status: int = 400) -> JSONResponse:
+    return JSONResponse({"accepted": False, "error": error}, status_code=status)
+
+
+def _decode_json_text(body: bytes) -> tuple[str | None, str | None]:
+    """(text, None) when ``body`` is UTF-8 JSON, else (None, "body: ..."); the input itself is checked later."""
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return None, f"body: not UTF-8 text (byte {exc.start})"
+    try:
+        json.loads(text)
+    except json.JSONDecodeError as exc:
+        return None, f"body: not valid JSON ({exc.msg} at column {exc.colno})"
+    except RecursionError:
+        return None, "body: JSON nested too deeply"
+    return text, None
+
+
+def build_app(console: Console, *, allowed_hosts: list[str] | None = None) -> Starlette:
+    """The ASGI app of ``console``."""
+
+    async def index(request: Request) -> Response:
+        return FileResponse(STATIC_DIR / "index.html", media_type="text/html")
+
+    async def api_scenario(request: Request) -> Response:
+        return JSONResponse(console.scenario_json())
+
+    async def api_state(request: Request) -> Response:
+        return JSONResponse(console.state())
+
+    async def api_inputs(request: Request) -> Response:
+        try:
+            body = await read_body(request)
+        except BodyTooLarge:
+            return _too_large()
+        text, error = _decode_json_text(body)
+        if error is not None or text is None:
+            return _bad_request(error or "body: empty")
+        return _answer(await console.submit(text))
+
+    async def api_undo(request: Request) -> Response:
+        return _answer(await console.undo())
+
+    async def api_detection(request: Request) -> Response:
+        try:
+            body = await read_body(request)
+        except BodyTooLarge:
+            return _too_large()
+        text, error = _decode_json_text(body)
+        if error is not None or text is None:
+            return _bad_request(error or "body: empty")
+        obj = json.loads(text)
+        if not isinstance(obj, dict) or obj.get("verdict") not in ("confirm", "reject"):
+            return _bad_request("verdict: must be 'confirm' or 'reject'", 422)
+        step_text = request.path_params["step"]
+        if not step_text.isdigit():
+            return _bad_request(f"step: {step_text!r} is not a step number", 422)
+        return _answer(await console.review(int(step_text), obj["verdict"]))
+
+    async def export_inputs(request: Request) -> Response:
+        return PlainTextResponse(console.inputs_file(), media_type="application/x-ndjson",
+                                 headers={"Content-Disposition": 'attachment; filename="inputs.jsonl"'})
+
+    async def export_flightplan(request: Request) -> Response:
+        fmt = request.path_params["fmt"]
+        if fmt not in FORMATS:
+            return _bad_request(f"format: {fmt!r} is not one of {', '.join(FORMATS)}", 404)
+        rec = request.query_params.get("recording")
+        if rec is not None and not rec.isdigit():
+            return _bad_request(f"recording: {rec!r} is not a number", 422)
+        try:
+            text = console.flightplan(fmt, int(rec) if rec is not None else None)
+        except BAD_INPUT_ERRORS as exc:
+            return _bad_request(one_line(exc), 409)
+        return Response(text, media_type=_FLIGHTPLAN_MEDIA[fmt],
+                        headers={"Content-Disposition": f'attachment; filename="flight.{fmt}"'})
+
+    async def export_map(request: Request) -> Response:
+        try:
+            doc = console.map_geojson()
+        except BAD_INPUT_ERRORS as exc:
+            return _bad_request(one_line(exc), 409)
+        return JSONResponse(doc, media_type="application/geo+json",
+                            headers={"Content-Disposition": 'attachment; filename="map.geojson"'})
+
+    async def recording_frames(request: Request) -> Response:
+        i, step = request.path_params["i"], request.query_params.get("step", "0")
+        if not step.isdigit():
+            return _bad_request(f"step: {step!r} is not a step number", 422)
+        if not (i.isdigit() and int(i) < len(console.recordings)):
+            return _bad_request(f"recording: no recording {i}", 404)
+        frames = console.replay_frames(int(i), int(step))
+        return Response("[" + ",".join(frames) + "]", media_type="application/json")
+
+    async def ws(websocket: WebSocket) -> None:
+        await websocket.accept()
+        queue, frames = console.bus.subscribe(console.snapshot)
+
+        async def watch_close() -> None:
+            # The page sends nothing; a receive returns only when the socket closes (either side).
+            try:
+                while (await websocket.receive())["type"] != "websocket.disconnect":
+                    pass
+            except (WebSocketDisconnect, RuntimeError):
+                pass
+            with contextlib.suppress(asyncio.QueueFull):
+                queue.put_nowait(None)
+
+        watcher = asyncio.create_task(watch_close())
+        try:
+            for text in frames:
+                await websocket.send_text(text)
+            while (text := await queue.get()) is not None:
+                await websocket.send_text(text)
+        except (WebSocketDisconnect, RuntimeError, OSError):
+            pass
+        finally:
+            console.bus.unsubscribe(queue)
+            watcher.cancel()
+        with contextlib.suppress(RuntimeError, OSError, WebSocketDisconnect):
+            await websocket.close()
+
+    routes = [
+        Route("/", index),
+        Route("/api/scenario", api_scenario),
+        Route("/api/state", api_state),
+        Route("/api/inputs", api_inputs, methods=["POST"]),
+        Route("/api/undo", api_undo, methods=["POST"]),
+        Route("/api/detections/{step}", api_detection, methods=["POST"]),
+        Route("/api/export/inputs.jsonl", export_inputs),
+        Route("/api/export/flightplan.{fmt}", export_flightplan),
+        Route("/api/export/map.geojson", export_map),
+        Route("/api/recordings/{i}/frames", recording_frames),
+        WebSocketRoute("/ws", ws),
+        Mount("/static", StaticFiles(directory=STATIC_DIR), name="static"),
+    ]
+    hosts = allowed_hosts or ["127.0.0.1", "localhost", "::1", "[::1]"]
+    middleware = [Middleware(TrustedHostMiddleware, allowed_hosts=hosts),
+                  Middleware(SameOriginMiddleware, tiles=console.config.tiles)]
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: Starlette) -> AsyncIterator[None]:
+        console.start()
+        try:
+            yield
+        finally:
+            await asyncio.to_thread(console.close)
+
+    app = Starlette(routes=routes, middleware=middleware, lifespan=lifespan)
+    app.state.console = console
+    return app
+
+
+def content_security_policy(tiles: str | None) -> str:
+    """Nothing but the console itself (and the basemap's host) may be loaded by the page."""
+    img = "'self' data:"
+    if tiles:
+        parts = urlsplit(tiles.replace("{s}", "a").replace("{z}", "0").replace("{x}", "0").replace("{y}", "0"))
+        if parts.scheme in ("http", "https") and parts.netloc:
+            img += f" {parts.scheme}://{parts.netloc.split('@')[-1]}"
+    return (f"default-src 'self'; img-src {img}; style-src 'self' 'unsafe-inline'; script-src 'self'; "
+            "connect-src 'self'; font-src 'self'; object-src 'none'; base-uri 'none'; frame-ancestors 'none'")
+
+
+class SameOriginMiddleware:
+    """Adds the CSP; refuses state-changing requests and WebSockets whose Origin is another site."""
+
+    def __init__(self, app: ASGIApp, tiles: str | None = None) -> None:
+        self.app = app
+        self.csp = content_security_policy(tiles).encode()
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        headers = {k.decode().lower(): v.decode() for k, v in scope.get("headers", [])}
+        origin, host = headers.get("origin"), headers.get("host", "")
+        unsafe = scope["type"] == "websocket" or scope.get("method", "GET") not in ("GET", "HEAD")
+        if unsafe and origin is not None and _origin_host(origin) != host:
+            if scope["type"] == "websocket":
+                await send({"type": "websocket.close", "code": 1008})
+                return
+            resp = JSONResponse({"accepted": False, "error": f"origin: {origin} is not this console"}, status_code=403)
+            await resp(scope, receive, send)
+            return
+
+        async def send_with_csp(message: dict[str, Any]) -> None:
+            if message["type"] == "http.response.start":
+                message.setdefault("headers", [])
+                message["headers"] = list(message["headers"]) + [(b"content-security-policy", self.csp),
+                                                                  (b"x-content-type-options", b"nosniff")]
+            await send(message)
+
+        await self.app(scope, receive, send_with_csp)
+
+
+def _origin_host(origin: str) -> str:
+    return urlsplit(origin).netloc

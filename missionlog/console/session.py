@@ -1,0 +1,189 @@
+"""One console session: the scenario, what the page shows (planning, a live mission, recordings), and its inputs.
+
+Inputs go to the live mission when one flies (applied from the step after they arrive, as on
+``missionlog live``'s stdin), otherwise to the planning book (fused at once). A detection's
+review is an input like any other: confirming it asks the UAS to visit the cell the detection
+points at (a visit waypoint), rejecting it marks that cell to avoid (an avoid waypoint).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from fusion import load_rescuer_inputs
+from missionlog.console.bus import Bus, frame_text
+from missionlog.console.exports import flightplan_text, inputs_file_text, logged_operator_inputs, map_geojson
+from missionlog.console.live_mission import LiveMission
+from missionlog.console.planning import InputAnswer, PlanningBook
+from missionlog.console.replay_view import RecordingTimeline
+from missionlog.console.scenario_view import scenario_payload
+from missionlog.console.view import DETECTION_TOPIC, MissionView
+from missionlog.errors import InputError
+from missionlog.mission import Features, MissionSpec
+from missionlog.scenario import Scenario
+
+MAX_RECORDINGS = 2  # side by side
+Verdict = Literal["confirm", "reject"]
+
+
+@dataclass
+class ConsoleConfig:
+    """How the console was started."""
+
+    scenario: Scenario
+    rescuer: int | None = None
+    features: Features = "all"
+    recordings: list[Path] = field(default_factory=list)
+    live_spec: MissionSpec | None = None
+    live_output: Path | None = None
+    tiles: str | None = None  # basemap tile URL template ({z}/{x}/{y}), or None: no basemap
+
+
+class Console:
+    """The state behind the web app; thread-safe (the mission runs in its own thread)."""
+
+    def __init__(self, config: ConsoleConfig) -> None:
+        if len(config.recordings) > MAX_RECORDINGS:
+            raise InputError(f"--recording: at most {MAX_RECORDINGS} recordings (side by side), got {len(config.recordings)}")
+        self.config = config
+        self.scenario = config.scenario
+        self.bus = Bus()
+        g = self.scenario.grid
+        self.view = MissionView(rows=g.rows, cols=g.cols)
+        self.recordings = [RecordingTimeline.load(p) for p in config.recordings]
+        for tl in self.recordings:
+            if tl.start["grid"]["rows"] != g.rows or tl.start["grid"]["cols"] != g.cols:
+                raise InputError(f"--recording: {tl.path.name} is on a {tl.start['grid']['rows']} x "
+                                 f"{tl.start['grid']['cols']} grid, not the scenario's {g.rows} x {g.cols}")
+        self.live: LiveMission | None = None
+        self.planning: PlanningBook | None = None
+        self._scenario_json: dict[str, Any] | None = None
+        if config.live_spec is not None:
+            assert config.live_output is not None
+            self.view.mode = "live"
+            self.live = LiveMission(config.live_spec, config.live_output, self.view, self.bus)
+        else:
+            self.view.mode = "replay" if self.recordings and config.rescuer is None else "planning"
+            initial = []
+            if config.rescuer is not None:
+                for model in load_rescuer_inputs(self.scenario.load_rescuer(config.rescuer)):
+                    initial.append((model.model_dump(mode="json", exclude_none=True), model))
+            self.planning = PlanningBook(self.scenario, self.view, self.bus, features=config.features, initial=initial)
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the live mission, if any."""
+        if self.live is not None:
+            self.live.start()
+
+    def close(self) -> None:
+        """Stop the live mission (its recording is finished properly) and end every stream."""
+        if self.live is not None:
+            self.live.stop()
+        self.bus.close()
+
+    # --- reading -----------------------------------------------------------------------------
+    def scenario_json(self) -> dict[str, Any]:
+        """``GET /api/scenario`` (computed once)."""
+        if self._scenario_json is None:
+            payload = scenario_payload(self.scenario)
+            payload["mode"] = self.view.mode
+            payload["tiles"] = self.config.tiles
+            payload["recordings"] = [tl.summary() for tl in self.recordings]
+            if self.live is not None:
+                spec = self.live.spec
+                payload["live"] = {"planner": spec.planner, "start": spec.start_name, "seed": spec.seed,
+                                   "step_seconds": spec.step_seconds, "output": self.live.output.name}
+            self._scenario_json = payload
+        return self._scenario_json
+
+    def state(self) -> dict[str, Any]:
+        """``GET /api/state``."""
+        with self.bus.lock:
+            out = self.view.state()
+        if self.live is not None:
+            out["mission_running"] = not self.live.done.is_set()
+            out["mission_error"] = self.live.error
+        return out
+
+    def snapshot(self) -> list[str]:
+        """The frames a new WebSocket client starts from (called under the bus lock)."""
+        return self.view.snapshot()
+
+    # --- inputs ------------------------------------------------------------------------------
+    async def submit(self, text: str) -> InputAnswer:
+        """One input from the page or the API, validated like an inputs-file line; its answer."""
+        if self.live is not None:
+            fut = self.live.submit(text)
+            timeout = 10.0 + 3 * self.live.spec.step_seconds
+            try:
+                return await asyncio.wait_for(asyncio.wrap_future(fut), timeout)
+            except TimeoutError:
+                return InputAnswer(False, error=f"mission: no answer within {timeout:g} s (the input may still be applied)")
+        if self.planning is None:
+            return InputAnswer(False, error="inputs: a replay takes no inputs")
+        return await asyncio.to_thread(self.planning.submit, text)
+
+    async def undo(self) -> InputAnswer:
+        """Take the last console input back (planning only: a mission's log is never rewritten)."""
+        if self.planning is None:
+            why = ("a live mission's inputs are on its log; add an input that counters it instead"
+                   if self.live is not None else "a replay takes no inputs")
+            return InputAnswer(False, error=f"undo: {why}")
+        return await asyncio.to_thread(self.planning.undo)
+
+    async def review(self, step: int, verdict: Verdict) -> InputAnswer:
+        """Confirm or reject the detection of ``step``: a visit / avoid waypoint at the cell it points to."""
+        with self.bus.lock:
+            det = self.view.detections.get(step)
+        if det is None:
+            return InputAnswer(False, error=f"step: no detection at step {step}")
+        if verdict not in ("confirm", "reject"):
+            return InputAnswer(False, error=f"verdict: must be 'confirm' or 'reject', got {verdict!r}")
+        payload = {"kind": "waypoint", "row": det.cell[0], "col": det.cell[1], "visit": verdict == "confirm"}
+        answer = await self.submit(json.dumps(payload))
+        with self.bus.lock:
+            det.review = {"verdict": verdict, "input": payload, **answer.body()}
+            self.bus.publish_locked(frame_text(DETECTION_TOPIC, det.step, det.as_json()))
+        return answer
+
+    # --- downloads ---------------------------------------------------------------------------
+    def inputs_file(self) -> str:
+        """The operator's accepted inputs (this console's, or the recording's) as an inputs file."""
+        if self.planning is not None and self.live is None and self.view.mode == "planning":
+            return inputs_file_text((0, obj) for obj in self.planning.entries)
+        if self.live is not None:
+            with self.bus.lock:
+                return inputs_file_text(logged_operator_inputs(self.view))
+        tl = self._recording(0)
+        return inputs_file_text((at, dict(m["raw_input"])) for at, m in tl.inputs
+                                if m["accepted"] and m["source"] != "rescuer-file")
+
+    def flightplan(self, fmt: str, recording: int | None = None) -> str:
+        """The flown path as a flight plan (the live mission's, or a recording's)."""
+        if recording is not None or (self.live is None and self.recordings):
+            tl = self._recording(recording or 0)
+            return flightplan_text(self.scenario, tl.path_cells(tl.n_steps), fmt,
+                                   name=f"{tl.start['planner']} from {tl.start.get('start_name') or 'launch'} ({tl.path.name})")
+        with self.bus.lock:
+            cells = list(self.view.path)
+            planner = self.view.start["planner"] if self.view.start else "mission"
+        return flightplan_text(self.scenario, cells, fmt, name=f"{planner} (live, console)")
+
+    def map_geojson(self) -> dict[str, Any]:
+        """The current map as GeoJSON."""
+        with self.bus.lock:
+            return map_geojson(self.scenario, self.view)
+
+    def _recording(self, i: int) -> RecordingTimeline:
+        if not 0 <= i < len(self.recordings):
+            raise InputError(f"recording: no recording {i} (this console has {len(self.recordings)})")
+        return self.recordings[i]
+
+    def replay_frames(self, i: int, step: int) -> list[str]:
+        """The frames of recording ``i`` at ``step``."""
+        return self._recording(i).frames(step)

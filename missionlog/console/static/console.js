@@ -1,0 +1,578 @@
+// missionlog console: the page. Talks only to the console that served it (/api, /ws).
+// One MapPane draws one mission (scenario layers, reward and belief heat layers, operator
+// sketches and waypoints, the path and the UAS); frames from /ws (live, planning) or from
+// /api/recordings/{i}/frames (replay) are applied to it with the same code.
+"use strict";
+
+const VIRIDIS = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]];
+const INFERNO = [[40, 11, 84], [120, 28, 109], [190, 55, 82], [240, 112, 32], [252, 255, 164]];
+const LAYER_COLOURS = {
+  structures: "#6d4c41", roads: "#424242", trails: "#c0641a", tree_canopy: "#2e7d32",
+  water_bodies: "#1565c0", streams: "#29b6f6",
+};
+const SHOWN_LAYERS = new Set(["roads", "trails", "water_bodies", "streams", "structures"]);
+
+function colourAt(stops, t) {
+  const x = Math.min(Math.max(t, 0), 1) * (stops.length - 1);
+  const i = Math.min(Math.floor(x), stops.length - 2);
+  const f = x - i;
+  const a = stops[i], b = stops[i + 1];
+  return [0, 1, 2].map((k) => Math.round(a[k] + (b[k] - a[k]) * f));
+}
+
+function gradientCss(stops) {
+  return "linear-gradient(to right, " + stops.map((c) => `rgb(${c[0]},${c[1]},${c[2]})`).join(", ") + ")";
+}
+
+function decodeGrid(grid) {
+  // A logged Grid2D: {shape: [rows, cols], dtype: "float32"|"float64", data_b64}.
+  const bin = atob(grid.data_b64);
+  const bytes = new Uint8Array(bin.length);
+  for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+  return grid.dtype === "float64" ? new Float64Array(bytes.buffer) : new Float32Array(bytes.buffer);
+}
+
+function el(tag, attrs, text) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
+  if (text !== undefined) e.textContent = text;
+  return e;
+}
+
+// A grid of values drawn as one canvas of cell quads (exact for any projected CRS: the
+// corners come from the scenario's own grid, in lon/lat).
+const GridHeat = L.Layer.extend({
+  initialize(corners, rows, cols, options) {
+    L.setOptions(this, options);
+    this._corners = corners;
+    this._rows = rows;
+    this._cols = cols;
+    this._values = null;
+  },
+  onAdd(map) {
+    this._map = map;
+    this._canvas = L.DomUtil.create("canvas", "grid-heat leaflet-zoom-hide");
+    this._canvas.style.opacity = String(this.options.opacity);
+    this._canvas.style.pointerEvents = "none";
+    map.getPane(this.options.pane).appendChild(this._canvas);
+    map.on("moveend zoomend resize viewreset", this._reset, this);
+    this._reset();
+  },
+  onRemove(map) {
+    map.off("moveend zoomend resize viewreset", this._reset, this);
+    L.DomUtil.remove(this._canvas);
+    this._canvas = null;
+  },
+  setValues(values, vmin, vmax) {
+    this._values = values;
+    this._vmin = vmin;
+    this._vmax = vmax;
+    this._redraw();
+  },
+  _reset() {
+    if (!this._canvas) return;
+    const size = this._map.getSize();
+    L.DomUtil.setPosition(this._canvas, this._map.containerPointToLayerPoint([0, 0]));
+    this._canvas.width = size.x;
+    this._canvas.height = size.y;
+    this._redraw();
+  },
+  _redraw() {
+    if (!this._canvas) return;
+    const ctx = this._canvas.getContext("2d");
+    ctx.clearRect(0, 0, this._canvas.width, this._canvas.height);
+    if (!this._values) return;
+    const n = this._corners.lon.length;
+    const xs = new Float64Array(n), ys = new Float64Array(n);
+    for (let k = 0; k < n; k++) {
+      const p = this._map.latLngToContainerPoint([this._corners.lat[k], this._corners.lon[k]]);
+      xs[k] = p.x; ys[k] = p.y;
+    }
+    const span = this._vmax - this._vmin || 1;
+    const stride = this._cols + 1;
+    const floor = this.options.floor;
+    for (let r = 0; r < this._rows; r++) {
+      for (let c = 0; c < this._cols; c++) {
+        const v = this._values[r * this._cols + c];
+        const t = (v - this._vmin) / span;
+        if (floor !== undefined && t <= floor) continue;
+        const [R, G, B] = colourAt(this.options.stops, t);
+        const k = r * stride + c;
+        ctx.fillStyle = `rgb(${R},${G},${B})`;
+        ctx.beginPath();
+        ctx.moveTo(xs[k], ys[k]);
+        ctx.lineTo(xs[k + 1], ys[k + 1]);
+        ctx.lineTo(xs[k + stride + 1], ys[k + stride + 1]);
+        ctx.lineTo(xs[k + stride], ys[k + stride]);
+        ctx.closePath();
+        ctx.fill();
+      }
+    }
+  },
+});
+
+function legendControl(title, stops) {
+  const ctl = L.control({ position: "bottomright" });
+  ctl.onAdd = () => {
+    const div = L.DomUtil.create("div", "legend");
+    div.innerHTML = "";
+    div.appendChild(el("div", {}, title));
+    const bar = el("div", { class: "bar" });
+    bar.style.background = gradientCss(stops);
+    div.appendChild(bar);
+    const ends = el("div", { class: "ends" });
+    ctl.lo = el("span", {}, "-");
+    ctl.hi = el("span", {}, "-");
+    ends.appendChild(ctl.lo);
+    ends.appendChild(ctl.hi);
+    div.appendChild(ends);
+    return div;
+  };
+  ctl.setRange = (lo, hi) => {
+    if (ctl.lo) { ctl.lo.textContent = lo.toPrecision(3); ctl.hi.textContent = hi.toPrecision(3); }
+  };
+  return ctl;
+}
+
+class MapPane {
+  constructor(id, scenario, options) {
+    this.scenario = scenario;
+    this.id = id;
+    this.container = document.getElementById(id);
+    const map = L.map(id, { zoomAnimation: false, fadeAnimation: false, markerZoomAnimation: false,
+      zoomSnap: 0.25, preferCanvas: false, attributionControl: !!scenario.tiles });
+    this.map = map;
+    map.fitBounds(scenario.bounds, { padding: [8, 8] });
+    const overlays = {};
+    if (scenario.tiles) {
+      L.tileLayer(scenario.tiles, { maxZoom: 19, attribution: "basemap: --tiles" }).addTo(map);
+    }
+    map.createPane("heat").style.zIndex = 350;
+    map.createPane("belief").style.zIndex = 360;
+    const g = scenario.grid;
+    this.reward = new GridHeat(scenario.corners, g.rows, g.cols, { pane: "heat", opacity: 0.55, stops: VIRIDIS });
+    this.reward.addTo(map);
+    overlays["reward map (heat)"] = this.reward;
+    this.belief = new GridHeat(scenario.corners, g.rows, g.cols, { pane: "belief", opacity: 0.7, stops: INFERNO, floor: 0.002 });
+    this.belief.addTo(map);
+    overlays["belief over the target (heat)"] = this.belief;
+    for (const feat of scenario.layers.features) {
+      const name = feat.properties.name;
+      const colour = LAYER_COLOURS[name] || "#7b1fa2";
+      const layer = L.geoJSON(feat, { style: { color: colour, weight: 1, fillColor: colour, fillOpacity: 0.25 }, interactive: false });
+      if (SHOWN_LAYERS.has(name)) layer.addTo(map);
+      overlays[`layer: ${name}`] = layer;
+    }
+    this.grid = this._gridLines();
+    overlays["grid"] = this.grid;
+    L.polygon(scenario.outline.map((p) => [p[1], p[0]]), { color: "#1d2430", weight: 2, fill: false, interactive: false }).addTo(map);
+    const starts = L.layerGroup();
+    for (const s of scenario.starts) {
+      L.circleMarker([s.lat, s.lon], { radius: 6, color: "#fff", weight: 2, fillColor: "#6a1b9a", fillOpacity: 1 })
+        .bindTooltip(`launch: ${s.name}`, { permanent: true, direction: "right", className: "cell-label" }).addTo(starts);
+    }
+    starts.addTo(map);
+    overlays["launch points"] = starts;
+    this.operator = L.geoJSON(null, {
+      style: () => ({ color: "#ef6c00", weight: 2, fillOpacity: 0.12 }),
+      pointToLayer: (f, ll) => L.circleMarker(ll, { radius: 7, weight: 2, color: "#fff",
+        fillColor: f.properties.visit ? "#2e7d32" : "#c62828", fillOpacity: 1 }),
+      onEachFeature: (f, layer) => {
+        if (f.properties.kind === "sketch") layer.bindTooltip(f.properties.name, { permanent: true, className: "cell-label" });
+      },
+    }).addTo(map);
+    overlays["operator sketches and waypoints"] = this.operator;
+    this.pathLine = L.polyline([], { color: "#0d47a1", weight: 3, opacity: 0.9 }).addTo(map);
+    overlays["path"] = this.pathLine;
+    this.drone = L.circleMarker([0, 0], { radius: 8, color: "#fff", weight: 3, fillColor: "#0d47a1", fillOpacity: 1 });
+    L.control.layers(null, overlays, { collapsed: true }).addTo(map);
+    L.control.scale({ imperial: false }).addTo(map);
+    this.rewardLegend = legendControl("reward map (mean)", VIRIDIS);
+    this.rewardLegend.addTo(map);
+    this.beliefLegend = legendControl("belief P(target in cell)", INFERNO);
+    this.beliefLegend.addTo(map);
+    this.options = options || {};
+    this.reset();
+  }
+
+  _gridLines() {
+    const g = this.scenario.grid, c = this.scenario.corners, stride = g.cols + 1;
+    const lines = [];
+    for (let r = 0; r <= g.rows; r++) {
+      lines.push([...Array(stride).keys()].map((j) => [c.lat[r * stride + j], c.lon[r * stride + j]]));
+    }
+    for (let j = 0; j <= g.cols; j++) {
+      lines.push([...Array(g.rows + 1).keys()].map((r) => [c.lat[r * stride + j], c.lon[r * stride + j]]));
+    }
+    return L.polyline(lines, { color: "#55606e", weight: 0.4, opacity: 0.6, interactive: false });
+  }
+
+  cellCentre(r, c) {
+    const k = this.scenario.corners, stride = this.scenario.grid.cols + 1;
+    const idx = [r * stride + c, r * stride + c + 1, (r + 1) * stride + c, (r + 1) * stride + c + 1];
+    let lat = 0, lon = 0;
+    for (const i of idx) { lat += k.lat[i] / 4; lon += k.lon[i] / 4; }
+    return [lat, lon];
+  }
+
+  reset() {
+    this.path = [];
+    this.pathLine.setLatLngs([]);
+    this.belief.setValues(null, 0, 1);
+    this.drone.remove();
+    this.revision = null;
+    this.container.dataset.revision = "";
+    this.container.dataset.step = "";
+  }
+
+  setPath(cells) {
+    this.path = cells.map(([r, c]) => this.cellCentre(r, c));
+    this.pathLine.setLatLngs(this.path);
+    if (cells.length) this._moveDrone(cells[cells.length - 1]);
+  }
+
+  _moveDrone([r, c]) {
+    this.drone.setLatLng(this.cellCentre(r, c));
+    if (!this.map.hasLayer(this.drone)) this.drone.addTo(this.map);
+  }
+
+  apply(frame) {
+    const d = frame.data;
+    switch (frame.topic) {
+      case "/fusion/map": {
+        const v = decodeGrid(d.reward_mean);
+        let lo = Infinity, hi = -Infinity;
+        for (const x of v) { if (x < lo) lo = x; if (x > hi) hi = x; }
+        this.reward.setValues(v, lo, hi);
+        this.rewardLegend.setRange(lo, hi);
+        this.revision = d.revision;
+        this.container.dataset.revision = String(d.revision);
+        break;
+      }
+      case "/operator/geojson":
+        this.operator.clearLayers();
+        this.operator.addData(JSON.parse(d.geojson));
+        this.sketchNames = JSON.parse(d.geojson).features.filter((f) => f.properties.kind === "sketch").map((f) => f.properties.name);
+        break;
+      case "/console/path":
+        this.setPath(d.cells);
+        break;
+      case "/uas/observation": {
+        const cell = [d.robot_row, d.robot_col];
+        if (this.options.live) {
+          this.path.push(this.cellCentre(...cell));
+          this.pathLine.setLatLngs(this.path);
+        }
+        this._moveDrone(cell);
+        this.container.dataset.step = String(d.step);
+        break;
+      }
+      case "/planner/belief": {
+        const p = decodeGrid(d.probabilities);
+        let hi = 0;
+        for (const x of p) if (x > hi) hi = x;
+        this.belief.setValues(p, 0, hi || 1);
+        this.beliefLegend.setRange(0, hi);
+        this.beliefMax = hi;
+        break;
+      }
+      default:
+        break;
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// The page
+// ---------------------------------------------------------------------------------------
+const page = { scenario: null, panes: [], mode: "planning", pendingSketch: null, logItems: new Map(), replayStep: 0 };
+
+function setText(id, text) { document.getElementById(id).textContent = text; }
+
+function showError(id, text) {
+  const e = document.getElementById(id);
+  e.textContent = text || "";
+}
+
+async function postJson(url, obj) {
+  const resp = await fetch(url, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(obj) });
+  let body;
+  try { body = await resp.json(); } catch (err) { body = { accepted: false, error: `HTTP ${resp.status}` }; }
+  return body;
+}
+
+async function sendInput(obj, errorId) {
+  showError(errorId, "");
+  const ans = await postJson("/api/inputs", obj);
+  if (!ans.accepted) showError(errorId, ans.error);
+  return ans;
+}
+
+function describeInput(raw) {
+  if (raw.unparsed_line !== undefined) return `(not an input) ${String(raw.unparsed_line).slice(0, 60)}`;
+  switch (raw.kind) {
+    case "sketch": return `sketch "${raw.name}" (${(raw.vertices || []).length} vertices)`;
+    case "observation": return `observation: ${raw.label} of "${raw.sketch}"`;
+    case "priority": return `priority: ${raw.name}`;
+    case "waypoint": {
+      const where = raw.row !== undefined ? `cell (${raw.row}, ${raw.col})` : `${Number(raw.lat).toFixed(5)}, ${Number(raw.lon).toFixed(5)}`;
+      return `${raw.visit ? "visit" : "avoid"} waypoint at ${where}`;
+    }
+    default: return JSON.stringify(raw).slice(0, 80);
+  }
+}
+
+function logInput(msg) {
+  if (msg.source === "rescuer-file") return;  // the shipped inputs: counted, not listed one by one
+  const list = document.getElementById("input-log");
+  const li = el("li", { class: msg.accepted ? "accepted" : "rejected", "data-index": String(msg.input_index) });
+  li.appendChild(el("span", { class: "what" }, `#${msg.input_index} step ${msg.at_step}: ${describeInput(msg.raw_input)} `));
+  li.appendChild(el("span", { class: "verdict" }, msg.accepted ? "accepted" : `rejected: ${msg.rejection_reason}`));
+  list.insertBefore(li, list.firstChild);
+  page.logItems.set(msg.input_index, li);
+}
+
+function markRevision(fmap) {
+  if (!fmap.input_indices.length) return;
+  const li = page.logItems.get(Math.max(...fmap.input_indices));
+  if (li && !li.dataset.revision) {
+    li.dataset.revision = String(fmap.revision);
+    li.querySelector(".verdict").textContent = `accepted, revision ${fmap.revision}`;
+  }
+}
+
+function refreshSelects() {
+  const pane = page.panes[0];
+  const sketches = (pane && pane.sketchNames) || [];
+  const obs = document.getElementById("obs-sketch");
+  const keep = obs.value;
+  obs.innerHTML = "";
+  for (const s of sketches) obs.appendChild(el("option", { value: s }, s));
+  const want = obs.dataset.want;
+  if (want && sketches.includes(want)) obs.value = want;
+  else if (sketches.includes(keep)) obs.value = keep;
+  const pri = document.getElementById("priority-name");
+  const keepP = pri.value;
+  pri.innerHTML = "";
+  for (const n of page.scenario.layer_names) pri.appendChild(el("option", { value: n }, `layer: ${n}`));
+  for (const s of sketches) pri.appendChild(el("option", { value: s }, `sketch: ${s}`));
+  if (keepP) pri.value = keepP;
+}
+
+function showDetection(det) {
+  const list = document.getElementById("detections");
+  let li = list.querySelector(`li[data-step="${det.step}"]`);
+  if (!li) {
+    li = el("li", { "data-step": String(det.step) });
+    list.insertBefore(li, list.firstChild);
+  }
+  li.innerHTML = "";
+  li.appendChild(el("span", {}, `step ${det.step}: "${det.observation_name}" at (${det.robot.join(", ")}) -> cell (${det.cell.join(", ")}) `));
+  if (det.review) {
+    const r = det.review;
+    li.appendChild(el("span", { class: "review" }, `${r.verdict}ed: ${r.accepted ? "revision " + r.revision : "rejected: " + r.error}`));
+  } else if (page.mode === "live") {
+    for (const verdict of ["confirm", "reject"]) {
+      const b = el("button", { type: "button", class: `review-${verdict}` }, verdict);
+      b.addEventListener("click", async () => {
+        b.disabled = true;
+        const ans = await postJson(`/api/detections/${det.step}`, { verdict });
+        if (!ans.accepted) li.appendChild(el("span", { class: "error" }, ` ${ans.error}`));
+      });
+      li.appendChild(b);
+    }
+  }
+}
+
+function applyStatus(frame) {
+  const d = frame.data;
+  switch (frame.topic) {
+    case "/console/mode": break;
+    case "/fusion/map": setText("revision", String(d.revision)); markRevision(d); break;
+    case "/operator/geojson": refreshSelects(); break;
+    case "/operator/input": logInput(d); break;
+    case "/console/undo": {
+      const li = page.logItems.get(d.input_index);
+      if (li) { li.classList.add("undone"); li.querySelector(".verdict").textContent = `undone (revision ${d.revision})`; }
+      break;
+    }
+    case "/planner/step": break;
+    case "/uas/observation":
+      setText("step", String(d.step));
+      if (d.battery !== null && d.battery !== undefined) setText("battery", String(d.battery));
+      break;
+    case "/planner/belief":
+      setText("belief-max", (page.panes[0].beliefMax || 0).toFixed(4));
+      break;
+    case "/console/detection": showDetection(d); break;
+    case "/mission/outcome":
+      setText("outcome", `${d.found ? "found" : d.reason} after ${d.steps} steps`);
+      break;
+    case "/console/error": setText("outcome", d.error); break;
+    default: break;
+  }
+}
+
+function connectWs() {
+  const ws = new WebSocket(`ws://${location.host}/ws`);
+  const conn = document.getElementById("conn");
+  ws.onopen = () => { conn.textContent = "connected"; conn.className = "badge ok"; };
+  ws.onclose = () => {
+    conn.textContent = "disconnected"; conn.className = "badge down";
+    if (!page.closing) setTimeout(connectWs, 1500);
+  };
+  ws.onerror = () => {};
+  ws.onmessage = (ev) => {
+    const frame = JSON.parse(ev.data);
+    if (frame.topic === "/console/mode" && page.logItems.size) {  // a reconnect: start over from the snapshot
+      document.getElementById("input-log").innerHTML = "";
+      page.logItems.clear();
+    }
+    page.panes[0].apply(frame);
+    applyStatus(frame);
+    page.lastFrame = frame.topic;
+  };
+  page.ws = ws;
+}
+
+// --- inputs by hand -----------------------------------------------------------------------
+function wireInputs() {
+  const map = page.panes[0].map;
+  map.pm.setGlobalOptions({ snappable: false, continueDrawing: false });
+  document.getElementById("draw-sketch").addEventListener("click", () => {
+    if (page.pendingSketch) { page.pendingSketch.remove(); page.pendingSketch = null; }
+    map.pm.enableDraw("Polygon", { finishOn: null });
+    document.getElementById("draw-sketch").classList.add("armed");
+  });
+  map.on("pm:create", (e) => {
+    page.pendingSketch = e.layer;
+    document.getElementById("draw-sketch").classList.remove("armed");
+    document.getElementById("add-sketch").disabled = false;
+    document.getElementById("sketch-name").focus();
+  });
+  document.getElementById("add-sketch").addEventListener("click", async () => {
+    if (!page.pendingSketch) { showError("sketch-error", "vertices: draw the area on the map first"); return; }
+    const ring = page.pendingSketch.getLatLngs()[0];
+    const name = document.getElementById("sketch-name").value.trim();
+    document.getElementById("obs-sketch").dataset.want = name;
+    const ans = await sendInput({ kind: "sketch", name, vertices: ring.map((ll) => ({ lon: ll.lng, lat: ll.lat })) }, "sketch-error");
+    if (ans.accepted) {
+      page.pendingSketch.remove();
+      page.pendingSketch = null;
+      document.getElementById("add-sketch").disabled = true;
+      document.getElementById("sketch-name").value = "";
+    }
+  });
+  document.getElementById("add-obs").addEventListener("click", () => {
+    sendInput({ kind: "observation", sketch: document.getElementById("obs-sketch").value,
+      label: document.getElementById("obs-label").value }, "obs-error");
+  });
+  document.getElementById("add-priority").addEventListener("click", () => {
+    sendInput({ kind: "priority", name: document.getElementById("priority-name").value }, "priority-error");
+  });
+  const place = document.getElementById("place-waypoint");
+  place.addEventListener("click", () => {
+    place.classList.add("armed");
+    map.getContainer().style.cursor = "crosshair";
+    map.once("click", async (e) => {
+      place.classList.remove("armed");
+      map.getContainer().style.cursor = "";
+      const visit = document.querySelector("input[name=wp-kind]:checked").value === "visit";
+      await sendInput({ kind: "waypoint", lon: e.latlng.lng, lat: e.latlng.lat, visit }, "waypoint-error");
+    });
+  });
+  document.getElementById("undo").addEventListener("click", async () => {
+    showError("undo-error", "");
+    const ans = await postJson("/api/undo", {});
+    if (!ans.accepted) showError("undo-error", ans.error);
+  });
+  const labels = document.getElementById("obs-label");
+  for (const lab of page.scenario.labels) labels.appendChild(el("option", { value: lab }, lab));
+  refreshSelects();
+}
+
+// --- replay -------------------------------------------------------------------------------
+async function showReplayStep(step) {
+  page.replayStep = step;
+  setText("replay-step", `step ${step}`);
+  document.getElementById("slider").value = String(step);
+  const sets = await Promise.all(page.scenario.recordings.map((_, i) =>
+    fetch(`/api/recordings/${i}/frames?step=${step}`).then((r) => r.json())));
+  if (step !== page.replayStep) return;  // a newer request is on its way
+  sets.forEach((frames, i) => {
+    const pane = page.panes[i];
+    pane.reset();
+    if (i === 0) { document.getElementById("input-log").innerHTML = ""; page.logItems.clear(); setText("outcome", ""); }
+    for (const f of frames) {
+      pane.apply(f);
+      if (i === 0) applyStatus(f);
+    }
+    pane.container.dataset.replayStep = String(step);
+  });
+}
+
+function wireReplay() {
+  const recs = page.scenario.recordings;
+  document.getElementById("replay-panel").hidden = false;
+  const slider = document.getElementById("slider");
+  slider.max = String(Math.max(...recs.map((r) => r.steps)) - 1);
+  slider.addEventListener("input", () => showReplayStep(Number(slider.value)));
+  const play = document.getElementById("play");
+  play.addEventListener("click", () => {
+    if (page.timer) {
+      clearInterval(page.timer); page.timer = null; play.textContent = "Play";
+      return;
+    }
+    play.textContent = "Pause";
+    page.timer = setInterval(() => {
+      if (page.replayStep >= Number(slider.max)) { clearInterval(page.timer); page.timer = null; play.textContent = "Play"; return; }
+      showReplayStep(page.replayStep + 1);
+    }, 250);
+  });
+  document.getElementById("replay-info").textContent = recs.map((r, i) =>
+    `${i ? "right" : "left"}: ${r.file}, ${r.planner} (${r.preset}) from ${r.start_name || "launch"}, ${r.steps} steps` +
+    (r.outcome ? `, ${r.outcome.found ? "found" : r.outcome.reason}` : "")).join("; ");
+  recs.forEach((r, i) => setText(`title${i}`, `${r.planner}: ${r.file}`));
+  const plan = document.getElementById("export-plan");
+  if (recs.length) for (const id of ["export-plan", "export-kml", "export-gpx"]) {
+    const a = document.getElementById(id);
+    a.href = a.getAttribute("href") + "?recording=0";
+  }
+  plan.title = "flown path of the left recording";
+  return showReplayStep(0);
+}
+
+async function main() {
+  const scenario = await fetch("/api/scenario").then((r) => r.json());
+  page.scenario = scenario;
+  page.mode = scenario.mode;
+  setText("scenario-name", scenario.name);
+  setText("mode", scenario.mode);
+  const live = scenario.mode === "live";
+  page.panes.push(new MapPane("map0", scenario, { live }));
+  if (scenario.mode === "replay") {
+    document.getElementById("inputs-panel").hidden = true;
+    if (scenario.recordings.length > 1) {
+      document.getElementById("pane1").hidden = false;
+      page.panes.push(new MapPane("map1", scenario, { live: false }));
+      page.panes.forEach((p) => p.map.invalidateSize());
+      const [a, b] = page.panes.map((p) => p.map);
+      a.on("moveend", () => { if (!page.syncing) { page.syncing = true; b.setView(a.getCenter(), a.getZoom()); page.syncing = false; } });
+      b.on("moveend", () => { if (!page.syncing) { page.syncing = true; a.setView(b.getCenter(), b.getZoom()); page.syncing = false; } });
+    }
+    await wireReplay();
+  } else {
+    if (live) {
+      document.getElementById("live-panel").hidden = false;
+      setText("title0", `live: ${scenario.live.planner} from ${scenario.live.start || "launch"}, ${scenario.live.step_seconds} s a step, recording ${scenario.live.output}`);
+    } else {
+      setText("title0", "planning: inputs are fused at once");
+    }
+    wireInputs();
+    connectWs();
+  }
+  document.body.dataset.ready = "1";
+}
+
+window.addEventListener("beforeunload", () => { page.closing = true; });
+main().catch((err) => { setText("outcome", `console: ${err}`); throw err; });
