@@ -68,7 +68,10 @@ def _too_large() -> JSONResponse:
 
 
 def _answer(answer: InputAnswer) -> JSONResponse:
-    return JSONResponse(answer.body(), status_code=200 if answer.accepted else 422)
+    body = answer.body()
+    if not answer.accepted and str(body.get("error", "")).startswith("line: "):
+        body["error"] = "body: " + body["error"][len("line: "):]  # the parser names a line; here it is the body
+    return JSONResponse(body, status_code=200 if answer.accepted else 422)
 
 
 def _bad_request(error: str, status: int = 400) -> JSONResponse:

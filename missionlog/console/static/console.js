@@ -98,7 +98,8 @@ const GridHeat = L.Layer.extend({
         if (floor !== undefined && t <= floor) continue;
         const [R, G, B] = colourAt(this.options.stops, t);
         const k = r * stride + c;
-        ctx.fillStyle = `rgb(${R},${G},${B})`;
+        const alpha = this.options.alphaByValue ? Math.min(1, Math.max(0, t)) * 0.85 : 1;
+        ctx.fillStyle = `rgba(${R},${G},${B},${alpha})`;
         ctx.beginPath();
         ctx.moveTo(xs[k], ys[k]);
         ctx.lineTo(xs[k + 1], ys[k + 1]);
@@ -153,7 +154,7 @@ class MapPane {
     this.reward = new GridHeat(scenario.corners, g.rows, g.cols, { pane: "heat", opacity: 0.55, stops: VIRIDIS });
     this.reward.addTo(map);
     overlays["reward map (heat)"] = this.reward;
-    this.belief = new GridHeat(scenario.corners, g.rows, g.cols, { pane: "belief", opacity: 0.7, stops: INFERNO, floor: 0.002 });
+    this.belief = new GridHeat(scenario.corners, g.rows, g.cols, { pane: "belief", opacity: 1, stops: INFERNO, floor: 0.002, alphaByValue: true });
     this.belief.addTo(map);
     overlays["belief over the target (heat)"] = this.belief;
     for (const feat of scenario.layers.features) {
@@ -269,10 +270,13 @@ class MapPane {
       }
       case "/planner/belief": {
         const p = decodeGrid(d.probabilities);
+        // Colours saturate at 20 times the uniform probability (or at the maximum, when higher), so
+        // that an uninformed belief stays faint and a concentrated one stands out.
         let hi = 0;
         for (const x of p) if (x > hi) hi = x;
-        this.belief.setValues(p, 0, hi || 1);
-        this.beliefLegend.setRange(0, hi);
+        const top = Math.max(hi, 20 / p.length);
+        this.belief.setValues(p, 0, top);
+        this.beliefLegend.setRange(0, top);
         this.beliefMax = hi;
         break;
       }

@@ -1,0 +1,251 @@
+"""The console's HTTP API and WebSocket, in process (Starlette's TestClient): inputs, bad input, undo,
+exports read back by second readers, a live mission fed through the API, recordings as frames."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import gpxpy
+import numpy as np
+import pytest
+from starlette.testclient import TestClient
+
+from fusion import fuse, load_rescuer_inputs
+from fusion.inputs import parse_input
+from missionlog import topics
+from missionlog.cli import main
+from missionlog.console.app import MAX_BODY_BYTES, build_app
+from missionlog.console.scenario_view import layer_mask
+from missionlog.console.server import check_bind, is_loopback
+from missionlog.console.session import Console, ConsoleConfig
+from missionlog.console.view import grid_array
+from missionlog.inputs_file import read_inputs_file
+from missionlog.log import iter_mission
+from missionlog.mission import make_spec, record_mission
+from missionlog.replay import replay
+from missionlog.scenario import load_scenario
+
+BRIDGE = {"kind": "sketch", "name": "Bridge", "vertices": [
+    {"lon": -105.335, "lat": 39.944}, {"lon": -105.331, "lat": 39.944}, {"lon": -105.331, "lat": 39.941}]}
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("walker-ranch")
+
+
+def _client(console: Console) -> TestClient:
+    return TestClient(build_app(console), base_url="http://127.0.0.1")
+
+
+def _planning(scenario, rescuer=None) -> TestClient:
+    return _client(Console(ConsoleConfig(scenario=scenario, rescuer=rescuer)))
+
+
+def _reward(fmap: dict) -> np.ndarray:
+    return np.asarray(grid_array(fmap["reward_mean"]), dtype=np.float64)
+
+
+def test_scenario_payload_matches_the_scenario(scenario):
+    with _planning(scenario) as client:
+        s = client.get("/api/scenario").json()
+    g = scenario.grid
+    assert s["grid"]["rows"] == g.rows and s["grid"]["cols"] == g.cols
+    assert len(s["corners"]["lon"]) == (g.rows + 1) * (g.cols + 1)
+    # corner (0, 0) is half a cell north-west of cell (0, 0)'s centre, in the grid's own CRS
+    lon, lat = g.cell_to_lonlat(-0.5, -0.5)
+    assert s["corners"]["lon"][0] == pytest.approx(float(lon), abs=1e-6)
+    assert s["corners"]["lat"][0] == pytest.approx(float(lat), abs=1e-6)
+    assert {f["properties"]["name"]: f["properties"]["cells"] for f in s["layers"]["features"]} == {
+        name: int(((scenario.columns[f"{name}_count"] > 0) | (np.nan_to_num(scenario.columns.get(f"{name}_length_m", 0)) > 0)
+                   | (np.nan_to_num(scenario.columns.get(f"{name}_area_m2", 0)) > 0)).sum()) for name in scenario.layers}
+    assert [st["name"] for st in s["starts"]] == list(scenario.starts)
+    assert s["labels"][:2] == ["N", "NE"] and "outside" in s["labels"]
+    assert layer_mask(scenario, "trails").any()
+
+
+def test_an_input_gives_a_revision_on_the_websocket_equal_to_fusion(scenario):
+    with _planning(scenario) as client, client.websocket_connect("ws://127.0.0.1/ws") as ws:
+        first = [json.loads(ws.receive_text()) for _ in range(4)]
+        assert first[0]["topic"] == "/console/mode"
+        assert any(f["topic"] == topics.FUSION_MAP and f["data"]["revision"] == 0 for f in first)
+        resp = client.post("/api/inputs", json=BRIDGE)
+        assert resp.status_code == 200
+        assert resp.json() == {"accepted": True, "revision": 1, "input_index": 0}
+        frames = []
+        while not frames or frames[-1]["topic"] != topics.OPERATOR_GEOJSON:
+            frames.append(json.loads(ws.receive_text()))
+        topics_seen = [f["topic"] for f in frames]
+        assert topics_seen == [topics.OPERATOR_INPUT, topics.FUSION_MAP, topics.OPERATOR_GEOJSON]
+        assert frames[0]["data"]["accepted"] and frames[0]["data"]["raw_input"]["name"] == "Bridge"
+        expected = fuse([parse_input(BRIDGE)], scenario.grid, scenario.layer_distances_m).reward_mean
+        np.testing.assert_allclose(_reward(frames[1]["data"]), expected, rtol=1e-6, atol=1e-6)
+        assert json.loads(frames[2]["data"]["geojson"])["features"][0]["properties"]["name"] == "Bridge"
+        state = client.get("/api/state").json()
+        assert state["map_revision"] == 1 and state["inputs"] == 1 and state["mode"] == "planning"
+
+
+@pytest.mark.parametrize("body, status, error", [
+    (json.dumps({"kind": "sketch", "name": "Two", "vertices": [{"row": 1, "col": 1}, {"row": 2, "col": 2}]}), 422,
+     "input.vertices: fewer than 3 distinct points"),
+    (json.dumps({"kind": "observation", "sketch": "Bridge", "label": "upstream"}), 422, "input.label: 'upstream' is not one of"),
+    (json.dumps({"kind": "waypoint", "row": 44, "col": 3, "visit": True}), 422, "outside the 44 x 59 grid"),
+    (json.dumps({"kind": "waypoint", "lon": -100.0, "lat": 39.9, "visit": False}), 422, "outside the 44 x 59 grid"),
+    (json.dumps({"kind": "priority", "name": "rivers"}), 422, "rivers"),
+    (json.dumps({"at_step": 3, "kind": "priority", "name": "streams"}), 422, "at_step: not allowed"),
+    (json.dumps([BRIDGE]), 422, "must be a JSON object"),
+    ('{"kind": "priority", "name": "streams"', 400, "body: not valid JSON"),
+    (b"\xff\xfe{}", 400, "body: not UTF-8"),
+    (json.dumps({"kind": "waypoint", "row": 1, "col": 1, "visit": True, "pad": "x" * (10 * 1024 * 1024)}), 413,
+     f"body: larger than {MAX_BODY_BYTES} bytes"),
+])
+def test_bad_input_gets_a_clear_4xx_and_changes_nothing(scenario, body, status, error):
+    with _planning(scenario, rescuer=2) as client:
+        client.post("/api/inputs", json=BRIDGE)
+        before_state = client.get("/api/state").json()
+        before_map = client.get("/api/export/map.geojson").json()
+        before_inputs = client.get("/api/export/inputs.jsonl").text
+        resp = client.post("/api/inputs", content=body, headers={"content-type": "application/json"})
+        assert resp.status_code == status
+        answer = resp.json()
+        assert answer["accepted"] is False and error in answer["error"]
+        after_state = client.get("/api/state").json()
+        assert after_state["map_revision"] == before_state["map_revision"] == 1
+        assert after_state["inputs"] - after_state["inputs_rejected"] == before_state["inputs"] - before_state["inputs_rejected"]
+        assert client.get("/api/export/map.geojson").json() == before_map
+        assert client.get("/api/export/inputs.jsonl").text == before_inputs
+
+
+def test_a_request_from_another_site_is_refused(scenario):
+    with _planning(scenario) as client:
+        resp = client.post("/api/inputs", json=BRIDGE, headers={"origin": "http://evil.example"})
+        assert resp.status_code == 403
+        assert client.get("/api/state").json()["map_revision"] == 0
+        assert "default-src 'self'" in client.get("/").headers["content-security-policy"]
+
+
+def _comparable(doc: dict) -> list:
+    """A map export without the revision numbers the operator features carry."""
+    return [{**f, "properties": {k: v for k, v in f["properties"].items() if k != "revision"}} for f in doc["features"]]
+
+
+def test_undo_takes_the_last_input_back(scenario):
+    with _planning(scenario, rescuer=1) as client:
+        rev0 = client.get("/api/export/map.geojson").json()
+        assert client.post("/api/inputs", json=BRIDGE).json()["revision"] == 1
+        rev1 = client.get("/api/export/map.geojson").json()
+        obs = {"kind": "observation", "sketch": "Bridge", "label": "N"}
+        assert client.post("/api/inputs", json=obs).json()["revision"] == 2
+        undo = client.post("/api/undo")
+        assert undo.status_code == 200 and undo.json()["revision"] == 3
+        assert _comparable(client.get("/api/export/map.geojson").json()) == _comparable(rev1)
+        assert client.post("/api/undo").json()["revision"] == 4
+        assert _comparable(client.get("/api/export/map.geojson").json()) == _comparable(rev0)
+        nothing = client.post("/api/undo")
+        assert nothing.status_code == 422 and nothing.json()["error"].startswith("undo:")
+        assert client.get("/api/export/inputs.jsonl").text == ""
+
+
+def test_exports_read_back(scenario, tmp_path):
+    with _planning(scenario, rescuer=3) as client:
+        wp = {"kind": "waypoint", "row": 12, "col": 30, "visit": True}
+        for obj in (BRIDGE, {"kind": "observation", "sketch": "Bridge", "label": "near"}, wp):
+            assert client.post("/api/inputs", json=obj).status_code == 200
+        text = client.get("/api/export/inputs.jsonl").text
+        doc = client.get("/api/export/map.geojson").json()
+        plan = client.get("/api/export/flightplan.plan")
+    path = tmp_path / "inputs.jsonl"
+    path.write_text(text)
+    items = read_inputs_file(path)
+    assert [it.error for it in items] == [None, None, None]
+    assert [it.payload for it in items] == [BRIDGE, {"kind": "observation", "sketch": "Bridge", "label": "near"}, wp]
+    cells = [f for f in doc["features"] if f["properties"]["kind"] == "cell"]
+    assert len(cells) == scenario.grid.n_cells
+    shipped = load_rescuer_inputs(scenario.load_rescuer(3))
+    expected = fuse(shipped + [it.parsed for it in items], scenario.grid, scenario.layer_distances_m)
+    got = np.array([[0.0] * scenario.grid.cols for _ in range(scenario.grid.rows)])
+    for f in cells:
+        got[f["properties"]["row"], f["properties"]["col"]] = f["properties"]["reward_mean"]
+    np.testing.assert_allclose(got, expected.reward_mean, rtol=1e-6, atol=1e-5)
+    assert any(f["properties"].get("kind") == "waypoint" and f["properties"]["visit"] for f in doc["features"])
+    assert plan.status_code == 409 and "nothing flown yet" in plan.json()["error"]
+
+
+def _wait(pred, timeout_s=20.0):
+    deadline = time.monotonic() + timeout_s
+    while not pred():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.02)
+
+
+def test_a_live_mission_takes_inputs_through_the_api_and_replays(scenario, tmp_path):
+    out = tmp_path / "live.mcap"
+    spec = make_spec(scenario, planner="greedy", start="north", rescuer=1, seed=5, mode="live", step_seconds=0.1,
+                     overrides={"max_steps": 30})
+    console = Console(ConsoleConfig(scenario=scenario, live_spec=spec, live_output=out))
+    wp = {"kind": "waypoint", "row": 20, "col": 30, "visit": True}
+    with _client(console) as client:
+        _wait(lambda: (client.get("/api/state").json()["step"] or 0) >= 3)
+        resp = client.post("/api/inputs", json=wp)
+        assert resp.status_code == 200 and resp.json()["accepted"] and resp.json()["revision"] == 1
+        bad = client.post("/api/inputs", json={"kind": "waypoint", "row": 99, "col": 0, "visit": True})
+        assert bad.status_code == 422 and "outside" in bad.json()["error"]
+        assert client.post("/api/undo").status_code == 422
+        state = client.get("/api/state").json()
+        assert state["mode"] == "live" and state["map_revision"] == 1 and state["battery"] < 1000
+        assert len(state["robot_cell"]) == 2 and state["belief"]["entropy_nats"] > 0
+        _wait(lambda: not client.get("/api/state").json()["mission_running"])
+        gpx = client.get("/api/export/flightplan.gpx")
+        inputs_text = client.get("/api/export/inputs.jsonl").text
+    logged = [e.message for e in iter_mission(out, topics=[topics.OPERATOR_INPUT]) if e.message.source == "live"]
+    assert [(m.accepted, m.raw_input) for m in logged] == [(True, wp), (False, {"kind": "waypoint", "row": 99, "col": 0, "visit": True})]
+    maps = [e.message for e in iter_mission(out, topics=[topics.FUSION_MAP])]
+    assert [m.revision for m in maps] == [0, 1] and maps[1].applies_from_step == logged[0].at_step + 1
+    assert json.loads(inputs_text) == {"at_step": logged[0].at_step, **wp}
+    report = replay(out)
+    assert report.identical, report.divergences
+    track = gpxpy.parse(gpx.text)
+    flown = [(e.message.robot_row, e.message.robot_col) for e in iter_mission(out, topics=[topics.UAS_OBSERVATION])]
+    assert len(track.tracks[0].segments[0].points) == len(flown) + 1 - sum(a == b for a, b in zip(flown, flown[1:], strict=False))
+
+
+def test_recordings_give_frames_as_they_were(scenario, tmp_path):
+    paths = []
+    for planner in ("greedy", "lawnmower"):
+        spec = make_spec(scenario, planner=planner, start="south", rescuer=4, seed=1, overrides={"max_steps": 25})
+        paths.append(record_mission(spec, tmp_path / f"{planner}.mcap").output)
+    console = Console(ConsoleConfig(scenario=scenario, recordings=paths))
+    with _client(console) as client:
+        meta = client.get("/api/scenario").json()
+        assert meta["mode"] == "replay" and [r["planner"] for r in meta["recordings"]] == ["greedy", "lawnmower"]
+        frames = client.get("/api/recordings/1/frames?step=7").json()
+        assert client.get("/api/recordings/2/frames?step=1").status_code == 404
+        assert client.get("/api/recordings/0/frames?step=x").status_code == 422
+        gpx = client.get("/api/export/flightplan.gpx?recording=1")
+    by_topic = {f["topic"]: f["data"] for f in frames}
+    obs = [e.message for e in iter_mission(paths[1], topics=[topics.UAS_OBSERVATION])]
+    assert by_topic[topics.UAS_OBSERVATION]["step"] == 7
+    assert by_topic["/console/path"]["cells"][1:] == [[o.robot_row, o.robot_col] for o in obs[:8]]
+    belief = next(e.message for e in iter_mission(paths[1], topics=[topics.PLANNER_BELIEF]) if e.message.step == 7)
+    np.testing.assert_array_equal(grid_array(by_topic[topics.PLANNER_BELIEF]["probabilities"]), belief.probabilities.to_numpy())
+    assert gpx.status_code == 200 and len(gpxpy.parse(gpx.text).tracks[0].segments[0].points) >= 2
+
+
+def test_binding_is_loopback_unless_allowed(capsys, tmp_path):
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
+    assert check_bind("127.0.0.1", 8750, allow_remote=False) is None
+    assert "WARNING" in (check_bind("0.0.0.0", 8750, allow_remote=True) or "")
+    assert main(["console", "--host", "0.0.0.0", "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [err.strip()] and "--host: 0.0.0.0 is not a loopback address" in err
+    assert main(["console", "--port", "0", "--recording", str(tmp_path / "none.mcap")]) == 2
+    assert "--recording:" in capsys.readouterr().err
+    assert main(["console", "--port", "0", "--live", "--step-seconds", "1"]) == 2
+    assert "--live:" in capsys.readouterr().err
+    assert main(["console", "--port", "0", "--tiles", "http://127.0.0.1/tiles.png"]) == 2
+    assert "--tiles:" in capsys.readouterr().err
+    Path(tmp_path / "x.mcap").write_bytes(b"")
+    assert main(["console", "--port", "0", "--live", "-o", str(tmp_path / "x.mcap")]) == 2
+    assert "exists already" in capsys.readouterr().err
