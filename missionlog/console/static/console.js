@@ -10,7 +10,7 @@ const LAYER_COLOURS = {
   structures: "#6d4c41", roads: "#424242", trails: "#c0641a", tree_canopy: "#2e7d32",
   water_bodies: "#1565c0", streams: "#29b6f6",
 };
-const SHOWN_LAYERS = new Set(["roads", "trails", "water_bodies", "streams", "structures"]);
+const SHOWN_LAYERS = new Set(["roads", "trails", "water_bodies", "structures"]);
 
 function colourAt(stops, t) {
   const x = Math.min(Math.max(t, 0), 1) * (stops.length - 1);
@@ -160,7 +160,7 @@ class MapPane {
     for (const feat of scenario.layers.features) {
       const name = feat.properties.name;
       const colour = LAYER_COLOURS[name] || "#7b1fa2";
-      const layer = L.geoJSON(feat, { style: { color: colour, weight: 1, fillColor: colour, fillOpacity: 0.25 }, interactive: false });
+      const layer = L.geoJSON(feat, { style: { color: colour, weight: 0.8, opacity: 0.8, fillColor: colour, fillOpacity: 0.12 }, interactive: false });
       if (SHOWN_LAYERS.has(name)) layer.addTo(map);
       overlays[`layer: ${name}`] = layer;
     }
@@ -175,9 +175,10 @@ class MapPane {
     starts.addTo(map);
     overlays["launch points"] = starts;
     this.operator = L.geoJSON(null, {
-      style: () => ({ color: "#ef6c00", weight: 2, fillOpacity: 0.12 }),
-      pointToLayer: (f, ll) => L.circleMarker(ll, { radius: 7, weight: 2, color: "#fff",
-        fillColor: f.properties.visit ? "#2e7d32" : "#c62828", fillOpacity: 1 }),
+      style: (f) => (f.properties.kind === "waypoint"
+        ? { radius: 5, weight: 1.5, color: "#fff", fillColor: f.properties.visit ? "#2e7d32" : "#c62828", fillOpacity: 1 }
+        : { color: "#ef6c00", weight: 2, fillOpacity: 0.08 }),
+      pointToLayer: (f, ll) => L.circleMarker(ll, { radius: 5 }),
       onEachFeature: (f, layer) => {
         if (f.properties.kind === "sketch") layer.bindTooltip(f.properties.name, { permanent: true, className: "cell-label" });
       },
@@ -553,13 +554,12 @@ async function main() {
   setText("scenario-name", scenario.name);
   setText("mode", scenario.mode);
   const live = scenario.mode === "live";
+  if (scenario.mode === "replay" && scenario.recordings.length > 1) document.getElementById("pane1").hidden = false;
   page.panes.push(new MapPane("map0", scenario, { live }));
   if (scenario.mode === "replay") {
     document.getElementById("inputs-panel").hidden = true;
     if (scenario.recordings.length > 1) {
-      document.getElementById("pane1").hidden = false;
       page.panes.push(new MapPane("map1", scenario, { live: false }));
-      page.panes.forEach((p) => p.map.invalidateSize());
       const [a, b] = page.panes.map((p) => p.map);
       a.on("moveend", () => { if (!page.syncing) { page.syncing = true; b.setView(a.getCenter(), a.getZoom()); page.syncing = false; } });
       b.on("moveend", () => { if (!page.syncing) { page.syncing = true; a.setView(b.getCenter(), b.getZoom()); page.syncing = false; } });

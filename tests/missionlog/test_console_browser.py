@@ -1,0 +1,215 @@
+"""The console in a real headless Chromium (Playwright): sketch with the mouse, label, waypoint, undo;
+watch a live simulated mission and add an input during it; scrub and play two recordings side by side.
+
+Every test asserts that the page made no request anywhere but the console on 127.0.0.1 and
+logged no console error. The screenshots in docs/img are taken here, by the tests' own browser.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from missionlog import topics
+from missionlog.console.app import build_app
+from missionlog.console.server import ThreadedServer, serve_in_thread
+from missionlog.console.session import Console, ConsoleConfig
+from missionlog.log import iter_mission
+from missionlog.mission import make_spec, record_mission
+from missionlog.scenario import load_scenario
+
+playwright_api = pytest.importorskip("playwright.sync_api")
+expect = playwright_api.expect
+
+DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img"
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync", "--no-first-run"]
+UNSIGNED = re.compile(r"^\d+$")
+
+
+def chromium_path() -> str | None:
+    """Debian's chromium when installed; None lets Playwright use its own (`python -m playwright install chromium`)."""
+    for name in ("/usr/bin/chromium", "/usr/bin/chromium-browser"):
+        if Path(name).exists():
+            return name
+    return shutil.which("chromium")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as pw:
+        try:
+            b = pw.chromium.launch(executable_path=chromium_path(), args=CHROMIUM_FLAGS)
+        except playwright_api.Error as exc:
+            pytest.skip(f"no Chromium for Playwright: install Debian's chromium or run "
+                        f"`python -m playwright install chromium` ({str(exc).splitlines()[0]})")
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("walker-ranch")
+
+
+@dataclass
+class Watched:
+    """A page and everything it asked for or complained about."""
+
+    page: object
+    server: ThreadedServer
+    requests: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+
+    def assert_clean(self, rejected_posts: int = 0) -> None:
+        """Only the console was asked for anything; no console error but the HTTP status of the
+        rejections the test provoked on purpose (Chromium logs a 4xx answer to fetch as an error)."""
+        base = self.server.url.replace("http://", "")
+        outside = [u for u in self.requests if not (u.startswith(f"http://{base}/") or u.startswith(f"ws://{base}/"))]
+        assert outside == [], outside
+        assert all(u.startswith("http://127.0.0.1:") or u.startswith("ws://127.0.0.1:") for u in self.requests)
+        status = [e for e in self.errors if "the server responded with a status of 422" in e]
+        others = [e for e in self.errors if e not in status]
+        assert others == [], others
+        assert len(status) == rejected_posts, self.errors
+
+
+@pytest.fixture
+def open_console(browser) -> Iterator:
+    opened: list[tuple[Watched, object]] = []
+
+    def _open(console: Console) -> Watched:
+        server = serve_in_thread(build_app(console))
+        context = browser.new_context(viewport={"width": 1400, "height": 860})
+        page = context.new_page()
+        w = Watched(page=page, server=server)
+        page.on("request", lambda r: w.requests.append(r.url))
+        page.on("websocket", lambda ws: w.requests.append(ws.url))
+        page.on("console", lambda m: w.errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: w.errors.append(f"pageerror: {e}"))
+        page.goto(server.url + "/")
+        expect(page.locator("body")).to_have_attribute("data-ready", "1")
+        opened.append((w, context))
+        return w
+
+    yield _open
+    for w, context in opened:
+        context.close()
+        w.server.stop()
+
+
+def _map_point(page, fx: float, fy: float) -> tuple[float, float]:
+    box = page.locator("#map0").bounding_box()
+    return box["x"] + box["width"] * fx, box["y"] + box["height"] * fy
+
+
+def _draw_polygon(page, points: list[tuple[float, float]]) -> None:
+    page.click("#draw-sketch")
+    for fx, fy in points:
+        page.mouse.click(*_map_point(page, fx, fy))
+    page.mouse.click(*_map_point(page, *points[0]))  # back on the first vertex closes the ring
+
+
+def test_sketch_label_waypoint_and_undo_with_the_mouse(open_console, scenario):
+    console = Console(ConsoleConfig(scenario=scenario, rescuer=3))
+    w = open_console(console)
+    page, map0 = w.page, w.page.locator("#map0")
+    expect(map0).to_have_attribute("data-revision", "0")
+    _draw_polygon(page, [(0.42, 0.38), (0.55, 0.36), (0.57, 0.52), (0.44, 0.55)])
+    page.fill("#sketch-name", "Bridge")
+    page.click("#add-sketch")
+    expect(map0).to_have_attribute("data-revision", "1")
+    expect(page.locator("#revision")).to_have_text("1")
+    expect(page.locator("#input-log li").first).to_contain_text('sketch "Bridge" (4 vertices) accepted, revision 1')
+    page.select_option("#obs-sketch", "Bridge")
+    page.select_option("#obs-label", "N")
+    page.click("#add-obs")
+    expect(map0).to_have_attribute("data-revision", "2")
+    expect(page.locator("#input-log li").first).to_contain_text('observation: N of "Bridge" accepted, revision 2')
+    page.click("#place-waypoint")
+    page.mouse.click(*_map_point(page, 0.62, 0.45))
+    expect(map0).to_have_attribute("data-revision", "3")
+    expect(page.locator("#input-log li").first).to_contain_text("visit waypoint at")
+    # the same name again: fusion refuses it, the reason shows next to the control, nothing changes
+    _draw_polygon(page, [(0.30, 0.60), (0.36, 0.60), (0.33, 0.68)])
+    page.fill("#sketch-name", "Bridge")
+    page.click("#add-sketch")
+    expect(page.locator("#sketch-error")).to_contain_text("input.name: duplicate sketch name 'Bridge'")
+    expect(map0).to_have_attribute("data-revision", "3")
+    page.screenshot(path=str(DOCS_IMG / "console-sketch.png"))
+    page.click("#undo")
+    expect(map0).to_have_attribute("data-revision", "4")
+    expect(page.locator("#input-log li.undone")).to_contain_text("visit waypoint")
+    # what the page drew is what was logged: the console's /operator/input stream
+    state = console.state()
+    assert state["map_revision"] == 4
+    live = [m for m in console.view.inputs if m["source"] == "live"]
+    assert [(m["raw_input"]["kind"], m["accepted"]) for m in live] == [
+        ("sketch", True), ("observation", True), ("waypoint", True), ("sketch", False)]
+    assert len(live[0]["raw_input"]["vertices"]) == 4
+    row, col = scenario.grid.lonlat_to_cell(live[2]["raw_input"]["lon"], live[2]["raw_input"]["lat"])
+    assert 0 <= float(row) < scenario.grid.rows and 0 <= float(col) < scenario.grid.cols
+    w.assert_clean(rejected_posts=1)
+
+
+def test_watch_a_live_mission_and_add_a_waypoint(open_console, scenario, tmp_path):
+    out = tmp_path / "live.mcap"
+    spec = make_spec(scenario, planner="greedy", start="north", rescuer=1, seed=4, mode="live", step_seconds=0.25,
+                     overrides={"max_steps": 80})
+    console = Console(ConsoleConfig(scenario=scenario, live_spec=spec, live_output=out))
+    w = open_console(console)
+    page, map0 = w.page, w.page.locator("#map0")
+    expect(map0).to_have_attribute("data-step", re.compile(r"^([3-9]|\d\d+)$"), timeout=15000)
+    first = int(page.locator("#step").text_content())
+    page.click("#place-waypoint")
+    page.mouse.click(*_map_point(page, 0.60, 0.55))
+    expect(page.locator("#input-log li").first).to_contain_text("accepted, revision 1", timeout=5000)
+    expect(page.locator("#revision")).to_have_text("1")
+    expect(map0).to_have_attribute("data-step", re.compile(r"^\d+$"))
+    later = int(page.locator("#step").text_content())
+    assert later > first
+    battery = int(page.locator("#battery").text_content())
+    assert battery < 1000
+    assert page.locator("path.leaflet-interactive").count() > 0  # the flown path is drawn
+    page.screenshot(path=str(DOCS_IMG / "console-live.png"))
+    w.assert_clean()
+    w.server.stop()  # ends the mission after the step in flight and finishes the recording
+    logged = [e.message for e in iter_mission(out, topics=[topics.OPERATOR_INPUT]) if e.message.source == "live"]
+    assert len(logged) == 1 and logged[0].accepted and logged[0].raw_input["kind"] == "waypoint"
+    outcome = next(e.message for e in iter_mission(out, topics=[topics.MISSION_OUTCOME]))
+    assert outcome.steps >= later
+
+
+def test_scrub_and_play_two_recordings_side_by_side(open_console, scenario, tmp_path):
+    paths = []
+    for planner in ("greedy", "lawnmower"):
+        spec = make_spec(scenario, planner=planner, start="south", rescuer=2, seed=2, overrides={"max_steps": 40})
+        paths.append(record_mission(spec, tmp_path / f"{planner}.mcap").output)
+    console = Console(ConsoleConfig(scenario=scenario, recordings=paths))
+    w = open_console(console)
+    page, map0, map1 = w.page, w.page.locator("#map0"), w.page.locator("#map1")
+    expect(map1).to_be_visible()
+    expect(map0).to_have_attribute("data-replay-step", "0")
+    n0, n1 = (tl.n_steps for tl in console.recordings)
+    page.locator("#slider").focus()
+    page.keyboard.press("End")
+    expect(map0).to_have_attribute("data-replay-step", str(max(n0, n1) - 1))
+    expect(map0).to_have_attribute("data-step", str(min(n0, n1 + n0) - 1))
+    expect(map1).to_have_attribute("data-step", str(n1 - 1))
+    page.keyboard.press("Home")
+    expect(map1).to_have_attribute("data-replay-step", "0")
+    for _ in range(12):
+        page.keyboard.press("ArrowRight")
+    expect(map0).to_have_attribute("data-replay-step", "12")
+    expect(map1).to_have_attribute("data-step", "12")
+    expect(page.locator("#step")).to_have_text("12")
+    page.click("#play")
+    expect(map0).to_have_attribute("data-replay-step", re.compile(r"^(1[4-9]|[2-9]\d)$"), timeout=5000)
+    page.click("#play")
+    page.screenshot(path=str(DOCS_IMG / "console-replay.png"))
+    w.assert_clean()
