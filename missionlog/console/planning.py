@@ -22,7 +22,7 @@ from missionlog import topics
 from missionlog.console.bus import Bus, frame_from_json
 from missionlog.console.view import UNDO_TOPIC, MissionView, loads
 from missionlog.inputs_file import parse_line
-from missionlog.mission import MapBook, MapRevision, Features, fusion_map_message, geojson_message
+from missionlog.mission import Features, MapBook, MapRevision, fusion_map_message, geojson_message
 from missionlog.scenario import Scenario
 from missionlog.schemas import OperatorInputMsg
 

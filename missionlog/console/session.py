@@ -16,7 +16,12 @@ from typing import Any, Literal
 
 from fusion import load_rescuer_inputs
 from missionlog.console.bus import Bus, frame_text
-from missionlog.console.exports import flightplan_text, inputs_file_text, logged_operator_inputs, map_geojson
+from missionlog.console.exports import (
+    flightplan_text,
+    inputs_file_text,
+    logged_operator_inputs,
+    map_geojson,
+)
 from missionlog.console.live_mission import LiveMission
 from missionlog.console.planning import InputAnswer, PlanningBook
 from missionlog.console.replay_view import RecordingTimeline
