@@ -11,7 +11,7 @@ import statistics
 import time
 from collections.abc import Callable
 
-SUITES: tuple[str, ...] = ("fusion", "planner", "log", "mission", "export", "search")
+SUITES: tuple[str, ...] = ("fusion", "planner", "log", "mission", "export", "search", "console")
 
 
 def median_time_s(fn: Callable[[], object], *, repeats: int = 7, warmup: int = 1) -> float:

@@ -111,7 +111,10 @@ def run(args: argparse.Namespace) -> int:
           f"{' and finishes ' + str(config.live_output) if live is not None else ''})", flush=True)
     if args.open:
         webbrowser.open(f"{url}/")
-    make_server(app, sock).run(sockets=[sock])
+    try:
+        make_server(app, sock).run(sockets=[sock])
+    except KeyboardInterrupt:
+        pass  # uvicorn re-raises Ctrl-C once it has shut down cleanly (the mission's recording is finished)
     if console.live is not None and console.live.result is not None:
         res = console.live.result
         print(f"missionlog console: mission {res.reason} after {res.steps} steps, recorded to {res.output}", flush=True)
