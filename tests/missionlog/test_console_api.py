@@ -249,3 +249,26 @@ def test_binding_is_loopback_unless_allowed(capsys, tmp_path):
     Path(tmp_path / "x.mcap").write_bytes(b"")
     assert main(["console", "--port", "0", "--live", "-o", str(tmp_path / "x.mcap")]) == 2
     assert "exists already" in capsys.readouterr().err
+
+
+def test_detection_reviews_are_waypoint_inputs(scenario):
+    console = Console(ConsoleConfig(scenario=scenario))
+    base = {"robot_row": 10, "robot_col": 0, "lon_deg": -105.3, "lat_deg": 39.9, "battery": 990}
+    with _client(console) as client:
+        with console.bus.lock:  # two sensor reports as a mission logs them: "target west" at the grid's edge, "north"
+            console.view.ingest(topics.UAS_OBSERVATION, 4, {**base, "step": 4, "observation": 2, "observation_name": "west"})
+            console.view.ingest(topics.UAS_OBSERVATION, 5, {**base, "step": 5, "observation": 5, "observation_name": "north"})
+            console.view.ingest(topics.UAS_OBSERVATION, 6, {**base, "step": 6, "observation": 0, "observation_name": "none"})
+        dets = client.get("/api/state").json()["detections"]
+        assert [(d["step"], d["cell"]) for d in dets] == [(4, [10, 0]), (5, [9, 0])]  # west of col 0 is clamped
+        assert client.post("/api/detections/4", json={"verdict": "confirm"}).json()["revision"] == 1
+        assert client.post("/api/detections/5", json={"verdict": "reject"}).json()["revision"] == 2
+        assert client.post("/api/detections/6", json={"verdict": "confirm"}).status_code == 422  # "none" is no detection
+        assert client.post("/api/detections/5", json={"verdict": "maybe"}).status_code == 422
+        assert client.post("/api/detections/x", json={"verdict": "confirm"}).status_code == 422
+        reviews = [d["review"] for d in client.get("/api/state").json()["detections"]]
+        text = client.get("/api/export/inputs.jsonl").text
+    assert [(r["verdict"], r["accepted"], r["revision"]) for r in reviews] == [("confirm", True, 1), ("reject", True, 2)]
+    assert [json.loads(line) for line in text.splitlines()] == [
+        {"at_step": 0, "kind": "waypoint", "row": 10, "col": 0, "visit": True},
+        {"at_step": 0, "kind": "waypoint", "row": 9, "col": 0, "visit": False}]
