@@ -49,7 +49,7 @@ def input_to_revision(n: int) -> tuple[list[float], list[float]]:
     host, port = server.url.removeprefix("http://").rsplit(":", 1)
     times = []
     try:
-        with connect(f"ws://{host}:{port}/ws", max_size=None) as ws:
+        with connect(f"ws://{host}:{port}/ws", max_size=None, proxy=None) as ws:
             while json.loads(ws.recv())["topic"] != "/operator/geojson":
                 pass  # the snapshot
             conn = http.client.HTTPConnection(host, int(port), timeout=30)

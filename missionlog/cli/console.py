@@ -18,7 +18,7 @@ from missionlog.errors import InputError
 
 # missionlog live's flags the console's live mission honours; any other one given is refused.
 LIVE_FLAGS = {"scenario", "rescuer", "start", "planner", "preset", "set_items", "seed", "step_seconds",
-              "features", "record_timing", "output", "json", "verb", "func"}
+              "features", "record_timing", "output", "json", "verb", "func"}  # not "console": this is the console
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -26,6 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--features", choices=("all", "geographic"), default="all", help="fusion features")
     p.add_argument("--record-timing", action="store_true", help="also log wall-clock timings on /timing")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
+    p.add_argument("--console", default=None, metavar="URL",
+                   help="attach to a running `missionlog console` (e.g. http://127.0.0.1:8750): shown on its page, "
+                        "inputs from it instead of stdin")
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -55,7 +58,12 @@ def run(args: argparse.Namespace) -> int:
                      start_ns=time.time_ns(), record_timing=args.record_timing)
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
-    result = run_live(spec, args.output, on_input=_report)
+    if getattr(args, "console", None):
+        from missionlog.console.attach import run_attached
+
+        result = run_attached(spec, args.output, args.console)
+    else:
+        result = run_live(spec, args.output, on_input=_report)
     if args.json:
         print_json(result.summary())
     else:

@@ -33,6 +33,7 @@ from starlette.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Receive, Scope, Send
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from missionlog.console.attach import MISSION_PATH
 from missionlog.console.planning import InputAnswer
 from missionlog.console.session import Console
 from missionlog.errors import BAD_INPUT_ERRORS, one_line
@@ -197,6 +198,34 @@ def build_app(console: Console, *, allowed_hosts: list[str] | None = None) -> St
         with contextlib.suppress(RuntimeError, OSError, WebSocketDisconnect):
             await websocket.close()
 
+    async def ws_mission(websocket: WebSocket) -> None:
+        await websocket.accept()
+
+        async def send(text: str) -> None:
+            with contextlib.suppress(RuntimeError, OSError, WebSocketDisconnect):
+                await websocket.send_text(text)
+
+        attached = console.attach(asyncio.get_running_loop(), send)
+        if attached is None:
+            await websocket.close(code=1013, reason="a mission is flying here already (or this console replays)")
+            return
+        reason = None
+        try:
+            while True:
+                msg = await websocket.receive()
+                if msg["type"] == "websocket.disconnect":
+                    break
+                if msg.get("text") is None:
+                    continue
+                reason = attached.receive(msg["text"], console.scenario.content_hash)
+                if reason is not None:
+                    await websocket.close(code=1008, reason=reason[:120])
+                    break
+        except (WebSocketDisconnect, RuntimeError, OSError):
+            pass
+        finally:
+            attached.detach(reason)
+
     routes = [
         Route("/", index),
         Route("/api/scenario", api_scenario),
@@ -209,6 +238,7 @@ def build_app(console: Console, *, allowed_hosts: list[str] | None = None) -> St
         Route("/api/export/map.geojson", export_map),
         Route("/api/recordings/{i}/frames", recording_frames),
         WebSocketRoute("/ws", ws),
+        WebSocketRoute(MISSION_PATH, ws_mission),
         Mount("/static", StaticFiles(directory=STATIC_DIR), name="static"),
     ]
     hosts = allowed_hosts or ["127.0.0.1", "localhost", "::1", "[::1]"]

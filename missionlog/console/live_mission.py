@@ -12,10 +12,12 @@ The console is one more listener of the mission and one more source of its input
 
 from __future__ import annotations
 
+import contextlib
 import math
 import queue
 import threading
-from concurrent.futures import Future
+from collections.abc import Callable
+from concurrent.futures import Future, InvalidStateError
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +35,16 @@ from missionlog.schemas.base import LogModel
 ENDED_REASON = "mission: the live mission has ended; start a new one to add inputs"
 
 
+Answer = Callable[[InputAnswer], None]
+
+
 class ConsoleInputs:
-    """The mission's input source: inputs posted by the console, each applied from the step after it arrived."""
+    """The mission's input source: inputs posted by the console, each applied from the step after it arrived.
+
+    It also tells each poster what became of its input (``answer``), from what the mission logged:
+    :meth:`on_input` (the mission's input observer) for a rejection, :meth:`on_message` (a listener
+    of the logged messages) for the ``/fusion/map`` revision an accepted input made.
+    """
 
     source = "live"
 
@@ -43,16 +53,15 @@ class ConsoleInputs:
         self._queue: queue.SimpleQueue[tuple[int, str]] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._line = 0
-        self.futures: dict[int, Future[InputAnswer]] = {}
+        self._answers: dict[int, Answer] = {}  # line -> poster, until the mission logged the input
+        self._pending: dict[int, Answer] = {}  # input_index -> poster, until the revision is logged
 
-    def submit(self, text: str) -> Future[InputAnswer]:
-        """Queue one input (JSON text); the future resolves once the mission has logged (and fused) it."""
-        fut: Future[InputAnswer] = Future()
+    def submit(self, text: str, answer: Answer) -> None:
+        """Queue one input (JSON text); ``answer`` is called once the mission has logged (and fused) it."""
         with self._lock:
             self._line += 1
-            self.futures[self._line] = fut
+            self._answers[self._line] = answer
             self._queue.put((self._line, text))
-        return fut
 
     def _drain(self, step: int) -> list[TimedInput]:
         out = []
@@ -73,6 +82,44 @@ class ConsoleInputs:
     def leftovers(self, step: int) -> list[TimedInput]:
         """Inputs posted after the last step (the mission logs them as rejected: too late)."""
         return self._drain(step)
+
+    def on_input(self, *, index: int, item: TimedInput, accepted: bool, reason: str | None) -> None:
+        """The mission's input observer: a rejection is answered now, an acceptance with its revision."""
+        with self._lock:
+            answer = self._answers.pop(item.line, None)
+            if answer is not None and accepted:
+                self._pending[index] = answer
+        if answer is not None and not accepted:
+            answer(InputAnswer(False, error=reason, index=index))
+
+    def on_message(self, topic: str, obj: dict[str, Any]) -> None:
+        """A logged message: a ``/fusion/map`` answers the poster of the newest input it includes."""
+        if topic != topics.FUSION_MAP or not obj["input_indices"]:
+            return
+        index = max(obj["input_indices"])
+        with self._lock:
+            answer = self._pending.pop(index, None)
+        if answer is not None:
+            answer(InputAnswer(True, revision=int(obj["revision"]), index=index))
+
+    def fail_all(self, reason: str) -> None:
+        """Answer every input still waiting (the mission has ended)."""
+        with self._lock:
+            waiting = list(self._answers.values()) + list(self._pending.values())
+            self._answers.clear()
+            self._pending.clear()
+        for answer in waiting:
+            answer(InputAnswer(False, error=reason))
+
+
+def resolver(fut: Future[InputAnswer]) -> Answer:
+    """An answer callback that sets ``fut`` unless the poster gave up on it meanwhile."""
+
+    def answer(value: InputAnswer) -> None:
+        with contextlib.suppress(InvalidStateError):
+            fut.set_result(value)
+
+    return answer
 
 
 class TeeWriter(MissionWriter):
@@ -97,7 +144,7 @@ class TeeWriter(MissionWriter):
         self._listener(topic, step, data)
 
 
-_SHOWN_TOPICS = frozenset({topics.MISSION_START, topics.OPERATOR_INPUT, topics.FUSION_MAP, topics.OPERATOR_GEOJSON,
+SHOWN_TOPICS = frozenset({topics.MISSION_START, topics.OPERATOR_INPUT, topics.FUSION_MAP, topics.OPERATOR_GEOJSON,
                            topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.MISSION_OUTCOME})
 
 
@@ -117,7 +164,6 @@ class LiveMission:
         self.spec, self.output, self.view, self.bus = spec, out, view, bus
         self.stop_flag = StopFlag()
         self.inputs = ConsoleInputs(StepPacer(spec.step_seconds, self.stop_flag))
-        self._pending: dict[int, Future[InputAnswer]] = {}  # input_index -> poster's future, until fused
         self.result: MissionResult | None = None
         self.error: str | None = None
         self.done = threading.Event()
@@ -132,49 +178,31 @@ class LiveMission:
         try:
             with TeeWriter(self.output, self._on_message) as writer:
                 self.result = run_mission(self.spec, writer=writer, inputs=self.inputs, stop=self.stop_flag,
-                                          on_input=self._on_input)
+                                          on_input=self.inputs.on_input)
         except Exception as exc:  # the mission must not take the console down; the page is told why
             self.error = one_line(exc)
             self.bus.publish(frame_text("/console/error", None, {"error": f"mission: {self.error}"}))
         finally:
             self.done.set()
-            self._fail_pending(ENDED_REASON if self.error is None else f"mission: {self.error}")
+            self.inputs.fail_all(ENDED_REASON if self.error is None else f"mission: {self.error}")
 
     def _on_message(self, topic: str, step: int | None, data: bytes) -> None:
-        if topic not in _SHOWN_TOPICS:
+        if topic not in SHOWN_TOPICS:
             return
         obj = loads(data)
         with self.bus.lock:
             self.view.ingest(topic, step, obj)
             self.bus.publish_locked(frame_from_json(topic, step, data))
-        if topic == topics.FUSION_MAP and obj["input_indices"]:
-            fut = self._pending.pop(max(obj["input_indices"]), None)
-            if fut is not None:
-                fut.set_result(InputAnswer(True, revision=int(obj["revision"]), index=max(obj["input_indices"])))
-
-    def _on_input(self, *, index: int, item: TimedInput, accepted: bool, reason: str | None) -> None:
-        fut = self.inputs.futures.pop(item.line, None)
-        if fut is None:
-            return
-        if accepted:
-            self._pending[index] = fut
-        else:
-            fut.set_result(InputAnswer(False, error=reason, index=index))
-
-    def _fail_pending(self, reason: str) -> None:
-        for fut in list(self.inputs.futures.values()) + list(self._pending.values()):
-            if not fut.done():
-                fut.set_result(InputAnswer(False, error=reason))
-        self.inputs.futures.clear()
-        self._pending.clear()
+        self.inputs.on_message(topic, obj)
 
     def submit(self, text: str) -> Future[InputAnswer]:
         """Post one input to the mission (answered when the mission has logged it)."""
+        fut: Future[InputAnswer] = Future()
         if self.done.is_set():
-            fut: Future[InputAnswer] = Future()
             fut.set_result(InputAnswer(False, error=ENDED_REASON))
-            return fut
-        return self.inputs.submit(text)
+        else:
+            self.inputs.submit(text, resolver(fut))
+        return fut
 
     def stop(self, timeout_s: float = 30.0) -> None:
         """End the mission after the step in flight (outcome "interrupted") and wait for its recording."""

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from fusion import load_rescuer_inputs
+from missionlog.console.attach import AttachedMission
 from missionlog.console.bus import Bus, frame_text
 from missionlog.console.exports import (
     flightplan_text,
@@ -26,7 +27,7 @@ from missionlog.console.live_mission import LiveMission
 from missionlog.console.planning import InputAnswer, PlanningBook
 from missionlog.console.replay_view import RecordingTimeline
 from missionlog.console.scenario_view import scenario_payload
-from missionlog.console.view import DETECTION_TOPIC, MissionView
+from missionlog.console.view import DETECTION_TOPIC, MODE_TOPIC, MissionView
 from missionlog.errors import InputError
 from missionlog.mission import Features, MissionSpec
 from missionlog.scenario import Scenario
@@ -64,7 +65,7 @@ class Console:
             if tl.start["grid"]["rows"] != g.rows or tl.start["grid"]["cols"] != g.cols:
                 raise InputError(f"--recording: {tl.path.name} is on a {tl.start['grid']['rows']} x "
                                  f"{tl.start['grid']['cols']} grid, not the scenario's {g.rows} x {g.cols}")
-        self.live: LiveMission | None = None
+        self.live: LiveMission | AttachedMission | None = None
         self.planning: PlanningBook | None = None
         self._scenario_json: dict[str, Any] | None = None
         if config.live_spec is not None:
@@ -87,9 +88,23 @@ class Console:
 
     def close(self) -> None:
         """Stop the live mission (its recording is finished properly) and end every stream."""
-        if self.live is not None:
+        if isinstance(self.live, LiveMission):
             self.live.stop()
         self.bus.close()
+
+    def attach(self, loop: asyncio.AbstractEventLoop, send: Any) -> AttachedMission | None:
+        """A mission of another process attaches (``/ws/mission``); None when one flies already."""
+        if self.live is not None and not self.live.done.is_set():
+            return None
+        if self.recordings and self.view.mode == "replay":
+            return None
+        g = self.scenario.grid
+        self.view = MissionView(rows=g.rows, cols=g.cols, mode="live")
+        self.planning = None
+        self.live = AttachedMission(self.view, self.bus, loop, send)
+        self._scenario_json = None
+        self.bus.publish(frame_text(MODE_TOPIC, None, {"mode": "live"}))
+        return self.live
 
     # --- reading -----------------------------------------------------------------------------
     def scenario_json(self) -> dict[str, Any]:
@@ -99,10 +114,17 @@ class Console:
             payload["mode"] = self.view.mode
             payload["tiles"] = self.config.tiles
             payload["recordings"] = [tl.summary() for tl in self.recordings]
-            if self.live is not None:
+            if isinstance(self.live, LiveMission):
                 spec = self.live.spec
                 payload["live"] = {"planner": spec.planner, "start": spec.start_name, "seed": spec.seed,
                                    "step_seconds": spec.step_seconds, "output": self.live.output.name}
+            elif isinstance(self.live, AttachedMission):
+                start = self.live.start_msg or {}
+                payload["live"] = {"planner": start.get("planner"), "start": start.get("start_name"),
+                                   "seed": start.get("seed"), "step_seconds": start.get("step_seconds"),
+                                   "output": "(recorded by the attached mission)"}
+                if self.live.start_msg is None:
+                    return payload  # not cached: the mission's start is still on its way
             self._scenario_json = payload
         return self._scenario_json
 
@@ -124,7 +146,8 @@ class Console:
         """One input from the page or the API, validated like an inputs-file line; its answer."""
         if self.live is not None:
             fut = self.live.submit(text)
-            timeout = 10.0 + 3 * self.live.spec.step_seconds
+            step_s = self.view.start["step_seconds"] if self.view.start else 1.0
+            timeout = 10.0 + 3 * step_s
             try:
                 return await asyncio.wait_for(asyncio.wrap_future(fut), timeout)
             except TimeoutError:

@@ -11,6 +11,7 @@ import gpxpy
 import numpy as np
 import pytest
 from starlette.testclient import TestClient
+from websockets.exceptions import ConnectionClosed
 
 from fusion import fuse, load_rescuer_inputs
 from fusion.inputs import parse_input
@@ -173,6 +174,27 @@ def test_exports_read_back(scenario, tmp_path):
     assert plan.status_code == 409 and "nothing flown yet" in plan.json()["error"]
 
 
+class _Http:
+    """A plain HTTP client for a console served on a real port (status, JSON body)."""
+
+    def __init__(self, url: str) -> None:
+        import http.client
+
+        host, port = url.removeprefix("http://").rsplit(":", 1)
+        self._conn = http.client.HTTPConnection(host, int(port), timeout=30)
+
+    def _call(self, method: str, path: str, body: bytes | None = None) -> tuple[int, dict]:
+        self._conn.request(method, path, body=body, headers={"Content-Type": "application/json"})
+        resp = self._conn.getresponse()
+        return resp.status, json.loads(resp.read())
+
+    def get(self, path: str) -> tuple[int, dict]:
+        return self._call("GET", path)
+
+    def post(self, path: str, obj: object) -> tuple[int, dict]:
+        return self._call("POST", path, json.dumps(obj).encode())
+
+
 def _wait(pred, timeout_s=20.0):
     deadline = time.monotonic() + timeout_s
     while not pred():
@@ -272,3 +294,67 @@ def test_detection_reviews_are_waypoint_inputs(scenario):
     assert [json.loads(line) for line in text.splitlines()] == [
         {"at_step": 0, "kind": "waypoint", "row": 10, "col": 0, "visit": True},
         {"at_step": 0, "kind": "waypoint", "row": 9, "col": 0, "visit": False}]
+
+
+def test_a_mission_of_another_process_attaches_to_a_running_console(scenario, tmp_path):
+    """`missionlog live --console URL`: the mission is shown on the console and takes its inputs from it."""
+    import threading
+
+    import websockets.sync.client as wsc
+
+    from missionlog.console.attach import run_attached
+    from missionlog.console.server import serve_in_thread
+    from missionlog.live import StopFlag
+
+    console = Console(ConsoleConfig(scenario=scenario, rescuer=2))
+    server = serve_in_thread(build_app(console))
+    out = tmp_path / "attached.mcap"
+    spec = make_spec(scenario, planner="greedy", start="west", rescuer=1, seed=2, mode="live", step_seconds=0.1,
+                     overrides={"max_steps": 200})
+    stop = StopFlag()
+    result: dict = {}
+    flying = threading.Thread(target=lambda: result.update(r=run_attached(spec, out, server.url, stop=stop)))
+    flying.start()
+    try:
+        http = _Http(server.url)
+        _wait(lambda: (http.get("/api/state")[1]["step"] or 0) >= 2)
+        assert http.get("/api/state")[1]["mode"] == "live"
+        assert http.get("/api/scenario")[1]["live"]["planner"] == "greedy"
+        wp = {"kind": "waypoint", "row": 30, "col": 40, "visit": False}
+        status, answer = http.post("/api/inputs", wp)
+        assert status == 200 and answer["revision"] == 1
+        status, bad = http.post("/api/inputs", {"kind": "priority", "name": "rivers"})
+        assert status == 422 and "rivers" in bad["error"]
+        with wsc.connect(server.url.replace("http", "ws") + "/ws/mission", proxy=None) as second:
+            with pytest.raises(ConnectionClosed):  # a second mission is refused while one flies
+                second.recv(timeout=5)
+            assert second.close_code == 1013
+        stop.set("test")
+        flying.join(timeout=30)
+        state = http.get("/api/state")[1]
+        assert state["mission_running"] is False and state["map_revision"] == 1
+    finally:
+        stop.set("test")
+        flying.join(timeout=30)
+        server.stop()
+    assert result["r"].reason == "interrupted"
+    logged = [e.message for e in iter_mission(out, topics=[topics.OPERATOR_INPUT]) if e.message.source == "live"]
+    assert [(m.accepted, m.raw_input) for m in logged] == [(True, wp), (False, {"kind": "priority", "name": "rivers"})]
+    assert replay(out).identical
+
+
+def test_a_mission_on_another_scenario_is_refused(scenario, tmp_path):
+    import websockets.sync.client as wsc
+
+    from missionlog.console.server import serve_in_thread
+
+    console = Console(ConsoleConfig(scenario=scenario))
+    server = serve_in_thread(build_app(console))
+    try:
+        with wsc.connect(server.url.replace("http", "ws") + "/ws/mission", proxy=None) as ws:
+            ws.send(json.dumps({"topic": topics.MISSION_START, "step": 0, "data": {"scenario_hash": "0" * 64}}))
+            with pytest.raises(ConnectionClosed):
+                ws.recv(timeout=5)
+            assert ws.close_code == 1008 and "content hash differs" in ws.close_reason
+    finally:
+        server.stop()

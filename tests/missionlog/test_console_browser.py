@@ -237,3 +237,30 @@ def test_confirm_a_detection_during_a_live_mission(open_console, scenario, tmp_p
     assert [(m.accepted, m.raw_input) for m in logged] == [
         (True, {"kind": "waypoint", "row": det.cell[0], "col": det.cell[1], "visit": True})]
     assert abs(det.cell[0] - det.robot[0]) + abs(det.cell[1] - det.robot[1]) == 1
+
+
+def test_a_mission_attaches_to_the_open_page(open_console, scenario, tmp_path):
+    """`missionlog live --console URL` while the page is open: the page switches to the live mission."""
+    import threading
+
+    from missionlog.console.attach import run_attached
+    from missionlog.live import StopFlag
+
+    console = Console(ConsoleConfig(scenario=scenario))
+    w = open_console(console)
+    page = w.page
+    expect(page.locator("#mode")).to_have_text("planning")
+    spec = make_spec(scenario, planner="greedy", start="south", rescuer=5, seed=1, mode="live", step_seconds=0.2,
+                     overrides={"max_steps": 200})
+    stop = StopFlag()
+    flying = threading.Thread(target=run_attached, args=(spec, tmp_path / "a.mcap", w.server.url), kwargs={"stop": stop})
+    flying.start()
+    try:
+        expect(page.locator("#mode")).to_have_text("live", timeout=10000)
+        expect(page.locator("#map0")).to_have_attribute("data-step", re.compile(r"^([3-9]|\d\d+)$"), timeout=10000)
+        expect(page.locator("#title0")).to_contain_text("live: greedy from south")
+    finally:
+        stop.set("test")
+        flying.join(timeout=30)
+    expect(page.locator("#outcome")).to_contain_text("interrupted")
+    w.assert_clean()

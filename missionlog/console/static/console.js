@@ -429,6 +429,11 @@ function connectWs() {
   ws.onerror = () => {};
   ws.onmessage = (ev) => {
     const frame = JSON.parse(ev.data);
+    if (frame.topic === "/console/mode" && frame.data.mode !== page.mode) {  // a mission attached: draw it afresh
+      page.closing = true;
+      location.reload();
+      return;
+    }
     if (frame.topic === "/console/mode" && page.logItems.size) {  // a reconnect: start over from the snapshot
       document.getElementById("input-log").innerHTML = "";
       page.logItems.clear();
@@ -568,7 +573,8 @@ async function main() {
   } else {
     if (live) {
       document.getElementById("live-panel").hidden = false;
-      setText("title0", `live: ${scenario.live.planner} from ${scenario.live.start || "launch"}, ${scenario.live.step_seconds} s a step, recording ${scenario.live.output}`);
+      const lv = scenario.live || {};
+      setText("title0", `live: ${lv.planner} from ${lv.start || "launch"}, ${lv.step_seconds} s a step, recording ${lv.output}`);
     } else {
       setText("title0", "planning: inputs are fused at once");
     }

@@ -1,0 +1,174 @@
+"""Attaching a live mission to a running console, over the console's ``/ws/mission`` WebSocket.
+
+Two sides of one small protocol (JSON text frames):
+- the mission process (:class:`ConsoleLink`) sends every message it logs as a frame
+  ``{"topic", "step", "data"}`` (the recording's own JSON) and receives the inputs posted on the
+  console's page as ``{"type": "input", "id": n, "text": "<input JSON>"}``; it feeds them to its
+  mission like stdin lines and answers ``{"type": "answer", "id": n, "accepted": ..., "revision" |
+  "error": ...}`` once the mission has logged them;
+- the console (:class:`AttachedMission`) shows the frames on its page like those of its own live
+  mission, and turns ``POST /api/inputs`` into input frames and their answers into the HTTP answer.
+
+Only one mission is attached at a time; it must be on the console's scenario (same content hash).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import threading
+from concurrent.futures import Future
+from pathlib import Path
+from typing import Any
+
+from missionlog.console.bus import Bus, frame_from_json, frame_text
+from missionlog.console.live_mission import (
+    ENDED_REASON,
+    SHOWN_TOPICS,
+    ConsoleInputs,
+    TeeWriter,
+    resolver,
+)
+from missionlog.console.planning import InputAnswer
+from missionlog.console.view import MissionView, loads
+from missionlog.errors import InputError
+from missionlog.live import StepPacer, StopFlag, stop_on_signals
+from missionlog.mission import MissionResult, MissionSpec, run_mission
+
+MISSION_PATH = "/ws/mission"
+
+
+# --- the mission's side ----------------------------------------------------------------------
+class ConsoleLink:
+    """A mission process's link to a console: a listener of its log and the source of its inputs."""
+
+    def __init__(self, url: str, pacer: StepPacer, *, open_timeout_s: float = 10.0) -> None:
+        from websockets.exceptions import InvalidHandshake, InvalidURI
+        from websockets.sync.client import connect
+
+        ws_url = url.rstrip("/").replace("http://", "ws://", 1).replace("https://", "wss://", 1)
+        if not ws_url.endswith(MISSION_PATH):
+            ws_url += MISSION_PATH
+        try:
+            self._ws = connect(ws_url, open_timeout=open_timeout_s, max_size=1 << 20, proxy=None, legacy=True)
+        except (OSError, InvalidHandshake, InvalidURI, TimeoutError) as exc:
+            raise InputError(f"--console: cannot attach to {url} ({exc})") from None
+        self.inputs = ConsoleInputs(pacer)
+        self._send_lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read, name="missionlog-console-link", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            for text in self._ws:
+                obj = json.loads(text)
+                if isinstance(obj, dict) and obj.get("type") == "input" and isinstance(obj.get("text"), str):
+                    ident = obj.get("id")
+                    self.inputs.submit(obj["text"], lambda a, ident=ident: self._send({"type": "answer", "id": ident, **a.body()}))
+        except (ConnectionClosed, OSError, ValueError):
+            pass  # the console went away: the mission goes on, recorded, without it
+
+    def _send(self, obj: dict[str, Any]) -> None:
+        self._send_text(json.dumps(obj, allow_nan=False))
+
+    def _send_text(self, text: str) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        with self._send_lock, contextlib.suppress(ConnectionClosed, OSError):
+            self._ws.send(text)
+
+    def listener(self, topic: str, step: int | None, data: bytes) -> None:
+        """Forward one logged message (a TeeWriter listener)."""
+        if topic in SHOWN_TOPICS:
+            self.inputs.on_message(topic, loads(data))
+            self._send_text(frame_from_json(topic, step, data))
+
+    def close(self) -> None:
+        """Answer what is still waiting and close the link."""
+        self.inputs.fail_all(ENDED_REASON)
+        with contextlib.suppress(Exception):
+            self._ws.close()
+
+
+def run_attached(spec: MissionSpec, output: str | Path, console_url: str, *, stop: StopFlag | None = None) -> MissionResult:
+    """Fly ``spec`` in real time, recorded to ``output``, shown on and fed by the console at ``console_url``."""
+    out = Path(output)
+    if out.suffix != ".mcap":
+        raise InputError(f"-o: {str(out)!r} must end in .mcap")
+    if not out.parent.is_dir():
+        raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
+    flag = stop if stop is not None else StopFlag()
+    link = ConsoleLink(console_url, StepPacer(spec.step_seconds, flag))
+    try:
+        with stop_on_signals(flag), TeeWriter(out, link.listener) as writer:
+            return run_mission(spec, writer=writer, inputs=link.inputs, stop=flag, on_input=link.inputs.on_input)
+    finally:
+        link.close()
+
+
+# --- the console's side ----------------------------------------------------------------------
+class AttachedMission:
+    """A mission flown by another process, shown by this console and fed by its page."""
+
+    def __init__(self, view: MissionView, bus: Bus, loop: asyncio.AbstractEventLoop, send: Any) -> None:
+        self.view, self.bus, self._loop, self._send = view, bus, loop, send
+        self.done = threading.Event()
+        self.error: str | None = None
+        self.result = None
+        self.start_msg: dict[str, Any] | None = None
+        self._futures: dict[int, Future[InputAnswer]] = {}
+        self._next = 0
+
+    def submit(self, text: str) -> Future[InputAnswer]:
+        """Send one input to the mission; the future resolves with the mission's answer."""
+        fut: Future[InputAnswer] = Future()
+        if self.done.is_set():
+            fut.set_result(InputAnswer(False, error=ENDED_REASON))
+            return fut
+        self._next += 1
+        self._futures[self._next] = fut
+        frame = json.dumps({"type": "input", "id": self._next, "text": text})
+        asyncio.run_coroutine_threadsafe(self._send(frame), self._loop)
+        return fut
+
+    def receive(self, text: str, scenario_hash: str) -> str | None:
+        """Take one frame from the mission; the reason to detach it, if any."""
+        try:
+            obj = json.loads(text)
+        except ValueError:
+            return "frame: not JSON"
+        if not isinstance(obj, dict):
+            return "frame: not a JSON object"
+        if obj.get("type") == "answer":
+            fut = self._futures.pop(int(obj.get("id", -1)), None)
+            if fut is not None:
+                ok = bool(obj.get("accepted"))
+                resolver(fut)(InputAnswer(ok, revision=obj.get("revision"), error=obj.get("error"), index=obj.get("input_index")))
+            return None
+        topic, data = obj.get("topic"), obj.get("data")
+        if topic not in SHOWN_TOPICS or not isinstance(data, dict):
+            return None
+        if topic == "/mission/start":
+            if data.get("scenario_hash") != scenario_hash:
+                return "scenario: the mission flies another scenario than this console's (content hash differs)"
+            self.start_msg = data
+        elif self.start_msg is None:
+            return "frame: the first message must be /mission/start"
+        with self.bus.lock:
+            self.view.ingest(topic, obj.get("step"), data)
+            self.bus.publish_locked(text)
+        return None
+
+    def detach(self, reason: str | None = None) -> None:
+        """The mission's socket closed: answer what is waiting, tell the pages."""
+        self.error = reason
+        self.done.set()
+        for fut in self._futures.values():
+            resolver(fut)(InputAnswer(False, error=f"mission: {reason}" if reason else ENDED_REASON))
+        self._futures.clear()
+        if reason is not None or self.view.outcome is None:  # a mission that ended and closed its link is no error
+            why = reason or "its link closed before the mission's outcome"
+            self.bus.publish(frame_text("/console/error", None, {"error": f"mission detached: {why}"}))
