@@ -94,138 +94,154 @@ def _decode_json_text(body: bytes) -> tuple[str | None, str | None]:
     return text, None
 
 
+def _console_of(conn: Request | WebSocket) -> Console:
+    """The Console an app serves."""
+    return conn.app.state.console
+
+
+async def index(request: Request) -> Response:
+    return FileResponse(STATIC_DIR / "index.html", media_type="text/html")
+
+async def api_scenario(request: Request) -> Response:
+    console = _console_of(request)
+    return JSONResponse(console.scenario_json())
+
+async def api_state(request: Request) -> Response:
+    console = _console_of(request)
+    return JSONResponse(console.state())
+
+async def api_inputs(request: Request) -> Response:
+    console = _console_of(request)
+    try:
+        body = await read_body(request)
+    except BodyTooLarge:
+        return _too_large()
+    text, error = _decode_json_text(body)
+    if error is not None or text is None:
+        return _bad_request(error or "body: empty")
+    return _answer(await console.submit(text))
+
+async def api_undo(request: Request) -> Response:
+    console = _console_of(request)
+    return _answer(await console.undo())
+
+async def api_detection(request: Request) -> Response:
+    console = _console_of(request)
+    try:
+        body = await read_body(request)
+    except BodyTooLarge:
+        return _too_large()
+    text, error = _decode_json_text(body)
+    if error is not None or text is None:
+        return _bad_request(error or "body: empty")
+    obj = json.loads(text)
+    if not isinstance(obj, dict) or obj.get("verdict") not in ("confirm", "reject"):
+        return _bad_request("verdict: must be 'confirm' or 'reject'", 422)
+    step_text = request.path_params["step"]
+    if not step_text.isdigit():
+        return _bad_request(f"step: {step_text!r} is not a step number", 422)
+    return _answer(await console.review(int(step_text), obj["verdict"]))
+
+async def export_inputs(request: Request) -> Response:
+    console = _console_of(request)
+    return PlainTextResponse(console.inputs_file(), media_type="application/x-ndjson",
+                             headers={"Content-Disposition": 'attachment; filename="inputs.jsonl"'})
+
+async def export_flightplan(request: Request) -> Response:
+    console = _console_of(request)
+    fmt = request.path_params["fmt"]
+    if fmt not in FORMATS:
+        return _bad_request(f"format: {fmt!r} is not one of {', '.join(FORMATS)}", 404)
+    rec = request.query_params.get("recording")
+    if rec is not None and not rec.isdigit():
+        return _bad_request(f"recording: {rec!r} is not a number", 422)
+    try:
+        text = console.flightplan(fmt, int(rec) if rec is not None else None)
+    except BAD_INPUT_ERRORS as exc:
+        return _bad_request(one_line(exc), 409)
+    return Response(text, media_type=_FLIGHTPLAN_MEDIA[fmt],
+                    headers={"Content-Disposition": f'attachment; filename="flight.{fmt}"'})
+
+async def export_map(request: Request) -> Response:
+    console = _console_of(request)
+    try:
+        doc = console.map_geojson()
+    except BAD_INPUT_ERRORS as exc:
+        return _bad_request(one_line(exc), 409)
+    return JSONResponse(doc, media_type="application/geo+json",
+                        headers={"Content-Disposition": 'attachment; filename="map.geojson"'})
+
+async def recording_frames(request: Request) -> Response:
+    console = _console_of(request)
+    i, step = request.path_params["i"], request.query_params.get("step", "0")
+    if not step.isdigit():
+        return _bad_request(f"step: {step!r} is not a step number", 422)
+    if not (i.isdigit() and int(i) < len(console.recordings)):
+        return _bad_request(f"recording: no recording {i}", 404)
+    frames = console.replay_frames(int(i), int(step))
+    return Response("[" + ",".join(frames) + "]", media_type="application/json")
+
+async def ws(websocket: WebSocket) -> None:
+    console = _console_of(websocket)
+    await websocket.accept()
+    queue, frames = console.bus.subscribe(console.snapshot)
+
+    async def watch_close() -> None:
+        # The page sends nothing; a receive returns only when the socket closes (either side).
+        try:
+            while (await websocket.receive())["type"] != "websocket.disconnect":
+                pass
+        except (WebSocketDisconnect, RuntimeError):
+            pass
+        with contextlib.suppress(asyncio.QueueFull):
+            queue.put_nowait(None)
+
+    watcher = asyncio.create_task(watch_close())
+    try:
+        for text in frames:
+            await websocket.send_text(text)
+        while (text := await queue.get()) is not None:
+            await websocket.send_text(text)
+    except (WebSocketDisconnect, RuntimeError, OSError):
+        pass
+    finally:
+        console.bus.unsubscribe(queue)
+        watcher.cancel()
+    with contextlib.suppress(RuntimeError, OSError, WebSocketDisconnect):
+        await websocket.close()
+
+async def ws_mission(websocket: WebSocket) -> None:
+    console = _console_of(websocket)
+    await websocket.accept()
+
+    async def send(text: str) -> None:
+        with contextlib.suppress(RuntimeError, OSError, WebSocketDisconnect):
+            await websocket.send_text(text)
+
+    attached = console.attach(asyncio.get_running_loop(), send)
+    if attached is None:
+        await websocket.close(code=1013, reason="a mission is flying here already (or this console replays)")
+        return
+    reason = None
+    try:
+        while True:
+            msg = await websocket.receive()
+            if msg["type"] == "websocket.disconnect":
+                break
+            if msg.get("text") is None:
+                continue
+            reason = attached.receive(msg["text"], console.scenario.content_hash)
+            if reason is not None:
+                await websocket.close(code=1008, reason=reason[:120])
+                break
+    except (WebSocketDisconnect, RuntimeError, OSError):
+        pass
+    finally:
+        attached.detach(reason)
+
+
 def build_app(console: Console, *, allowed_hosts: list[str] | None = None) -> Starlette:
     """The ASGI app of ``console``."""
-
-    async def index(request: Request) -> Response:
-        return FileResponse(STATIC_DIR / "index.html", media_type="text/html")
-
-    async def api_scenario(request: Request) -> Response:
-        return JSONResponse(console.scenario_json())
-
-    async def api_state(request: Request) -> Response:
-        return JSONResponse(console.state())
-
-    async def api_inputs(request: Request) -> Response:
-        try:
-            body = await read_body(request)
-        except BodyTooLarge:
-            return _too_large()
-        text, error = _decode_json_text(body)
-        if error is not None or text is None:
-            return _bad_request(error or "body: empty")
-        return _answer(await console.submit(text))
-
-    async def api_undo(request: Request) -> Response:
-        return _answer(await console.undo())
-
-    async def api_detection(request: Request) -> Response:
-        try:
-            body = await read_body(request)
-        except BodyTooLarge:
-            return _too_large()
-        text, error = _decode_json_text(body)
-        if error is not None or text is None:
-            return _bad_request(error or "body: empty")
-        obj = json.loads(text)
-        if not isinstance(obj, dict) or obj.get("verdict") not in ("confirm", "reject"):
-            return _bad_request("verdict: must be 'confirm' or 'reject'", 422)
-        step_text = request.path_params["step"]
-        if not step_text.isdigit():
-            return _bad_request(f"step: {step_text!r} is not a step number", 422)
-        return _answer(await console.review(int(step_text), obj["verdict"]))
-
-    async def export_inputs(request: Request) -> Response:
-        return PlainTextResponse(console.inputs_file(), media_type="application/x-ndjson",
-                                 headers={"Content-Disposition": 'attachment; filename="inputs.jsonl"'})
-
-    async def export_flightplan(request: Request) -> Response:
-        fmt = request.path_params["fmt"]
-        if fmt not in FORMATS:
-            return _bad_request(f"format: {fmt!r} is not one of {', '.join(FORMATS)}", 404)
-        rec = request.query_params.get("recording")
-        if rec is not None and not rec.isdigit():
-            return _bad_request(f"recording: {rec!r} is not a number", 422)
-        try:
-            text = console.flightplan(fmt, int(rec) if rec is not None else None)
-        except BAD_INPUT_ERRORS as exc:
-            return _bad_request(one_line(exc), 409)
-        return Response(text, media_type=_FLIGHTPLAN_MEDIA[fmt],
-                        headers={"Content-Disposition": f'attachment; filename="flight.{fmt}"'})
-
-    async def export_map(request: Request) -> Response:
-        try:
-            doc = console.map_geojson()
-        except BAD_INPUT_ERRORS as exc:
-            return _bad_request(one_line(exc), 409)
-        return JSONResponse(doc, media_type="application/geo+json",
-                            headers={"Content-Disposition": 'attachment; filename="map.geojson"'})
-
-    async def recording_frames(request: Request) -> Response:
-        i, step = request.path_params["i"], request.query_params.get("step", "0")
-        if not step.isdigit():
-            return _bad_request(f"step: {step!r} is not a step number", 422)
-        if not (i.isdigit() and int(i) < len(console.recordings)):
-            return _bad_request(f"recording: no recording {i}", 404)
-        frames = console.replay_frames(int(i), int(step))
-        return Response("[" + ",".join(frames) + "]", media_type="application/json")
-
-    async def ws(websocket: WebSocket) -> None:
-        await websocket.accept()
-        queue, frames = console.bus.subscribe(console.snapshot)
-
-        async def watch_close() -> None:
-            # The page sends nothing; a receive returns only when the socket closes (either side).
-            try:
-                while (await websocket.receive())["type"] != "websocket.disconnect":
-                    pass
-            except (WebSocketDisconnect, RuntimeError):
-                pass
-            with contextlib.suppress(asyncio.QueueFull):
-                queue.put_nowait(None)
-
-        watcher = asyncio.create_task(watch_close())
-        try:
-            for text in frames:
-                await websocket.send_text(text)
-            while (text := await queue.get()) is not None:
-                await websocket.send_text(text)
-        except (WebSocketDisconnect, RuntimeError, OSError):
-            pass
-        finally:
-            console.bus.unsubscribe(queue)
-            watcher.cancel()
-        with contextlib.suppress(RuntimeError, OSError, WebSocketDisconnect):
-            await websocket.close()
-
-    async def ws_mission(websocket: WebSocket) -> None:
-        await websocket.accept()
-
-        async def send(text: str) -> None:
-            with contextlib.suppress(RuntimeError, OSError, WebSocketDisconnect):
-                await websocket.send_text(text)
-
-        attached = console.attach(asyncio.get_running_loop(), send)
-        if attached is None:
-            await websocket.close(code=1013, reason="a mission is flying here already (or this console replays)")
-            return
-        reason = None
-        try:
-            while True:
-                msg = await websocket.receive()
-                if msg["type"] == "websocket.disconnect":
-                    break
-                if msg.get("text") is None:
-                    continue
-                reason = attached.receive(msg["text"], console.scenario.content_hash)
-                if reason is not None:
-                    await websocket.close(code=1008, reason=reason[:120])
-                    break
-        except (WebSocketDisconnect, RuntimeError, OSError):
-            pass
-        finally:
-            attached.detach(reason)
-
     routes = [
         Route("/", index),
         Route("/api/scenario", api_scenario),
