@@ -66,11 +66,12 @@ class Watched:
     requests: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
 
-    def assert_clean(self, rejected_posts: int = 0) -> None:
-        """Only the console was asked for anything; no console error but the HTTP status of the
-        rejections the test provoked on purpose (Chromium logs a 4xx answer to fetch as an error)."""
+    def assert_clean(self, rejected_posts: int = 0, also: tuple[str, ...] = ()) -> None:
+        """Only the console (and ``also``) was asked for anything; no console error but the HTTP status
+        of the rejections the test provoked on purpose (Chromium logs a 4xx answer to fetch as an error)."""
         base = self.server.url.replace("http://", "")
-        outside = [u for u in self.requests if not (u.startswith(f"http://{base}/") or u.startswith(f"ws://{base}/"))]
+        allowed = (f"http://{base}/", f"ws://{base}/", *also)
+        outside = [u for u in self.requests if not u.startswith(allowed)]
         assert outside == [], outside
         assert all(u.startswith("http://127.0.0.1:") or u.startswith("ws://127.0.0.1:") for u in self.requests)
         status = [e for e in self.errors if "the server responded with a status of 422" in e]
@@ -264,3 +265,62 @@ def test_a_mission_attaches_to_the_open_page(open_console, scenario, tmp_path):
         flying.join(timeout=30)
     expect(page.locator("#outcome")).to_contain_text("interrupted")
     w.assert_clean()
+
+
+def _png_1x1() -> bytes:
+    """A valid 1 x 1 grey PNG (a tile the basemap stretches)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\x00\xc0")) + chunk(b"IEND", b"")
+
+
+def test_a_basemap_given_with_tiles_is_drawn(open_console, scenario):
+    """--tiles: the page asks the tile server (and only it, besides the console) for the area's tiles."""
+    import threading
+    from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+    asked: list[str] = []
+    png = _png_1x1()
+
+    class Tiles(BaseHTTPRequestHandler):
+        def do_GET(self) -> None:  # noqa: N802 - the http.server API
+            asked.append(self.path)
+            self.send_response(200)
+            self.send_header("Content-Type", "image/png")
+            self.send_header("Content-Length", str(len(png)))
+            self.end_headers()
+            self.wfile.write(png)
+
+        def log_message(self, *args: object) -> None:
+            pass
+
+    tiles = ThreadingHTTPServer(("127.0.0.1", 0), Tiles)
+    threading.Thread(target=tiles.serve_forever, daemon=True).start()
+    try:
+        origin = f"http://127.0.0.1:{tiles.server_address[1]}"
+        console = Console(ConsoleConfig(scenario=scenario, tiles=origin + "/{z}/{x}/{y}.png"))
+        w = open_console(console)
+        expect(w.page.locator("img.leaflet-tile-loaded").first).to_be_attached(timeout=10000)
+        zooms = {int(p.split("/")[1]) for p in asked}
+        assert len(zooms) == 1 and 12 <= zooms.pop() <= 16  # the area's own zoom, not the world
+        w.assert_clean(also=(origin + "/",))
+    finally:
+        tiles.shutdown()
+
+
+def test_bench_console_suite_prints_its_keys(browser):
+    """`missionlog bench --suites console`: the keys are a contract (no timing asserted)."""
+    import math
+
+    from missionlog.bench.console import run
+
+    figures = run(quick=True)
+    for key in ("console_input_to_revision_ms", "console_input_fusion_ms", "console_input_overhead_ratio",
+                "console_page_load_ms"):
+        assert isinstance(figures[key], float) and math.isfinite(figures[key]) and figures[key] > 0, key
+    assert figures["console_input_to_revision_ms"] >= figures["console_input_fusion_ms"] * 0.5
