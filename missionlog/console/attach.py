@@ -158,8 +158,10 @@ class AttachedMission:
         elif self.start_msg is None:
             return "frame: the first message must be /mission/start"
         with self.bus.lock:
-            self.view.ingest(topic, obj.get("step"), data)
+            extra = self.view.ingest(topic, obj.get("step"), data)
             self.bus.publish_locked(text)
+            for frame in extra:
+                self.bus.publish_locked(frame)
         return None
 
     def detach(self, reason: str | None = None) -> None:

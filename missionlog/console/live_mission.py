@@ -191,8 +191,10 @@ class LiveMission:
             return
         obj = loads(data)
         with self.bus.lock:
-            self.view.ingest(topic, step, obj)
+            extra = self.view.ingest(topic, step, obj)
             self.bus.publish_locked(frame_from_json(topic, step, data))
+            for frame in extra:
+                self.bus.publish_locked(frame)
         self.inputs.on_message(topic, obj)
 
     def submit(self, text: str) -> Future[InputAnswer]:

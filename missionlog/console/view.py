@@ -80,8 +80,8 @@ class MissionView:
     undone: list[dict[str, Any]] = field(default_factory=list)
     messages: int = 0
 
-    def ingest(self, topic: str, step: int | None, data: dict[str, Any]) -> None:
-        """Take one frame's message into the view."""
+    def ingest(self, topic: str, step: int | None, data: dict[str, Any]) -> list[str]:
+        """Take one frame's message into the view; the console frames it gives rise to (a new detection)."""
         self.messages += 1
         if topic == topics.MISSION_START:
             self.start = data
@@ -95,15 +95,18 @@ class MissionView:
         elif topic == topics.PLANNER_STEP:
             self.planner_step = data
         elif topic == topics.UAS_OBSERVATION:
-            self._observe(data)
+            det = self._observe(data)
+            if det is not None:
+                return [frame_text(DETECTION_TOPIC, det.step, det.as_json())]
         elif topic == topics.PLANNER_BELIEF:
             self.belief = data
         elif topic == topics.MISSION_OUTCOME:
             self.outcome = data
         elif topic == UNDO_TOPIC:
             self.undone.append(data)
+        return []
 
-    def _observe(self, data: dict[str, Any]) -> None:
+    def _observe(self, data: dict[str, Any]) -> Detection | None:
         self.observation = data
         cell = (int(data["robot_row"]), int(data["robot_col"]))
         self.path.append(cell)
@@ -111,7 +114,10 @@ class MissionView:
         if code in DIRECTION_DELTAS:
             dr, dc = DIRECTION_DELTAS[code]
             target = (min(max(cell[0] + dr, 0), self.rows - 1), min(max(cell[1] + dc, 0), self.cols - 1))
-            self.detections[int(data["step"])] = Detection(step=int(data["step"]), robot=cell, observation=code, cell=target)
+            det = Detection(step=int(data["step"]), robot=cell, observation=code, cell=target)
+            self.detections[det.step] = det
+            return det
+        return None
 
     @property
     def revision(self) -> int | None:

@@ -358,3 +358,22 @@ def test_a_mission_on_another_scenario_is_refused(scenario, tmp_path):
             assert ws.close_code == 1008 and "content hash differs" in ws.close_reason
     finally:
         server.stop()
+
+
+def test_bench_console_suite_prints_its_keys():
+    """`missionlog bench --suites console --json`: the keys are a contract (no timing asserted)."""
+    import json
+    import math
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "missionlog", "bench", "--suites", "console", "--quick", "--json"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    figures = json.loads(proc.stdout)
+    keys = ["console_input_to_revision_ms", "console_input_fusion_ms", "console_input_overhead_ratio"]
+    if any(Path(p).exists() for p in ("/usr/bin/chromium", "/usr/bin/chromium-browser")):
+        keys.append("console_page_load_ms")
+    for key in keys:
+        assert isinstance(figures[key], float) and math.isfinite(figures[key]) and figures[key] > 0, key
+    assert figures["console_input_to_revision_ms"] >= figures["console_input_fusion_ms"] * 0.5

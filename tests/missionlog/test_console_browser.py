@@ -312,15 +312,3 @@ def test_a_basemap_given_with_tiles_is_drawn(open_console, scenario):
     finally:
         tiles.shutdown()
 
-
-def test_bench_console_suite_prints_its_keys(browser):
-    """`missionlog bench --suites console`: the keys are a contract (no timing asserted)."""
-    import math
-
-    from missionlog.bench.console import run
-
-    figures = run(quick=True)
-    for key in ("console_input_to_revision_ms", "console_input_fusion_ms", "console_input_overhead_ratio",
-                "console_page_load_ms"):
-        assert isinstance(figures[key], float) and math.isfinite(figures[key]) and figures[key] > 0, key
-    assert figures["console_input_to_revision_ms"] >= figures["console_input_fusion_ms"] * 0.5
