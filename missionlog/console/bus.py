@@ -68,7 +68,10 @@ class Bus:
         for client in self._clients:
             if client.dropped:
                 continue
-            client.loop.call_soon_threadsafe(_put, client, frame)
+            try:
+                client.loop.call_soon_threadsafe(_put, client, frame)
+            except RuntimeError:  # its event loop has closed (the server is shutting down)
+                client.dropped = True
 
     def publish(self, frame: str) -> None:
         """Send ``frame`` to every client."""
@@ -79,7 +82,10 @@ class Bus:
         """Tell every client the stream has ended."""
         with self._lock:
             for client in self._clients:
-                client.loop.call_soon_threadsafe(_put, client, None)
+                try:
+                    client.loop.call_soon_threadsafe(_put, client, None)
+                except RuntimeError:
+                    client.dropped = True
 
 
 def _put(client: _Client, frame: str | None) -> None:

@@ -146,12 +146,24 @@ def test_sketch_label_waypoint_and_undo_with_the_mouse(open_console, scenario):
     page.click("#undo")
     expect(map0).to_have_attribute("data-revision", "4")
     expect(page.locator("#input-log li.undone")).to_contain_text("visit waypoint")
+    # an operator's text is shown as text, never run as HTML (posted by another tool through the API)
+    import json
+    import urllib.request
+
+    sketch = {"kind": "sketch", "name": '<b id="xss">x</b>', "vertices": [
+        {"row": 30, "col": 10}, {"row": 30, "col": 14}, {"row": 34, "col": 12}]}
+    req = urllib.request.Request(w.server.url + "/api/inputs", data=json.dumps(sketch).encode(), method="POST",
+                                 headers={"Content-Type": "application/json"})
+    assert json.loads(urllib.request.urlopen(req, timeout=10).read())["revision"] == 5
+    expect(map0).to_have_attribute("data-revision", "5")
+    expect(page.get_by_text('<b id="xss">x</b>').first).to_be_attached()
+    assert page.locator("#xss").count() == 0
     # what the page drew is what was logged: the console's /operator/input stream
     state = console.state()
-    assert state["map_revision"] == 4
+    assert state["map_revision"] == 5
     live = [m for m in console.view.inputs if m["source"] == "live"]
     assert [(m["raw_input"]["kind"], m["accepted"]) for m in live] == [
-        ("sketch", True), ("observation", True), ("waypoint", True), ("sketch", False)]
+        ("sketch", True), ("observation", True), ("waypoint", True), ("sketch", False), ("sketch", True)]
     assert len(live[0]["raw_input"]["vertices"]) == 4
     row, col = scenario.grid.lonlat_to_cell(live[2]["raw_input"]["lon"], live[2]["raw_input"]["lat"])
     assert 0 <= float(row) < scenario.grid.rows and 0 <= float(col) < scenario.grid.cols

@@ -170,7 +170,7 @@ class MapPane {
     const starts = L.layerGroup();
     for (const s of scenario.starts) {
       L.circleMarker([s.lat, s.lon], { radius: 6, color: "#fff", weight: 2, fillColor: "#6a1b9a", fillOpacity: 1 })
-        .bindTooltip(`launch: ${s.name}`, { permanent: true, direction: "right", className: "cell-label" }).addTo(starts);
+        .bindTooltip(el("span", {}, `launch: ${s.name}`), { permanent: true, direction: "right", className: "cell-label" }).addTo(starts);
     }
     starts.addTo(map);
     overlays["launch points"] = starts;
@@ -180,7 +180,8 @@ class MapPane {
         : { color: "#ef6c00", weight: 2, fillOpacity: 0.08 }),
       pointToLayer: (f, ll) => L.circleMarker(ll, { radius: 5 }),
       onEachFeature: (f, layer) => {
-        if (f.properties.kind === "sketch") layer.bindTooltip(f.properties.name, { permanent: true, className: "cell-label" });
+        // names are the operator's text: shown as text, never as HTML
+        if (f.properties.kind === "sketch") layer.bindTooltip(el("span", {}, f.properties.name), { permanent: true, className: "cell-label" });
       },
     }).addTo(map);
     overlays["operator sketches and waypoints"] = this.operator;
