@@ -186,6 +186,8 @@ def test_watch_a_live_mission_and_add_a_waypoint(open_console, scenario, tmp_pat
     expect(map0).to_have_attribute("data-step", re.compile(r"^\d+$"))
     later = int(page.locator("#step").text_content())
     assert later > first
+    expect(map0).to_have_attribute("data-belief-step", re.compile(r"^\d+$"))  # the belief is redrawn each step
+    assert int(map0.get_attribute("data-belief-step")) >= first
     battery = int(page.locator("#battery").text_content())
     assert battery < 1000
     assert page.locator("path.leaflet-interactive").count() > 0  # the flown path is drawn

@@ -280,6 +280,7 @@ class MapPane {
         this.belief.setValues(p, 0, top);
         this.beliefLegend.setRange(0, top);
         this.beliefMax = hi;
+        this.container.dataset.beliefStep = String(d.step);
         break;
       }
       default:
