@@ -22,6 +22,7 @@ from missionlog.schemas.uas import OBSERVATION_NAMES
 PATH_TOPIC = "/console/path"  # console event: the whole path so far (snapshot only)
 DETECTION_TOPIC = "/console/detection"  # console event: a detection and its review
 MODE_TOPIC = "/console/mode"  # console event: what the console shows (planning / live / replay)
+SYNCED_TOPIC = "/console/synced"  # console event: the snapshot is over, the live stream follows
 UNDO_TOPIC = "/console/undo"  # console event: an input taken back (planning), with the new revision
 
 #: Observation code -> (d_row, d_col) from the robot's cell to where the sensor says the target is.
@@ -161,6 +162,7 @@ class MissionView:
             if msg is not None:
                 frames.append(frame_text(topic, msg.get("step"), msg))
         frames.extend(frame_text(DETECTION_TOPIC, d.step, d.as_json()) for d in self.detections.values())
+        frames.append(frame_text(SYNCED_TOPIC, None, {"messages": self.messages}))
         return frames
 
 

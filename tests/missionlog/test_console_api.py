@@ -377,3 +377,30 @@ def test_bench_console_suite_prints_its_keys():
     for key in keys:
         assert isinstance(figures[key], float) and math.isfinite(figures[key]) and figures[key] > 0, key
     assert figures["console_input_to_revision_ms"] >= figures["console_input_fusion_ms"] * 0.5
+
+
+def test_the_page_is_shown_exactly_what_the_log_holds(scenario, tmp_path):
+    """Every mission frame on /ws during a live mission equals the message of the recording, in order."""
+    out = tmp_path / "shown.mcap"
+    spec = make_spec(scenario, planner="greedy", start="west", rescuer=3, seed=8, mode="live", step_seconds=0.05,
+                     overrides={"max_steps": 25})
+    console = Console(ConsoleConfig(scenario=scenario, live_spec=spec, live_output=out))
+    shown: list[dict] = []
+    with _client(console) as client, client.websocket_connect("ws://127.0.0.1/ws") as ws:
+        while json.loads(ws.receive_text())["topic"] != "/console/synced":
+            pass  # the snapshot (the newest of each topic); the stream follows
+        client.post("/api/inputs", json={"kind": "priority", "name": "streams"})
+        while not shown or shown[-1]["topic"] != topics.MISSION_OUTCOME:
+            frame = json.loads(ws.receive_text())
+            if not frame["topic"].startswith("/console/"):
+                shown.append(frame)
+    wanted = {f["topic"] for f in shown}
+    assert {topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.FUSION_MAP} <= wanted
+    assert topics.SIM_TRUTH not in wanted  # the page never sees the hidden target
+    logged = [{"topic": e.topic, "data": json.loads(e.message.model_dump_json())}
+              for e in iter_mission(out, topics=sorted(wanted))]
+    # the client joined mid-mission: the stream is the log's tail, message for message
+    assert len(shown) > 20
+    assert [{"topic": f["topic"], "data": f["data"]} for f in shown] == logged[len(logged) - len(shown):]
+    assert any(f["topic"] == topics.OPERATOR_INPUT and f["data"]["raw_input"] == {"kind": "priority", "name": "streams"}
+               for f in shown)
