@@ -69,7 +69,9 @@ def test_scenario_payload_matches_the_scenario(scenario):
 
 def test_an_input_gives_a_revision_on_the_websocket_equal_to_fusion(scenario):
     with _planning(scenario) as client, client.websocket_connect("ws://127.0.0.1/ws") as ws:
-        first = [json.loads(ws.receive_text()) for _ in range(4)]
+        first = [json.loads(ws.receive_text())]
+        while first[-1]["topic"] != "/console/synced":
+            first.append(json.loads(ws.receive_text()))
         assert first[0]["topic"] == "/console/mode"
         assert any(f["topic"] == topics.FUSION_MAP and f["data"]["revision"] == 0 for f in first)
         resp = client.post("/api/inputs", json=BRIDGE)
@@ -382,8 +384,8 @@ def test_bench_console_suite_prints_its_keys():
 def test_the_page_is_shown_exactly_what_the_log_holds(scenario, tmp_path):
     """Every mission frame on /ws during a live mission equals the message of the recording, in order."""
     out = tmp_path / "shown.mcap"
-    spec = make_spec(scenario, planner="greedy", start="west", rescuer=3, seed=8, mode="live", step_seconds=0.05,
-                     overrides={"max_steps": 25})
+    spec = make_spec(scenario, planner="greedy", start="west", rescuer=3, seed=8, mode="live", step_seconds=0.1,
+                     overrides={"max_steps": 40})
     console = Console(ConsoleConfig(scenario=scenario, live_spec=spec, live_output=out))
     shown: list[dict] = []
     with _client(console) as client, client.websocket_connect("ws://127.0.0.1/ws") as ws:
