@@ -27,14 +27,14 @@ from missionlog.console.live_mission import (
     ENDED_REASON,
     SHOWN_TOPICS,
     ConsoleInputs,
-    TeeWriter,
+    ConsoleListener,
     resolver,
 )
 from missionlog.console.planning import InputAnswer
-from missionlog.console.view import MissionView, loads
+from missionlog.console.view import MODE_TOPIC, MissionView, loads
 from missionlog.errors import InputError
 from missionlog.live import StepPacer, StopFlag, stop_on_signals
-from missionlog.mission import MissionResult, MissionSpec, run_mission
+from missionlog.mission import MissionParts, MissionResult, MissionSpec, record_mission
 
 MISSION_PATH = "/ws/mission"
 
@@ -81,7 +81,7 @@ class ConsoleLink:
             self._ws.send(text)
 
     def listener(self, topic: str, step: int | None, data: bytes) -> None:
-        """Forward one logged message (a TeeWriter listener)."""
+        """Forward one logged message (what a ConsoleListener publishes)."""
         if topic in SHOWN_TOPICS:
             self.inputs.on_message(topic, loads(data))
             self._send_text(frame_from_json(topic, step, data))
@@ -100,11 +100,14 @@ def run_attached(spec: MissionSpec, output: str | Path, console_url: str, *, sto
         raise InputError(f"-o: {str(out)!r} must end in .mcap")
     if not out.parent.is_dir():
         raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
+    if out.exists():
+        raise InputError(f"-o: {str(out)!r} exists already (a recording is never overwritten)")
     flag = stop if stop is not None else StopFlag()
     link = ConsoleLink(console_url, StepPacer(spec.step_seconds, flag))
     try:
-        with stop_on_signals(flag), TeeWriter(out, link.listener) as writer:
-            return run_mission(spec, writer=writer, inputs=link.inputs, stop=flag, on_input=link.inputs.on_input)
+        with stop_on_signals(flag):
+            parts = MissionParts(listeners=[ConsoleListener(spec, link.listener)])
+            return record_mission(spec, out, inputs=link.inputs, stop=flag, on_input=link.inputs.on_input, parts=parts)
     finally:
         link.close()
 
@@ -159,6 +162,8 @@ class AttachedMission:
             return "frame: the first message must be /mission/start"
         with self.bus.lock:
             extra = self.view.ingest(topic, obj.get("step"), data)
+            if topic == "/mission/start":  # the pages switch to the mission (they reload and take the snapshot)
+                self.bus.publish_locked(frame_text(MODE_TOPIC, None, {"mode": "live"}))
             self.bus.publish_locked(text)
             for frame in extra:
                 self.bus.publish_locked(frame)

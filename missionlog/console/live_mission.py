@@ -1,9 +1,9 @@
 """A live mission inside the console: the mission loop in a worker thread, watched and fed by the page.
 
-The console is one more listener of the mission and one more source of its inputs:
-- :class:`TeeWriter` is the mission's recording writer; every message it writes to the MCAP log
-  is also handed to the console (same topic, same JSON bytes), which updates its view and
-  streams it to the pages on ``/ws``;
+The console is one more listener of the mission engine and one more source of its inputs:
+- :class:`ConsoleListener` is an engine listener (``MissionParts.listeners``): a Recorder writing
+  to the page instead of a file, so every message the recording logs is also handed to the console
+  (same topic, same JSON), which updates its view and streams it to the pages on ``/ws``;
 - :class:`ConsoleInputs` is the mission's input source: the loop paces each step to
   ``step_seconds`` of wall time, then takes the inputs posted during the step; each is validated
   by the inputs-file parser, logged on ``/operator/input`` and fused by the mission itself, and the
@@ -28,14 +28,24 @@ from missionlog.console.view import MissionView, loads
 from missionlog.errors import InputError, one_line
 from missionlog.inputs_file import TimedInput, parse_line
 from missionlog.live import StepPacer, StopFlag
-from missionlog.log import MissionWriter
-from missionlog.mission import MissionResult, MissionSpec, run_mission
+from missionlog.log.writer import step_time_ns
+from missionlog.messages import mission_start_message
+from missionlog.mission import (
+    MissionParts,
+    MissionResult,
+    MissionSpec,
+    initial_inputs,
+    record_mission,
+)
+from missionlog.recorder import Recorder
 from missionlog.schemas.base import LogModel
+from planner.engine import StartRecord
 
 ENDED_REASON = "mission: the live mission has ended; start a new one to add inputs"
 
 
 Answer = Callable[[InputAnswer], None]
+Publish = Callable[[str, "int | None", bytes], None]  # (topic, step, the message's JSON)
 
 
 class ConsoleInputs:
@@ -122,26 +132,54 @@ def resolver(fut: Future[InputAnswer]) -> Answer:
     return answer
 
 
-class TeeWriter(MissionWriter):
-    """A MissionWriter that also hands every message it writes to ``listener(topic, step, json_bytes)``."""
+class PageSink:
+    """Where a :class:`ConsoleListener` writes: each message the page is shown goes to ``publish``.
 
-    def __init__(self, path: str | Path, listener: Any, **kwargs: Any) -> None:
-        super().__init__(path, **kwargs)
-        self._listener = listener
+    It answers the part of :class:`MissionWriter` a Recorder uses (``start``, ``write``,
+    ``write_json``, ``step_time_ns``, ``flush_step``); the mission clock is the recording's.
+    """
 
-    def start(self, mission_start: Any) -> Any:
-        env = super().start(mission_start)
-        self._listener(topics.MISSION_START, 0, mission_start.model_dump_json().encode())
-        return env
+    def __init__(self, spec: MissionSpec, publish: Publish) -> None:
+        self._start_ns, self._step_seconds = spec.start_ns, spec.step_seconds
+        self._publish = publish
 
-    def write(self, topic: str, message: LogModel, *, step: int | None = None, log_time_ns: int | None = None) -> Any:
-        env = super().write(topic, message, step=step, log_time_ns=log_time_ns)
-        self._listener(topic, step, message.__pydantic_serializer__.to_json(message))
-        return env
+    def start(self, msg: LogModel) -> None:
+        self._publish(topics.MISSION_START, 0, msg.__pydantic_serializer__.to_json(msg))
+
+    def write(self, topic: str, message: LogModel, *, step: int | None = None, log_time_ns: int | None = None) -> None:
+        if topic in SHOWN_TOPICS:
+            self._publish(topic, step, message.__pydantic_serializer__.to_json(message))
 
     def write_json(self, topic: str, model: type[LogModel], data: bytes, *, step: int) -> None:
-        super().write_json(topic, model, data, step=step)
-        self._listener(topic, step, data)
+        if topic in SHOWN_TOPICS:
+            self._publish(topic, step, data)
+
+    def step_time_ns(self, step: int) -> int:
+        return step_time_ns(self._start_ns, self._step_seconds, step)
+
+    def flush_step(self) -> None:
+        """Nothing to flush: every message was handed on as it came."""
+
+
+class ConsoleListener(Recorder):
+    """The console as a listener of the engine: a Recorder that writes to the page instead of a file.
+
+    The page is therefore shown the very messages the recording holds, built by the same
+    encoders (the hidden target excepted: ``/sim/truth`` is never shown). What the mission's
+    adapter logs before the engine runs (the start, the shipped inputs, revision 0) it sends
+    from ``on_start``.
+    """
+
+    def __init__(self, spec: MissionSpec, publish: Publish) -> None:
+        super().__init__(PageSink(spec, publish), spec.scenario, record_timing=False)  # type: ignore[arg-type]
+        self.spec = spec
+
+    def on_start(self, start: StartRecord) -> None:
+        super().on_start(start)
+        self.start(mission_start_message(self.spec))
+        for index, model in enumerate(initial_inputs(self.spec)):
+            self.operator_input(index, 0, "rescuer-file", True, None, model.model_dump(mode="json", exclude_none=True), 0)
+        self.revision(start.revision, 0, None)  # type: ignore[arg-type]
 
 
 SHOWN_TOPICS = frozenset({topics.MISSION_START, topics.OPERATOR_INPUT, topics.FUSION_MAP, topics.OPERATOR_GEOJSON,
@@ -176,9 +214,9 @@ class LiveMission:
 
     def _run(self) -> None:
         try:
-            with TeeWriter(self.output, self._on_message) as writer:
-                self.result = run_mission(self.spec, writer=writer, inputs=self.inputs, stop=self.stop_flag,
-                                          on_input=self.inputs.on_input)
+            parts = MissionParts(listeners=[ConsoleListener(self.spec, self._on_message)])
+            self.result = record_mission(self.spec, self.output, inputs=self.inputs, stop=self.stop_flag,
+                                         on_input=self.inputs.on_input, parts=parts)
         except Exception as exc:  # the mission must not take the console down; the page is told why
             self.error = one_line(exc)
             self.bus.publish(frame_text("/console/error", None, {"error": f"mission: {self.error}"}))

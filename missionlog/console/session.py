@@ -27,9 +27,9 @@ from missionlog.console.live_mission import LiveMission
 from missionlog.console.planning import InputAnswer, PlanningBook
 from missionlog.console.replay_view import RecordingTimeline
 from missionlog.console.scenario_view import scenario_payload
-from missionlog.console.view import DETECTION_TOPIC, MODE_TOPIC, MissionView
+from missionlog.console.view import DETECTION_TOPIC, MissionView
 from missionlog.errors import InputError
-from missionlog.mission import Features, MissionSpec
+from missionlog.mission_spec import Features, MissionSpec
 from missionlog.scenario import Scenario
 
 MAX_RECORDINGS = 2  # side by side
@@ -102,8 +102,7 @@ class Console:
         self.view = MissionView(rows=g.rows, cols=g.cols, mode="live")
         self.planning = None
         self.live = AttachedMission(self.view, self.bus, loop, send)
-        self._scenario_json = None
-        self.bus.publish(frame_text(MODE_TOPIC, None, {"mode": "live"}))
+        self._scenario_json = None  # the pages are told (a /console/mode frame) once the mission's start is in
         return self.live
 
     # --- reading -----------------------------------------------------------------------------
