@@ -2,11 +2,13 @@
 watch a live simulated mission and add an input during it; scrub and play two recordings side by side.
 
 Every test asserts that the page made no request anywhere but the console on 127.0.0.1 and
-logged no console error. The screenshots in docs/img are taken here, by the tests' own browser.
+logged no console error. The screenshots in docs/img are taken here, by the tests' own browser
+(``MISSIONLOG_UPDATE_SCREENSHOTS=1`` writes them there; otherwise to the test's temp dir).
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from collections.abc import Iterator
@@ -27,6 +29,7 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 expect = playwright_api.expect
 
 DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img"
+UPDATE_SCREENSHOTS = "MISSIONLOG_UPDATE_SCREENSHOTS"  # =1: the screenshots go to docs/img (else to a temp dir)
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                   "--disable-sync", "--no-first-run"]
 UNSIGNED = re.compile(r"^\d+$")
@@ -50,6 +53,12 @@ def browser():
                         f"`python -m playwright install chromium` ({str(exc).splitlines()[0]})")
         yield b
         b.close()
+
+
+@pytest.fixture
+def shots(tmp_path) -> Path:
+    """Where this run's screenshots go: docs/img when refreshing them, else the test's temp dir."""
+    return DOCS_IMG if os.environ.get(UPDATE_SCREENSHOTS) == "1" else tmp_path
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +125,7 @@ def _draw_polygon(page, points: list[tuple[float, float]]) -> None:
     page.mouse.click(*_map_point(page, *points[0]))  # back on the first vertex closes the ring
 
 
-def test_sketch_label_waypoint_and_undo_with_the_mouse(open_console, scenario):
+def test_sketch_label_waypoint_and_undo_with_the_mouse(open_console, scenario, shots):
     console = Console(ConsoleConfig(scenario=scenario, rescuer=3))
     w = open_console(console)
     page, map0 = w.page, w.page.locator("#map0")
@@ -142,7 +151,8 @@ def test_sketch_label_waypoint_and_undo_with_the_mouse(open_console, scenario):
     page.click("#add-sketch")
     expect(page.locator("#sketch-error")).to_contain_text("input.name: duplicate sketch name 'Bridge'")
     expect(map0).to_have_attribute("data-revision", "3")
-    page.screenshot(path=str(DOCS_IMG / "console-sketch.png"))
+    page.screenshot(path=str(shots / "console-sketch.png"))
+    assert (shots / "console-sketch.png").stat().st_size > 10_000
     page.click("#undo")
     expect(map0).to_have_attribute("data-revision", "4")
     expect(page.locator("#input-log li.undone")).to_contain_text("visit waypoint")
@@ -170,7 +180,7 @@ def test_sketch_label_waypoint_and_undo_with_the_mouse(open_console, scenario):
     w.assert_clean(rejected_posts=1)
 
 
-def test_watch_a_live_mission_and_add_a_waypoint(open_console, scenario, tmp_path):
+def test_watch_a_live_mission_and_add_a_waypoint(open_console, scenario, tmp_path, shots):
     out = tmp_path / "live.mcap"
     spec = make_spec(scenario, planner="greedy", start="north", rescuer=1, seed=4, mode="live", step_seconds=0.25,
                      overrides={"max_steps": 80})
@@ -191,7 +201,8 @@ def test_watch_a_live_mission_and_add_a_waypoint(open_console, scenario, tmp_pat
     battery = int(page.locator("#battery").text_content())
     assert battery < 1000
     assert page.locator("path.leaflet-interactive").count() > 0  # the flown path is drawn
-    page.screenshot(path=str(DOCS_IMG / "console-live.png"))
+    page.screenshot(path=str(shots / "console-live.png"))
+    assert (shots / "console-live.png").stat().st_size > 10_000
     w.assert_clean()
     w.server.stop()  # ends the mission after the step in flight and finishes the recording
     logged = [e.message for e in iter_mission(out, topics=[topics.OPERATOR_INPUT]) if e.message.source == "live"]
@@ -200,7 +211,7 @@ def test_watch_a_live_mission_and_add_a_waypoint(open_console, scenario, tmp_pat
     assert outcome.steps >= later
 
 
-def test_scrub_and_play_two_recordings_side_by_side(open_console, scenario, tmp_path):
+def test_scrub_and_play_two_recordings_side_by_side(open_console, scenario, tmp_path, shots):
     paths = []
     for planner in ("greedy", "lawnmower"):
         spec = make_spec(scenario, planner=planner, start="south", rescuer=2, seed=2, overrides={"max_steps": 40})
@@ -226,7 +237,8 @@ def test_scrub_and_play_two_recordings_side_by_side(open_console, scenario, tmp_
     page.click("#play")
     expect(map0).to_have_attribute("data-replay-step", re.compile(r"^(1[4-9]|[2-9]\d)$"), timeout=5000)
     page.click("#play")
-    page.screenshot(path=str(DOCS_IMG / "console-replay.png"))
+    page.screenshot(path=str(shots / "console-replay.png"))
+    assert (shots / "console-replay.png").stat().st_size > 10_000
     w.assert_clean()
 
 
