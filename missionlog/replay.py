@@ -288,8 +288,17 @@ def planner_version(software_version: str, planner: str, planner_config: Mapping
     Two missions whose planner versions are equal were planned by the same code (as far as the
     software version says) with the same settings, so their decisions are comparable.
     """
-    canonical = json.dumps(dict(planner_config), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    canonical = json.dumps(_settings_as_today(planner_config), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return f"missionlog {software_version} {planner} settings-sha256:{hashlib.sha256(canonical.encode()).hexdigest()[:16]}"
+
+
+def _settings_as_today(planner_config: Mapping[str, Any]) -> dict[str, Any]:
+    """The logged settings in today's layout (0.1.0 kept POMCP's wrappers inside ``pomcp``), so that
+    equal settings give equal digests whatever version logged them; unreadable ones as logged."""
+    try:
+        return PlannerSettings.model_validate(dict(planner_config)).model_dump(mode="json")
+    except ValidationError:
+        return dict(planner_config)
 
 
 @dataclass
