@@ -52,10 +52,12 @@ def parse_live_flags(flags: list[str], console_args: argparse.Namespace) -> argp
     if any(f in ("-h", "--help") for f in flags):
         live_parser.print_help()
         raise SystemExit(0)
-    try:
-        args = live_parser.parse_args(flags)
-    except SystemExit as exc:
-        raise InputError("--live: bad `missionlog live` flags (see `missionlog live --help`)") from exc
+
+    def refuse(message: str) -> None:
+        raise InputError(f"--live: {message} (see `missionlog live --help`)")
+
+    live_parser.error = refuse  # type: ignore[method-assign]  # one line and exit 2, not a usage block
+    args = live_parser.parse_args(flags)
     defaults = vars(live_parser.parse_args(["-o", "x.mcap"]))
     for dest, value in vars(args).items():
         if dest not in LIVE_FLAGS and value != defaults.get(dest):
