@@ -269,8 +269,10 @@ def test_binding_is_loopback_unless_allowed(capsys, tmp_path):
     assert main(["console", "--port", "0", "--live", "--step-seconds", "1"]) == 2
     err = capsys.readouterr().err
     assert "--live: the following arguments are required: -o/--output" in err and len(err.strip().splitlines()) == 1
-    assert main(["console", "--port", "0", "--live", "--vehicle", "sim", "-o", str(tmp_path / "v.mcap")]) == 2
-    assert "--live: unrecognized arguments: --vehicle sim" in capsys.readouterr().err
+    # a flag `missionlog live` lacks, or one the console's mission does not honour: refused, never ignored
+    assert main(["console", "--port", "0", "--live", "--vehicle", "mavlink:udpin:127.0.0.1:9", "-o", str(tmp_path / "v.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("missionlog console: error: --live: ") and "vehicle" in err
     assert main(["console", "--port", "0", "--tiles", "http://127.0.0.1/tiles.png"]) == 2
     assert "--tiles:" in capsys.readouterr().err
     Path(tmp_path / "x.mcap").write_bytes(b"")
