@@ -18,7 +18,7 @@ from typing import Any
 
 from missionlog import topics
 from missionlog.console.bus import frame_text
-from missionlog.console.view import MODE_TOPIC, PATH_TOPIC
+from missionlog.console.view import MODE_TOPIC, PATH_TOPIC, MissionView
 from missionlog.errors import RecordingError
 from missionlog.log import iter_mission
 
@@ -116,6 +116,18 @@ class RecordingTimeline:
                 msg = self.steps[k].get(key)
                 if msg is not None:
                     out.append(frame_text(topic, k, msg))
+        out.extend(self._detections(k))
         if self.outcome is not None and k >= self.n_steps - 1:
             out.append(frame_text(topics.MISSION_OUTCOME, k, self.outcome))
         return out
+
+    def _detections(self, upto: int) -> list[str]:
+        """The sensor reports other than "none" up to ``upto``, as the live view lists them."""
+        grid = self.start["grid"]
+        view = MissionView(rows=int(grid["rows"]), cols=int(grid["cols"]))
+        frames = []
+        for s in self.steps[: upto + 1]:
+            obs = s.get("observation")
+            if obs is not None:
+                frames.extend(view.ingest(topics.UAS_OBSERVATION, int(obs["step"]), obs))
+        return frames

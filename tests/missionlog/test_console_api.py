@@ -236,10 +236,14 @@ def test_a_live_mission_takes_inputs_through_the_api_and_replays(scenario, tmp_p
 
 
 def test_recordings_give_frames_as_they_were(scenario, tmp_path):
+    from missionlog.inputs_file import parse_lines
+    from missionlog.mission import TimedInputs
+
     paths = []
+    timed = ['{"at_step": 10, "kind": "waypoint", "row": 20, "col": 20, "visit": true}']
     for planner in ("greedy", "lawnmower"):
         spec = make_spec(scenario, planner=planner, start="south", rescuer=4, seed=1, overrides={"max_steps": 25})
-        paths.append(record_mission(spec, tmp_path / f"{planner}.mcap").output)
+        paths.append(record_mission(spec, tmp_path / f"{planner}.mcap", inputs=TimedInputs(parse_lines(timed))).output)
     console = Console(ConsoleConfig(scenario=scenario, recordings=paths))
     with _client(console) as client:
         meta = client.get("/api/scenario").json()
@@ -255,6 +259,17 @@ def test_recordings_give_frames_as_they_were(scenario, tmp_path):
     belief = next(e.message for e in iter_mission(paths[1], topics=[topics.PLANNER_BELIEF]) if e.message.step == 7)
     np.testing.assert_array_equal(grid_array(by_topic[topics.PLANNER_BELIEF]["probabilities"]), belief.probabilities.to_numpy())
     assert gpx.status_code == 200 and len(gpxpy.parse(gpx.text).tracks[0].segments[0].points) >= 2
+    # the map and the inputs as they were: the waypoint arrived during step 10 and applies from step 11
+    with _client(console) as client:
+        before = client.get("/api/recordings/0/frames?step=10").json()
+        after = client.get("/api/recordings/0/frames?step=11").json()
+    maps = [[f["data"]["revision"] for f in fr if f["topic"] == topics.FUSION_MAP] for fr in (frames, before, after)]
+    assert maps == [[0], [0], [1]]
+    live_inputs = [[f for f in fr if f["topic"] == topics.OPERATOR_INPUT and f["data"]["source"] != "rescuer-file"]
+                   for fr in (frames, before, after)]
+    assert [len(x) for x in live_inputs] == [0, 1, 1] and live_inputs[2][0]["data"]["raw_input"]["row"] == 20
+    geo = next(f for f in after if f["topic"] == topics.OPERATOR_GEOJSON)["data"]["geojson"]
+    assert any(ft["properties"].get("row") == 20 and ft["properties"].get("col") == 20 for ft in json.loads(geo)["features"])
 
 
 def test_binding_is_loopback_unless_allowed(capsys, tmp_path):

@@ -514,7 +514,12 @@ async function showReplayStep(step) {
   sets.forEach((frames, i) => {
     const pane = page.panes[i];
     pane.reset();
-    if (i === 0) { document.getElementById("input-log").innerHTML = ""; page.logItems.clear(); setText("outcome", ""); }
+    if (i === 0) {
+      document.getElementById("input-log").innerHTML = "";
+      document.getElementById("detections").innerHTML = "";
+      page.logItems.clear();
+      setText("outcome", "");
+    }
     for (const f of frames) {
       pane.apply(f);
       if (i === 0) applyStatus(f);
@@ -526,6 +531,7 @@ async function showReplayStep(step) {
 function wireReplay() {
   const recs = page.scenario.recordings;
   document.getElementById("replay-panel").hidden = false;
+  document.getElementById("live-panel").hidden = false;  // the detections of the left recording, up to the slider
   const slider = document.getElementById("slider");
   slider.max = String(Math.max(...recs.map((r) => r.steps)) - 1);
   slider.addEventListener("input", () => showReplayStep(Number(slider.value)));
