@@ -20,9 +20,10 @@ import contextlib
 import json
 from collections.abc import AsyncIterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 from urllib.parse import urlsplit
 
+from pydantic import BaseModel, ConfigDict, ValidationError
 from starlette.applications import Starlette
 from starlette.middleware import Middleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
@@ -44,6 +45,13 @@ STATIC_DIR = Path(__file__).with_name("static")
 MAX_BODY_BYTES = MAX_LINE_CHARS  # the longest inputs-file line, in bytes
 _FLIGHTPLAN_MEDIA = {"plan": "application/json", "kml": "application/vnd.google-earth.kml+xml",
                      "gpx": "application/gpx+xml"}
+
+
+class DetectionReview(BaseModel):
+    """The body of ``POST /api/detections/{step}``."""
+
+    model_config = ConfigDict(extra="forbid")
+    verdict: Literal["confirm", "reject"]
 
 
 class BodyTooLarge(Exception):
@@ -134,13 +142,14 @@ async def api_detection(request: Request) -> Response:
     text, error = _decode_json_text(body)
     if error is not None or text is None:
         return _bad_request(error or "body: empty")
-    obj = json.loads(text)
-    if not isinstance(obj, dict) or obj.get("verdict") not in ("confirm", "reject"):
-        return _bad_request("verdict: must be 'confirm' or 'reject'", 422)
+    try:
+        review = DetectionReview.model_validate_json(text)
+    except ValidationError as exc:
+        return _bad_request(one_line(exc), 422)
     step_text = request.path_params["step"]
     if not step_text.isdigit():
         return _bad_request(f"step: {step_text!r} is not a step number", 422)
-    return _answer(await console.review(int(step_text), obj["verdict"]))
+    return _answer(await console.review(int(step_text), review.verdict))
 
 async def export_inputs(request: Request) -> Response:
     console = _console_of(request)

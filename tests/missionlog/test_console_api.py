@@ -308,7 +308,8 @@ def test_detection_reviews_are_waypoint_inputs(scenario):
         assert client.post("/api/detections/4", json={"verdict": "confirm"}).json()["revision"] == 1
         assert client.post("/api/detections/5", json={"verdict": "reject"}).json()["revision"] == 2
         assert client.post("/api/detections/6", json={"verdict": "confirm"}).status_code == 422  # "none" is no detection
-        assert client.post("/api/detections/5", json={"verdict": "maybe"}).status_code == 422
+        maybe = client.post("/api/detections/5", json={"verdict": "maybe"})
+        assert maybe.status_code == 422 and maybe.json()["error"].startswith("verdict: ")
         assert client.post("/api/detections/x", json={"verdict": "confirm"}).status_code == 422
         reviews = [d["review"] for d in client.get("/api/state").json()["detections"]]
         text = client.get("/api/export/inputs.jsonl").text
