@@ -427,3 +427,11 @@ def test_the_page_is_shown_exactly_what_the_log_holds(scenario, tmp_path):
     assert [{"topic": f["topic"], "data": f["data"]} for f in shown] == logged[len(logged) - len(shown):]
     assert any(f["topic"] == topics.OPERATOR_INPUT and f["data"]["raw_input"] == {"kind": "priority", "name": "streams"}
                for f in shown)
+
+
+def test_a_large_body_without_its_length_is_cut_off_while_streaming(scenario):
+    with _planning(scenario) as client:
+        chunks = (b'{"pad": "' + b"x" * 1_000_000 for _ in range(10))  # chunked: no Content-Length
+        resp = client.post("/api/inputs", content=chunks, headers={"content-type": "application/json"})
+        assert resp.status_code == 413 and resp.json()["error"] == f"body: larger than {MAX_BODY_BYTES} bytes"
+        assert client.get("/api/state").json()["inputs"] == 0
