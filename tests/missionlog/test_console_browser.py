@@ -246,7 +246,7 @@ def test_confirm_a_detection_during_a_live_mission(open_console, scenario, tmp_p
     """A simulated target one cell off the path: the sensor reports its direction at step 3; the
     operator confirms it on the page, which is a visit waypoint on the log, fused into revision 1."""
     out = tmp_path / "detect.mcap"
-    spec = make_spec(scenario, planner="greedy", start="north", rescuer=1, seed=4, mode="live", step_seconds=0.5,
+    spec = make_spec(scenario, planner="greedy", start="north", rescuer=1, seed=4, mode="live", step_seconds=0.8,
                      overrides={"max_steps": 60}, target=(10, 24))
     console = Console(ConsoleConfig(scenario=scenario, live_spec=spec, live_output=out))
     w = open_console(console)
