@@ -164,7 +164,7 @@ class MapPane {
       if (SHOWN_LAYERS.has(name)) layer.addTo(map);
       overlays[`layer: ${name}`] = layer;
     }
-    this.grid = this._gridLines();
+    this.grid = this._gridLines().addTo(map);
     overlays["grid"] = this.grid;
     L.polygon(scenario.outline.map((p) => [p[1], p[0]]), { color: "#1d2430", weight: 2, fill: false, interactive: false }).addTo(map);
     const starts = L.layerGroup();
@@ -207,7 +207,7 @@ class MapPane {
     for (let j = 0; j <= g.cols; j++) {
       lines.push([...Array(g.rows + 1).keys()].map((r) => [c.lat[r * stride + j], c.lon[r * stride + j]]));
     }
-    return L.polyline(lines, { color: "#55606e", weight: 0.4, opacity: 0.6, interactive: false });
+    return L.polyline(lines, { color: "#55606e", weight: 0.35, opacity: 0.45, interactive: false });
   }
 
   cellCentre(r, c) {
