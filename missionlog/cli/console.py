@@ -35,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, default=8750, help="port (default 8750; 0 picks a free one)")
     p.add_argument("--allow-remote", action="store_true", help="allow a --host other than loopback (no login!)")
     p.add_argument("--open", action="store_true", help="open the page in the default browser")
+    p.add_argument("--record-dir", default=".", metavar="DIR",
+                   help="where a mission started from the page is recorded (default: the current folder)")
     p.add_argument("--live", nargs=argparse.REMAINDER, default=None, metavar="LIVE-FLAGS",
                    help="fly a live mission; the rest of the line are `missionlog live` flags (-o OUT.mcap required)")
     p.set_defaults(func=run)
@@ -99,7 +101,10 @@ def run(args: argparse.Namespace) -> int:
     live = parse_live_flags(args.live, args) if args.live is not None else None
     scenario = load_scenario(live.scenario if live is not None else args.scenario)
     config = ConsoleConfig(scenario=scenario, rescuer=args.rescuer, features=args.features,
-                           recordings=[Path(r) for r in args.recording], tiles=args.tiles)
+                           recordings=[Path(r) for r in args.recording], tiles=args.tiles,
+                           record_dir=Path(args.record_dir))
+    if not config.record_dir.is_dir():  # type: ignore[union-attr]
+        raise InputError(f"--record-dir: folder {args.record_dir!r} does not exist")
     if live is not None:
         config.live_spec = _live_spec(live, scenario)
         config.live_output = Path(live.output)

@@ -36,7 +36,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from missionlog.console.attach import MISSION_PATH
 from missionlog.console.planning import InputAnswer
-from missionlog.console.session import Console
+from missionlog.console.session import Console, MissionRequest
 from missionlog.errors import BAD_INPUT_ERRORS, one_line
 from missionlog.export.flightplan import FORMATS
 from missionlog.inputs_file import MAX_LINE_CHARS
@@ -151,6 +151,23 @@ async def api_detection(request: Request) -> Response:
         return _bad_request(f"step: {step_text!r} is not a step number", 422)
     return _answer(await console.review(int(step_text), review.verdict))
 
+async def api_mission(request: Request) -> Response:
+    console = _console_of(request)
+    try:
+        body = await read_body(request)
+    except BodyTooLarge:
+        return _too_large()
+    text, error = _decode_json_text(body)
+    if error is not None or text is None:
+        return _bad_request(error or "body: empty")
+    try:
+        req = MissionRequest.model_validate_json(text)
+        return JSONResponse(console.start_mission(req))
+    except BAD_INPUT_ERRORS as exc:
+        busy = str(exc).startswith("mission: ")
+        return _bad_request(one_line(exc), 409 if busy else 422)
+
+
 async def export_inputs(request: Request) -> Response:
     console = _console_of(request)
     return PlainTextResponse(console.inputs_file(), media_type="application/x-ndjson",
@@ -257,6 +274,7 @@ def build_app(console: Console, *, allowed_hosts: list[str] | None = None) -> St
         Route("/api/state", api_state),
         Route("/api/inputs", api_inputs, methods=["POST"]),
         Route("/api/undo", api_undo, methods=["POST"]),
+        Route("/api/mission", api_mission, methods=["POST"]),
         Route("/api/detections/{step}", api_detection, methods=["POST"]),
         Route("/api/export/inputs.jsonl", export_inputs),
         Route("/api/export/flightplan.{fmt}", export_flightplan),

@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
 
 from fusion import load_rescuer_inputs
 from missionlog.console.attach import AttachedMission
@@ -27,10 +31,11 @@ from missionlog.console.live_mission import LiveMission
 from missionlog.console.planning import InputAnswer, PlanningBook
 from missionlog.console.replay_view import RecordingTimeline
 from missionlog.console.scenario_view import scenario_payload
-from missionlog.console.view import DETECTION_TOPIC, MissionView
+from missionlog.console.view import DETECTION_TOPIC, MODE_TOPIC, MissionView
 from missionlog.errors import InputError
-from missionlog.mission_spec import Features, MissionSpec
+from missionlog.mission_spec import Features, MissionSpec, make_spec
 from missionlog.scenario import Scenario
+from planner.registry import planner_names
 
 MAX_RECORDINGS = 2  # side by side
 Verdict = Literal["confirm", "reject"]
@@ -47,6 +52,18 @@ class ConsoleConfig:
     live_spec: MissionSpec | None = None
     live_output: Path | None = None
     tiles: str | None = None  # basemap tile URL template ({z}/{x}/{y}), or None: no basemap
+    record_dir: Path | None = None  # where missions started from the page are recorded (None: they cannot be)
+
+
+class MissionRequest(BaseModel):
+    """The body of ``POST /api/mission``: fly the planned inputs, live, from a launch point."""
+
+    model_config = ConfigDict(extra="forbid")
+    planner: str = Field(default="pomcp", min_length=1)
+    start: str | None = None  # a named launch point (default: the scenario's first)
+    preset: str = Field(default="default", min_length=1)
+    seed: int = Field(default=0, ge=0)
+    step_seconds: float = Field(default=1.0, gt=0, le=600, allow_inf_nan=False)
 
 
 class Console:
@@ -105,6 +122,31 @@ class Console:
         self._scenario_json = None  # the pages are told (a /console/mode frame) once the mission's start is in
         return self.live
 
+    def start_mission(self, req: MissionRequest) -> dict[str, Any]:
+        """Fly the planned inputs: a live mission from the rescuer's inputs, with this console's arriving
+        during step 0 (so they apply from step 1, as logged); InputError when it cannot start."""
+        if self.live is not None and not self.live.done.is_set():
+            raise InputError("mission: one is flying already")
+        if self.planning is None or self.view.mode != "planning":
+            raise InputError("mission: only a planning console starts a mission")
+        if self.config.record_dir is None:
+            raise InputError("mission: this console records nowhere; start it with --record-dir DIR")
+        start = req.start if req.start is not None else next(iter(self.scenario.starts), None)
+        if start is None:
+            raise InputError("start: the scenario has no named launch points")
+        spec = make_spec(self.scenario, planner=req.planner, start=start, rescuer=self.config.rescuer,
+                         preset=req.preset, seed=req.seed, features=self.config.features, mode="live",
+                         step_seconds=req.step_seconds, start_ns=time.time_ns())
+        g = self.scenario.grid
+        view = MissionView(rows=g.rows, cols=g.cols, mode="live")
+        live = LiveMission(spec, _fresh_recording(self.config.record_dir, req.planner), view, self.bus)
+        for payload in self.planning.entries:
+            live.submit(json.dumps(payload))  # arrive during step 0; answered on the page from the log
+        self.view, self.live, self.planning, self._scenario_json = view, live, None, None
+        live.start()
+        self.bus.publish(frame_text(MODE_TOPIC, None, {"mode": "live"}))
+        return {"started": True, "output": live.output.name, "planner": spec.planner, "start": start}
+
     # --- reading -----------------------------------------------------------------------------
     def scenario_json(self) -> dict[str, Any]:
         """``GET /api/scenario`` (computed once)."""
@@ -113,6 +155,8 @@ class Console:
             payload["mode"] = self.view.mode
             payload["tiles"] = self.config.tiles
             payload["recordings"] = [tl.summary() for tl in self.recordings]
+            payload["planners"] = list(planner_names())
+            payload["can_fly"] = self.config.record_dir is not None
             if isinstance(self.live, LiveMission):
                 spec = self.live.spec
                 payload["live"] = {"planner": spec.planner, "start": spec.start_name, "seed": spec.seed,
@@ -214,3 +258,17 @@ class Console:
     def replay_frames(self, i: int, step: int) -> list[str]:
         """The frames of recording ``i`` at ``step``."""
         return self._recording(i).frames(step)
+
+
+def _fresh_recording(folder: Path, planner: str) -> Path:
+    """A recording name in ``folder`` that no file (nor its .part) has yet: console-<UTC time>-<planner>.mcap."""
+    if not folder.is_dir():
+        raise InputError(f"--record-dir: folder {str(folder)!r} does not exist")
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in planner)
+    for n in range(1, 1000):
+        name = f"console-{stamp}-{safe}" + (f"-{n}" if n > 1 else "") + ".mcap"
+        path = folder / name
+        if not path.exists() and not path.with_name(name + ".part").exists():
+            return path
+    raise InputError(f"--record-dir: no free recording name in {str(folder)!r}")

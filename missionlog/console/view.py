@@ -22,6 +22,7 @@ from missionlog.schemas.uas import OBSERVATION_NAMES
 PATH_TOPIC = "/console/path"  # console event: the whole path so far (snapshot only)
 DETECTION_TOPIC = "/console/detection"  # console event: a detection and its review
 MODE_TOPIC = "/console/mode"  # console event: what the console shows (planning / live / replay)
+REVISIONS_TOPIC = "/console/revisions"  # console event (snapshot): the revision each accepted input made
 SYNCED_TOPIC = "/console/synced"  # console event: the snapshot is over, the live stream follows
 UNDO_TOPIC = "/console/undo"  # console event: an input taken back (planning), with the new revision
 
@@ -79,6 +80,7 @@ class MissionView:
     path: list[tuple[int, int]] = field(default_factory=list)
     detections: dict[int, Detection] = field(default_factory=dict)
     undone: list[dict[str, Any]] = field(default_factory=list)
+    revision_of_input: dict[int, int] = field(default_factory=dict)
     messages: int = 0
 
     def ingest(self, topic: str, step: int | None, data: dict[str, Any]) -> list[str]:
@@ -89,6 +91,8 @@ class MissionView:
             self.path = [(data["start_row"], data["start_col"])]
         elif topic == topics.FUSION_MAP:
             self.fusion_map, self.fusion_step = data, step
+            if data["input_indices"]:
+                self.revision_of_input.setdefault(max(data["input_indices"]), int(data["revision"]))
         elif topic == topics.OPERATOR_GEOJSON:
             self.operator_geojson = data
         elif topic == topics.OPERATOR_INPUT:
@@ -155,6 +159,7 @@ class MissionView:
         if self.operator_geojson is not None:
             frames.append(frame_text(topics.OPERATOR_GEOJSON, self.fusion_step, self.operator_geojson))
         frames.extend(frame_text(topics.OPERATOR_INPUT, i["at_step"], i) for i in self.inputs)
+        frames.append(frame_text(REVISIONS_TOPIC, None, {"by_input": {str(k): v for k, v in self.revision_of_input.items()}}))
         frames.extend(frame_text(UNDO_TOPIC, None, u) for u in self.undone)
         frames.append(frame_text(PATH_TOPIC, None, {"cells": [list(c) for c in self.path]}))
         for topic, msg in ((topics.PLANNER_STEP, self.planner_step), (topics.UAS_OBSERVATION, self.observation),

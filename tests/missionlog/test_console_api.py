@@ -435,3 +435,29 @@ def test_a_large_body_without_its_length_is_cut_off_while_streaming(scenario):
         resp = client.post("/api/inputs", content=chunks, headers={"content-type": "application/json"})
         assert resp.status_code == 413 and resp.json()["error"] == f"body: larger than {MAX_BODY_BYTES} bytes"
         assert client.get("/api/state").json()["inputs"] == 0
+
+
+def test_the_planned_inputs_fly_from_the_page(scenario, tmp_path):
+    """POST /api/mission: the planning inputs arrive during step 0 of a live mission, logged and fused there."""
+    console = Console(ConsoleConfig(scenario=scenario, rescuer=2, record_dir=tmp_path))
+    wp = {"kind": "waypoint", "row": 15, "col": 20, "visit": True}
+    with _client(console) as client:
+        assert client.post("/api/inputs", json=BRIDGE).status_code == 200
+        assert client.post("/api/inputs", json=wp).status_code == 200
+        assert client.post("/api/undo").status_code == 200  # the waypoint is taken back before the flight
+        bad = client.post("/api/mission", json={"planner": "nope", "step_seconds": 0.1})
+        assert bad.status_code == 422 and bad.json()["error"].startswith("planner: unknown planner 'nope'")
+        assert client.post("/api/mission", json={"step_seconds": -1}).status_code == 422
+        started = client.post("/api/mission", json={"planner": "greedy", "start": "south", "step_seconds": 0.1, "seed": 3})
+        assert started.status_code == 200 and started.json()["start"] == "south"
+        assert client.post("/api/mission", json={"planner": "greedy"}).status_code == 409
+        assert client.get("/api/scenario").json()["mode"] == "live"
+        _wait(lambda: (client.get("/api/state").json()["step"] or 0) >= 3)
+        assert client.get("/api/state").json()["map_revision"] == 1
+    out = tmp_path / started.json()["output"]
+    logged = [e.message for e in iter_mission(out, topics=[topics.OPERATOR_INPUT]) if e.message.source == "live"]
+    assert [(m.at_step, m.accepted, m.raw_input) for m in logged] == [(0, True, BRIDGE)]
+    maps = [e.message for e in iter_mission(out, topics=[topics.FUSION_MAP])]
+    assert [(m.revision, m.applies_from_step) for m in maps] == [(0, 0), (1, 1)]
+    assert replay(out).identical
+    assert Console(ConsoleConfig(scenario=scenario)).scenario_json()["can_fly"] is False

@@ -338,3 +338,27 @@ def test_a_basemap_given_with_tiles_is_drawn(open_console, scenario):
     finally:
         tiles.shutdown()
 
+
+
+def test_fly_the_planned_inputs_from_the_page(open_console, scenario, tmp_path):
+    """Plan a waypoint with the mouse, press Start mission: the page follows the mission that flies it."""
+    console = Console(ConsoleConfig(scenario=scenario, rescuer=4, record_dir=tmp_path))
+    w = open_console(console)
+    page = w.page
+    page.click("#place-waypoint")
+    page.mouse.click(*_map_point(page, 0.5, 0.5))
+    expect(page.locator("#map0")).to_have_attribute("data-revision", "1")
+    page.select_option("#fly-planner", "greedy")
+    page.select_option("#fly-start", "west")
+    page.fill("#fly-step", "0.2")
+    page.click("#fly")
+    expect(page.locator("#mode")).to_have_text("live", timeout=10000)
+    expect(page.locator("#title0")).to_contain_text("live: greedy from west")
+    expect(page.locator("#map0")).to_have_attribute("data-step", re.compile(r"^([3-9]|\d\d+)$"), timeout=10000)
+    expect(page.locator("#input-log li").first).to_contain_text("step 0: visit waypoint")
+    expect(page.locator("#input-log li").first).to_contain_text("accepted, revision 1")
+    w.assert_clean()
+    w.server.stop()
+    (out,) = tmp_path.glob("console-*-greedy.mcap")
+    logged = [e.message for e in iter_mission(out, topics=[topics.OPERATOR_INPUT]) if e.message.source == "live"]
+    assert len(logged) == 1 and logged[0].accepted and logged[0].raw_input["kind"] == "waypoint"

@@ -340,11 +340,14 @@ function logInput(msg) {
 }
 
 function markRevision(fmap) {
-  if (!fmap.input_indices.length) return;
-  const li = page.logItems.get(Math.max(...fmap.input_indices));
+  if (fmap.input_indices.length) markInput(Math.max(...fmap.input_indices), fmap.revision);
+}
+
+function markInput(index, revision) {
+  const li = page.logItems.get(index);
   if (li && !li.dataset.revision) {
-    li.dataset.revision = String(fmap.revision);
-    li.querySelector(".verdict").textContent = `accepted, revision ${fmap.revision}`;
+    li.dataset.revision = String(revision);
+    li.querySelector(".verdict").textContent = `accepted, revision ${revision}`;
   }
 }
 
@@ -398,6 +401,9 @@ function applyStatus(frame) {
     case "/fusion/map": setText("revision", String(d.revision)); markRevision(d); break;
     case "/operator/geojson": refreshSelects(); break;
     case "/operator/input": logInput(d); break;
+    case "/console/revisions":
+      for (const [index, revision] of Object.entries(d.by_input)) markInput(Number(index), revision);
+      break;
     case "/console/undo": {
       const li = page.logItems.get(d.input_index);
       if (li) { li.classList.add("undone"); li.querySelector(".verdict").textContent = `undone (revision ${d.revision})`; }
@@ -503,6 +509,21 @@ function wireInputs() {
   refreshSelects();
 }
 
+// --- flying the planned inputs -------------------------------------------------------------
+function wireFly() {
+  document.getElementById("fly-panel").hidden = false;
+  const planner = document.getElementById("fly-planner");
+  for (const name of page.scenario.planners) planner.appendChild(el("option", { value: name }, name));
+  const start = document.getElementById("fly-start");
+  for (const s of page.scenario.starts) start.appendChild(el("option", { value: s.name }, `from ${s.name}`));
+  document.getElementById("fly").addEventListener("click", async () => {
+    showError("fly-error", "");
+    const ans = await postJson("/api/mission", { planner: planner.value, start: start.value || null,
+      step_seconds: Number(document.getElementById("fly-step").value) });
+    if (!ans.started) showError("fly-error", ans.error);  // on success the page reloads into the mission
+  });
+}
+
 // --- replay -------------------------------------------------------------------------------
 async function showReplayStep(step) {
   page.replayStep = step;
@@ -585,6 +606,7 @@ async function main() {
       setText("title0", `live: ${lv.planner} from ${lv.start || "launch"}, ${lv.step_seconds} s a step, recording ${lv.output}`);
     } else {
       setText("title0", "planning: inputs are fused at once");
+      if (scenario.can_fly) wireFly();
     }
     wireInputs();
     connectWs();
