@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	# the console's browser tests: Debian's chromium when installed, else Playwright's own build
+	test -x /usr/bin/chromium || command -v chromium >/dev/null || $(BIN)/python -m playwright install chromium \
+		|| echo "no Chromium could be installed: the console's browser tests will be skipped"
 	touch $(STAMP)
 
 venv: $(STAMP)
