@@ -71,6 +71,17 @@ def parse_live_flags(flags: list[str], console_args: argparse.Namespace) -> argp
     return args
 
 
+def recording_scenario(path: Path) -> str:
+    """The scenario name a recording was made on (its /mission/start; RecordingError when it has none)."""
+    from missionlog import topics
+    from missionlog.errors import RecordingError
+    from missionlog.log import iter_mission
+
+    for env in iter_mission(path, topics=[topics.MISSION_START]):
+        return str(env.message.scenario_name)  # type: ignore[attr-defined]
+    raise RecordingError(f"{path}: no {topics.MISSION_START} message")
+
+
 def _live_spec(args: argparse.Namespace, scenario: object):
     from missionlog.mission import make_spec
 
@@ -90,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from missionlog.console.app import build_app
     from missionlog.console.server import bind_socket, check_bind, make_server, url_of
     from missionlog.console.session import Console, ConsoleConfig
-    from missionlog.scenario import load_scenario
+    from missionlog.scenario import embedded_scenarios, load_scenario
 
     warning = check_bind(args.host, args.port, allow_remote=args.allow_remote)
     for rec in args.recording:
@@ -99,7 +110,11 @@ def run(args: argparse.Namespace) -> int:
     if args.tiles is not None and not all(k in args.tiles for k in ("{z}", "{x}", "{y}")):
         raise InputError(f"--tiles: {args.tiles!r} must hold {{z}}, {{x}} and {{y}}")
     live = parse_live_flags(args.live, args) if args.live is not None else None
-    scenario = load_scenario(live.scenario if live is not None else args.scenario)
+    name = live.scenario if live is not None else args.scenario
+    if args.recording and name == "walker-ranch":  # the default: take the recording's own scenario when it is shipped
+        recorded = recording_scenario(Path(args.recording[0]))
+        name = recorded if recorded in embedded_scenarios() else name
+    scenario = load_scenario(name)
     config = ConsoleConfig(scenario=scenario, rescuer=args.rescuer, features=args.features,
                            recordings=[Path(r) for r in args.recording], tiles=args.tiles,
                            record_dir=Path(args.record_dir))

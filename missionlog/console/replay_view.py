@@ -97,7 +97,8 @@ class RecordingTimeline:
         s = self.start
         return {"file": self.path.name, "steps": self.n_steps, "planner": s["planner"], "preset": s["preset"],
                 "seed": s["seed"], "start_name": s.get("start_name"), "rescuer": s.get("rescuer"),
-                "revisions": len(self.revisions), "inputs": len(self.inputs), "outcome": self.outcome}
+                "revisions": len(self.revisions), "inputs": len(self.inputs), "outcome": self.outcome,
+                "scenario_name": s["scenario_name"], "scenario_hash": s["scenario_hash"]}
 
     def frames(self, step: int) -> list[str]:
         """The frames that show the mission as it was at ``step`` (clamped to the recording)."""

@@ -570,7 +570,8 @@ function wireReplay() {
   });
   document.getElementById("replay-info").textContent = recs.map((r, i) =>
     `${i ? "right" : "left"}: ${r.file}, ${r.planner} (${r.preset}) from ${r.start_name || "launch"}, ${r.steps} steps` +
-    (r.outcome ? `, ${r.outcome.found ? "found" : r.outcome.reason}` : "")).join("; ");
+    (r.outcome ? `, ${r.outcome.found ? "found" : r.outcome.reason}` : "") +
+    (r.scenario_hash !== page.scenario.content_hash ? ` (recorded on other scenario data: ${r.scenario_name})` : "")).join("; ");
   recs.forEach((r, i) => setText(`title${i}`, `${r.planner}: ${r.file}`));
   const plan = document.getElementById("export-plan");
   if (recs.length) for (const id of ["export-plan", "export-kml", "export-gpx"]) {
