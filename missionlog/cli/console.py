@@ -18,7 +18,7 @@ from missionlog.errors import InputError
 
 # missionlog live's flags the console's live mission honours; any other one given is refused.
 LIVE_FLAGS = {"scenario", "rescuer", "start", "planner", "preset", "set_items", "seed", "step_seconds",
-              "features", "record_timing", "output", "json", "verb", "func"}  # not "console": this is the console
+              "features", "record_timing", "output", "force", "json", "verb", "func"}  # not "console": this is the console
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -123,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     if live is not None:
         config.live_spec = _live_spec(live, scenario)
         config.live_output = Path(live.output)
+        config.live_force = bool(getattr(live, "force", False))
     console = Console(config)
     sock = bind_socket(args.host, args.port)
     app = build_app(console, allowed_hosts=None if warning is None else ["*"])

@@ -35,6 +35,7 @@ from missionlog.console.view import MODE_TOPIC, MissionView, loads
 from missionlog.errors import InputError
 from missionlog.live import StepPacer, StopFlag, stop_on_signals
 from missionlog.mission import MissionParts, MissionResult, MissionSpec, record_mission
+from missionlog.safe_files import check_recording_output
 
 MISSION_PATH = "/ws/mission"
 
@@ -95,13 +96,7 @@ class ConsoleLink:
 
 def run_attached(spec: MissionSpec, output: str | Path, console_url: str, *, stop: StopFlag | None = None) -> MissionResult:
     """Fly ``spec`` in real time, recorded to ``output``, shown on and fed by the console at ``console_url``."""
-    out = Path(output)
-    if out.suffix != ".mcap":
-        raise InputError(f"-o: {str(out)!r} must end in .mcap")
-    if not out.parent.is_dir():
-        raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
-    if out.exists():
-        raise InputError(f"-o: {str(out)!r} exists already (a recording is never overwritten)")
+    out = check_recording_output(output)  # the caller (missionlog live) has applied --force already
     flag = stop if stop is not None else StopFlag()
     link = ConsoleLink(console_url, StepPacer(spec.step_seconds, flag))
     try:

@@ -38,6 +38,7 @@ from missionlog.mission import (
     record_mission,
 )
 from missionlog.recorder import Recorder
+from missionlog.safe_files import check_recording_output
 from missionlog.schemas.base import LogModel
 from planner.engine import StartRecord
 
@@ -189,16 +190,11 @@ SHOWN_TOPICS = frozenset({topics.MISSION_START, topics.OPERATOR_INPUT, topics.FU
 class LiveMission:
     """One simulated live mission recorded to ``output``, flown in a thread, shown and fed by the console."""
 
-    def __init__(self, spec: MissionSpec, output: str | Path, view: MissionView, bus: Bus) -> None:
+    def __init__(self, spec: MissionSpec, output: str | Path, view: MissionView, bus: Bus, *,
+                 force: bool = False) -> None:
         if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
             raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
-        out = Path(output)
-        if out.suffix != ".mcap":
-            raise InputError(f"-o: {str(out)!r} must end in .mcap")
-        if not out.parent.is_dir():
-            raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
-        if out.exists():
-            raise InputError(f"-o: {str(out)!r} exists already (a recording is never overwritten)")
+        out = check_recording_output(output, force=force)  # a crashed mission's .part is kept unless force
         self.spec, self.output, self.view, self.bus = spec, out, view, bus
         self.stop_flag = StopFlag()
         self.inputs = ConsoleInputs(StepPacer(spec.step_seconds, self.stop_flag))

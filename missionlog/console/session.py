@@ -51,6 +51,7 @@ class ConsoleConfig:
     recordings: list[Path] = field(default_factory=list)
     live_spec: MissionSpec | None = None
     live_output: Path | None = None
+    live_force: bool = False  # --force of the live flags: discard a crashed mission's .part there
     tiles: str | None = None  # basemap tile URL template ({z}/{x}/{y}), or None: no basemap
     record_dir: Path | None = None  # where missions started from the page are recorded (None: they cannot be)
 
@@ -88,7 +89,7 @@ class Console:
         if config.live_spec is not None:
             assert config.live_output is not None
             self.view.mode = "live"
-            self.live = LiveMission(config.live_spec, config.live_output, self.view, self.bus)
+            self.live = LiveMission(config.live_spec, config.live_output, self.view, self.bus, force=config.live_force)
         else:
             self.view.mode = "replay" if self.recordings and config.rescuer is None else "planning"
             initial = []

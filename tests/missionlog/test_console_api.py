@@ -290,9 +290,9 @@ def test_binding_is_loopback_unless_allowed(capsys, tmp_path):
     assert err.startswith("missionlog console: error: --live: ") and "vehicle" in err
     assert main(["console", "--port", "0", "--tiles", "http://127.0.0.1/tiles.png"]) == 2
     assert "--tiles:" in capsys.readouterr().err
-    Path(tmp_path / "x.mcap").write_bytes(b"")
+    Path(tmp_path / "x.mcap.part").write_bytes(b"")  # a crashed mission's recording is never thrown away unasked
     assert main(["console", "--port", "0", "--live", "-o", str(tmp_path / "x.mcap")]) == 2
-    assert "exists already" in capsys.readouterr().err
+    assert "x.mcap.part' exists" in capsys.readouterr().err and (tmp_path / "x.mcap.part").exists()
 
 
 def test_detection_reviews_are_waypoint_inputs(scenario):
