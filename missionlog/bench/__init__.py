@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 
 SUITES: tuple[str, ...] = ("fusion", "planner", "log", "mission", "export", "search",
-                           "engine",
+                           "engine", "distributed",
                            "console")
 
 

@@ -50,6 +50,7 @@ VERB_MODULES: tuple[str, ...] = (
     "flightplan",
     "console",
     "evaluate",
+    "batch",
     "bench",
 )
 
