@@ -13,6 +13,8 @@ from typing import Any, Literal
 
 from missionlog.errors import InputError
 from missionlog.scenario import Scenario
+from missionlog.terrain import DEFAULT_AGL_M
+from missionlog.timeline import mission_clock
 from planner import POLICY_NAMES
 from planner.config import PlannerSettings, settings_overrides
 from planner.presets import settings_for
@@ -47,6 +49,9 @@ class MissionSpec:
     mode: Mode = "simulate"
     step_seconds: float = 1.0  # mission-clock seconds a step (live: wall seconds)
     start_ns: int = 0  # mission-clock time of step 0
+    clock: str = "default-epoch"  # where start_ns came from (MissionStart.clock)
+    ground_speed_m_s: float | None = None  # step_seconds = ground cell / this (None: step_seconds as given)
+    agl_m: float = DEFAULT_AGL_M  # flying height above the terrain (the UAS altitude in the views)
     record_timing: bool = False  # wall-clock figures on /timing (makes the file non-reproducible)
     target: tuple[int, int] | None = None  # a fixed target (replan); None: drawn from the truth model
     target_drawn_from: str | None = None  # how a fixed target was chosen ("source:truth-model")
@@ -88,6 +93,7 @@ def make_spec(
     if rescuer is not None:
         scenario.rescuer_file(rescuer)  # InputError when absent
     resolve_settings(preset, overrides)  # validate now: unknown key or bad value -> exit 2
+    kwargs.update(mission_clock(scenario, kwargs))
     return MissionSpec(
         scenario=scenario, planner=planner, start=cell, start_name=name, rescuer=rescuer, preset=preset,
         overrides=dict(overrides or {}), seed=seed, features=features, **kwargs,  # type: ignore[arg-type]

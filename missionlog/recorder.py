@@ -21,7 +21,10 @@ from missionlog.map_revisions import MapRevision
 from missionlog.messages import fusion_map_message, revision_views
 from missionlog.scenario import Scenario
 from missionlog.schemas import MissionOutcome, MissionStart, OperatorInputMsg, SimTruth, Timing
+from missionlog.schemas.foxglove import uas_transform
 from missionlog.step_json import StepEncoder
+from missionlog.terrain import ViewFrame
+from missionlog.timeline import default_view
 from planner.engine import (
     Advance,
     Arrival,
@@ -37,12 +40,14 @@ from planner.model import AgentState
 class Recorder(Listener):
     """Writes the loop's messages to a MissionWriter, or drops them when there is none (``writer=None``)."""
 
-    def __init__(self, writer: MissionWriter | None, scenario: Scenario, *, record_timing: bool) -> None:
+    def __init__(self, writer: MissionWriter | None, scenario: Scenario, *, record_timing: bool,
+                 view: ViewFrame | None = None) -> None:
         self.writer = writer
         self.scenario = scenario
+        self.view = view or default_view(scenario)
         self.record_timing = record_timing and writer is not None
         self.n_inputs = 0
-        self._steps = StepEncoder(scenario) if writer is not None else None
+        self._steps = StepEncoder(scenario, self.view) if writer is not None else None
         self.prior = np.zeros(scenario.grid.shape)  # the launch belief (set on_start): the searched mass's base
         self.outcome_reason: str | None = None  # a fixed outcome reason (a counterfactual's), else the engine's
         self._write_ms: float | None = None
@@ -57,7 +62,7 @@ class Recorder(Listener):
 
     def start(self, msg: MissionStart) -> None:
         if self.writer is not None:
-            self.writer.start(msg)
+            self.writer.start(msg, scenario=self.scenario)  # the scenario travels with the recording
 
     def truth(self, target: tuple[int, int], drawn_from: str, seed: int | None) -> None:
         if self.writer is None:
@@ -80,7 +85,7 @@ class Recorder(Listener):
             return
         msg = fusion_map_message(rev)
         self._w(topics.FUSION_MAP, msg, step)
-        grid, geo = revision_views(self.scenario, rev, self.writer.step_time_ns(step))
+        grid, geo = revision_views(self.scenario, rev, self.writer.step_time_ns(step), self.view)
         self._w(topics.FUSION_REWARD_GRID, grid, step)
         self._w(topics.OPERATOR_GEOJSON, geo, step)
         if self.record_timing and fusion_ms is not None:
@@ -96,6 +101,8 @@ class Recorder(Listener):
         assert self._steps is not None
         for topic, model, data in self._steps.encode(state, decision, adv, prior, self.writer.step_time_ns(t)):
             self.writer.write_json(topic, model, data, step=t)
+        self._w(topics.UAS_TRANSFORM, uas_transform(self.scenario, self.view, adv.state.robot,
+                                                    self.writer.step_time_ns(t)), t)
         if self.record_timing and timing is not None:
             self._w(topics.TIMING, Timing(step=t, plan_ms=timing["plan_ms"], update_ms=timing["update_ms"],
                                           write_ms=timing.get("write_ms"), step_ms=timing.get("step_ms")), t)

@@ -39,6 +39,7 @@ from missionlog.replay import (
 )
 from missionlog.scenario import Scenario
 from missionlog.schemas import SimTruth
+from missionlog.terrain import DEFAULT_AGL_M
 from planner import POLICY_NAMES, make_updater
 from planner.engine import (
     Engine,
@@ -154,6 +155,8 @@ def replan(source: str | Path, output: str | Path, *, planner: str | None = None
         scenario=sc, planner=name, start=(st.start_row, st.start_col), start_name=st.start_name, rescuer=st.rescuer,
         preset=label, overrides=merged, seed=st.seed, features=st.fusion_features, mode="replan",
         step_seconds=st.step_seconds, start_ns=st.start_ns, source_recording_hash=digest,
+        clock=st.clock if st.clock != "legacy" else "given", ground_speed_m_s=st.ground_speed_m_s,
+        agl_m=st.agl_m or DEFAULT_AGL_M,
         initial_inputs=tuple(dict(m.raw_input) for m in rec.inputs if m.source == "rescuer-file"),
     )
     if truth is not None:

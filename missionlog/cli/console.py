@@ -18,7 +18,7 @@ from missionlog.errors import InputError
 
 # missionlog live's flags the console's live mission honours; any other one given is refused.
 LIVE_FLAGS = {"scenario", "rescuer", "start", "planner", "preset", "set_items", "seed", "step_seconds",
-              "features", "record_timing", "output", "force", "json", "verb", "func"}  # not "console": this is the console
+              "features", "record_timing", "output", "force", "json", "verb", "func", "agl", "ground_speed"}  # not "console": this is the console
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -90,10 +90,12 @@ def _live_spec(args: argparse.Namespace, scenario: object):
         raise InputError("--start: the scenario has no named launch points")
     if not args.step_seconds > 0:
         raise InputError(f"--step-seconds: must be > 0, got {args.step_seconds}")
+    flight = {k: getattr(args, a) for k, a in (("agl_m", "agl"), ("ground_speed_m_s", "ground_speed"))
+              if getattr(args, a, None) is not None}
     return make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,  # type: ignore[arg-type]
                      preset=args.preset or "default", overrides=parse_set_args(args.set_items), seed=args.seed,
                      features=args.features, mode="live", step_seconds=args.step_seconds,
-                     start_ns=time.time_ns(), record_timing=args.record_timing)
+                     start_ns=time.time_ns(), record_timing=args.record_timing, **flight)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,9 +10,16 @@ import time
 from collections.abc import Iterator
 
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
-from missionlog.cli.simulate import add_force_arg, add_planner_args, add_seed_arg, format_result
+from missionlog.cli.simulate import (
+    add_flight_args,
+    add_force_arg,
+    add_planner_args,
+    add_seed_arg,
+    format_result,
+    resolve_start,
+)
 from missionlog.errors import InputError, printable
-from missionlog.inputs_file import TimedInput
+from missionlog.inputs_file import TimedInput, read_inputs_file
 from missionlog.limits import MAX_LINE_CHARS, MAX_STEP_SECONDS
 from missionlog.live import run_live
 from missionlog.mission_spec import make_spec
@@ -29,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_seed_arg(p)
     p.add_argument("--step-seconds", type=float, default=1.0, help="wall-clock seconds per planner step (default 1)")
     p.add_argument("--features", choices=("all", "geographic"), default="all", help="fusion features")
+    p.add_argument("--inputs-file", default=None,
+                   help="JSONL of timed operator inputs (each with at_step), arriving beside those on stdin")
+    add_flight_args(p, start_time=False)
     p.add_argument("--record-timing", action="store_true", help="also log wall-clock timings on /timing")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
     p.add_argument("--console", default=None, metavar="URL",
@@ -92,28 +102,27 @@ def _report(*, index: int, item: TimedInput, accepted: bool, reason: str | None)
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    if args.start is None:
-        if not scenario.starts:
-            raise InputError("--start: the scenario has no named launch points")
-        start = next(iter(scenario.starts))
-    else:
-        start = args.start
+    start = resolve_start(scenario, args.start)
     if not (math.isfinite(args.step_seconds) and 0 < args.step_seconds <= MAX_STEP_SECONDS):
         raise InputError(f"--step-seconds: must be in (0, {MAX_STEP_SECONDS:g}], got {args.step_seconds!r}")
     spec = make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,
                      preset=args.preset or "default", overrides=parse_set_args(args.set_items), seed=args.seed,
                      features=args.features, mode="live", step_seconds=args.step_seconds,
-                     start_ns=time.time_ns(), record_timing=args.record_timing)
+                     start_ns=time.time_ns(), clock="wall-clock", record_timing=args.record_timing,
+                     agl_m=args.agl, ground_speed_m_s=args.ground_speed)
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
-    check_recording_output(args.output, force=args.force)
+    timed = read_inputs_file(args.inputs_file) if args.inputs_file else []
+    check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
     try:
         if getattr(args, "console", None):
             from missionlog.console.attach import run_attached
 
+            if timed:
+                raise InputError("--console: not with --inputs-file (the console is this mission's input source)")
             result = run_attached(spec, args.output, args.console)
         else:
-            result = run_live(spec, args.output, stream=stdin_lines(), on_input=_report)
+            result = run_live(spec, args.output, stream=stdin_lines(), on_input=_report, timed=timed)
     except KeyboardInterrupt:  # a second Ctrl-C: stop now, the steps flushed so far stay in the .part
         print(f"missionlog live: interrupted twice; the recording is left unfinished in {part_of(args.output)}: "
               f"save it with `missionlog recover {part_of(args.output)} -o OUT.mcap`", file=sys.stderr, flush=True)
