@@ -37,13 +37,15 @@ def logged_operator_inputs(view: MissionView) -> list[tuple[int, dict[str, Any]]
 
 
 def flightplan_text(scenario: Scenario, cells: list[tuple[int, int]] | list[list[int]], fmt: str, *,
-                    name: str, altitude_m: float = 60.0) -> str:
-    """The path ``cells`` (launch first) as a ``plan``/``kml``/``gpx`` document."""
+                    name: str) -> str:
+    """The path ``cells`` (launch first) as a ``plan``/``kml``/``gpx`` document (the exporter's defaults,
+    with the scenario's terrain when it has one)."""
     validate_format(fmt)
     if len(cells) < 2:
         raise InputError("path: nothing flown yet; a flight plan needs the launch cell and at least one move")
-    path = build_flight_path(scenario.grid, cells, name=name, description=f"missionlog console: {name}")
-    return render_flightplan(path, fmt, altitude_m=altitude_m)
+    path = build_flight_path(scenario.grid, cells, name=name, description=f"missionlog console: {name}",
+                             elevation_m=getattr(scenario, "elevation_m", None))
+    return render_flightplan(path, fmt)
 
 
 def map_geojson(scenario: Scenario, view: MissionView) -> dict[str, Any]:

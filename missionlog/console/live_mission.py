@@ -144,14 +144,16 @@ class PageSink:
         self._start_ns, self._step_seconds = spec.start_ns, spec.step_seconds
         self._publish = publish
 
-    def start(self, msg: LogModel) -> None:
+    def start(self, msg: LogModel, **_: Any) -> None:
+        """The mission's start (what a writer also attaches, e.g. the scenario, is not for the page)."""
         self._publish(topics.MISSION_START, 0, msg.__pydantic_serializer__.to_json(msg))
 
-    def write(self, topic: str, message: LogModel, *, step: int | None = None, log_time_ns: int | None = None) -> None:
+    def write(self, topic: str, message: LogModel, *, step: int | None = None, log_time_ns: int | None = None,
+              **_: Any) -> None:
         if topic in SHOWN_TOPICS:
             self._publish(topic, step, message.__pydantic_serializer__.to_json(message))
 
-    def write_json(self, topic: str, model: type[LogModel], data: bytes, *, step: int) -> None:
+    def write_json(self, topic: str, model: type[LogModel], data: bytes, *, step: int, **_: Any) -> None:
         if topic in SHOWN_TOPICS:
             self._publish(topic, step, data)
 

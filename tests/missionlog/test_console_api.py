@@ -85,7 +85,9 @@ def test_an_input_gives_a_revision_on_the_websocket_equal_to_fusion(scenario):
         assert frames[0]["data"]["accepted"] and frames[0]["data"]["raw_input"]["name"] == "Bridge"
         expected = fuse([parse_input(BRIDGE)], scenario.grid, scenario.layer_distances_m).reward_mean
         np.testing.assert_allclose(_reward(frames[1]["data"]), expected, rtol=1e-6, atol=1e-6)
-        assert json.loads(frames[2]["data"]["geojson"])["features"][0]["properties"]["name"] == "Bridge"
+        sketches = [f["properties"] for f in json.loads(frames[2]["data"]["geojson"])["features"]
+                    if f["properties"]["kind"] == "sketch"]
+        assert [p.get("sketch", p["name"]) for p in sketches] == ["Bridge"]
         state = client.get("/api/state").json()
         assert state["map_revision"] == 1 and state["inputs"] == 1 and state["mode"] == "planning"
 

@@ -175,6 +175,7 @@ class MapPane {
     starts.addTo(map);
     overlays["launch points"] = starts;
     this.operator = L.geoJSON(null, {
+      filter: (f) => f.properties.kind === "sketch" || f.properties.kind === "waypoint",  // area, launches: drawn above
       style: (f) => (f.properties.kind === "waypoint"
         ? { radius: 5, weight: 1.5, color: "#fff", fillColor: f.properties.visit ? "#2e7d32" : "#c62828", fillOpacity: 1 }
         : { color: "#ef6c00", weight: 2, fillOpacity: 0.08 }),
@@ -255,7 +256,9 @@ class MapPane {
       case "/operator/geojson":
         this.operator.clearLayers();
         this.operator.addData(JSON.parse(d.geojson));
-        this.sketchNames = JSON.parse(d.geojson).features.filter((f) => f.properties.kind === "sketch").map((f) => f.properties.name);
+        // a sketch's feature is labelled with its observations ("Bridge (N)"); its input name is "sketch"
+        this.sketchNames = JSON.parse(d.geojson).features.filter((f) => f.properties.kind === "sketch")
+          .map((f) => f.properties.sketch || f.properties.name);
         break;
       case "/console/path":
         this.setPath(d.cells);
