@@ -19,8 +19,8 @@ and seed. ``simulate``, ``live`` and ``replan`` (with truth) run through :func:`
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,7 @@ from missionlog.messages import mission_start_message
 from missionlog.mission_spec import MissionSpec
 from missionlog.recorder import Recorder
 from missionlog.scenario import Scenario
+from missionlog.search_pos import PosRecorder
 from missionlog.timeline import view_of_spec
 from planner import make_policy, make_updater
 from planner.config import PlannerSettings
@@ -157,7 +158,10 @@ class MissionParts:
 
     vehicle: Vehicle | None = None  # None: the simulated grid (GridVehicle)
     sensor: ObservationSource | None = None  # None: the simulated sensor against the hidden target
+    # (a real sensor has no hidden target: no /sim/truth is drawn or logged when one is given)
     listeners: Sequence[Listener] = ()  # told after the recorder (a live viewer, a console)
+    recorder: Callable[[MissionWriter | None], Recorder] | None = None  # builds the recorder (None: Recorder)
+    start_settings: Mapping[str, Any] = field(default_factory=dict)  # added to /mission/start ``settings``
 
 
 def _target(spec: MissionSpec) -> tuple[tuple[int, int], str, int | None]:
@@ -197,19 +201,27 @@ def run_mission(
     sensor and more listeners (default: the simulated grid and sensor). Returns how the mission ended.
     """
     settings = spec.settings
-    rec = Recorder(writer, spec.scenario, record_timing=spec.record_timing, view=view_of_spec(spec))
-    rec.start(mission_start_message(spec))
-    target, drawn_from, target_seed = _target(spec)
-    rec.truth(target, drawn_from, target_seed)
+    parts = parts if parts is not None else MissionParts()
+    rec = (parts.recorder(writer) if parts.recorder is not None
+           else Recorder(writer, spec.scenario, record_timing=spec.record_timing, view=view_of_spec(spec)))
+    start = mission_start_message(spec)
+    if parts.start_settings:
+        start = start.model_copy(update={"settings": {**start.settings, **parts.start_settings}})
+    rec.start(start)
+    target = None
+    if parts.sensor is None:
+        target, drawn_from, target_seed = _target(spec)
+        rec.truth(target, drawn_from, target_seed)
     book = MapBook(spec.scenario, spec.features)
     rev, n_shipped = _revision_zero(spec, rec, book)
     feed = OperatorArrivals(inputs if inputs is not None else TimedInputs(), book, n_shipped, on_input)
-    parts = parts if parts is not None else MissionParts()
+    # /search/pos before the recorder, which flushes the step: both land in the step's chunk
+    pos = [pos_recorder(writer, spec, settings)] if writer is not None else []
     engine = Engine(
         build=lambda r: build_policy(spec.planner, r, spec.start, settings), updater=make_updater(settings=settings),
         moves=PolicyMoves(spec.seed), vehicle=parts.vehicle if parts.vehicle is not None else GridVehicle(),
-        sensor=parts.sensor if parts.sensor is not None else SimulatedSensor(target, spec.seed),
-        mission_seed=spec.seed, arrivals=feed, listeners=[rec, *parts.listeners], stop=stop,
+        sensor=parts.sensor if parts.sensor is not None else SimulatedSensor(target, spec.seed),  # type: ignore[arg-type]
+        mission_seed=spec.seed, arrivals=feed, listeners=[*pos, rec, *parts.listeners], stop=stop,
     )
     res = engine.run(rev, settings.search.max_steps)
     out_path = writer.finish() if writer is not None else None
@@ -220,6 +232,12 @@ def run_mission(
         map_revisions=len(book.revisions), inputs_accepted=feed.next_index - feed.rejected,
         inputs_rejected=feed.rejected, output=out_path,
     )
+
+
+def pos_recorder(writer: MissionWriter | None, spec: MissionSpec, settings: PlannerSettings) -> PosRecorder:
+    """The ``/search/pos`` listener of a mission (POA prior ``spec.poa_prior``, the mission's sensor)."""
+    truth = spec.scenario.truth if spec.poa_prior == "truth" else None
+    return PosRecorder(writer, settings.search, spec.poa_prior, spec.scenario.grid.shape, truth=truth)
 
 
 def record_mission(spec: MissionSpec, output: str | Path, *, inputs: InputSource | None = None,

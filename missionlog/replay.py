@@ -28,6 +28,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from missionlog import __version__, topics
+from missionlog.detections import combine
 from missionlog.errors import RecordingError, one_line
 from missionlog.input_sources import LATE_REASON, LoggedInput
 from missionlog.inputs_file import parse_input_object
@@ -56,9 +57,11 @@ from missionlog.schemas import (
     OperatorInputMsg,
     PlannerBelief,
     PlannerStep,
+    SearchPos,
     UasObservation,
 )
 from missionlog.schemas.base import LogModel
+from missionlog.search_pos import PosLog
 from missionlog.timeline import view_of_start
 from planner import make_updater
 from planner.belief import Belief, BeliefImpossibleError
@@ -97,6 +100,7 @@ REPLAY_TOPICS: tuple[str, ...] = (
     topics.PLANNER_BELIEF_GRID,
     topics.FUSION_REWARD_GRID,
     topics.OPERATOR_GEOJSON,
+    topics.SEARCH_POS,
 )
 
 
@@ -118,6 +122,7 @@ class LoggedMission:
     belief_grids: list[FoxgloveGrid] = field(default_factory=list)
     reward_grids: list[FoxgloveGrid] = field(default_factory=list)
     geojsons: list[GeoJSON] = field(default_factory=list)
+    search_pos: dict[int, SearchPos] = field(default_factory=dict)  # /search/pos (absent before it existed)
 
     @property
     def n_steps(self) -> int:
@@ -154,6 +159,8 @@ def load_recording(path: str | Path, *, allow_incomplete: bool = False) -> Logge
             rec.beliefs[msg.step] = msg
         elif isinstance(msg, MissionOutcome):
             rec.outcome = msg
+        elif isinstance(msg, SearchPos):
+            rec.search_pos[msg.step] = msg
         elif isinstance(msg, LocationFix):
             rec.locations.append(msg)
         elif isinstance(msg, GeoJSON):
@@ -458,11 +465,18 @@ class _Checker(Listener):
     with the logged decision) and returns the *logged* decision, so that the replay follows the log.
     """
 
-    def __init__(self, rec: LoggedMission, sc: Scenario, report: ReplayReport) -> None:
+    def __init__(self, rec: LoggedMission, sc: Scenario, report: ReplayReport, *, flown: bool = False) -> None:
         self.rec, self.sc, self.report = rec, sc, report
+        self.flown = flown  # a flown vehicle: its /uas/location fixes are its own reports
         self.prior = np.zeros(sc.grid.shape)
         self.stopped = False
         self.next_step = 0
+        self.pos: PosLog | None = None  # rebuilds /search/pos from the looks, when the recording has it
+        if rec.search_pos:
+            first = rec.search_pos[min(rec.search_pos)]
+            truth = sc.truth if first.prior == "truth" else None
+            config = settings_of_source(rec.start).search if _follows_log(rec.start) else settings_of(rec.start).search
+            self.pos = PosLog(config, first.prior, sc.grid.shape, truth=truth)
 
     def is_set(self) -> bool:
         return self.stopped
@@ -500,18 +514,36 @@ class _Checker(Listener):
         t, adv, sc, rec = record.step, record.advance, self.sc, self.rec
         s = rec.start
         obs_msg = observation_message(sc, t, adv)
-        divs = compare_messages(rec.observations[t], obs_msg, step=t, topic=topics.UAS_OBSERVATION)
+        logged = rec.observations[t]
+        mine = obs_msg
+        if logged.reports is not None:  # live reports are inputs: the observation must follow from them
+            mine = obs_msg.model_copy(update={"source": logged.source, "reports": logged.reports})
+        divs = compare_messages(logged, mine, step=t, topic=topics.UAS_OBSERVATION)
+        if logged.reports is not None and combine(logged.reports) != logged.observation:
+            divs.append(Divergence(t, topics.UAS_OBSERVATION, "reports", logged.observation,
+                                   f"the logged reports make observation {combine(logged.reports)}"))
         replayed_bel = belief_message(t, adv.belief, self.prior, adv.state.visited)
         if t in rec.beliefs:
             divs += compare_messages(rec.beliefs[t], replayed_bel, step=t, topic=topics.PLANNER_BELIEF)
         if t < min(len(rec.locations), len(rec.belief_grids)):
             fix, grid = step_views(sc, obs_msg, replayed_bel, step_time_ns(s.start_ns, s.step_seconds, t),
                                    view_of_start(s, sc))
-            divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
+            if not self.flown:  # a flown vehicle's fix is its own report, not derived from the step
+                divs += compare_messages(rec.locations[t], fix, step=t, topic=topics.UAS_LOCATION)
             divs += compare_messages(rec.belief_grids[t], grid, step=t, topic=topics.PLANNER_BELIEF_GRID)
+        if self.pos is not None:
+            mine_pos = self.pos.step(t, adv.state.robot, adv.obs, revision=record.decision.map_revision,
+                                     reward=np.asarray(record.problem.reward_map))
+            if t in rec.search_pos:
+                divs += compare_messages(rec.search_pos[t], mine_pos, step=t, topic=topics.SEARCH_POS)
         self._fail(divs)
         if not self.stopped:
             self.report.steps = t + 1
+
+
+def _follows_log(start: MissionStart) -> bool:
+    """A counterfactual replan: the logged flight, scored with the source's settings."""
+    return start.mode == "replan" and start.settings.get("replan") == COUNTERFACTUAL
 
 
 def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomplete: bool = False) -> ReplayReport:
@@ -529,8 +561,10 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     report.running_planner_version = planner_version(__version__, start.planner, settings.model_dump(mode="json"))
     # A counterfactual replan scores and tracks the belief with the source's settings (the UAS
     # flew the source's mission); its policy is the new one.
-    follow_log = start.mode == "replan" and start.settings.get("replan") == COUNTERFACTUAL
+    follow_log = _follows_log(start)
     score_settings = settings_of_source(start) if follow_log else settings
+    # A flown vehicle (live, --vehicle mavlink:URL) went where it got, not always where it was sent.
+    flown = str(dict(start.settings.get("live") or {}).get("vehicle", "sim")) != "sim"
     book = replay_maps(rec, sc, report)
     if report.divergences:
         return report
@@ -546,10 +580,10 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
         return problem, policy
 
     n = rec.n_steps
-    checker = _Checker(rec, sc, report)
+    checker = _Checker(rec, sc, report, flown=flown)
     cells = [(rec.observations[t].robot_row, rec.observations[t].robot_col) for t in range(n)]
     engine = Engine(build=rebuild, updater=make_updater(settings=score_settings), moves=checker,
-                    vehicle=LoggedPath(cells) if follow_log else GridVehicle(),
+                    vehicle=LoggedPath(cells) if follow_log or flown else GridVehicle(),
                     sensor=LoggedObservations({t: rec.observations[t].observation for t in range(n)}),
                     mission_seed=start.seed, arrivals=LoggedArrivals(rec, book, log_inputs=False),
                     listeners=[checker], stop=checker)

@@ -13,14 +13,17 @@ from missionlog.schemas import (
     GeoJSON,
     LocationFix,
     LogModel,
+    MavlinkFrame,
     MissionOutcome,
     MissionStart,
     OperatorInputMsg,
     PlannerBelief,
     PlannerStep,
+    SearchPos,
     SimTruth,
     Timing,
     UasObservation,
+    UasState,
 )
 from missionlog.schemas.foxglove import FrameTransform
 
@@ -32,7 +35,12 @@ UAS_OBSERVATION = "/uas/observation"
 PLANNER_BELIEF = "/planner/belief"
 SIM_TRUTH = "/sim/truth"
 MISSION_OUTCOME = "/mission/outcome"
+SEARCH_POS = "/search/pos"  # cumulative POS and per-cell POA (missionlog.search_pos)
 TIMING = "/timing"
+# a flown vehicle (live missions with --vehicle mavlink:URL); wall-clock times inside
+UAS_STATE = "/uas/state"
+MAVLINK_IN = "/mavlink/in"
+MAVLINK_OUT = "/mavlink/out"
 
 # Foxglove well-known views of the same data
 UAS_LOCATION = "/uas/location"
@@ -51,6 +59,10 @@ TOPIC_MODELS: dict[str, type[LogModel]] = {
     SIM_TRUTH: SimTruth,
     MISSION_OUTCOME: MissionOutcome,
     TIMING: Timing,
+    UAS_STATE: UasState,
+    MAVLINK_IN: MavlinkFrame,
+    MAVLINK_OUT: MavlinkFrame,
+    SEARCH_POS: SearchPos,
     UAS_LOCATION: LocationFix,
     OPERATOR_GEOJSON: GeoJSON,
     FUSION_REWARD_GRID: FoxgloveGrid,
@@ -62,5 +74,5 @@ TOPIC_MODELS: dict[str, type[LogModel]] = {
 FOXGLOVE_TOPICS: frozenset[str] = frozenset(
     {UAS_LOCATION, OPERATOR_GEOJSON, FUSION_REWARD_GRID, PLANNER_BELIEF_GRID, UAS_TRANSFORM}
 )
-WALL_CLOCK_TOPICS: frozenset[str] = frozenset({TIMING})
+WALL_CLOCK_TOPICS: frozenset[str] = frozenset({TIMING, UAS_STATE, MAVLINK_IN, MAVLINK_OUT})
 REPRODUCIBLE_TOPICS: frozenset[str] = frozenset(TOPIC_MODELS) - WALL_CLOCK_TOPICS

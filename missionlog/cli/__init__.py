@@ -49,6 +49,7 @@ VERB_MODULES: tuple[str, ...] = (
     "export",
     "flightplan",
     "console",
+    "poa",
     "evaluate",
     "batch",
     "bench",

@@ -247,8 +247,9 @@ class _Scanner:
     def skip(self, offset: int, length: int, what: str, reason: str) -> None:
         self.report.skipped.append(Skipped(offset, length, what, reason))
 
-    def run(self, pos: int) -> None:
-        """Scan from ``pos`` to DataEnd or the end of the bytes."""
+    def run(self, pos: int, anchor: int | None = None) -> None:
+        """Scan from ``pos`` to DataEnd or the end of the bytes; a resync looks again from ``anchor``
+        (default ``pos``), the last offset whose framing is proven."""
         buf, n = self.buf, len(self.buf)
         # End of the last verified chunk: framing after it is unproven. The header has no CRC (a flipped
         # length lands the scan anywhere, e.g. inside the first chunks of a file with an attachment),
@@ -280,6 +281,7 @@ class _Scanner:
         """Handle the record at ``pos``; returns where the scan goes on."""
         buf = self.buf
         if op == _mcap.OP_CHUNK:
+            field_stop = stop  # where the record's length field says it ends
             got = _verified_chunk(buf, pos, stop) or _verified_chunk(buf, pos, len(buf), exact=False)
             if got is not None and got[2] != stop:
                 self.skip(pos, 9, "chunk length", f"length field says {stop - pos - 9}, the chunk holds "
@@ -292,7 +294,8 @@ class _Scanner:
                 self.skip(pos, min(stop, end) - pos, "chunk", "CRC mismatch or cannot decompress")
                 return stop if nxt is None or nxt >= stop else nxt
             chunk, data, _ = got
-            self.anchor = stop
+            # Either length may be the flipped one: a resync looks again from the nearer end.
+            self.anchor = min(stop, field_stop)
             if self.compression is None:
                 self.compression = _BY_NAME.get(chunk.compression, "zstd")
             self.ensure_writer().records(data, 0, len(data))
@@ -313,6 +316,8 @@ class _Scanner:
             body = bytes(buf[pos + 9:stop])
             if not _attachment_intact(body):
                 self.skip(pos, stop - pos, "attachment", "CRC mismatch")
+            elif not _attachment_parses(body):
+                self.skip(pos, stop - pos, "attachment", "lengths do not fit the record")
             elif self.writer is None:
                 self.attachments.append(body)
             else:
@@ -334,6 +339,22 @@ def _attachment_intact(body: bytes) -> bool:
         return False
     (crc,) = struct.unpack_from("<I", body, len(body) - 4)
     return crc == 0 or zlib.crc32(body[:-4]) == crc
+
+
+def _attachment_parses(body: bytes) -> bool:
+    """Whether an Attachment record's name, media type and data lengths fit inside it."""
+    import struct
+
+    from missionlog.scenario_archive import parse_attachment
+
+    try:
+        parse_attachment(body)
+        (n,) = struct.unpack_from("<I", body, 16)
+        (m,) = struct.unpack_from("<I", body, 20 + n)
+        body[24 + n: 24 + n + m].decode()
+    except (_mcap.McapFormatError, struct.error, UnicodeDecodeError):
+        return False
+    return True
 
 
 def _copy_attachment(writer: McapWriter, body: bytes) -> None:
@@ -370,7 +391,9 @@ def recover(in_path: str | Path, out_path: str | Path) -> RecoverReport:
         fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0))
         with os.fdopen(fd, "wb") as stream:
             scan = _Scanner(buf, stream, profile, report)
-            scan.run(pos)
+            # The header's own length field is unproven too (a flipped bit there moves ``pos`` far
+            # into the file): a resync before the first verified chunk looks from the magic on.
+            scan.run(pos, anchor=len(_mcap.MAGIC))
             scan.ensure_writer()
             assert scan.writer is not None
             scan.writer.finish()

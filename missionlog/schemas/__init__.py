@@ -17,9 +17,11 @@ from missionlog.schemas.fusion import FusionMap
 from missionlog.schemas.mission import GridInfo, MissionOutcome, MissionStart
 from missionlog.schemas.operator import OperatorInputMsg
 from missionlog.schemas.planner import ACTION_NAMES, PlannerBelief, PlannerStep
+from missionlog.schemas.search import SearchPos
 from missionlog.schemas.sim import SimTruth
 from missionlog.schemas.timing import Timing
 from missionlog.schemas.uas import OBSERVATION_NAMES, UasObservation
+from missionlog.schemas.vehicle import DetectionRecord, MavlinkFrame, UasState
 
 MESSAGE_MODELS: tuple[type[Message], ...] = (
     MissionStart,
@@ -31,6 +33,9 @@ MESSAGE_MODELS: tuple[type[Message], ...] = (
     SimTruth,
     MissionOutcome,
     Timing,
+    UasState,
+    MavlinkFrame,
+    SearchPos,
 )
 
 
@@ -74,9 +79,13 @@ __all__ = [
     "OperatorInputMsg",
     "PlannerBelief",
     "PlannerStep",
+    "SearchPos",
     "SimTruth",
     "Timing",
     "UasObservation",
+    "DetectionRecord",
+    "MavlinkFrame",
+    "UasState",
     "schema_bytes",
     "schema_name",
     "schema_version",

@@ -51,3 +51,13 @@ def test_engine_suite_prints_its_keys() -> None:
     got = engine.run(quick=True)
     assert set(got) == {"engine_overhead_ratio", "engine_episode_ms", "bare_episode_ms"}
     assert all(math.isfinite(v) and v > 0 for v in got.values())
+
+
+def test_live_suite_prints_the_step_overhead() -> None:
+    """``live_step_overhead_ms``: a flown step (UDP link, viewers, recording) against a simulated one."""
+    proc = _bench("--suites", "live", "--quick", "--json")
+    assert proc.returncode == 0, proc.stderr
+    figures = json.loads(proc.stdout)
+    assert {"live_step_overhead_ms", "live_step_ms", "sim_step_ms"} <= set(figures)
+    assert figures["live_step_ms"] > 0 and figures["sim_step_ms"] > 0
+    assert figures["live_step_overhead_ms"] == pytest.approx(figures["live_step_ms"] - figures["sim_step_ms"])
