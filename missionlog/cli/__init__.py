@@ -48,6 +48,7 @@ VERB_MODULES: tuple[str, ...] = (
     "recover",
     "export",
     "flightplan",
+    "console",
     "poa",
     "evaluate",
     "batch",

@@ -79,6 +79,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"serve the live Rerun view over gRPC (default {RERUN_DEFAULT})")
     w.add_argument("--rerun-memory", default="512MiB", help="memory the Rerun server keeps for late viewers")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
+    p.add_argument("--console", default=None, metavar="URL",
+                   help="attach to a running `missionlog console` (e.g. http://127.0.0.1:8750): shown on its page, "
+                        "inputs from it instead of stdin")
     add_force_arg(p)
     add_json_arg(p)
     p.set_defaults(func=run)
@@ -184,8 +187,15 @@ def run(args: argparse.Namespace) -> int:
     timed = read_inputs_file(args.inputs_file) if args.inputs_file else []
     check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
     try:
-        result = fly_live(spec, args.output, opts, stdin=stdin_lines(), on_input=_report,  # type: ignore[arg-type]
-                          on_report=_report_detection, on_ready=_ready, timed=timed)
+        if getattr(args, "console", None):
+            from missionlog.console.attach import run_attached
+
+            if timed or str(getattr(args, "vehicle", "sim")) != "sim":
+                raise InputError("--console: only with the simulated vehicle and without --inputs-file, for now")
+            result = run_attached(spec, args.output, args.console)
+        else:
+            result = fly_live(spec, args.output, opts, stdin=stdin_lines(), on_input=_report,  # type: ignore[arg-type]
+                              on_report=_report_detection, on_ready=_ready, timed=timed)
     except KeyboardInterrupt:  # a second Ctrl-C: stop now, the steps flushed so far stay in the .part
         part = part_of(args.output)
         if not part.exists():
@@ -195,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"missionlog live: interrupted twice; the recording is left unfinished in {part}: "
               f"save it with `missionlog recover {part} -o OUT.mcap`", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED
-    if result.interruption:
+    if getattr(result, "interruption", None):
         print(f"missionlog live: mission interrupted: {result.interruption}", file=sys.stderr, flush=True)
     if args.json:
         print_json(result.summary())

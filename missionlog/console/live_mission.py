@@ -1,0 +1,248 @@
+"""A live mission inside the console: the mission loop in a worker thread, watched and fed by the page.
+
+The console is one more listener of the mission engine and one more source of its inputs:
+- :class:`ConsoleListener` is an engine listener (``MissionParts.listeners``): a Recorder writing
+  to the page instead of a file, so every message the recording logs is also handed to the console
+  (same topic, same JSON), which updates its view and streams it to the pages on ``/ws``;
+- :class:`ConsoleInputs` is the mission's input source: the loop paces each step to
+  ``step_seconds`` of wall time, then takes the inputs posted during the step; each is validated
+  by the inputs-file parser, logged on ``/operator/input`` and fused by the mission itself, and the
+  poster's answer (accepted with its revision, or the reason) comes back from what was logged.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import queue
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future, InvalidStateError
+from pathlib import Path
+from typing import Any
+
+from missionlog import topics
+from missionlog.console.bus import Bus, frame_from_json, frame_text
+from missionlog.console.planning import InputAnswer
+from missionlog.console.view import MissionView, loads
+from missionlog.errors import InputError, one_line
+from missionlog.inputs_file import TimedInput, parse_line
+from missionlog.live import StepPacer, StopFlag
+from missionlog.log.writer import step_time_ns
+from missionlog.messages import mission_start_message
+from missionlog.mission import (
+    MissionParts,
+    MissionResult,
+    MissionSpec,
+    initial_inputs,
+    record_mission,
+)
+from missionlog.recorder import Recorder
+from missionlog.safe_files import check_recording_output
+from missionlog.schemas.base import LogModel
+from planner.engine import StartRecord
+
+ENDED_REASON = "mission: the live mission has ended; start a new one to add inputs"
+
+
+Answer = Callable[[InputAnswer], None]
+Publish = Callable[[str, "int | None", bytes], None]  # (topic, step, the message's JSON)
+
+
+class ConsoleInputs:
+    """The mission's input source: inputs posted by the console, each applied from the step after it arrived.
+
+    It also tells each poster what became of its input (``answer``), from what the mission logged:
+    :meth:`on_input` (the mission's input observer) for a rejection, :meth:`on_message` (a listener
+    of the logged messages) for the ``/fusion/map`` revision an accepted input made.
+    """
+
+    source = "live"
+
+    def __init__(self, pacer: StepPacer) -> None:
+        self.pacer = pacer
+        self._queue: queue.SimpleQueue[tuple[int, str]] = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self._line = 0
+        self._answers: dict[int, Answer] = {}  # line -> poster, until the mission logged the input
+        self._pending: dict[int, Answer] = {}  # input_index -> poster, until the revision is logged
+
+    def submit(self, text: str, answer: Answer) -> None:
+        """Queue one input (JSON text); ``answer`` is called once the mission has logged (and fused) it."""
+        with self._lock:
+            self._line += 1
+            self._answers[self._line] = answer
+            self._queue.put((self._line, text))
+
+    def _drain(self, step: int) -> list[TimedInput]:
+        out = []
+        while True:
+            try:
+                line, text = self._queue.get_nowait()
+            except queue.Empty:
+                return out
+            item = parse_line(text, line=line, at_step=step) or parse_line("null", line=line, at_step=step)
+            assert item is not None
+            out.append(item)
+
+    def arrivals(self, step: int) -> list[TimedInput]:
+        """Wait for the end of ``step``, then the inputs posted during it."""
+        self.pacer.wait_end_of_step(step)
+        return self._drain(step)
+
+    def leftovers(self, step: int) -> list[TimedInput]:
+        """Inputs posted after the last step (the mission logs them as rejected: too late)."""
+        return self._drain(step)
+
+    def on_input(self, *, index: int, item: TimedInput, accepted: bool, reason: str | None) -> None:
+        """The mission's input observer: a rejection is answered now, an acceptance with its revision."""
+        with self._lock:
+            answer = self._answers.pop(item.line, None)
+            if answer is not None and accepted:
+                self._pending[index] = answer
+        if answer is not None and not accepted:
+            answer(InputAnswer(False, error=reason, index=index))
+
+    def on_message(self, topic: str, obj: dict[str, Any]) -> None:
+        """A logged message: a ``/fusion/map`` answers the poster of the newest input it includes."""
+        if topic != topics.FUSION_MAP or not obj["input_indices"]:
+            return
+        index = max(obj["input_indices"])
+        with self._lock:
+            answer = self._pending.pop(index, None)
+        if answer is not None:
+            answer(InputAnswer(True, revision=int(obj["revision"]), index=index))
+
+    def fail_all(self, reason: str) -> None:
+        """Answer every input still waiting (the mission has ended)."""
+        with self._lock:
+            waiting = list(self._answers.values()) + list(self._pending.values())
+            self._answers.clear()
+            self._pending.clear()
+        for answer in waiting:
+            answer(InputAnswer(False, error=reason))
+
+
+def resolver(fut: Future[InputAnswer]) -> Answer:
+    """An answer callback that sets ``fut`` unless the poster gave up on it meanwhile."""
+
+    def answer(value: InputAnswer) -> None:
+        with contextlib.suppress(InvalidStateError):
+            fut.set_result(value)
+
+    return answer
+
+
+class PageSink:
+    """Where a :class:`ConsoleListener` writes: each message the page is shown goes to ``publish``.
+
+    It answers the part of :class:`MissionWriter` a Recorder uses (``start``, ``write``,
+    ``write_json``, ``step_time_ns``, ``flush_step``); the mission clock is the recording's.
+    """
+
+    def __init__(self, spec: MissionSpec, publish: Publish) -> None:
+        self._start_ns, self._step_seconds = spec.start_ns, spec.step_seconds
+        self._publish = publish
+
+    def start(self, msg: LogModel, **_: Any) -> None:
+        """The mission's start (what a writer also attaches, e.g. the scenario, is not for the page)."""
+        self._publish(topics.MISSION_START, 0, msg.__pydantic_serializer__.to_json(msg))
+
+    def write(self, topic: str, message: LogModel, *, step: int | None = None, log_time_ns: int | None = None,
+              **_: Any) -> None:
+        if topic in SHOWN_TOPICS:
+            self._publish(topic, step, message.__pydantic_serializer__.to_json(message))
+
+    def write_json(self, topic: str, model: type[LogModel], data: bytes, *, step: int, **_: Any) -> None:
+        if topic in SHOWN_TOPICS:
+            self._publish(topic, step, data)
+
+    def step_time_ns(self, step: int) -> int:
+        return step_time_ns(self._start_ns, self._step_seconds, step)
+
+    def flush_step(self) -> None:
+        """Nothing to flush: every message was handed on as it came."""
+
+
+class ConsoleListener(Recorder):
+    """The console as a listener of the engine: a Recorder that writes to the page instead of a file.
+
+    The page is therefore shown the very messages the recording holds, built by the same
+    encoders (the hidden target excepted: ``/sim/truth`` is never shown). What the mission's
+    adapter logs before the engine runs (the start, the shipped inputs, revision 0) it sends
+    from ``on_start``.
+    """
+
+    def __init__(self, spec: MissionSpec, publish: Publish) -> None:
+        super().__init__(PageSink(spec, publish), spec.scenario, record_timing=False)  # type: ignore[arg-type]
+        self.spec = spec
+
+    def on_start(self, start: StartRecord) -> None:
+        super().on_start(start)
+        self.start(mission_start_message(self.spec))
+        for index, model in enumerate(initial_inputs(self.spec)):
+            self.operator_input(index, 0, "rescuer-file", True, None, model.model_dump(mode="json", exclude_none=True), 0)
+        self.revision(start.revision, 0, None)  # type: ignore[arg-type]
+
+
+SHOWN_TOPICS = frozenset({topics.MISSION_START, topics.OPERATOR_INPUT, topics.FUSION_MAP, topics.OPERATOR_GEOJSON,
+                           topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.MISSION_OUTCOME})
+
+
+class LiveMission:
+    """One simulated live mission recorded to ``output``, flown in a thread, shown and fed by the console."""
+
+    def __init__(self, spec: MissionSpec, output: str | Path, view: MissionView, bus: Bus, *,
+                 force: bool = False) -> None:
+        if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
+            raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
+        out = check_recording_output(output, force=force)  # a crashed mission's .part is kept unless force
+        self.spec, self.output, self.view, self.bus = spec, out, view, bus
+        self.stop_flag = StopFlag()
+        self.inputs = ConsoleInputs(StepPacer(spec.step_seconds, self.stop_flag))
+        self.result: MissionResult | None = None
+        self.error: str | None = None
+        self.done = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="missionlog-console-mission", daemon=True)
+
+    def start(self) -> LiveMission:
+        """Fly the mission in its thread."""
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        try:
+            parts = MissionParts(listeners=[ConsoleListener(self.spec, self._on_message)])
+            self.result = record_mission(self.spec, self.output, inputs=self.inputs, stop=self.stop_flag,
+                                         on_input=self.inputs.on_input, parts=parts)
+        except Exception as exc:  # the mission must not take the console down; the page is told why
+            self.error = one_line(exc)
+            self.bus.publish(frame_text("/console/error", None, {"error": f"mission: {self.error}"}))
+        finally:
+            self.done.set()
+            self.inputs.fail_all(ENDED_REASON if self.error is None else f"mission: {self.error}")
+
+    def _on_message(self, topic: str, step: int | None, data: bytes) -> None:
+        if topic not in SHOWN_TOPICS:
+            return
+        obj = loads(data)
+        with self.bus.lock:
+            extra = self.view.ingest(topic, step, obj)
+            self.bus.publish_locked(frame_from_json(topic, step, data))
+            for frame in extra:
+                self.bus.publish_locked(frame)
+        self.inputs.on_message(topic, obj)
+
+    def submit(self, text: str) -> Future[InputAnswer]:
+        """Post one input to the mission (answered when the mission has logged it)."""
+        fut: Future[InputAnswer] = Future()
+        if self.done.is_set():
+            fut.set_result(InputAnswer(False, error=ENDED_REASON))
+        else:
+            self.inputs.submit(text, resolver(fut))
+        return fut
+
+    def stop(self, timeout_s: float = 30.0) -> None:
+        """End the mission after the step in flight (outcome "interrupted") and wait for its recording."""
+        self.stop_flag.set("console stopped")
+        self._thread.join(timeout=timeout_s)
