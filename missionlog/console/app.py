@@ -102,6 +102,18 @@ def _decode_json_text(body: bytes) -> tuple[str | None, str | None]:
     return text, None
 
 
+async def _json_text(request: Request) -> str | Response:
+    """The request's body as JSON text, or the 400/413 answer that refuses it."""
+    try:
+        body = await read_body(request)
+    except BodyTooLarge:
+        return _too_large()
+    text, error = _decode_json_text(body)
+    if error is not None or text is None:
+        return _bad_request(error or "body: empty")
+    return text
+
+
 def _console_of(conn: Request | WebSocket) -> Console:
     """The Console an app serves."""
     return conn.app.state.console
@@ -120,13 +132,9 @@ async def api_state(request: Request) -> Response:
 
 async def api_inputs(request: Request) -> Response:
     console = _console_of(request)
-    try:
-        body = await read_body(request)
-    except BodyTooLarge:
-        return _too_large()
-    text, error = _decode_json_text(body)
-    if error is not None or text is None:
-        return _bad_request(error or "body: empty")
+    text = await _json_text(request)
+    if isinstance(text, Response):
+        return text
     return _answer(await console.submit(text))
 
 async def api_undo(request: Request) -> Response:
@@ -135,13 +143,9 @@ async def api_undo(request: Request) -> Response:
 
 async def api_detection(request: Request) -> Response:
     console = _console_of(request)
-    try:
-        body = await read_body(request)
-    except BodyTooLarge:
-        return _too_large()
-    text, error = _decode_json_text(body)
-    if error is not None or text is None:
-        return _bad_request(error or "body: empty")
+    text = await _json_text(request)
+    if isinstance(text, Response):
+        return text
     try:
         review = DetectionReview.model_validate_json(text)
     except ValidationError as exc:
@@ -153,13 +157,9 @@ async def api_detection(request: Request) -> Response:
 
 async def api_mission(request: Request) -> Response:
     console = _console_of(request)
-    try:
-        body = await read_body(request)
-    except BodyTooLarge:
-        return _too_large()
-    text, error = _decode_json_text(body)
-    if error is not None or text is None:
-        return _bad_request(error or "body: empty")
+    text = await _json_text(request)
+    if isinstance(text, Response):
+        return text
     try:
         req = MissionRequest.model_validate_json(text)
         return JSONResponse(console.start_mission(req))
