@@ -32,10 +32,9 @@ M = TypeVar("M", bound=LogModel)
 _Decoder = Callable[[bytes, int], LogModel]
 
 
-def _load(path: str | Path) -> bytes:
-    """The whole file; RecordingError when missing, not MCAP or over :data:`MAX_RECORDING_BYTES`.
-
-    The magic bytes are read first, so a device or a stranger's file is refused at once.
+def read_mcap_bytes(path: str | Path, *, not_mcap_note: str = "") -> bytes:
+    """The whole file, bounded by :data:`MAX_RECORDING_BYTES`; RecordingError when missing, not MCAP
+    or too large. The magic bytes are read first, so a device or a stranger's file is refused at once.
     """
     p = Path(path)
     try:
@@ -45,7 +44,8 @@ def _load(path: str | Path) -> bytes:
                 raise RecordingError(f"{p}: {size} bytes, over the limit of {MAX_RECORDING_BYTES} for a recording")
             head = fh.read(len(_mcap.MAGIC))
             if head != _mcap.MAGIC:
-                raise RecordingError(f"{p}: not an MCAP file (does not start with the MCAP magic bytes)")
+                raise RecordingError(
+                    f"{p}: not an MCAP file (does not start with the MCAP magic bytes){not_mcap_note}")
             buf = head + fh.read(MAX_RECORDING_BYTES + 1 - len(head))
     except FileNotFoundError:
         raise RecordingError(f"{p}: no such recording") from None
@@ -55,10 +55,16 @@ def _load(path: str | Path) -> bytes:
         raise RecordingError(f"{p}: cannot read ({exc.strerror})") from None
     if len(buf) > MAX_RECORDING_BYTES:
         raise RecordingError(f"{p}: over the limit of {MAX_RECORDING_BYTES} bytes for a recording")
+    return buf
+
+
+def _load(path: str | Path) -> bytes:
+    """The whole file (:func:`read_mcap_bytes`) with a header that parses."""
+    buf = read_mcap_bytes(path)
     try:
         _mcap.parse_header(buf)
     except _mcap.McapFormatError as exc:
-        raise RecordingError(f"{p}: not an MCAP file ({exc})") from None
+        raise RecordingError(f"{Path(path)}: not an MCAP file ({exc})") from None
     return buf
 
 

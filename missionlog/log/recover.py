@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from missionlog.errors import InputError, RecordingError
-from missionlog.limits import MAX_RECORDING_BYTES
 from missionlog.log import _mcap
 from missionlog.log._mcap_write import Compression, McapWriter
+from missionlog.log.reader import read_mcap_bytes
 from missionlog.log.writer import LIBRARY
 from missionlog.safe_files import check_output_file, exclusive_temp, same_file
 
@@ -192,25 +192,7 @@ def _resync(buf: bytes, start: int, end: int) -> int | None:
 
 def _read_input(src: Path) -> bytes:
     """The input's bytes (bounded by :data:`MAX_RECORDING_BYTES`); RecordingError when unreadable."""
-    try:
-        with open(src, "rb") as fh:
-            size = os.fstat(fh.fileno()).st_size
-            if size > MAX_RECORDING_BYTES:
-                raise RecordingError(f"{src}: {size} bytes, over the limit of {MAX_RECORDING_BYTES} for a recording")
-            head = fh.read(len(_mcap.MAGIC))
-            if head != _mcap.MAGIC:
-                raise RecordingError(f"{src}: not an MCAP file (does not start with the MCAP magic bytes); "
-                                     "nothing to recover")
-            buf = head + fh.read(MAX_RECORDING_BYTES + 1 - len(head))
-    except FileNotFoundError:
-        raise RecordingError(f"{src}: no such recording") from None
-    except IsADirectoryError:
-        raise RecordingError(f"{src}: is a directory, not a recording") from None
-    except OSError as exc:
-        raise RecordingError(f"{src}: cannot read ({exc.strerror})") from None
-    if len(buf) > MAX_RECORDING_BYTES:
-        raise RecordingError(f"{src}: over the limit of {MAX_RECORDING_BYTES} bytes for a recording")
-    return buf
+    return read_mcap_bytes(src, not_mcap_note="; nothing to recover")
 
 
 class _Scanner:
