@@ -48,26 +48,25 @@ def iso_utc(ns: int) -> str:
     return f"{text}.{rem // 1_000_000:03d}Z"
 
 
+def bounded_positive(value: Any, field: str, limit: float, unit: str) -> float:
+    """``value`` as a float; InputError naming ``field`` unless finite, > 0 and <= ``limit``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: {value!r} is not a number") from None
+    if not math.isfinite(v) or v <= 0 or v > limit:
+        raise InputError(f"{field}: must be finite, > 0 and <= {limit:g} {unit}, got {value!r}")
+    return v
+
+
 def validate_speed(speed: Any, field: str = "ground_speed") -> float:
     """A ground speed in m/s: finite, > 0 and <= 100."""
-    try:
-        v = float(speed)
-    except (TypeError, ValueError):
-        raise InputError(f"{field}: {speed!r} is not a number") from None
-    if not math.isfinite(v) or v <= 0 or v > _MAX_SPEED_M_S:
-        raise InputError(f"{field}: must be > 0 and <= {_MAX_SPEED_M_S:g} m/s, got {speed!r}")
-    return v
+    return bounded_positive(speed, field, _MAX_SPEED_M_S, "m/s")
 
 
 def validate_agl(agl: Any) -> float:
-    """A height above ground in metres: finite, > 0 and <= 1000."""
-    try:
-        v = float(agl)
-    except (TypeError, ValueError):
-        raise InputError(f"agl: {agl!r} is not a number") from None
-    if not math.isfinite(v) or v <= 0 or v > 1000:
-        raise InputError(f"agl: must be > 0 and <= 1000 m, got {agl!r}")
-    return v
+    """A height above ground in metres for a mission: finite, > 0 and <= 1000."""
+    return bounded_positive(agl, "agl", 1000.0, "m")
 
 
 def mission_clock(scenario: Any, kwargs: dict[str, Any]) -> dict[str, Any]:

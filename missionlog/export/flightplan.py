@@ -54,7 +54,7 @@ from missionlog.files import write_atomic
 from missionlog.log import iter_mission
 from missionlog.schemas import MissionStart, PlannerStep, SimTruth, UasObservation
 from missionlog.terrain import DEFAULT_AGL_M, DEFAULT_GROUND_SPEED_M_S
-from missionlog.timeline import validate_speed
+from missionlog.timeline import bounded_positive, validate_speed
 from planner.model import ACTION_DELTAS
 
 __all__ = ["area_outline_lonlat"]  # re-exported (it lived here first)
@@ -142,14 +142,8 @@ class PlanReport:
 
 
 def validate_altitude(altitude_m: float) -> float:
-    """A flying height in metres; InputError unless finite, > 0 and sane."""
-    try:
-        alt = float(altitude_m)
-    except (TypeError, ValueError):
-        raise InputError(f"agl: {altitude_m!r} is not a number") from None
-    if not math.isfinite(alt) or alt <= 0 or alt > MAX_ALTITUDE_M:
-        raise InputError(f"agl: must be finite, > 0 and <= {MAX_ALTITUDE_M:g} m (got {altitude_m!r})")
-    return alt
+    """A flying height in metres; InputError unless finite, > 0 and <= :data:`MAX_ALTITUDE_M`."""
+    return bounded_positive(altitude_m, "agl", MAX_ALTITUDE_M, "m")
 
 
 def validate_format(fmt: str) -> FlightPlanFormat:
