@@ -27,16 +27,15 @@ from missionlog.messages import mission_start_message
 from missionlog.mission import MissionResult, build_policy, pos_recorder, record_mission
 from missionlog.mission_spec import MissionSpec, flat_overrides, resolve_settings
 from missionlog.recorder import Recorder
-from missionlog.replay import (
+from missionlog.recording import (
     COUNTERFACTUAL,
-    LoggedArrivals,
     LoggedMission,
     file_sha256,
     load_recording,
-    replay_maps,
     scenario_of,
     settings_of,
 )
+from missionlog.replay import LoggedArrivals, replay_maps
 from missionlog.scenario import Scenario
 from missionlog.schemas import MissionStart, SimTruth
 from missionlog.terrain import DEFAULT_AGL_M

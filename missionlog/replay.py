@@ -12,27 +12,23 @@ same way. Logged floats are compared as they were logged (float32 grids against 
 the replayed value, JSON floats exactly). Replay stops at the first step whose integrity fails,
 and reports it field by field (:class:`Divergence`), with the first step the planner differs.
 
-:func:`load_recording`, :func:`replay_maps` and :func:`settings_of` are shared with ``replan``.
+Reading the recording is :mod:`missionlog.recording`, comparing is :mod:`missionlog.replay_compare`;
+this module replays. :func:`replay_maps` and :class:`LoggedArrivals` are shared with ``replan``.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import ValidationError
 
 from missionlog import __version__, topics
 from missionlog.detections import combine
 from missionlog.errors import RecordingError, one_line
 from missionlog.input_sources import LATE_REASON, LoggedInput
 from missionlog.inputs_file import parse_input_object
-from missionlog.log import iter_mission
 from missionlog.log.writer import step_time_ns
 from missionlog.map_revisions import UNPARSED_KEY, MapBook, MapRevision, judge_logged_input
 from missionlog.messages import (
@@ -44,28 +40,30 @@ from missionlog.messages import (
     step_views,
 )
 from missionlog.mission import build_policy
-from missionlog.recording_scenario import scenario_for_recording
-from missionlog.scenario import Scenario
-from missionlog.schemas import (
-    FoxgloveGrid,
-    FusionMap,
-    GeoJSON,
-    Grid2D,
-    LocationFix,
-    MissionOutcome,
-    MissionStart,
-    OperatorInputMsg,
-    PlannerBelief,
-    PlannerStep,
-    SearchPos,
-    UasObservation,
+from missionlog.recording import (
+    COUNTERFACTUAL,
+    REPLAY_TOPICS,
+    LoggedMission,
+    file_sha256,
+    has_truth,
+    load_recording,
+    scenario_of,
+    settings_of,
+    settings_of_source,
 )
-from missionlog.schemas.base import LogModel
+from missionlog.replay_compare import (
+    PLANNER_FIELDS,
+    Divergence,
+    ReplayReport,
+    compare_messages,
+    planner_version,
+)
+from missionlog.scenario import Scenario
+from missionlog.schemas import MissionOutcome, MissionStart, OperatorInputMsg
 from missionlog.search_pos import PosLog
 from missionlog.timeline import view_of_start
 from planner import make_updater
 from planner.belief import Belief, BeliefImpossibleError
-from planner.config import PlannerSettings
 from planner.engine import (
     Arrival,
     Decision,
@@ -83,293 +81,10 @@ from planner.errors import PlannerConfigError
 from planner.model import AgentState, SearchProblem
 from planner.policy import Policy
 
-COUNTERFACTUAL = "counterfactual"  # MissionStart.settings["replan"] of a replan without truth
-# The fields of /planner/step that the planner decides (reproducibility); the rest is integrity.
-PLANNER_FIELDS: tuple[str, ...] = ("action", "action_visits", "action_values", "queries", "depth")
-
-# Topics replay reads. Never /sim/truth; /timing and the Foxglove views are derived or wall-clock.
-REPLAY_TOPICS: tuple[str, ...] = (
-    topics.MISSION_START,
-    topics.OPERATOR_INPUT,
-    topics.FUSION_MAP,
-    topics.PLANNER_STEP,
-    topics.UAS_OBSERVATION,
-    topics.PLANNER_BELIEF,
-    topics.MISSION_OUTCOME,
-    topics.UAS_LOCATION,
-    topics.PLANNER_BELIEF_GRID,
-    topics.FUSION_REWARD_GRID,
-    topics.OPERATOR_GEOJSON,
-    topics.SEARCH_POS,
-)
-
-
-@dataclass
-class LoggedMission:
-    """The messages of a recording that replay needs, grouped (never /sim/truth)."""
-
-    path: Path
-    start: MissionStart
-    inputs: list[OperatorInputMsg] = field(default_factory=list)  # by input_index
-    maps: list[FusionMap] = field(default_factory=list)  # by revision
-    steps: dict[int, PlannerStep] = field(default_factory=dict)
-    observations: dict[int, UasObservation] = field(default_factory=dict)
-    beliefs: dict[int, PlannerBelief] = field(default_factory=dict)
-    outcome: MissionOutcome | None = None
-    # Foxglove views, in logging order: one location and belief grid a step, one reward grid and
-    # GeoJSON a revision (absent from recordings that were written without them).
-    locations: list[LocationFix] = field(default_factory=list)
-    belief_grids: list[FoxgloveGrid] = field(default_factory=list)
-    reward_grids: list[FoxgloveGrid] = field(default_factory=list)
-    geojsons: list[GeoJSON] = field(default_factory=list)
-    search_pos: dict[int, SearchPos] = field(default_factory=dict)  # /search/pos (absent before it existed)
-
-    @property
-    def n_steps(self) -> int:
-        """Planner steps logged (with their observation: a step cut by a crash does not count)."""
-        n = 0
-        while n in self.steps and n in self.observations:
-            n += 1
-        return n
-
-
-def load_recording(path: str | Path, *, allow_incomplete: bool = False) -> LoggedMission:
-    """Read a recording's replay topics (RecordingError when it is not a missionlog recording)."""
-    p = Path(path)
-    start: MissionStart | None = None
-    rec: LoggedMission | None = None
-    for env in iter_mission(p, topics=REPLAY_TOPICS, allow_incomplete=allow_incomplete):
-        msg = env.message
-        if isinstance(msg, MissionStart):
-            if start is None:
-                start = msg
-                rec = LoggedMission(path=p, start=msg)
-            continue
-        if rec is None:
-            raise RecordingError(f"{p}: first message is {env.topic}, not {topics.MISSION_START}")
-        if isinstance(msg, OperatorInputMsg):
-            rec.inputs.append(msg)
-        elif isinstance(msg, FusionMap):
-            rec.maps.append(msg)
-        elif isinstance(msg, PlannerStep):
-            rec.steps[msg.step] = msg
-        elif isinstance(msg, UasObservation):
-            rec.observations[msg.step] = msg
-        elif isinstance(msg, PlannerBelief):
-            rec.beliefs[msg.step] = msg
-        elif isinstance(msg, MissionOutcome):
-            rec.outcome = msg
-        elif isinstance(msg, SearchPos):
-            rec.search_pos[msg.step] = msg
-        elif isinstance(msg, LocationFix):
-            rec.locations.append(msg)
-        elif isinstance(msg, GeoJSON):
-            rec.geojsons.append(msg)
-        elif isinstance(msg, FoxgloveGrid):
-            (rec.belief_grids if env.topic == topics.PLANNER_BELIEF_GRID else rec.reward_grids).append(msg)
-    if rec is None:
-        raise RecordingError(f"{p}: no {topics.MISSION_START} message")
-    rec.inputs.sort(key=lambda m: m.input_index)
-    rec.maps.sort(key=lambda m: m.revision)
-    return rec
-
-
-def has_truth(path: str | Path, *, allow_incomplete: bool = False) -> bool:
-    """Whether the recording holds ``/sim/truth`` (reads only that topic)."""
-    for _ in iter_mission(path, topics=[topics.SIM_TRUTH], allow_incomplete=allow_incomplete):
-        return True
-    return False
-
-
-def file_sha256(path: str | Path) -> str:
-    """sha256 of a file's bytes (a replan records its source by it)."""
-    h = hashlib.sha256()
-    with Path(path).open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def settings_of(start: MissionStart) -> PlannerSettings:
-    """The planner settings a recording was made with (its full logged config)."""
-    try:
-        return PlannerSettings.model_validate(start.planner_config)
-    except ValidationError as exc:
-        raise RecordingError(f"planner_config: not valid planner settings ({one_line(exc)})") from None
-
-
-def settings_of_source(start: MissionStart) -> PlannerSettings:
-    """The source mission's settings recorded by a counterfactual replan."""
-    try:
-        return PlannerSettings.model_validate(start.settings["source_planner_config"])
-    except (KeyError, ValidationError) as exc:
-        raise RecordingError(f"settings.source_planner_config: missing or invalid ({exc})") from None
-
-
-def scenario_of(start: MissionStart, scenario: str | Path | None = None, *,
-                recording: str | Path | None = None) -> Scenario:
-    """The recording's scenario (see :func:`missionlog.recording_scenario.scenario_for_recording`)."""
-    return scenario_for_recording(start, scenario, recording=recording)
-
-
-# --------------------------------------------------------------------------------------------
-# Comparison
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Divergence:
-    """One field where the replay differs from the log."""
-
-    step: int | None  # planner step, None for mission-level fields
-    topic: str
-    field: str
-    logged: Any
-    replayed: Any
-    kind: str = "integrity"  # "integrity": the log does not follow from itself; "planner": another decision
-
-    def to_json(self) -> dict[str, Any]:
-        return {"step": self.step, "topic": self.topic, "field": self.field, "logged": self.logged,
-                "replayed": self.replayed, "kind": self.kind}
-
-    def line(self) -> str:
-        """One line: where, which field, logged vs replayed."""
-        where = f"step {self.step}" if self.step is not None else "mission"
-        return f"{where}: {self.topic} {self.field}: logged {self.logged!r}, replayed {self.replayed!r}"
-
-
-def _grid_diff(logged: Grid2D, replayed: Grid2D) -> tuple[str, str] | None:
-    """None when identical, else short descriptions (first differing cell, max |difference|)."""
-    if logged == replayed:
-        return None
-    a, b = logged.to_numpy(), replayed.to_numpy()
-    if a.shape != b.shape:
-        return f"shape {list(a.shape)}", f"shape {list(b.shape)}"
-    bad = np.argwhere(a != b)
-    r, c = (int(bad[0][0]), int(bad[0][1])) if len(bad) else (0, 0)
-    diff = float(np.max(np.abs(a.astype(np.float64) - b.astype(np.float64))))
-    return (f"{float(a[r, c])!r} at cell ({r}, {c})",
-            f"{float(b[r, c])!r} ({len(bad)} cells differ, max |diff| {diff:.3g})")
-
-
-def compare_messages(logged: LogModel, replayed: LogModel, *, step: int | None, topic: str,
-                     skip: tuple[str, ...] = ()) -> list[Divergence]:
-    """Field-by-field differences of two messages of the same model (grids as float32)."""
-    out = []
-    for name in type(replayed).model_fields:
-        if name in skip:
-            continue
-        a, b = getattr(logged, name), getattr(replayed, name)
-        if isinstance(a, Grid2D) and isinstance(b, Grid2D):
-            d = _grid_diff(a, b)
-            if d is not None:
-                out.append(Divergence(step, topic, name, d[0], d[1]))
-        elif isinstance(a, LogModel) or isinstance(b, LogModel):
-            if a != b:
-                out.append(Divergence(step, topic, name, _plain(a), _plain(b)))
-        elif a != b:
-            out.append(Divergence(step, topic, name, _plain(a), _plain(b)))
-    return out
-
-
-def _plain(v: Any) -> Any:
-    """A JSON-ready, short form of a field value for a divergence report."""
-    if isinstance(v, LogModel):
-        return v.model_dump(mode="json")
-    if isinstance(v, str) and len(v) > 120:
-        return f"{v[:60]}... ({len(v)} characters)"
-    return v
-
-
-# --------------------------------------------------------------------------------------------
-# Replay
-# --------------------------------------------------------------------------------------------
-
-
-def planner_version(software_version: str, planner: str, planner_config: Mapping[str, Any]) -> str:
-    """A planner's version: the software version, the planner's name and a digest of its full settings.
-
-    Two missions whose planner versions are equal were planned by the same code (as far as the
-    software version says) with the same settings, so their decisions are comparable.
-    """
-    canonical = json.dumps(_settings_as_today(planner_config), sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return f"missionlog {software_version} {planner} settings-sha256:{hashlib.sha256(canonical.encode()).hexdigest()[:16]}"
-
-
-def _settings_as_today(planner_config: Mapping[str, Any]) -> dict[str, Any]:
-    """The logged settings in today's layout (0.1.0 kept POMCP's wrappers inside ``pomcp``), so that
-    equal settings give equal digests whatever version logged them; unreadable ones as logged."""
-    try:
-        return PlannerSettings.model_validate(dict(planner_config)).model_dump(mode="json")
-    except ValidationError:
-        return dict(planner_config)
-
-
-@dataclass
-class ReplayReport:
-    """What replay checked: integrity (does the log follow from itself) and whether the planner was reproduced."""
-
-    path: Path
-    steps: int = 0  # planner steps replayed with integrity (or up to the first integrity divergence)
-    map_revisions: int = 0
-    inputs: int = 0
-    divergences: list[Divergence] = field(default_factory=list)
-    outcome_checked: bool = False
-    truncated: bool = False  # no outcome (a recovered recording, or an interrupted write)
-    recorded_planner_version: str | None = None
-    running_planner_version: str | None = None
-    planner_steps_compared: int = 0
-    planner_steps_differing: int = 0
-    first_planner_difference_step: int | None = None
-
-    @property
-    def integrity(self) -> bool:
-        """Every map revision, belief, state and the outcome follow from the logged inputs, observations and moves."""
-        return not any(d.kind == "integrity" for d in self.divergences)
-
-    @property
-    def planner_comparable(self) -> bool:
-        return self.recorded_planner_version is not None and \
-            self.recorded_planner_version == self.running_planner_version
-
-    @property
-    def planner_reproduced(self) -> bool | None:
-        """True/False: this version's planner made the same decisions; None: not comparable (planner changed)."""
-        if not self.planner_comparable or not self.integrity:
-            return None
-        return self.planner_steps_differing == 0
-
-    @property
-    def identical(self) -> bool:
-        """Nothing differs at all (integrity holds and every decision was made again the same)."""
-        return not self.divergences
-
-    def exit_code(self, *, strict: bool = False) -> int:
-        """0 when integrity holds (and, with ``strict``, the planner was reproduced), else 1."""
-        if not self.integrity:
-            return 1
-        if strict and self.planner_reproduced is not True:
-            return 1
-        return 0
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "recording": str(self.path),
-            "identical": self.identical,
-            "integrity": self.integrity,
-            "planner_reproduced": self.planner_reproduced,
-            "recorded_planner_version": self.recorded_planner_version,
-            "running_planner_version": self.running_planner_version,
-            "planner_steps_compared": self.planner_steps_compared,
-            "planner_steps_differing": self.planner_steps_differing,
-            "first_planner_difference_step": self.first_planner_difference_step,
-            "steps": self.steps,
-            "map_revisions": self.map_revisions,
-            "inputs": self.inputs,
-            "outcome_checked": self.outcome_checked,
-            "truncated": self.truncated,
-            "divergences": [d.to_json() for d in self.divergences],
-        }
+# Importable from here as before the split (prefer the modules named for the job).
+__all__ = ["COUNTERFACTUAL", "PLANNER_FIELDS", "REPLAY_TOPICS", "Divergence", "LoggedArrivals", "LoggedMission",
+           "ReplayReport", "compare_messages", "file_sha256", "has_truth", "load_recording", "planner_version",
+           "replay", "replay_maps", "scenario_of", "settings_of", "settings_of_source"]
 
 
 def replay_maps(rec: LoggedMission, scenario: Scenario, report: ReplayReport | None = None) -> MapBook:

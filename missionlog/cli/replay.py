@@ -6,7 +6,8 @@ import argparse
 
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.errors import CorruptRecordingError, IntegrityError, one_line
-from missionlog.replay import ReplayReport, replay
+from missionlog.replay import replay
+from missionlog.replay_compare import ReplayReport
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -16,7 +16,8 @@ from missionlog.inputs_file import parse_lines
 from missionlog.log import MissionWriter, iter_mission
 from missionlog.log.envelope import Envelope
 from missionlog.mission import record_mission
-from missionlog.replay import REPLAY_TOPICS, replay
+from missionlog.recording import REPLAY_TOPICS
+from missionlog.replay import replay
 from missionlog.schemas import Grid2D, MissionStart
 
 INPUTS = [
@@ -138,6 +139,21 @@ def test_a_changed_observation_or_belief_or_decision_is_flagged(tmp_path):
         else e)
     d = replay(flip).divergences
     assert d and d[0].field.endswith(".accepted") and d[0].logged is True and d[0].replayed is False
+
+
+def test_the_names_of_the_split_modules_are_still_importable_from_replay():
+    import missionlog.recording as recording
+    import missionlog.replay as replay_module
+    import missionlog.replay_compare as replay_compare
+
+    homes = {recording: ["COUNTERFACTUAL", "REPLAY_TOPICS", "LoggedMission", "load_recording", "has_truth",
+                         "file_sha256", "settings_of", "settings_of_source", "scenario_of"],
+             replay_compare: ["PLANNER_FIELDS", "Divergence", "compare_messages", "planner_version", "ReplayReport"]}
+    for home, names in homes.items():
+        for name in names:
+            assert name in replay_module.__all__ and getattr(replay_module, name) is getattr(home, name), name
+    assert {"replay", "replay_maps", "LoggedArrivals"} <= set(replay_module.__all__)
+    assert replay_module.replay.__module__ == "missionlog.replay"
 
 
 def test_replay_never_needs_the_truth(tmp_path):
