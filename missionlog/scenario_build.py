@@ -607,7 +607,7 @@ def build_elevation(spec: BuildSpec, grid: Grid) -> np.ndarray | None:
     return None
 
 
-def make_spec(**fields: Any) -> BuildSpec:
+def make_build_spec(**fields: Any) -> BuildSpec:
     """A :class:`BuildSpec` from plain values; InputError naming the field otherwise."""
     try:
         return BuildSpec.model_validate(fields)

@@ -10,7 +10,7 @@ from missionlog.cli._common import add_json_arg, print_json
 from missionlog.errors import InputError
 from missionlog.safe_files import check_input_file, check_output_folder
 from missionlog.scenario import embedded_scenarios, load_scenario
-from missionlog.scenario_build import build_scenario, make_spec, terrain_source
+from missionlog.scenario_build import build_scenario, make_build_spec, terrain_source
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -114,7 +114,7 @@ def run_build(args: argparse.Namespace) -> int:
     check_input_file(args.truth, flag="--truth")
     check_output_folder(out, flag="output", must_be_empty=True,
                         inputs=[(f"--layer {n}", f) for n, f in layers.items()] + [("--truth", args.truth)])
-    spec = make_spec(
+    spec = make_build_spec(
         name=args.name or Path(out).resolve().name,
         layers=layers,
         bbox=bbox,

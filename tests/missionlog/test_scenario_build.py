@@ -20,7 +20,7 @@ from fusion.synthetic import evaluate_alignment
 from missionlog.cli import main
 from missionlog.errors import InputError
 from missionlog.scenario import load_scenario
-from missionlog.scenario_build import build_scenario, local_utm_crs, make_grid, make_spec
+from missionlog.scenario_build import build_scenario, local_utm_crs, make_build_spec, make_grid
 
 OSM = Path(__file__).resolve().parents[1] / "fixtures" / "osm"
 OSM_BBOX = (26.93, 60.52, 26.97, 60.54)
@@ -55,7 +55,7 @@ def _tiny_bbox() -> tuple[float, float, float, float]:
 @pytest.fixture
 def tiny(tmp_path: Path) -> dict:
     """A 5 x 7 grid with one north-south line, one square building and one point, placed by hand."""
-    spec0 = make_spec(name="tiny", layers={"x": tmp_path / "none.geojson"}, bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13)
+    spec0 = make_build_spec(name="tiny", layers={"x": tmp_path / "none.geojson"}, bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13)
     grid = make_grid(spec0)
     assert grid.shape == (5, 7)
     ce, cn = grid.cell_centers_xy()
@@ -73,7 +73,7 @@ def tiny(tmp_path: Path) -> dict:
 
 
 def _build(tiny: dict, distance_from: str = "cell", out: str = "out") -> Path:
-    spec = make_spec(name="tiny", layers=tiny["files"], bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13,
+    spec = make_build_spec(name="tiny", layers=tiny["files"], bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13,
                      starts={"base": _to_lonlat(UTM13).transform(X0 + 320.0, Y0 + 220.0)}, distance_from=distance_from)
     return build_scenario(spec, tiny["tmp"] / out)
 
@@ -138,7 +138,7 @@ def test_local_utm_zone() -> None:
 def osm_scenario(tmp_path_factory: pytest.TempPathFactory):
     out = tmp_path_factory.mktemp("osm") / "osm-test"
     layers = {k: OSM / f"{k}.geojson" for k in ("roads", "paths", "buildings", "waterways", "woods", "pois")}
-    spec = make_spec(name="osm-test", layers=layers, bbox=OSM_BBOX, cell_size_m=100,
+    spec = make_build_spec(name="osm-test", layers=layers, bbox=OSM_BBOX, cell_size_m=100,
                      starts={"centre": (26.95, 60.53)})
     return load_scenario(build_scenario(spec, out))
 
@@ -237,7 +237,7 @@ def test_cli_build_ok_then_refuses_to_overwrite(tmp_path: Path, capsys: pytest.C
 def test_empty_output_folder_is_accepted(tmp_path: Path) -> None:
     out = tmp_path / "empty"
     out.mkdir()
-    spec = make_spec(name="e", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=250)
+    spec = make_build_spec(name="e", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=250)
     # projected extent 2197 m x 2229 m: ceil(8.8) = 9 cols, ceil(8.9) = 9 rows
     assert load_scenario(build_scenario(spec, out)).grid.shape == (9, 9)
 
@@ -249,7 +249,7 @@ def test_failed_build_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyP
         raise InputError("cells.csv: injected failure")
 
     monkeypatch.setattr(scenario_module, "load_scenario", boom)
-    spec = make_spec(name="e", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=250)
+    spec = make_build_spec(name="e", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=250)
     with pytest.raises(InputError, match="injected"):
         build_scenario(spec, tmp_path / "out")
     assert list(tmp_path.iterdir()) == []
@@ -339,7 +339,7 @@ def test_geojson_variants_are_accepted(tmp_path: Path) -> None:
             {"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": seg2 + [[c[0], c[1]]]}}]},
     }
     layers = {name: _gj(tmp_path, f"{name}.geojson", obj) for name, obj in variants.items()}
-    spec = make_spec(name="v", layers=layers, bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13)
+    spec = make_build_spec(name="v", layers=layers, bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13)
     s = load_scenario(build_scenario(spec, tmp_path / "out"))
     ref = s.layer_distances_m["multi"]
     for name in variants:
@@ -349,7 +349,7 @@ def test_geojson_variants_are_accepted(tmp_path: Path) -> None:
 
 
 def test_web_mercator_build_names_its_columns(tmp_path: Path) -> None:
-    spec = make_spec(name="m", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=200, crs="EPSG:3857")
+    spec = make_build_spec(name="m", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=200, crs="EPSG:3857")
     s = load_scenario(build_scenario(spec, tmp_path / "m"))
     header = (s.root / "cells.csv").read_text().splitlines()[0].split(",")
     assert header[:8] == ["row", "col", "lon", "lat", "east_3857", "north_3857", "roads_dist_m", "roads_length_m"]
@@ -377,7 +377,7 @@ def test_point_distances_match_closed_form(tmp_path: Path, pts: list[tuple[float
     lon, lat = t.transform(px, py)
     path = _gj(tmp_path, "p.geojson", {"type": "MultiPoint", "coordinates": [[a, b] for a, b in zip(lon, lat, strict=True)]})
     out = tmp_path / f"o-{len(list(tmp_path.iterdir()))}"
-    spec = make_spec(name="p", layers={"p": path}, bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13, distance_from=mode)
+    spec = make_build_spec(name="p", layers={"p": path}, bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13, distance_from=mode)
     s = load_scenario(build_scenario(spec, out))
     ce, cn = s.grid.cell_centers_xy()
     expected = _closed_form(px, py, ce, cn, 50.0 if mode == "cell" else 0.0)
@@ -397,7 +397,7 @@ def test_truth_model_spreads_feature_weights_over_touched_cells(tiny: dict) -> N
         {"type": "Feature", "properties": {"name": "trail"}, "geometry": {"type": "LineString", "coordinates": line}},
     ]}
     path = _gj(tiny["tmp"], "truth.geojson", truth)
-    spec = make_spec(name="t", layers=tiny["files"], bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13, truth=path)
+    spec = make_build_spec(name="t", layers=tiny["files"], bbox=_tiny_bbox(), cell_size_m=100, crs=UTM13, truth=path)
     s = load_scenario(build_scenario(spec, tiny["tmp"] / "with-truth"))
     assert s.truth is not None
     expected = np.zeros((5, 7))
@@ -421,7 +421,7 @@ def test_truth_model_spreads_feature_weights_over_touched_cells(tiny: dict) -> N
     ],
 )
 def test_truth_model_bad_input(tmp_path: Path, obj: dict, pattern: str) -> None:
-    spec = make_spec(name="t", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=200,
+    spec = make_build_spec(name="t", layers={"roads": OSM / "roads.geojson"}, bbox=OSM_BBOX, cell_size_m=200,
                      truth=_gj(tmp_path, "t.geojson", obj))
     with pytest.raises(InputError, match=pattern):
         build_scenario(spec, tmp_path / "out")
