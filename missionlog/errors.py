@@ -87,9 +87,13 @@ def validation_message(err: ValidationError, prefix: str = "") -> str:
 
 
 def one_line(err: BaseException, *, source: str | None = None) -> str:
-    """Render an error as a single, printable line: ``<source>: <field>: <problem>``."""
-    msg = validation_message(err) if isinstance(err, ValidationError) else str(err)
-    msg = printable(" ".join(msg.split()))
+    """Render an error as a single, printable line: ``<source>: <field>: <problem>``.
+
+    For a pydantic error ``source`` is the validated value's field path (``<source>: <problem>``
+    when the value itself is wrong, not one of its fields)."""
+    if isinstance(err, ValidationError):
+        return printable(" ".join(validation_message(err, source or "").split()))
+    msg = printable(" ".join(str(err).split()))
     return f"{source}: {msg}" if source else msg
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from fusion.grid import Grid
 from missionlog import topics
-from missionlog.errors import InputError, RecordingError
+from missionlog.errors import InputError, RecordingError, one_line
 from missionlog.files import write_atomic
 from missionlog.log import iter_mission
 from missionlog.schemas import FusionMap, MissionStart, UasObservation
@@ -77,7 +77,7 @@ def search_config_of(start: MissionStart) -> SearchConfig:
     try:
         return SearchConfig.model_validate(raw)
     except ValueError as exc:
-        raise RecordingError(f"/mission/start: planner_config.search: {exc}") from None
+        raise RecordingError(one_line(exc, source="/mission/start: planner_config.search")) from None
 
 
 def truth_model(start: MissionStart) -> np.ndarray:

@@ -149,10 +149,12 @@ def settings_of(start: MissionStart) -> PlannerSettings:
 
 def settings_of_source(start: MissionStart) -> PlannerSettings:
     """The source mission's settings recorded by a counterfactual replan."""
+    if "source_planner_config" not in start.settings:
+        raise RecordingError("settings.source_planner_config: missing (a counterfactual replan records it)")
     try:
         return PlannerSettings.model_validate(start.settings["source_planner_config"])
-    except (KeyError, ValidationError) as exc:
-        raise RecordingError(f"settings.source_planner_config: missing or invalid ({exc})") from None
+    except ValidationError as exc:
+        raise RecordingError(one_line(exc, source="settings.source_planner_config")) from None
 
 
 def scenario_of(start: MissionStart, scenario: str | Path | None = None, *,

@@ -59,12 +59,14 @@ def messages(path: Path, **kwargs) -> list[Envelope]:
     return list(iter_mission(path, **kwargs))
 
 
-def rewrite(src: Path, dst: Path, transform: Callable[[Envelope], Envelope | None]) -> Path:
-    """Copy a recording message by message (same log times), through ``transform`` (None drops one)."""
+def rewrite(src: Path, dst: Path, transform: Callable[[Envelope], Envelope | None],
+            start: Callable[[MissionStart], MissionStart] | None = None) -> Path:
+    """Copy a recording message by message (same log times), through ``transform`` (None drops one)
+    and ``start`` (the /mission/start written instead of the logged one)."""
     envs = messages(src)
     assert isinstance(envs[0].message, MissionStart)
     with MissionWriter(dst) as w:
-        w.start(envs[0].message)
+        w.start(envs[0].message if start is None else start(envs[0].message))
         for env in envs[1:]:
             new = transform(env)
             if new is not None:

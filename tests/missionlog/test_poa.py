@@ -10,10 +10,11 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import shapely.geometry
-from _mission_helpers import spec, walker
+from _mission_helpers import rewrite, spec, walker
 
 from missionlog import topics
 from missionlog.cli import main
+from missionlog.errors import RecordingError
 from missionlog.log import MissionWriter, read_messages
 from missionlog.mission import run_mission
 from missionlog.poa import poa_snapshot
@@ -152,3 +153,20 @@ def test_the_output_is_never_the_recording(rec, capsys) -> None:
     err = capsys.readouterr().err.strip()
     assert err.startswith("missionlog poa: error: -o") and "\n" not in err
     assert rec.read_bytes() == before
+
+
+def test_a_recording_with_bad_search_settings_is_one_line_naming_the_field(rec, tmp_path, capsys) -> None:
+    def start(m):
+        config = dict(m.planner_config)
+        config["search"] = {**config["search"], "max_steps": 0}
+        return m.model_copy(update={"planner_config": config})
+
+    bad = rewrite(rec, tmp_path / "bad.mcap", lambda e: e, start=start)
+    message = "/mission/start: planner_config.search: max_steps: Input should be greater than or equal to 1"
+    with pytest.raises(RecordingError) as err:
+        poa_snapshot(bad)
+    assert str(err.value) == message
+    out = tmp_path / "x.csv"
+    assert main(["poa", str(bad), "-o", str(out)]) == 2
+    assert capsys.readouterr().err == f"missionlog poa: error: {message}\n"
+    assert not out.exists()

@@ -10,6 +10,7 @@ from _mission_helpers import messages, rewrite, spec
 
 from missionlog import topics
 from missionlog.cli import main
+from missionlog.errors import RecordingError
 from missionlog.input_sources import TimedInputs
 from missionlog.inputs_file import parse_lines
 from missionlog.log import read_metadata
@@ -40,6 +41,14 @@ def blind(source, tmp_path_factory):
     """The same recording without /sim/truth, as a real mission would be."""
     return rewrite(source, tmp_path_factory.mktemp("blind") / "blind.mcap",
                    lambda e: None if e.topic == topics.SIM_TRUTH else e)
+
+
+@pytest.fixture(scope="module")
+def counterfactual(blind, tmp_path_factory):
+    """A counterfactual replan: greedy asked along the blind source's logged path."""
+    out = tmp_path_factory.mktemp("cf") / "cf.mcap"
+    replan(blind, out, planner="greedy")
+    return out
 
 
 def _payloads(path, skip=(topics.MISSION_START, topics.SIM_TRUTH)):
@@ -149,3 +158,40 @@ def test_cli_replan_prints_the_comparison_and_refuses_bad_flags(source, tmp_path
     assert main(["replan", str(source), "-o", str(source)]) == 2
     assert main(["replan", str(tmp_path / "missing.mcap"), "-o", str(tmp_path / "y.mcap")]) == 2
     assert not (tmp_path / "x.mcap").exists()
+
+
+def _with_source_config(src, dst, edit):
+    """``src`` with its /mission/start's ``settings.source_planner_config`` edited (None: removed)."""
+    def start(m):
+        settings = dict(m.settings)
+        config = edit(settings.pop("source_planner_config"))
+        if config is not None:
+            settings["source_planner_config"] = config
+        return m.model_copy(update={"settings": settings})
+
+    return rewrite(src, dst, lambda e: e, start=start)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda c: {**c, "search": {**c["search"], "max_steps": 0}},
+         "settings.source_planner_config: search.max_steps: Input should be greater than or equal to 1"),
+        (lambda c: {**c, "bad\x1b[2J\nkey": 1},  # an escape sequence and a newline in a key: shown, never sent
+         "settings.source_planner_config: bad\\x1b[2J key: Extra inputs are not permitted"),
+        (lambda c: [c], "settings.source_planner_config: Input should be a valid dictionary or instance of PlannerSettings"),
+        (lambda c: None, "settings.source_planner_config: missing (a counterfactual replan records it)"),
+    ],
+    ids=["bad-value", "unknown-key-with-control-characters", "not-an-object", "missing"],
+)
+def test_a_counterfactual_with_bad_source_settings_is_one_line_naming_the_field(counterfactual, tmp_path, capsys,
+                                                                                edit, message):
+    bad = _with_source_config(counterfactual, tmp_path / "bad.mcap", edit)
+    assert replay(counterfactual).identical  # the edit alone makes it unreadable
+    with pytest.raises(RecordingError) as err:
+        replay(bad)
+    assert str(err.value) == message
+    for args in (["--json"], []):
+        assert main(["replay", str(bad), *args]) == 2
+        out = capsys.readouterr()
+        assert out.out == "" and out.err == f"missionlog replay: error: {message}\n"
