@@ -11,6 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from fusion import fixed_order as fo
 from fusion.errors import FusionInputError
 
 
@@ -38,5 +39,5 @@ def geographic_features(
             raise FusionInputError(f"layer_distances_m.{name}: distances must be finite")
         if (d < 0).any():
             raise FusionInputError(f"layer_distances_m.{name}: distances must be >= 0")
-        np.exp(-d / resolution_m, out=stack[i])
+        stack[i] = fo.exp(-d / resolution_m)
     return names, stack

@@ -1,11 +1,19 @@
 """Plane geometry of sketches: convex hull, area, centroid, area-preserving vertex reduction.
 
 Pure numpy on (N, 2) arrays in any Cartesian axes; "counter-clockwise" refers to those axes.
+Sums go through :mod:`fusion.fixed_order` and bearings are told by sign tests, not arctan2, so
+the results do not depend on the CPU.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from fusion import fixed_order as fo
+
+# cos and sin of 22.5 degrees (the doubles nearest them): turning a bearing by half a sector
+_COS_HALF_SECTOR = 0.9238795325112867  # sqrt(2 + sqrt 2) / 2
+_SIN_HALF_SECTOR = 0.3826834323650898  # sqrt(2 - sqrt 2) / 2
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
@@ -38,7 +46,7 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 def polygon_area(poly: np.ndarray) -> float:
     """Signed shoelace area of a polygon (V, 2): positive when counter-clockwise."""
     x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    return 0.5 * float(fo.dot(x, np.roll(y, -1)) - fo.dot(y, np.roll(x, -1)))
 
 
 def polygon_centroid(poly: np.ndarray) -> np.ndarray:
@@ -76,3 +84,24 @@ def point_to_polygon_distance(poly: np.ndarray, x: np.ndarray) -> np.ndarray:
     t = np.clip((px * dx + py * dy) / denom, 0.0, 1.0)
     ex, ey = px - t * dx, py - t * dy
     return np.sqrt((ex * ex + ey * ey).min(axis=0))
+
+
+def compass_sector(east: np.ndarray, north: np.ndarray) -> np.ndarray:
+    """(N,) int 0..7: the 45-degree compass sector (N, NE, E, ..., NW, each centred on its bearing)
+    of directions (east, north); a bearing on a sector boundary belongs to the clockwise sector.
+
+    The same sectors as ``floor(((degrees(arctan2(east, north)) + 22.5) % 360) / 45)`` but told by
+    signs and comparisons after turning the direction clockwise by 22.5 degrees (products with
+    two constants), so no transcendental function and its machine-dependent last bits is involved.
+    The zero direction is sector 0.
+    """
+    e0 = np.asarray(east, dtype=np.float64)
+    n0 = np.asarray(north, dtype=np.float64)
+    e = e0 * _COS_HALF_SECTOR + n0 * _SIN_HALF_SECTOR  # bearing + 22.5 degrees
+    n = n0 * _COS_HALF_SECTOR - e0 * _SIN_HALF_SECTOR
+    # quadrant of the turned bearing: [0, 90), [90, 180), [180, 270), [270, 360)
+    q = np.select([(e >= 0) & (n > 0), (e > 0) & (n <= 0), (e <= 0) & (n < 0), (e < 0) & (n >= 0)], [0, 1, 2, 3], 0)
+    # turned back by q quarter turns (exact: swaps and negations) into [0, 90)
+    ee = np.select([q == 0, q == 1, q == 2], [e, -n, -e], n)
+    nn = np.select([q == 0, q == 1, q == 2], [n, e, -n], -e)
+    return (2 * q + ((ee >= nn) & (nn > 0))).astype(np.int64)  # nn > 0 but for the zero direction

@@ -29,6 +29,7 @@ from pydantic import (
     model_validator,
 )
 
+from fusion import fixed_order as fo
 from fusion.errors import FusionInputError
 from fusion.geometry import convex_hull, polygon_area
 from fusion.grid import Grid
@@ -336,7 +337,7 @@ def _hull_intersects_grid(rc: np.ndarray, grid: Grid) -> bool:
             axis = np.array([-e[1], e[0]])
             if not axis.any():
                 continue
-            a, b = hull @ axis, rect @ axis
+            a, b = fo.matvec(hull, axis), fo.matvec(rect, axis)
             if a.max() < b.min() or b.max() < a.min():
                 return False
     return True

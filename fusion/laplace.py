@@ -9,6 +9,9 @@ f_g: sigma(w . f_g) for a visit cell (S=1), 1 - sigma(w . f_g) for an avoid cell
 The negative log posterior is strictly convex; its minimiser (the MAP) is found by Newton's
 method with the analytic gradient and Hessian and a backtracking (Armijo) line search. The
 posterior is approximated by N(MAP, H^-1), H the Hessian at the MAP.
+
+Every product, solve and exp/log is :mod:`fusion.fixed_order`'s, so the map is the same to the
+last bit on every machine (no BLAS/LAPACK, whose kernels the CPU selects).
 """
 
 from __future__ import annotations
@@ -17,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy.linalg import cho_factor, cho_solve
+
+from fusion import fixed_order as fo
 
 
 class FusionPrior(BaseModel):
@@ -42,34 +46,35 @@ def prior_moments(prioritized: np.ndarray, prior: FusionPrior) -> tuple[np.ndarr
 
 def _log1pexp(z: np.ndarray) -> np.ndarray:
     """log(1 + exp(z)) without overflow."""
-    return np.logaddexp(0.0, z)
+    return fo.log1pexp(z)
 
 
 def sigmoid(z: np.ndarray) -> np.ndarray:
     """The logistic function 1 / (1 + exp(-z)), elementwise, without overflow warnings."""
     out = np.empty_like(z)
     pos = z >= 0
-    out[pos] = 1.0 / (1.0 + np.exp(-z[pos]))
-    ez = np.exp(z[~pos])
+    out[pos] = 1.0 / (1.0 + fo.exp(-z[pos]))
+    ez = fo.exp(z[~pos])
     out[~pos] = ez / (1.0 + ez)
     return out
 
 
 def neg_log_posterior(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray, precision: np.ndarray) -> float:
     """-log p(w | S) up to a constant: 0.5 sum p_i (w_i - m_i)^2 + sum_g [log(1 + e^z_g) - y_g z_g]."""
-    z = X @ w
-    return float(0.5 * np.dot(precision, (w - mean) ** 2) + np.sum(_log1pexp(z) - y * z))
+    z = fo.matvec(X, w)
+    d = w - mean
+    return float(0.5 * fo.dot(precision, d * d) + fo.sum0(_log1pexp(z) - y * z))
 
 
 def gradient(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray, precision: np.ndarray) -> np.ndarray:
     """(F,) gradient of :func:`neg_log_posterior`: P (w - m) + X^T (sigma(Xw) - y)."""
-    return precision * (w - mean) + X.T @ (sigmoid(X @ w) - y)
+    return precision * (w - mean) + fo.vecmat(sigmoid(fo.matvec(X, w)) - y, X)
 
 
 def hessian(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray, precision: np.ndarray) -> np.ndarray:
     """(F, F) Hessian of :func:`neg_log_posterior`: P + X^T diag(s (1 - s)) X, s = sigma(Xw)."""
-    s = sigmoid(X @ w)
-    return np.diag(precision) + (X.T * (s * (1.0 - s))) @ X
+    s = sigmoid(fo.matvec(X, w))
+    return np.diag(precision) + fo.matmul(X.T * (s * (1.0 - s)), X)
 
 
 @dataclass(frozen=True)
@@ -108,8 +113,8 @@ def laplace_fit(
     for it in range(1, max_iter + 1):  # noqa: B007 - iteration count is reported
         g = gradient(w, X, y, mean, precision)
         H = hessian(w, X, y, mean, precision)
-        step = -cho_solve(cho_factor(H), g)
-        decrement = -float(g @ step)  # lambda^2 >= 0 since H is positive definite
+        step = -fo.cho_solve(fo.cholesky(H), g)
+        decrement = -fo.dot(g, step)  # lambda^2 >= 0 since H is positive definite
         if 0.5 * decrement <= tol:
             converged = True
             it -= 1
@@ -123,13 +128,13 @@ def laplace_fit(
             t *= 0.5
         w, f = w_new, f_new
     H = hessian(w, X, y, mean, precision)
-    cov = cho_solve(cho_factor(H), np.eye(len(w)))
+    cov = fo.cho_solve(fo.cholesky(H), np.eye(len(w)))
     cov = 0.5 * (cov + cov.T)
     return LaplaceResult(mean=w, cov=cov, hessian=H, iterations=it, converged=converged, objective=f)
 
 
 def reward_moments(features: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-cell reward mean F w and variance diag(F Sigma F^T) for a feature matrix F (n, F)."""
-    mu = features @ mean
-    var = np.einsum("ij,ij->i", features @ cov, features)
+    mu = fo.matvec(features, mean)
+    var = fo.rowdot(fo.matmul(features, cov), features)
     return mu, np.maximum(var, 0.0)

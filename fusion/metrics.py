@@ -21,6 +21,7 @@ from typing import Literal
 
 import numpy as np
 
+from fusion import fixed_order as fo
 from fusion.errors import FusionInputError
 
 #: The operator's score scale for the scored locations, lowest quartile first.
@@ -183,7 +184,7 @@ def random_total_error(
 # --- MCnDCG -------------------------------------------------------------------------------
 def _discounts(n: int) -> np.ndarray:
     """1 / log2(i + 1) for ranks i = 1..n."""
-    return 1.0 / np.log2(np.arange(2, n + 2, dtype=float))
+    return 1.0 / fo.log2(np.arange(2, n + 2, dtype=float))
 
 
 def _gains(relevance: np.ndarray, sign: Sign) -> np.ndarray:
@@ -223,12 +224,13 @@ def ndcg(scores: np.ndarray, relevance: np.ndarray, *, sign: Sign) -> np.ndarray
 def _ndcg(s: np.ndarray, rel: np.ndarray, sign: Sign) -> np.ndarray:
     gains = _gains(rel, sign)
     disc = _discounts(rel.shape[0])
-    idcg = float(np.sort(gains)[::-1] @ disc)
+    idcg = fo.dot(np.sort(gains)[::-1], disc)
     if idcg <= 0.0:
         raise FusionInputError(f"relevance: no feature has a {sign} relevance, so its nDCG is undefined")
     key = -s if sign == "positive" else s
     order = np.argsort(key, axis=-1, kind="stable")
-    return (gains[order] @ disc) / idcg
+    ranked = gains[order]
+    return fo.matvec(ranked.reshape(-1, ranked.shape[-1]), disc).reshape(ranked.shape[:-1]) / idcg
 
 
 def _check_posterior(mean: object, cov: object, n_features: int) -> tuple[np.ndarray, np.ndarray]:

@@ -23,7 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fusion import fixed_order as fo
 from fusion.geometry import (
+    compass_sector,
     convex_hull,
     point_to_polygon_distance,
     polygon_area,
@@ -99,7 +101,7 @@ class SoftmaxPolygon:
     def from_polygon(cls, poly: np.ndarray, steepness: float, dilation: float = 0.0) -> SoftmaxPolygon:
         """The model of a convex polygon (V, 2), counter-clockwise, grown outward by ``dilation``."""
         e = np.roll(poly, -1, axis=0) - poly
-        length = np.hypot(e[:, 0], e[:, 1])
+        length = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1])
         normals = np.stack([e[:, 1], -e[:, 0]], axis=1) / length[:, None]
         offsets = (normals * poly).sum(axis=1) + dilation
         return cls(normals=normals, offsets=offsets, steepness=float(steepness))
@@ -111,7 +113,7 @@ class SoftmaxPolygon:
     def logits(self, x: np.ndarray) -> np.ndarray:
         """(N, n+1) class logits at points (N, 2) (a transposed view of a class-major array)."""
         out = np.zeros((self.n_classes, len(x)))
-        out[1:] = self.steepness * (self.normals @ x.T - self.offsets[:, None])
+        out[1:] = self.steepness * (fo.matmul(self.normals, x.T) - self.offsets[:, None])
         return out.T
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
@@ -122,8 +124,8 @@ class SoftmaxPolygon:
         """
         z = self.logits(x).T  # (C, N), contiguous
         z -= z.max(axis=0)
-        np.exp(z, out=z)
-        z /= z.sum(axis=0)
+        z = fo.exp(z)
+        z /= fo.sum0(z)
         return z.T
 
 
@@ -137,7 +139,7 @@ def geometric_labels(poly: np.ndarray, x: np.ndarray, near: float) -> np.ndarray
     n = len(x)
     out = np.zeros((len(LABELS), n), dtype=bool)  # label-major while filling, returned transposed
     model = SoftmaxPolygon.from_polygon(poly, 1.0)
-    beyond = (model.normals @ x.T - model.offsets[:, None]).max(axis=0)  # max signed edge distance
+    beyond = (fo.matmul(model.normals, x.T) - model.offsets[:, None]).max(axis=0)  # max signed edge distance
     inside = beyond <= 0.0
     outside_any = ~inside
     # The true distance to a convex polygon is >= the largest signed edge distance, so only
@@ -149,8 +151,7 @@ def geometric_labels(poly: np.ndarray, x: np.ndarray, near: float) -> np.ndarray
     out[LABEL_INDEX["inside"]] = inside
     np.logical_and(outside_any, ~near_mask, out=out[LABEL_INDEX["outside"]])
     c = polygon_centroid(poly)
-    bearing = np.degrees(np.arctan2(x[:, 0] - c[0], x[:, 1] - c[1]))  # clockwise from north
-    sector = (np.floor(((bearing + 22.5) % 360.0) / 45.0).astype(np.int64)) % 8
+    sector = compass_sector(x[:, 0] - c[0], x[:, 1] - c[1])
     sector[inside] = -1  # bearings only for points outside the polygon
     for k in range(len(BEARINGS)):
         np.equal(sector, k, out=out[k])
@@ -185,7 +186,7 @@ class SketchModel:
         out = np.empty((len(labels), len(x)))
         for k, label in enumerate(labels):
             table = self.label_given_class[:, :, LABEL_INDEX[label]]
-            out[k] = ((pi @ table) * po).sum(axis=1)
+            out[k] = fo.rowdot(fo.matmul(pi, table), po)
         return out
 
     def to_local(self, east_m: np.ndarray, north_m: np.ndarray) -> np.ndarray:
@@ -255,12 +256,14 @@ def _label_given_class(
     lo = poly.min(axis=0) - margin
     hi = poly.max(axis=0) + margin
     x = lo + stratified_unit_samples(cfg.n_samples, cfg.seed) * (hi - lo)
-    labels = geometric_labels(poly, x, near).astype(float)  # (N, 11)
+    labels = geometric_labels(poly, x, near)  # (N, 11) bool
     pi = inner.probabilities(x)
     po = outer.probabilities(x)
     joint = (pi[:, :, None] * po[:, None, :]).reshape(len(x), -1)  # (N, Ci*Co)
-    mass = joint.sum(axis=0)  # (C,)
-    num = joint.T @ labels  # (C, 11)
+    mass = fo.sum0(joint)  # (C,)
+    # joint.T @ labels with 0/1 labels: each label's sum of the joint rows that have it, in sample
+    # order (the same floats as the products summed in order, at half the work)
+    num = np.stack([fo.sum0(joint[labels[:, k]]) for k in range(labels.shape[1])], axis=1)  # (C, 11)
     with np.errstate(invalid="ignore", divide="ignore"):
         table = np.where(mass[:, None] > 1e-9 * len(x), num / mass[:, None], 0.0)
     return table.reshape(inner.n_classes, outer.n_classes, len(LABELS))

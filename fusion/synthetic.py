@@ -29,6 +29,7 @@ Then ``fuse`` on the generated inputs and :mod:`fusion.metrics` score the result
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -36,6 +37,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from fusion import fixed_order as fo
 from fusion.errors import FusionInputError
 from fusion.fuse import FusionResult, fuse
 from fusion.grid import Grid
@@ -140,7 +142,9 @@ def _random_sketch(grid: Grid, rng: np.random.Generator, radius: tuple[float, fl
     cc = float(rng.uniform(r, grid.cols - 1 - r))
     # four corners a quarter turn apart, turned at random and each jittered by < 1/8 turn: convex
     angles = rng.uniform(0.0, 2 * np.pi) + np.arange(4) * (np.pi / 2) + rng.uniform(-np.pi / 9, np.pi / 9, 4)
-    verts = [{"row": round(cr - r * np.sin(a), 2), "col": round(cc + r * np.cos(a), 2)} for a in angles]
+    # math's sin/cos: libm, not numpy's SIMD variants; rounded to 0.01 cell, so a last-bit difference
+    # between machines' libm could only matter at an exact tie of the rounding
+    verts = [{"row": round(cr - r * math.sin(a), 2), "col": round(cc + r * math.cos(a), 2)} for a in angles]
     return {"kind": "sketch", "name": name, "vertices": verts}
 
 
@@ -243,7 +247,7 @@ def draw_rescuer(
             break
     else:
         raise FusionInputError(f"features: no weight draw with both positive and negative relevance in {_MAX_DRAWS} tries")
-    true_reward = (w @ stack).reshape(grid.shape)
+    true_reward = fo.vecmat(w, stack).reshape(grid.shape)
     waypoints = _waypoints(true_reward, cfg, rng)
     inputs = [i for i in shape_inputs if i["kind"] != "waypoint"] + waypoints
     levels = _quartile_scores(true_reward)
