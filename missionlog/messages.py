@@ -35,6 +35,7 @@ from missionlog.schemas.foxglove import (
     sketch_feature,
     waypoint_feature,
 )
+from missionlog.schemas.planner import entropy_nats
 from missionlog.terrain import ViewFrame
 from missionlog.timeline import default_view, iso_utc, terrain_label
 from planner.belief import Belief
@@ -133,8 +134,7 @@ def observation_message(scenario: Scenario, step: int, adv: Advance) -> UasObser
 def belief_message(step: int, belief: Belief, prior: np.ndarray, visited: np.ndarray) -> PlannerBelief:
     """The ``/planner/belief`` message: the posterior, its entropy, the prior mass already searched."""
     p = np.asarray(belief.probabilities(), dtype=np.float64)
-    nz = p[p > 0]
-    entropy = float(max(0.0, -(nz * np.log(nz)).sum()))
+    entropy = entropy_nats(p)
     searched = float(min(1.0, max(0.0, prior[visited].sum())))
     return PlannerBelief(step=step, probabilities=Grid2D.from_numpy(p), entropy_nats=entropy, searched_mass=searched)
 

@@ -52,9 +52,11 @@ from missionlog.recording import (
     settings_of_source,
 )
 from missionlog.replay_compare import (
+    ENTROPY_REL_TOL,
     PLANNER_FIELDS,
     Divergence,
     ReplayReport,
+    Tolerance,
     compare_messages,
     planner_version,
 )
@@ -117,21 +119,37 @@ def replay_maps(rec: LoggedMission, scenario: Scenario, report: ReplayReport | N
         if accepted and result is not None:
             book.add_revision(result, m.at_step + 1)
     if report is not None:
-        report.inputs = len(rec.inputs)
-        report.map_revisions = len(book.revisions)
-        if len(book.revisions) != len(rec.maps):
-            report.divergences.append(Divergence(None, topics.FUSION_MAP, "revisions", len(rec.maps), len(book.revisions)))
-        for logged, rev in zip(rec.maps, book.revisions, strict=False):
-            report.divergences.extend(compare_messages(logged, fusion_map_message(rev), step=rev.applies_from_step,
-                                                       topic=f"{topics.FUSION_MAP}[{rev.revision}]"))
-            if rev.revision < min(len(rec.reward_grids), len(rec.geojsons)):
-                at = step_time_ns(start.start_ns, start.step_seconds, max(rev.applies_from_step - 1, 0))
-                grid, geo = revision_views(scenario, rev, at, view_of_start(start, scenario))
-                report.divergences.extend(compare_messages(rec.reward_grids[rev.revision], grid, step=rev.applies_from_step,
-                                                           topic=f"{topics.FUSION_REWARD_GRID}[{rev.revision}]"))
-                report.divergences.extend(compare_messages(rec.geojsons[rev.revision], geo, step=rev.applies_from_step,
-                                                           topic=f"{topics.OPERATOR_GEOJSON}[{rev.revision}]"))
+        _compare_maps(rec, book, scenario, report)
     return book
+
+
+def _compare_maps(rec: LoggedMission, book: MapBook, scenario: Scenario, report: ReplayReport) -> None:
+    """Every revision's /fusion/map against the log (its floats within the tolerance) and its views.
+
+    The views (reward grid, GeoJSON) are checked against the *logged* map: they show it, and the
+    map itself was just checked against the recomputed one.
+    """
+    start = rec.start
+    tol = Tolerance()
+    report.inputs = len(rec.inputs)
+    report.map_revisions = len(book.revisions)
+    if len(book.revisions) != len(rec.maps):
+        report.divergences.append(Divergence(None, topics.FUSION_MAP, "revisions", len(rec.maps), len(book.revisions)))
+    for logged, rev in zip(rec.maps, book.revisions, strict=False):
+        var = np.asarray(rev.result.reward_var, dtype=np.float64) if rev.result is not None else None
+        floats = {"weights_mean": None, "weights_cov": None, "reward_mean": rev.reward, "reward_var": var}
+        report.divergences.extend(compare_messages(logged, fusion_map_message(rev), step=rev.applies_from_step,
+                                                   topic=f"{topics.FUSION_MAP}[{rev.revision}]", tol=tol,
+                                                   tolerant=floats))
+        if rev.revision < min(len(rec.reward_grids), len(rec.geojsons)):
+            at = step_time_ns(start.start_ns, start.step_seconds, max(rev.applies_from_step - 1, 0))
+            shown = replace(rev, reward=np.asarray(logged.reward_mean.to_numpy(), dtype=np.float64))
+            grid, geo = revision_views(scenario, shown, at, view_of_start(start, scenario))
+            report.divergences.extend(compare_messages(rec.reward_grids[rev.revision], grid, step=rev.applies_from_step,
+                                                       topic=f"{topics.FUSION_REWARD_GRID}[{rev.revision}]"))
+            report.divergences.extend(compare_messages(rec.geojsons[rev.revision], geo, step=rev.applies_from_step,
+                                                       topic=f"{topics.OPERATOR_GEOJSON}[{rev.revision}]"))
+    report.fusion_max_rel_deviation = tol.max_seen
 
 
 def _natural_reason(found: bool, terminal: bool, steps: int, max_steps: int) -> str | None:
@@ -183,6 +201,16 @@ class _Checker(Listener):
     def __init__(self, rec: LoggedMission, sc: Scenario, report: ReplayReport, *, flown: bool = False) -> None:
         self.rec, self.sc, self.report = rec, sc, report
         self.flown = flown  # a flown vehicle: its /uas/location fixes are its own reports
+        # Entropy is a logarithm of the belief (its last bits were the recording machine's libm's
+        # before this version; the probabilities stay exact): within ENTROPY_REL_TOL. Floats computed
+        # from the map (POA, the outcome's rewards, POMCP's action values) within REL_TOL, but only
+        # when the recomputed maps deviated from the logged ones (a recording made before this
+        # version, on another machine).
+        self.entropy = Tolerance(rel=ENTROPY_REL_TOL)
+        self.derived = Tolerance()
+        self.from_map: dict[str, None] = dict.fromkeys(("poa", "pos", "pos_increment", "discounted_reward",
+                                                        "undiscounted_reward", "action_values")) \
+            if report.fusion_max_rel_deviation > 0 else {}
         self.prior = np.zeros(sc.grid.shape)
         self.stopped = False
         self.next_step = 0
@@ -210,7 +238,8 @@ class _Checker(Listener):
         divs = compare_messages(logged, mine, step=step, topic=topics.PLANNER_STEP, skip=PLANNER_FIELDS)
         self._fail([replace(d, kind="integrity") for d in divs])
         planner = compare_messages(logged, mine, step=step, topic=topics.PLANNER_STEP,
-                                   skip=tuple(f for f in type(logged).model_fields if f not in PLANNER_FIELDS))
+                                   skip=tuple(f for f in type(logged).model_fields if f not in PLANNER_FIELDS),
+                                   tol=self.derived, tolerant=self.from_map)
         self.report.planner_steps_compared += 1
         if planner:
             self.report.planner_steps_differing += 1
@@ -239,7 +268,8 @@ class _Checker(Listener):
                                    f"the logged reports make observation {combine(logged.reports)}"))
         replayed_bel = belief_message(t, adv.belief, self.prior, adv.state.visited)
         if t in rec.beliefs:
-            divs += compare_messages(rec.beliefs[t], replayed_bel, step=t, topic=topics.PLANNER_BELIEF)
+            divs += compare_messages(rec.beliefs[t], replayed_bel, step=t, topic=topics.PLANNER_BELIEF,
+                                     tol=self.entropy, tolerant={"entropy_nats": None})
         if t < min(len(rec.locations), len(rec.belief_grids)):
             fix, grid = step_views(sc, obs_msg, replayed_bel, step_time_ns(s.start_ns, s.step_seconds, t),
                                    view_of_start(s, sc))
@@ -250,8 +280,10 @@ class _Checker(Listener):
             mine_pos = self.pos.step(t, adv.state.robot, adv.obs, revision=record.decision.map_revision,
                                      reward=np.asarray(record.problem.reward_map))
             if t in rec.search_pos:
-                divs += compare_messages(rec.search_pos[t], mine_pos, step=t, topic=topics.SEARCH_POS)
+                divs += compare_messages(rec.search_pos[t], mine_pos, step=t, topic=topics.SEARCH_POS,
+                                         tol=self.derived, tolerant=self.from_map)
         self._fail(divs)
+        self.report.derived_max_rel_deviation = max(self.derived.max_seen, self.entropy.max_seen)
         if not self.stopped:
             self.report.steps = t + 1
 
@@ -324,12 +356,12 @@ def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomp
     if extra:
         report.divergences.append(Divergence(extra[0], topics.PLANNER_STEP, "step", "logged", "missing before it"))
         return report
-    _check_outcome(rec, report, res, settings.search.max_steps, follow_log)
+    _check_outcome(rec, report, res, settings.search.max_steps, follow_log, checker)
     return report
 
 
 def _check_outcome(rec: LoggedMission, report: ReplayReport, res: EngineResult, max_steps: int,
-                   follow_log: bool) -> None:
+                   follow_log: bool, checker: _Checker) -> None:
     """The logged outcome against the one the replayed steps give."""
     oc = rec.outcome
     if oc is None:
@@ -346,4 +378,6 @@ def _check_outcome(rec: LoggedMission, report: ReplayReport, res: EngineResult, 
     replayed = MissionOutcome(found=res.found, steps=n, reason=reason, discounted_reward=float(res.discounted_reward),
                               undiscounted_reward=float(res.undiscounted_reward), final_row=state.robot[0],
                               final_col=state.robot[1], battery=state.battery)
-    report.divergences.extend(compare_messages(oc, replayed, step=n, topic=topics.MISSION_OUTCOME))
+    report.divergences.extend(compare_messages(oc, replayed, step=n, topic=topics.MISSION_OUTCOME,
+                                               tol=checker.derived, tolerant=checker.from_map))
+    report.derived_max_rel_deviation = max(checker.derived.max_seen, checker.entropy.max_seen)

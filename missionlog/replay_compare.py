@@ -3,6 +3,13 @@
 :func:`compare_messages` lists where two messages of one model differ (grids as float32,
 JSON floats exactly) as :class:`Divergence`; :func:`planner_version` says whether two
 missions' decisions are comparable; :class:`ReplayReport` is what ``missionlog replay`` prints.
+
+Floats a replay computes again may differ from the log in their last bits when the recording was
+made before fusion's numerics became machine-independent (its BLAS kernel and libm were the
+recording machine's): the fields a :class:`Tolerance` is given for are then compared within
+``|a - b| <= REL_TOL * max(1, |a|, |b|)`` (a float32 grid: the logged value must be the float32
+rounding of a value within that of the replayed one), and the largest deviation is reported.
+Discrete fields, shapes, names and revisions stay exact. docs/reliability.md has the rules.
 """
 
 from __future__ import annotations
@@ -23,6 +30,49 @@ from planner.config import PlannerSettings
 
 # The fields of /planner/step that the planner decides (reproducibility); the rest is integrity.
 PLANNER_FIELDS: tuple[str, ...] = ("action", "action_visits", "action_values", "queries", "depth")
+
+REL_TOL = 1e-9  # relative tolerance of recomputed fusion floats and of floats computed from them (docs/reliability.md)
+ENTROPY_REL_TOL = 1e-12  # a belief's entropy: only its logarithms' last bits may differ (docs/reliability.md)
+
+
+@dataclass
+class Tolerance:
+    """Compares floats within ``rel`` (relative to max(1, |a|, |b|)) and keeps the largest deviation seen."""
+
+    rel: float = REL_TOL
+    max_seen: float = 0.0
+
+    def _note(self, dev: float) -> bool:
+        self.max_seen = max(self.max_seen, dev)
+        return dev <= self.rel
+
+    def values(self, a: Any, b: Any) -> bool:
+        """Equal, or floats (or equally shaped lists of them) within the tolerance; anything else exactly."""
+        if isinstance(a, list) and isinstance(b, list):
+            return len(a) == len(b) and all([self.values(x, y) for x, y in zip(a, b, strict=True)])
+        if isinstance(a, float) and isinstance(b, float):
+            return self._note(abs(a - b) / max(1.0, abs(a), abs(b)))
+        return a == b
+
+    def grid(self, logged: np.ndarray, replayed: np.ndarray) -> bool:
+        """A float32 grid against the replayed values: each logged value must round from one within the tolerance.
+
+        ``replayed`` float64 (the value before its cast) or float32 (then a neighbouring float32 also passes:
+        two values within the tolerance may round to neighbours).
+        """
+        if logged.shape != replayed.shape:
+            return False
+        a = logged.astype(np.float64)
+        if replayed.dtype == np.float32:
+            near = (logged == replayed) | (np.nextafter(replayed, np.float32(np.inf)) == logged) | \
+                (np.nextafter(replayed, np.float32(-np.inf)) == logged)
+            dev = np.where(near, 0.0, np.abs(a - replayed) / np.maximum(1.0, np.maximum(np.abs(a), np.abs(replayed))))
+        else:
+            lo = (a + np.nextafter(logged, np.float32(-np.inf)).astype(np.float64)) / 2  # what rounds to logged
+            hi = (a + np.nextafter(logged, np.float32(np.inf)).astype(np.float64)) / 2
+            x = replayed.astype(np.float64)
+            dev = np.maximum(0.0, np.maximum(lo - x, x - hi)) / np.maximum(1.0, np.maximum(np.abs(a), np.abs(x)))
+        return self._note(float(dev.max(initial=0.0)))
 
 
 @dataclass(frozen=True)
@@ -61,13 +111,27 @@ def _grid_diff(logged: Grid2D, replayed: Grid2D) -> tuple[str, str] | None:
 
 
 def compare_messages(logged: LogModel, replayed: LogModel, *, step: int | None, topic: str,
-                     skip: tuple[str, ...] = ()) -> list[Divergence]:
-    """Field-by-field differences of two messages of the same model (grids as float32)."""
+                     skip: tuple[str, ...] = (), tol: Tolerance | None = None,
+                     tolerant: Mapping[str, np.ndarray | None] | None = None) -> list[Divergence]:
+    """Field-by-field differences of two messages of the same model (grids as float32).
+
+    With ``tol``, the fields named in ``tolerant`` are compared within it (a grid against the
+    float64 array given for it, else against the replayed float32); every other field exactly.
+    """
     out = []
     for name in type(replayed).model_fields:
         if name in skip:
             continue
         a, b = getattr(logged, name), getattr(replayed, name)
+        if tol is not None and tolerant is not None and name in tolerant:
+            if isinstance(a, Grid2D) and isinstance(b, Grid2D):
+                exact = tolerant[name]
+                if a != b and not tol.grid(a.to_numpy(), exact if exact is not None else b.to_numpy()):
+                    d = _grid_diff(a, b)
+                    out.append(Divergence(step, topic, name, *(d or ("", ""))))
+            elif not tol.values(a, b):
+                out.append(Divergence(step, topic, name, _plain(a), _plain(b)))
+            continue
         if isinstance(a, Grid2D) and isinstance(b, Grid2D):
             d = _grid_diff(a, b)
             if d is not None:
@@ -124,6 +188,12 @@ class ReplayReport:
     planner_steps_compared: int = 0
     planner_steps_differing: int = 0
     first_planner_difference_step: int | None = None
+    # largest relative deviation of a recomputed fusion float (weights, reward grids) from the log:
+    # 0.0 for a recording of this version on any x86-64 machine, the last bits of an older one
+    fusion_max_rel_deviation: float = 0.0
+    # the same for floats computed from the maps (outcome rewards, POA, POMCP's action values) or
+    # from a logarithm (a belief's entropy)
+    derived_max_rel_deviation: float = 0.0
 
     @property
     def integrity(self) -> bool:
@@ -171,5 +241,9 @@ class ReplayReport:
             "inputs": self.inputs,
             "outcome_checked": self.outcome_checked,
             "truncated": self.truncated,
+            "fusion_max_rel_deviation": self.fusion_max_rel_deviation,
+            "derived_max_rel_deviation": self.derived_max_rel_deviation,
+            "fusion_rel_tolerance": REL_TOL,
+            "entropy_rel_tolerance": ENTROPY_REL_TOL,
             "divergences": [d.to_json() for d in self.divergences],
         }

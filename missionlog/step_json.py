@@ -31,6 +31,7 @@ from missionlog.schemas import (
 )
 from missionlog.schemas.base import LogModel
 from missionlog.schemas.foxglove import GRID_FRAME_ID, UAS_FRAME_ID, grid_message
+from missionlog.schemas.planner import entropy_nats
 
 _NAMES = tuple(to_json(n) for n in OBSERVATION_NAMES)
 
@@ -110,8 +111,7 @@ class StepEncoder:
         if not np.isfinite(enc).all():
             bad = np.argwhere(~np.isfinite(enc))[0]
             raise InputError(f"belief: non-finite probability at cell ({bad[0]}, {bad[1]})")
-        nz = p[p > 0]
-        entropy = float(max(0.0, -(nz * np.log(nz)).sum()))
+        entropy = entropy_nats(p)
         searched = float(min(1.0, max(0.0, prior[adv.state.visited].sum())))
         belief = b"".join((
             b'{"schema_version":1,"step":', _num(t), b",", self._grid_head,

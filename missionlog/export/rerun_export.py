@@ -35,6 +35,7 @@ import matplotlib
 import numpy as np
 import rerun as rr
 
+from fusion import fixed_order
 from fusion.grid import Grid
 from missionlog import topics
 from missionlog.errors import InputError, RecordingError
@@ -271,7 +272,7 @@ def log_mission_start(rec: rr.RecordingStream, msg: MissionStart, ctx: ExportCon
     rec.log(ctx.path(GEO, "start"), rr.GeoPoints(lat_lon=start_ll, colors=[_COLORS["start"]],
                                                  radii=rr.components.Radius.ui_points(8.0)), static=True)
     for name, dist in _scenario_layers(ctx, msg).items():
-        phi = np.exp(-np.asarray(dist, dtype=np.float64) / 100.0)  # paper III-A feature exp(-d/100)
+        phi = fixed_order.exp(-np.asarray(dist, dtype=np.float64) / 100.0)  # paper III-A feature exp(-d/100)
         rec.log(ctx.path(MAP, "layers", name), value_image(phi, _ORDER["layers"], colormap="viridis", lo=0.0, hi=1.0),
                 static=True)
     _at(rec, ctx, 0)

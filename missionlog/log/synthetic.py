@@ -43,6 +43,7 @@ from missionlog.schemas.foxglove import (
     location_fix,
     waypoint_feature,
 )
+from missionlog.schemas.planner import entropy_nats
 from planner.model import ACTION_DELTAS
 
 FEATURES = ("structures", "roads", "trails", "tree_canopy", "water_bodies", "streams")
@@ -119,7 +120,7 @@ def _fusion_map(rng: np.random.Generator, rows: int, cols: int, revision: int, s
         input_indices=inputs,
         feature_names=list(FEATURES),
         weights_mean=rng.normal(size=f).tolist(),
-        weights_cov=(a @ a.T / f + np.eye(f)).tolist(),
+        weights_cov=((a[:, None, :] * a[None, :, :]).sum(axis=-1) / f + np.eye(f)).tolist(),  # a a^T without BLAS
         reward_mean=Grid2D.from_numpy(rng.normal(size=(rows, cols))),
         reward_var=Grid2D.from_numpy(rng.random((rows, cols))),
     )
@@ -179,8 +180,7 @@ def write_synthetic_mission(path: str | Path, *, steps: int = 200, seed: int = 0
                 # like a Bayes filter after "none" observations: visited cells drop to zero
                 probs[row, col] = 0.0
                 probs /= probs.sum()
-                nz = probs[probs > 0]
-                ent = float(-(nz * np.log(nz)).sum())
+                ent = entropy_nats(probs)
                 belief = PlannerBelief(step=step, probabilities=Grid2D.from_numpy(probs), entropy_nats=ent)
                 log.write(topics.PLANNER_BELIEF, belief, step=step)
             log.write(topics.UAS_LOCATION, location_fix(log_time_ns=log.step_time_ns(step), lat_deg=lat, lon_deg=lon),

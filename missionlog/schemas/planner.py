@@ -6,14 +6,16 @@ from __future__ import annotations
 
 from typing import Annotated, Self
 
+import numpy as np
 from pydantic import Field, model_validator
 
+from fusion.fixed_order import log
 from missionlog.schemas.base import Grid2D, Message
 from planner.model import (
     ACTION_NAMES,  # action codes: 0 north (row-1), 1 south, 2 west (col-1), 3 east, 4 stay
 )
 
-__all__ = ["ACTION_NAMES", "PlannerBelief", "PlannerStep"]
+__all__ = ["ACTION_NAMES", "PlannerBelief", "PlannerStep", "entropy_nats"]
 
 NonNegInt = Annotated[int, Field(ge=0)]
 
@@ -54,3 +56,14 @@ class PlannerBelief(Message):
     probabilities: Grid2D  # (rows, cols), sums to 1
     entropy_nats: Annotated[float, Field(ge=0)]
     searched_mass: Annotated[float, Field(ge=0, le=1)] | None = None  # prior mass of visited cells
+
+
+def entropy_nats(probabilities: np.ndarray) -> float:
+    """``entropy_nats`` of a belief: -sum p log p over the cells with p > 0, clipped at 0.
+
+    The logarithm is fusion.fixed_order's (not numpy's, whose float64 log is the CPU's AVX-512
+    variant or libm's), so the logged value is the same on every machine.
+    """
+    p = np.asarray(probabilities, dtype=np.float64)
+    nz = p[p > 0]
+    return float(max(0.0, -(nz * log(nz)).sum()))

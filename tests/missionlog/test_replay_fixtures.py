@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
+import numpy as np
+import pybase64
 import pytest
 from _mission_helpers import rewrite
 
@@ -12,6 +15,8 @@ import missionlog.replay as replay_module
 from missionlog import topics
 from missionlog.cli import main
 from missionlog.replay import replay
+from missionlog.replay_compare import REL_TOL
+from missionlog.schemas import Grid2D
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "recordings-0.1.0"
 RECORDINGS = sorted(FIXTURES.glob("*.mcap"))
@@ -96,3 +101,108 @@ def test_a_fresh_recording_is_reproduced_under_strict(tmp_path, capsys):
     js = json.loads(capsys.readouterr().out)
     assert js["integrity"] is True and js["planner_reproduced"] is True and js["identical"] is True
     assert js["planner_steps_compared"] == 8 and js["recorded_planner_version"] == js["running_planner_version"]
+    # this version's fusion is the same on every machine: nothing is recomputed differently
+    assert js["fusion_max_rel_deviation"] == 0.0 and js["derived_max_rel_deviation"] == 0.0
+
+
+# --- recordings made before fusion's numerics were machine-independent: the tolerance --------
+
+
+def _edit_map(revision: int, change):  # noqa: ANN001, ANN202
+    def transform(env):  # noqa: ANN001, ANN202
+        if env.topic == topics.FUSION_MAP and env.message.revision == revision:
+            return env._replace(message=change(env.message))
+        return env
+
+    return transform
+
+
+def _scaled_weight(factor: float):  # noqa: ANN202
+    return lambda m: m.model_copy(update={"weights_mean": [m.weights_mean[0] * factor, *m.weights_mean[1:]]})
+
+
+def test_the_0_1_0_maps_are_recomputed_within_the_tolerance_and_the_deviation_is_reported(capsys):
+    """Their maps came from the recording machine's BLAS; here they differ in the last bits at most."""
+    path = FIXTURES / "lawnmower-inputs.mcap"
+    assert main(["replay", str(path), "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["integrity"] is True and js["fusion_rel_tolerance"] == REL_TOL == 1e-9
+    assert 0.0 <= js["fusion_max_rel_deviation"] < 1e-12  # a few units in the last place, if any
+    assert 0.0 <= js["derived_max_rel_deviation"] < 1e-12
+
+
+def test_a_map_value_changed_beyond_the_tolerance_fails_integrity(tmp_path):
+    src = FIXTURES / "lawnmower-inputs.mcap"
+    bad = rewrite(src, tmp_path / "w.mcap", _edit_map(1, _scaled_weight(1 + 1e-7)))
+    rep = replay(bad)
+    assert not rep.integrity
+    first = rep.divergences[0]
+    assert (first.topic, first.field, first.step) == (f"{topics.FUSION_MAP}[1]", "weights_mean", 3)
+    assert rep.fusion_max_rel_deviation > 1e-8
+    # within the tolerance (1e-11 of a weight of about 4): still the same map
+    ok = replay(rewrite(src, tmp_path / "w2.mcap", _edit_map(1, _scaled_weight(1 + 1e-11))))
+    assert ok.integrity and 1e-12 < ok.fusion_max_rel_deviation <= REL_TOL
+
+
+def test_a_reward_cell_changed_beyond_float32_rounding_fails_integrity(tmp_path):
+    def bump(m):  # noqa: ANN001, ANN202
+        grid = np.array(m.reward_mean.to_numpy(), dtype=np.float32)
+        grid[5, 7] = np.nextafter(np.nextafter(grid[5, 7], np.float32(np.inf)), np.float32(np.inf))  # two float32 steps
+        return m.model_copy(update={"reward_mean": Grid2D.from_numpy(grid)})
+
+    rep = replay(rewrite(FIXTURES / "pomcp-inputs.mcap", tmp_path / "r.mcap", _edit_map(0, bump)))
+    assert not rep.integrity
+    assert (rep.divergences[0].topic, rep.divergences[0].field) == (f"{topics.FUSION_MAP}[0]", "reward_mean")
+    assert "at cell (5, 7)" in rep.divergences[0].logged
+
+
+def test_the_reward_view_is_checked_exactly_against_the_logged_map(tmp_path):
+    def nudge(env):  # noqa: ANN001, ANN202
+        if env.topic == topics.FUSION_REWARD_GRID:
+            values = np.frombuffer(pybase64.b64decode(env.message.data), dtype="<f4").copy()
+            values[0] = np.nextafter(values[0], np.float32(np.inf))  # one float32 step
+            return env._replace(message=env.message.model_copy(update={"data": pybase64.b64encode_as_string(values)}))
+        return env
+
+    assert replay(FIXTURES / "pomcp-inputs.mcap").integrity
+    rep = replay(rewrite(FIXTURES / "pomcp-inputs.mcap", tmp_path / "v.mcap", nudge))
+    assert not rep.integrity
+    assert (rep.divergences[0].topic, rep.divergences[0].field) == (f"{topics.FUSION_REWARD_GRID}[0]", "data")
+
+
+def test_downstream_floats_from_a_deviating_map_are_tolerant_only_within_the_tolerance(tmp_path):
+    """The outcome's rewards sum the recomputed map: last bits pass, a real change does not."""
+    def outcome(factor: float):  # noqa: ANN202
+        def transform(env):  # noqa: ANN001, ANN202
+            if env.topic == topics.MISSION_OUTCOME:
+                m = env.message
+                return env._replace(message=m.model_copy(update={"discounted_reward": m.discounted_reward * factor}))
+            return env
+        return transform
+
+    src = FIXTURES / "greedy-particles.mcap"
+    assert replay(rewrite(src, tmp_path / "o1.mcap", outcome(1 + 1e-13))).integrity
+    rep = replay(rewrite(src, tmp_path / "o2.mcap", outcome(1 + 1e-7)))
+    assert not rep.integrity
+    assert (rep.divergences[0].topic, rep.divergences[0].field) == (topics.MISSION_OUTCOME, "discounted_reward")
+
+
+def test_downstream_floats_of_an_exact_map_stay_exact(tmp_path):
+    """A recording of this version: its maps recompute exactly, so one ulp on the outcome is a divergence."""
+    from _mission_helpers import spec
+
+    from missionlog.mission import record_mission
+
+    out = tmp_path / "fresh.mcap"
+    record_mission(spec("greedy", steps=6, seed=4), out)
+
+    def ulp(env):  # noqa: ANN001, ANN202
+        if env.topic == topics.MISSION_OUTCOME:
+            m = env.message
+            return env._replace(message=m.model_copy(update={"discounted_reward": math.nextafter(m.discounted_reward, math.inf)}))
+        return env
+
+    assert replay(out).integrity
+    rep = replay(rewrite(out, tmp_path / "u.mcap", ulp))
+    assert not rep.integrity and rep.fusion_max_rel_deviation == 0.0
+    assert (rep.divergences[0].topic, rep.divergences[0].field) == (topics.MISSION_OUTCOME, "discounted_reward")
