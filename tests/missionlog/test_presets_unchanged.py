@@ -5,6 +5,10 @@ POMCP's greedy fallback and launch opening moved out of the solver into wrappers
 before that split (every episode of a small Table II run, the per-step decisions of two recorded
 missions); these tests rebuild them with the current code and compare exactly (floats by their
 bits, via ``float.hex``).
+
+The floats were pinned again when fusion's numerics became machine-independent
+(fusion.fixed_order): every found/steps/action/visit count stayed 0.1.0's, the rewards moved in
+their last bits only (at most 1.6e-15 relative), and they are now the same on every x86-64 machine.
 """
 
 from __future__ import annotations

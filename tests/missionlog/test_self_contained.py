@@ -1,8 +1,9 @@
 """Self-contained recordings: the scenario attached to the MCAP; a recording outlives its scenario folder.
 
-Also: what must not move (Walker Ranch's fused maps, planner steps and Table II, byte for byte
-against a recording and a table made with missionlog 0.1.0), and 0.1.0 recordings still read,
-replay and export with stated defaults.
+Also: what must not move (Walker Ranch's planner steps byte for byte against a recording made with
+missionlog 0.1.0, its fused maps, beliefs, outcome and Table II to the last bits of 0.1.0's and
+to the bit of today's pinned digests), and 0.1.0 recordings still read, replay and export with
+stated defaults.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from mcap.reader import make_reader
 
 from missionlog.cli import main
 from missionlog.log import iter_mission, read_mission_start
+from missionlog.replay_compare import ENTROPY_REL_TOL, REL_TOL, Tolerance, compare_messages
 from missionlog.scenario import hash_folder
 from missionlog.scenario_archive import ATTACHMENT_NAME, read_attachment
 
@@ -35,9 +37,26 @@ V010_INPUTS = [
                                                                     {"lon": -105.331, "lat": 39.941}]},
     {"at_step": 6, "kind": "observation", "sketch": "Bridge", "label": "N"},
 ]
-# The messages whose bytes must not move: inputs, fused maps, planner steps, observations, beliefs, truth, outcome.
-FIXED_TOPICS = ("/operator/input", "/fusion/map", "/planner/step", "/uas/observation", "/planner/belief",
-                "/sim/truth", "/mission/outcome")
+# The messages whose bytes must not move: inputs, planner steps, observations, truth.
+FIXED_TOPICS = ("/operator/input", "/planner/step", "/uas/observation", "/sim/truth")
+# Those with floats fusion (or a logarithm) computes: 0.1.0's to within the replay's tolerance, and
+# today's to the last bit. They were pinned again when fusion's numerics became machine-independent
+# (fusion.fixed_order: no BLAS, a fixed summation order, fdlibm exp/log): these digests are the
+# same on every x86-64 machine; 0.1.0's bytes were its machine's BLAS kernel's.
+FLOAT_TOPICS = {"/fusion/map": "015780b191cc246d", "/planner/belief": "33d44c8c8389d9f9",
+                "/mission/outcome": "6010856142b8ed75"}
+TABLE_II_SHA256 = "3e18a45c0c57ab3e"
+
+
+def _decoded(path: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    for env in iter_mission(path):
+        out.setdefault(env.topic, []).append(env.message)
+    return out
+
+
+def _sha256(chunks: list[bytes]) -> str:
+    return hashlib.sha256(b"".join(chunks)).hexdigest()[:16]
 
 
 def _raw(path: Path) -> dict[str, list[bytes]]:
@@ -56,6 +75,15 @@ def test_walker_ranch_maps_and_steps_do_not_move(tmp_path: Path) -> None:
     old, new = _raw(V010), _raw(out)
     for topic in FIXED_TOPICS:
         assert old[topic] == new[topic], topic
+    old_msgs, new_msgs = _decoded(V010), _decoded(out)
+    for topic, digest in FLOAT_TOPICS.items():
+        assert _sha256(new[topic]) == digest, topic
+        assert len(old_msgs[topic]) == len(new_msgs[topic]) > 0, topic
+        tol = Tolerance(rel=ENTROPY_REL_TOL if topic == "/planner/belief" else REL_TOL)
+        for was, now in zip(old_msgs[topic], new_msgs[topic], strict=True):
+            floats = {name: None for name in type(now).model_fields}  # every float within tol, the rest exact
+            assert compare_messages(was, now, step=None, topic=topic, tol=tol, tolerant=floats) == [], topic
+        assert tol.max_seen < 1e-12, topic  # the last bits only
     # what did change, on purpose: the clock (a realistic step), the ground cell size of the views
     start = read_mission_start(out)
     assert start.step_seconds == pytest.approx(start.grid.ground_cell_size_m / 5.0)
@@ -71,21 +99,28 @@ def test_table_ii_does_not_move(capsys: pytest.CaptureFixture[str]) -> None:
         doc.pop("timing", None)
         doc["settings"].pop("wall_s", None)
 
-    def holds(new: object, ref: object, where: str = "") -> None:
-        """Every value of the 0.1.0 table is in today's, unchanged (today's may add keys)."""
+    tol = Tolerance()
+
+    def holds(new: object, ref: object, where: str = "") -> object:
+        """Every value of the 0.1.0 table is in today's (today's may add keys), floats to the last bits; returns
+        today's values at 0.1.0's keys."""
         if isinstance(ref, dict):
             assert isinstance(new, dict), where
-            for k, v in ref.items():
+            for k in ref:
                 assert k in new, f"{where}.{k} is missing"
-                holds(new[k], v, f"{where}.{k}")
-        elif isinstance(ref, list):
+            return {k: holds(new[k], v, f"{where}.{k}") for k, v in ref.items()}
+        if isinstance(ref, list):
             assert isinstance(new, list) and len(new) == len(ref), where
-            for i, (u, v) in enumerate(zip(new, ref, strict=True)):
-                holds(u, v, f"{where}[{i}]")
+            return [holds(u, v, f"{where}[{i}]") for i, (u, v) in enumerate(zip(new, ref, strict=True))]
+        if isinstance(ref, float) and isinstance(new, float):
+            assert tol.values(new, ref) and tol.max_seen < 1e-12, f"{where}: {new!r} != {ref!r}"
         else:
             assert new == ref, f"{where}: {new!r} != {ref!r}"
+        return new
 
-    holds(now, old)
+    kept = holds(now, old)
+    # today's floats to the last bit (machine-independent since fusion.fixed_order; see FLOAT_TOPICS)
+    assert hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()[:16] == TABLE_II_SHA256
 
 
 def test_v010_recording_reads_replays_and_exports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
