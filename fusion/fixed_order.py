@@ -22,6 +22,8 @@ short axis and numpy over the long one.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -142,23 +144,26 @@ def cholesky(A: np.ndarray) -> np.ndarray:
     n = a.shape[0]
     L = np.zeros((n, n))
     for j in range(n):
-        d = a[j, j]
+        d = float(a[j, j])
         if not d > 0.0:
             raise np.linalg.LinAlgError(f"cholesky: the matrix is not positive definite (pivot {j} is {d!r})")
-        ljj = np.sqrt(d)
+        ljj = math.sqrt(d)  # IEEE sqrt, correctly rounded like np.sqrt
         L[j, j] = ljj
-        col = a[j + 1:, j] / ljj
-        L[j + 1:, j] = col
-        a[j + 1:, j + 1:] -= col[:, None] * col[None, :]
+        if j + 1 < n:
+            col = a[j + 1:, j] / ljj
+            L[j + 1:, j] = col
+            a[j + 1:, j + 1:] -= np.multiply.outer(col, col)
     return L
 
 
 def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x with ``L x = b`` (forward substitution) for lower-triangular L (n, n), b (n,) or (n, k)."""
     x = np.array(b, dtype=np.float64)
-    for k in range(L.shape[0]):
-        x[k] = x[k] / L[k, k]
-        x[k + 1:] -= L[k + 1:, k].reshape(-1, *([1] * (x.ndim - 1))) * x[k]
+    n = L.shape[0]
+    for k in range(n):
+        x[k] /= L[k, k]
+        if k + 1 < n:
+            x[k + 1:] -= np.multiply.outer(L[k + 1:, k], x[k]) if x.ndim > 1 else L[k + 1:, k] * x[k]
     return x
 
 
@@ -166,8 +171,9 @@ def solve_lower_t(L: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x with ``L.T x = b`` (back substitution) for lower-triangular L (n, n), b (n,) or (n, k)."""
     x = np.array(b, dtype=np.float64)
     for k in range(L.shape[0] - 1, -1, -1):
-        x[k] = x[k] / L[k, k]
-        x[:k] -= L[k, :k].reshape(-1, *([1] * (x.ndim - 1))) * x[k]
+        x[k] /= L[k, k]
+        if k:
+            x[:k] -= np.multiply.outer(L[k, :k], x[k]) if x.ndim > 1 else L[k, :k] * x[k]
     return x
 
 
@@ -199,35 +205,53 @@ def exp(x: np.ndarray | float) -> np.ndarray:
     """e**x elementwise (float64 array), within 1 ulp: x = k ln2 + r, |r| <= ln2/2, exp(r) by a
     rational approximation, times 2**k. Overflow gives inf, underflow 0 (gradually), NaN stays NaN.
 
-    2**k is applied as two exact powers of two, ``(y * 2**h) * 2**(k - h)``: the first product is
-    exact, so the result is the single rounding of ``y * 2**k``, as ``ldexp`` would give. Results
-    below the normal range (x < -708.4) are computed apart: subnormal arithmetic is slow on x86.
+    2**k is one exact power of two while the result is normal; below the normal range
+    (x < -708.4, computed apart: subnormal arithmetic is slow on x86) and near overflow it is
+    applied as two, ``(y * 2**h) * 2**(k - h)``: the first product is exact, so the result is the
+    single rounding of ``y * 2**k``, as ``ldexp`` would give.
     """
     x = np.asarray(x, dtype=np.float64)
+    normal = x >= _EXP_NORMAL  # False for NaN too
+    if normal.all():
+        return _exp_kernel(np.minimum(x, _EXP_OVER + 1.0))  # beyond: inf all the same
     nan = np.isnan(x)
-    has_nan = bool(nan.any())
-    if has_nan:
-        x = np.where(nan, 0.0, x)
-    low = x < _EXP_NORMAL
-    out = _exp_kernel(np.minimum(np.maximum(x, _EXP_NORMAL), _EXP_OVER + 1.0))  # inf above
+    out = _exp_kernel(np.minimum(np.where(normal, x, _EXP_NORMAL), _EXP_OVER + 1.0))
+    low = ~normal & ~nan
     if low.any():
         out[low] = _exp_kernel(np.maximum(x[low], _EXP_UNDER - 1.0))  # -> subnormal or 0; -inf -> 0
-    return np.where(nan, np.nan, out) if has_nan else out
+    out[nan] = np.nan
+    return out
 
 
 def _exp_kernel(xs: np.ndarray) -> np.ndarray:
-    """:func:`exp` for finite x in [_EXP_UNDER - 1, _EXP_OVER + 1] (beyond, 0 and inf all the same)."""
-    kf = np.rint(xs * _INV_LN2)
-    hi = xs - kf * _LN2_HI
+    """:func:`exp` for x in [_EXP_UNDER - 1, _EXP_OVER + 1] (fdlibm's steps, in place where it can be)."""
+    kf = xs * _INV_LN2
+    np.rint(kf, out=kf)
+    hi = kf * _LN2_HI
+    np.subtract(xs, hi, out=hi)  # hi = x - k ln2_hi (exact)
     lo = kf * _LN2_LO
     r = hi - lo
     t = r * r
-    c = r - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
-    y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi)
+    c = t * _P5  # c = r - t (P1 + t (P2 + t (P3 + t (P4 + t P5))))
+    for coef in (_P4, _P3, _P2, _P1):
+        c += coef
+        c *= t
+    np.subtract(r, c, out=c)
+    y = r * c  # y = 1 - ((lo - r c / (2 - c)) - hi)
+    np.subtract(2.0, c, out=c)
+    y /= c
+    np.subtract(lo, y, out=y)
+    y -= hi
+    np.subtract(1.0, y, out=y)
     k = kf.astype(np.int64)
-    h = k >> 1
     with np.errstate(over="ignore", under="ignore"):
-        return (y * _pow2(h)) * _pow2(k - h)
+        if k.size == 0 or (k.min() >= -1022 and k.max() <= 1023):
+            y *= _pow2(k)
+            return y
+        h = k >> 1
+        y *= _pow2(h)
+        y *= _pow2(k - h)
+        return y
 
 
 def _pow2(k: np.ndarray) -> np.ndarray:

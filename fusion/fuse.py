@@ -16,7 +16,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from fusion._threads import single_threaded_blas
 from fusion.errors import FusionInputError
 from fusion.features import geographic_features
 from fusion.grid import Grid
@@ -85,8 +84,7 @@ def fuse(
     maps): sketch priorities and observations are then validated but add no feature.
     """
     t0 = time.perf_counter()
-    with single_threaded_blas():
-        return _fuse(inputs, grid, layer_distances_m, features, prior, semantic, t0)
+    return _fuse(inputs, grid, layer_distances_m, features, prior, semantic, t0)
 
 
 def _fuse(
@@ -98,7 +96,7 @@ def _fuse(
     semantic: SemanticConfig | None,
     t0: float,
 ) -> FusionResult:
-    """The body of :func:`fuse`, run with single-threaded BLAS."""
+    """The body of :func:`fuse` (no BLAS: fusion.fixed_order does every product)."""
     if features not in ("all", "geographic"):
         raise FusionInputError(f"features: must be 'all' or 'geographic', got {features!r}")
     prior = prior or FusionPrior()

@@ -51,12 +51,9 @@ def _log1pexp(z: np.ndarray) -> np.ndarray:
 
 def sigmoid(z: np.ndarray) -> np.ndarray:
     """The logistic function 1 / (1 + exp(-z)), elementwise, without overflow warnings."""
-    out = np.empty_like(z)
-    pos = z >= 0
-    out[pos] = 1.0 / (1.0 + fo.exp(-z[pos]))
-    ez = fo.exp(z[~pos])
-    out[~pos] = ez / (1.0 + ez)
-    return out
+    z = np.asarray(z, dtype=np.float64)
+    e = fo.exp(-np.abs(z))  # exp(-z) where z >= 0, exp(z) elsewhere
+    return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
 
 
 def neg_log_posterior(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray, precision: np.ndarray) -> float:
@@ -73,8 +70,15 @@ def gradient(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray, prec
 
 def hessian(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray, precision: np.ndarray) -> np.ndarray:
     """(F, F) Hessian of :func:`neg_log_posterior`: P + X^T diag(s (1 - s)) X, s = sigma(Xw)."""
+    return _gradient_hessian(w, X, y, mean, precision)[1]
+
+
+def _gradient_hessian(w: np.ndarray, X: np.ndarray, y: np.ndarray, mean: np.ndarray,
+                      precision: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`gradient` and :func:`hessian` at once (one sigma(Xw)); the same floats as each alone."""
     s = sigmoid(fo.matvec(X, w))
-    return np.diag(precision) + fo.matmul(X.T * (s * (1.0 - s)), X)
+    g = precision * (w - mean) + fo.vecmat(s - y, X)
+    return g, np.diag(precision) + fo.matmul(X.T * (s * (1.0 - s)), X)
 
 
 @dataclass(frozen=True)
@@ -111,8 +115,7 @@ def laplace_fit(
     converged = False
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 - iteration count is reported
-        g = gradient(w, X, y, mean, precision)
-        H = hessian(w, X, y, mean, precision)
+        g, H = _gradient_hessian(w, X, y, mean, precision)
         step = -fo.cho_solve(fo.cholesky(H), g)
         decrement = -fo.dot(g, step)  # lambda^2 >= 0 since H is positive definite
         if 0.5 * decrement <= tol:

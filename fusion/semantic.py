@@ -259,7 +259,7 @@ def _label_given_class(
     labels = geometric_labels(poly, x, near)  # (N, 11) bool
     pi = inner.probabilities(x)
     po = outer.probabilities(x)
-    joint = (pi[:, :, None] * po[:, None, :]).reshape(len(x), -1)  # (N, Ci*Co)
+    joint = np.multiply(pi[:, :, None], po[:, None, :], order="C").reshape(len(x), -1)  # (N, Ci*Co), rows contiguous
     mass = fo.sum0(joint)  # (C,)
     # joint.T @ labels with 0/1 labels: each label's sum of the joint rows that have it, in sample
     # order (the same floats as the products summed in order, at half the work)

@@ -147,14 +147,6 @@ def test_other_grid_shapes_and_orientation():
     assert res.feature_names == ["a", "b", "c", "E(T)"]
 
 
-def test_blas_thread_limit_is_restored():
-    from threadpoolctl import threadpool_info
-
-    before = [(i["filepath"], i["num_threads"]) for i in threadpool_info()]
-    fuse([wp(1, 1, True)], GRID, LAYERS)
-    assert [(i["filepath"], i["num_threads"]) for i in threadpool_info()] == before
-
-
 def test_layer_shape_mismatch_is_named():
     with pytest.raises(FusionInputError, match=r"^layer_distances_m\.streams: shape"):
         fuse([wp(1, 1, True)], GRID, {"trails": LAYERS["trails"], "streams": np.zeros((3, 3))})
