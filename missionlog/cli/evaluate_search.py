@@ -231,6 +231,8 @@ def run(args: argparse.Namespace) -> int:
         "max_steps": args.max_steps,
     })
     combos = sweep_combinations(settings, sweep)
+    for combo in combos:  # a bad --set or --sweep value fails here, before a results file is opened
+        combo.settings.planner_settings()
     cases = _cases(args, scen, rescuers)
     try:
         outcome = _evaluate(args, scen, cases, starts, combos, results_settings(args, scen, settings, [k for k, _ in sweep]))

@@ -181,3 +181,14 @@ def test_workers_with_a_ray_cluster_is_refused(capsys, monkeypatch) -> None:
     assert main([*TINY, "--engine", "ray", "--workers", "2"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and err.startswith("missionlog evaluate: error: --workers: a Ray cluster")
+
+
+@pytest.mark.parametrize("flags", [["--set", "gap_fill.nope=1"], ["--set", "gap_fill.max_coverage_loss=-1"],
+                                   ["--sweep", "tree_queries=10,-5"]])
+def test_a_bad_setting_leaves_no_results_file(tmp_path, capsys, flags) -> None:
+    """A bad --set or --sweep value exits 2 with one line, before the results file is created."""
+    results = tmp_path / "r.jsonl"
+    assert main([*TINY, *flags, "--results", str(results)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error:" in err[0]
+    assert not results.exists()
