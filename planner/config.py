@@ -154,6 +154,17 @@ class LaunchOpeningConfig(_Frozen):
     width: int = Field(256, ge=1, description="beam width of the opening's path search")
 
 
+class GapFillConfig(_Frozen):
+    """The ``gap_fill`` wrapper (planner.gapfill): sense the one-cell gaps left between swaths."""
+
+    after_map_pos: float = Field(0.0, ge=0.0, le=1.0, allow_inf_nan=False,
+                                 description="only once the looks covered this share of the map's POA (0: always)")
+    max_coverage_loss: int | None = Field(
+        None, ge=0, description="only a gap move sensing at most this many fewer new cells than the inner move (None: any)"
+    )
+    battery_reserve: int = Field(2, ge=0, description="only while more than this is left above the fly-home need")
+
+
 WRAPPER_ORDER: tuple[str, ...] = ("greedy_fallback", "launch_opening")  # how the 0.1.0 keys nest them
 
 
@@ -172,6 +183,7 @@ class PlannerSettings(_Frozen):
     greedy: GreedyConfig = GreedyConfig()
     greedy_fallback: GreedyFallbackConfig = GreedyFallbackConfig()
     launch_opening: LaunchOpeningConfig = LaunchOpeningConfig()
+    gap_fill: GapFillConfig = GapFillConfig()
     wrappers: dict[str, tuple[str, ...]] = Field(default_factory=dict)
     plugins: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
@@ -238,6 +250,7 @@ _SECTIONS: dict[str, type[_Frozen]] = {
     "greedy": GreedyConfig,
     "greedy_fallback": GreedyFallbackConfig,
     "launch_opening": LaunchOpeningConfig,
+    "gap_fill": GapFillConfig,
 }
 
 # 0.1.0 spelled the two POMCP wrappers as POMCP settings; these keys still work (logs, --set).

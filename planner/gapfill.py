@@ -34,13 +34,16 @@ class GapFill:
     """``primary``'s move, unless one move senses gap cells (then the move that senses most)."""
 
     def __init__(self, primary: Policy, problem: SearchProblem, *, battery_reserve: int = 2,
-                 after_map_pos: float = 0.0) -> None:
+                 after_map_pos: float = 0.0, max_coverage_loss: int | None = None) -> None:
         """``battery_reserve``: only deviate while more than this is left above the fly-home need;
-        ``after_map_pos``: only once the looks covered this share of the map's POA (0: always)."""
+        ``after_map_pos``: only once the looks covered this share of the map's POA (0: always);
+        ``max_coverage_loss``: only take a gap move that senses at most this many fewer new open
+        cells than the wrapped policy's move (None: any gap move)."""
         self.primary = primary
         self.problem = problem
         self.battery_reserve = int(battery_reserve)
         self.after_map_pos = float(after_map_pos)
+        self.max_coverage_loss = None if max_coverage_loss is None else int(max_coverage_loss)
         self._poa = map_poa(problem.op_reward) if self.after_map_pos > 0 else None
 
     def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict[str, Any]]:
@@ -57,13 +60,9 @@ class GapFill:
         gaps = gap_cells(sensed, probs > 0)
         if not gaps.any():
             return int(action), info
-        counts = np.zeros(N_ACTIONS, dtype=np.int64)
-        for a in range(N_ACTIONS - 1):
-            nxt = p.move(state.robot, a)
-            if state.battery - p.config.battery_cost - int(p.home_distance[nxt]) <= p.config.home_margin + self.battery_reserve:
-                continue
-            r, c, _ = look_window(p.config, nxt, p.shape)
-            counts[a] = int(gaps[r, c].sum())
+        counts, fresh = self._counts(state, gaps, ~sensed & (probs > 0))
+        if self.max_coverage_loss is not None:
+            counts[fresh < fresh[int(action)] - self.max_coverage_loss] = 0
         best = int(counts.max())
         if best == 0:
             return int(action), info
@@ -72,6 +71,23 @@ class GapFill:
         return int(np.flatnonzero(counts == best)[0]), {**info, "gap_fill": True}
 
 
-def gap_fill(primary: Policy, problem: SearchProblem, battery_reserve: int = 2, after_map_pos: float = 0.0) -> GapFill:
-    """Factory: ``GapFill(primary, problem, battery_reserve=..., after_map_pos=...)``."""
-    return GapFill(primary, problem, battery_reserve=battery_reserve, after_map_pos=after_map_pos)
+    def _counts(self, state: AgentState, gaps: np.ndarray, fresh_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per move: the gap cells and the new open cells its look would sense (0 for moves the battery forbids)."""
+        p = self.problem
+        counts = np.zeros(N_ACTIONS, dtype=np.int64)
+        fresh = np.zeros(N_ACTIONS, dtype=np.int64)
+        for a in range(N_ACTIONS - 1):
+            nxt = p.move(state.robot, a)
+            r, c, _ = look_window(p.config, nxt, p.shape)
+            fresh[a] = int(fresh_cells[r, c].sum())
+            if state.battery - p.config.battery_cost - int(p.home_distance[nxt]) <= p.config.home_margin + self.battery_reserve:
+                continue
+            counts[a] = int(gaps[r, c].sum())
+        return counts, fresh
+
+
+def gap_fill(primary: Policy, problem: SearchProblem, battery_reserve: int = 2, after_map_pos: float = 0.0,
+             max_coverage_loss: int | None = None) -> GapFill:
+    """Factory: ``GapFill(primary, problem, battery_reserve=..., after_map_pos=..., max_coverage_loss=...)``."""
+    return GapFill(primary, problem, battery_reserve=battery_reserve, after_map_pos=after_map_pos,
+                   max_coverage_loss=max_coverage_loss)

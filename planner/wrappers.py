@@ -132,7 +132,10 @@ WRAPPERS: dict[str, WrapperFactory] = {
         inner, problem, settings.launch_opening.steps, settings.launch_opening.width
     ),
     # candidates of docs/planner.md ("Where POMCP loses the targets greedy finds"), in no preset
-    "gap_fill": lambda inner, problem, settings, context: _gapfill().GapFill(inner, problem),
+    "gap_fill": lambda inner, problem, settings, context: _gapfill().GapFill(
+        inner, problem, battery_reserve=settings.gap_fill.battery_reserve,
+        after_map_pos=settings.gap_fill.after_map_pos, max_coverage_loss=settings.gap_fill.max_coverage_loss,
+    ),
     "gap_fill_late": lambda inner, problem, settings, context: _gapfill().GapFill(inner, problem, after_map_pos=0.5),
     "late_handover": lambda inner, problem, settings, context: _handover().LateHandover(inner, problem, threshold=0.6),
 }

@@ -66,3 +66,42 @@ def test_candidates_are_registered_wrappers(name) -> None:
     a = run_episode(problem, pol, make_updater(), (5, 6), seed=3)
     b = run_episode(problem, build_policy("pomcp", problem, s), make_updater(), (5, 6), seed=3)
     assert np.array_equal(a.path, b.path)  # a pure function of state and belief: reproducible
+
+
+class _South:
+    def plan(self, state, belief, *, seed):
+        return 1, {"queries": 0}
+
+
+def test_max_coverage_loss_keeps_the_inner_move_when_the_gap_costs_new_cells() -> None:
+    """Lanes down columns 1 and 5 (rows 0-4) leave column 3 a gap; from (4, 5) the inner policy flies
+    south into unsensed ground: (6, 5), (5, 4), (5, 6) are new (3 cells, no gap). West to (4, 4)
+    senses the gap cell (4, 3) and one more new cell, (5, 4): 2 new, one fewer than south."""
+    from planner.handover import covered_cells
+    from planner.model import ACTION_DELTAS
+
+    problem = make_problem(np.ones((9, 9)), (0, 5), overrides={"battery_max": 200})
+    assert tuple(ACTION_DELTAS[1]) == (1, 0) and tuple(ACTION_DELTAS[2]) == (0, -1)  # south, west
+    visited = np.zeros((9, 9), dtype=bool)
+    visited[0:5, 1] = True
+    visited[0:5, 5] = True
+    state = AgentState(robot=(4, 5), battery=150, visited=visited, step=40)
+    sensed = covered_cells(visited, problem.config.d_obs)
+    belief = DiscreteBelief.from_weights((~sensed).astype(float))
+    gaps = gap_cells(sensed, ~sensed)
+    counts, fresh = GapFill(_South(), problem)._counts(state, gaps, ~sensed)
+    assert (counts[1], fresh[1]) == (0, 3) and (counts[2], fresh[2]) == (1, 2)
+    assert GapFill(_South(), problem).plan(state, belief, seed=0)[0] == 2  # any gap move
+    assert GapFill(_South(), problem, max_coverage_loss=1).plan(state, belief, seed=0)[0] == 2
+    action, info = GapFill(_South(), problem, max_coverage_loss=0).plan(state, belief, seed=0)
+    assert action == 1 and not info["gap_fill"]  # west would sense one new cell fewer
+
+
+def test_gap_fill_settings_reach_the_wrapper() -> None:
+    from planner.presets import settings_for
+    from planner.registry import build_policy
+
+    s = settings_for("default", {"wrappers.pomcp": "greedy_fallback,launch_opening,gap_fill",
+                                 "gap_fill.max_coverage_loss": "1", "gap_fill.after_map_pos": "0.25"})
+    pol = build_policy("pomcp", make_problem(np.ones((6, 7)), (0, 0)), s)
+    assert isinstance(pol, GapFill) and pol.max_coverage_loss == 1 and pol.after_map_pos == 0.25
