@@ -101,7 +101,8 @@ class FifoFeed(_QueueFeed):
         super().__init__(source)
         self._path = path
         self._halt = threading.Event()
-        threading.Thread(target=self._read, name=f"missionlog-feed-{source}", daemon=True).start()
+        self._thread = threading.Thread(target=self._read, name=f"missionlog-feed-{source}", daemon=True)
+        self._thread.start()
 
     def _read(self) -> None:
         while not self._halt.is_set():
@@ -112,8 +113,17 @@ class FifoFeed(_QueueFeed):
             except OSError:
                 self._halt.wait(0.5)
 
-    def close(self) -> None:
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Stop the reader: a reader blocked in ``open`` waiting for a writer is released by a
+        non-blocking open for writing (which fails at once when nobody reads); bounded by ``timeout_s``."""
         self._halt.set()
+        deadline = time.monotonic() + timeout_s
+        while self._thread.is_alive() and time.monotonic() < deadline:
+            try:
+                os.close(os.open(self._path, os.O_WRONLY | os.O_NONBLOCK))
+            except OSError:
+                pass  # ENXIO: the reader is not in open() (yet, or any more)
+            self._thread.join(0.02)
 
 
 class PacedFileFeed(_QueueFeed):

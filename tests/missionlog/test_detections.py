@@ -73,10 +73,18 @@ def test_a_fifo_feed_is_reopened_after_each_writer(tmp_path):
         with open(path, "w") as fh:
             fh.write(text)
     got = _drain(feed, 2)
-    feed.close()
-    with open(path, "w"):  # let the reader thread leave its open()
-        pass
+    feed.close()  # the reader thread, blocked in open() for a third writer, ends without one
+    assert not feed._thread.is_alive()
     assert [g.text for g in got] == ['{"a": 1}', '{"b": 2}'] and got[0].source == f"fifo:{path}"
+
+
+def test_closing_a_fifo_feed_that_never_had_a_writer_ends_its_reader(tmp_path):
+    path = tmp_path / "idle.fifo"
+    os.mkfifo(path)
+    for _ in range(20):  # closed at once, or after the reader is in open(): both end the thread
+        feed = open_feed(str(path), "--inputs")
+        feed.close()
+        assert not feed._thread.is_alive()
 
 
 def test_a_udp_feed_splits_datagrams_into_lines_and_a_file_feed_gives_one_line_a_step(tmp_path):
