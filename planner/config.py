@@ -108,6 +108,14 @@ class PomcpConfig(_Frozen):
         "(max(op_reward, 0) + floor x max(op_reward)), renormalised (the operator's map as a "
         "prior); None = the belief alone",
     )
+    gap_penalty: float = Field(
+        0.0,
+        ge=0.0,
+        allow_inf_nan=False,
+        description="leaf value: a simulation that reaches the depth pays this much for each gap "
+        "cell it made (uncredited, its two opposite neighbours credited or off the grid): the "
+        "flight back a gap between two swaths costs later; 0 = off",
+    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )

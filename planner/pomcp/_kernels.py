@@ -168,13 +168,86 @@ def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndar
     return total
 
 
+@njit(cache=True, inline="always")
+def covered(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
+    """Credited, or outside the grid (the border needs no pass of its own beyond it)."""
+    if r < 0 or r >= rows or c < 0 or c >= cols:
+        return True
+    return is_set(bits, r * cols + c)
+
+
+@njit(cache=True, inline="always")
+def is_gap(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
+    """An uncredited cell of the grid whose two opposite neighbours (N and S, or W and E) are covered.
+
+    Such a cell lies between two sensed swaths: sensing it now costs a step aside, later a flight back.
+    """
+    if r < 0 or r >= rows or c < 0 or c >= cols or is_set(bits, r * cols + c):
+        return False
+    if covered(bits, r - 1, c, rows, cols) and covered(bits, r + 1, c, rows, cols):
+        return True
+    return covered(bits, r, c - 1, rows, cols) and covered(bits, r, c + 1, rows, cols)
+
+
+@njit(cache=True, inline="always")
+def gaps_around(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> int:
+    """Gap cells among (r, c) and its four neighbours: the only cells whose status crediting (r, c) changes."""
+    n = 0
+    if is_gap(bits, r, c, rows, cols):
+        n += 1
+    if is_gap(bits, r - 1, c, rows, cols):
+        n += 1
+    if is_gap(bits, r + 1, c, rows, cols):
+        n += 1
+    if is_gap(bits, r, c - 1, rows, cols):
+        n += 1
+    if is_gap(bits, r, c + 1, rows, cols):
+        n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
+def credit_gaps(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
+                ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray) -> float:
+    """:func:`credit`, also adding to ``gaps[0]`` the change in the number of gap cells it makes."""
+    total = 0.0
+    for k in range(ball_dr.shape[0]):
+        r = nr + ball_dr[k]
+        c = nc + ball_dc[k]
+        if r < 0 or r >= rows or c < 0 or c >= cols:
+            continue
+        idx = r * cols + c
+        w = idx >> 6
+        bit = np.uint64(1) << np.uint64(idx & 63)
+        if not (cbuf[w] & bit):
+            before = gaps_around(cbuf, r, c, rows, cols)
+            cbuf[w] |= bit
+            gaps[0] += gaps_around(cbuf, r, c, rows, cols) - before
+            total += ball_w[k] * op[idx]
+    return total
+
+
+@njit(cache=True, inline="always")
+def credit_any(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
+               ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray,
+               track: bool) -> float:
+    """:func:`credit_gaps` when gap cells are priced (``track``), else the plain :func:`credit`."""
+    if track:
+        return credit_gaps(nr, nc, rows, cols, cbuf, op, ball_dr, ball_dc, ball_w, gaps)
+    return credit(nr, nc, rows, cols, cbuf, op, ball_dr, ball_dc, ball_w)
+
+
 @njit(cache=True)
 def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: int,
             iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, ball_dr: np.ndarray,
             ball_dc: np.ndarray, ball_w: np.ndarray, kind: int,
             mdp_policy: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
-            epsilon: float, tail: bool, rng: np.ndarray) -> float:
-    """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated)."""
+            epsilon: float, tail: bool, gap_penalty: float, gaps: np.ndarray, rng: np.ndarray) -> float:
+    """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated).
+
+    With ``gap_penalty > 0`` the gap cells made since the root (``gaps[0]``, counted on) cost
+    ``gap_penalty`` each, discounted, when the depth runs out: the return flight they will need.
+    """
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
     sr = iparams[I_SR]
@@ -198,6 +271,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             radius = m
     bound_div = radius + 2.0
     b_rows = mdp_policy.shape[0]
+    track = gap_penalty > 0.0
     for _ in range(steps):
         if kind == ROLLOUT_RANDOM:
             a = randint(rng, 5)
@@ -240,7 +314,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         found = nr == tr and nc == tc
         if found:
             rew += r_target
-        rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
+        rew += credit_any(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track)
         total += disc * rew
         disc *= gamma
         r = nr
@@ -269,6 +343,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             if v > best:
                 best = v
         total += disc * best
+    if track:
+        total -= disc * gap_penalty * gaps[0]
     return total
 
 
@@ -279,11 +355,13 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     ``root`` = (robot row, robot col, battery, credited bits, target cdf over flat cells);
     ``model`` = (iparams, fparams, op reward (flat), ball_dr, ball_dc, ball_w);
     ``settings`` = (ucb c, max depth, rollout kind, mdp policy, greedy goal cells, their values,
-    greedy epsilon, greedy tail); ``tree`` = (h_visits, ha_visits, ha_value, ha_child, counters).
+    greedy epsilon, greedy tail, gap penalty); ``tree`` = (h_visits, ha_visits, ha_value,
+    ha_child, counters). A simulation that reaches the depth without a terminal ends with the
+    leaf value ``-gap_penalty x`` (gap cells made since the root), discounted like the rest.
     """
     root_r, root_c, root_b, root_bits, target_cdf = root
     iparams, fparams, op, ball_dr, ball_dc, ball_w = model
-    ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail = settings
+    ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail, gap_penalty = settings
     h_visits, ha_visits, ha_value, ha_child, counters = tree
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
@@ -304,6 +382,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     path_h = np.empty(max_depth, dtype=np.int64)
     path_a = np.empty(max_depth, dtype=np.int64)
     path_r = np.empty(max_depth, dtype=np.float64)
+    gaps = np.zeros(1, dtype=np.int64)
+    track = gap_penalty > 0.0
     for _ in range(n_sims):
         # root sampling: a target from the belief
         t = np.searchsorted(target_cdf, uniform(rng), side="right")
@@ -318,6 +398,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
         h = 0
         npath = 0
         leaf = 0.0
+        gaps[0] = 0
+        open_end = True  # reached the depth in the tree without a terminal or a rollout
         while npath < max_depth:
             # UCB1 action selection; untried actions first, uniformly at random
             base = h * 5
@@ -350,7 +432,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
             found = nr == tr and nc == tc
             if found:
                 rew += r_target
-            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
+            rew += credit_any(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track)
             path_h[npath] = h
             path_a[npath] = act
             path_r[npath] = rew
@@ -358,10 +440,12 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
             r = nr
             c = nc
             if found:
+                open_end = False
                 break
             hr = r - sr if r >= sr else sr - r
             hc = c - sc if c >= sc else sc - c
             if b - (hr + hc) <= margin:
+                open_end = False
                 break
             o = sample_obs(r, c, tr, tc, d_obs, z_true, z_prox, z_neg, rng)
             slot = (base + act) * 6 + o
@@ -374,9 +458,12 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                 if npath < max_depth:
                     leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
                                    ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
-                                   cand_values, epsilon, tail, rng)
+                                   cand_values, epsilon, tail, gap_penalty, gaps, rng)
+                    open_end = False
                 break
             h = child
+        if track and open_end:
+            leaf = -gap_penalty * gaps[0]
         g = leaf
         for i in range(npath - 1, -1, -1):
             g = path_r[i] + gamma * g

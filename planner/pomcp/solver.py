@@ -14,6 +14,8 @@ Three more planner-only settings change what the planner optimises, never the sc
 ``planning_discount`` (the discount of the tree, rollouts and backups), ``target_weight`` (its
 reward for finding the target, x ``r_target``) and ``map_prior_floor`` (root sampling and the
 greedy goals use belief x (clipped map + floor), renormalised, instead of the belief alone).
+``gap_penalty`` prices coverage: a simulation that reaches the depth pays that much for every
+gap cell (unsensed, between two sensed cells) it made, the flight back it will cost later.
 This is the paper's POMCP alone: the greedy fallback and the launch opening are wrappers
 (``planner.wrappers``) that a preset may put around it.
 Episodes are always scored by ``planner.model`` with the POMDP's own reward.
@@ -214,7 +216,7 @@ class POMCPPlanner:
         t0 = time.perf_counter()
         root = (int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf)
         settings = (float(cfg.c), int(cfg.max_depth), self._kind, self._mdp_policy, cand_cells, cand_values,
-                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail))
+                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty))
         if cfg.max_time_s <= 0:
             _kernels.search(cfg.tree_queries, root, self._model, settings, self._tree, rng)
         else:

@@ -87,8 +87,25 @@ def credit(problem: SearchProblem, cell: tuple[int, int], credited: set, ball) -
 VISIT_BALL = ((0, 0, 1.0),)
 
 
+def count_gaps(shape: tuple[int, int], credited: set) -> int:
+    """Cells not credited whose N and S, or W and E, neighbours are credited or off the grid (full count)."""
+    rows, cols = shape
+
+    def covered(r: int, c: int) -> bool:
+        return not (0 <= r < rows and 0 <= c < cols) or (r, c) in credited
+
+    return sum(
+        1
+        for r in range(rows)
+        for c in range(cols)
+        if (r, c) not in credited
+        and ((covered(r - 1, c) and covered(r + 1, c)) or (covered(r, c - 1) and covered(r, c + 1)))
+    )
+
+
 def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
-            mdp_policy=None, cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False) -> float:
+            mdp_policy=None, cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False,
+            gap_penalty=0.0, root_gaps=0) -> float:
     """Discounted return of a rollout; ``visited`` (the set of credited cells) is mutated."""
     cfg = problem.config
     total, disc, goal = 0.0, 1.0, None
@@ -141,12 +158,15 @@ def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
                 continue
             best = max(best, cand_values[k] * cfg.discount**d)
         total += disc * best
+    if gap_penalty > 0:
+        total -= disc * gap_penalty * (count_gaps(problem.shape, visited) - root_gaps)
     return total
 
 
 def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np.ndarray, *, n_sims: int,
                 c: float, max_depth: int, seed: int, kind: str = "random", mdp_policy=None,
-                cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False) -> dict:
+                cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False,
+                gap_penalty=0.0) -> dict:
     """Textbook POMCP with root sampling; returns N(h), N(h,a), Q(h,a) keyed by history tuples."""
     cfg = problem.config
     rng = SplitMix64(seed)
@@ -156,6 +176,7 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
     n_ha: dict[tuple, int] = {}
     q_ha: dict[tuple, float] = {}
     max_seen = 0
+    root_gaps = count_gaps(problem.shape, set(visited_cells))
     for _ in range(n_sims):
         t = min(int(np.searchsorted(cdf, rng.uniform(), side="right")), cdf.size - 1)
         target = problem.cell(t)
@@ -163,6 +184,7 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
         r, b, h = tuple(robot), battery, ()
         path = []
         leaf = 0.0
+        open_end = True
         while len(path) < max_depth:
             untried = [a for a in range(5) if n_ha.get(h + (a,), 0) == 0]
             if untried:
@@ -181,6 +203,7 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
             path.append((h, act, rew))
             r = nxt
             if found or b - int(problem.home_distance[r]) <= cfg.home_margin:
+                open_end = False
                 break
             o = sample_obs(problem, r, target, rng)
             child = h + (act, o)
@@ -189,9 +212,13 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
                 if len(path) < max_depth:
                     leaf = rollout(problem, r, b, visited, target, max_depth - len(path), kind, rng,
                                    mdp_policy=mdp_policy, cand_cells=cand_cells, cand_values=cand_values,
-                                   epsilon=epsilon, ball=ball, tail=tail)
+                                   epsilon=epsilon, ball=ball, tail=tail,
+                                   gap_penalty=gap_penalty, root_gaps=root_gaps)
+                    open_end = False
                 break
             h = child
+        if gap_penalty > 0 and open_end:
+            leaf = -gap_penalty * (count_gaps(problem.shape, visited) - root_gaps)
         g = leaf
         for hh, act, rew in reversed(path):
             g = rew + cfg.discount * g

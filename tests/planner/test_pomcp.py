@@ -7,6 +7,8 @@ import time
 import naive
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner import make_policy
 from planner.belief import DiscreteBelief, uniform_belief
@@ -14,7 +16,7 @@ from planner.config import PomcpConfig, SearchConfig
 from planner.errors import PlannerConfigError
 from planner.mdp import solve_mdp
 from planner.model import AgentState, SearchProblem
-from planner.pomcp import POMCPPlanner
+from planner.pomcp import POMCPPlanner, _kernels
 from planner.pomcp.solver import ball_sum, credited_cells, pack_visited, sensor_ball
 
 
@@ -38,6 +40,8 @@ def _small_problem(seed: int = 0, battery: int = 25, **cfg) -> tuple[SearchProbl
         ("greedy", "sensed", {"greedy_candidates": 20, "greedy_epsilon": 0.0}),
         ("greedy", "sensed", {"greedy_candidates": 9, "greedy_epsilon": 0.1, "greedy_tail": True}),
         ("mdp", "visit", {"mdp_target_seed": 3}),
+        ("random", "visit", {"gap_penalty": 3.0}),
+        ("greedy", "sensed", {"greedy_candidates": 9, "greedy_epsilon": 0.1, "gap_penalty": 7.5}),
     ],
 )
 def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
@@ -53,7 +57,7 @@ def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
         n_sims=400, c=7.0, max_depth=9, seed=42, kind=rollout, mdp_policy=planner._mdp_policy,
         cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(), epsilon=cfg.greedy_epsilon,
         ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
-        tail=cfg.greedy_tail,
+        tail=cfg.greedy_tail, gap_penalty=cfg.gap_penalty,
     )
     assert info["action_visits"] == [ref["n_ha"].get((a,), 0) for a in range(5)]
     np.testing.assert_allclose(info["action_values"], [ref["q_ha"].get((a,), 0.0) for a in range(5)], rtol=1e-12)
@@ -269,3 +273,53 @@ def test_planner_only_knobs_are_validated(key, value):
     p, _, _ = _small_problem()
     with pytest.raises(PlannerConfigError, match=key):
         make_policy("pomcp", p, overrides={key: value})
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 7), st.integers(2, 7), st.data())
+def test_gap_count_follows_crediting(rows, cols, data):
+    """The kernel's running gap count equals a full recount after every credited ball, from any start."""
+    cells = [(r, c) for r in range(rows) for c in range(cols)]
+    start = data.draw(st.sets(st.sampled_from(cells)))
+    visited = np.zeros((rows, cols), dtype=bool)
+    for r, c in start:
+        visited[r, c] = True
+    bits = pack_visited(visited)
+    credited = set(start)
+    gaps = np.zeros(1, dtype=np.int64)
+    dr = np.array([0, -1, 0, 0, 1], dtype=np.int64)
+    dc = np.array([0, 0, -1, 1, 0], dtype=np.int64)
+    w = np.ones(5)
+    op = np.arange(rows * cols, dtype=np.float64)
+    root = naive.count_gaps((rows, cols), credited)
+    for r, c in data.draw(st.lists(st.sampled_from(cells), max_size=12)):
+        got = _kernels.credit_gaps(r, c, rows, cols, bits, op, dr, dc, w, gaps)
+        fresh = {(r + a, c + b) for a, b in zip(dr, dc, strict=True)
+                 if 0 <= r + a < rows and 0 <= c + b < cols} - credited
+        assert got == sum(op[i * cols + j] for i, j in fresh)
+        credited |= fresh
+        assert int(gaps[0]) == naive.count_gaps((rows, cols), credited) - root
+
+
+def test_gap_cells_by_hand():
+    """A 3 x 5 grid: credited column 1 and 3 leave column 2 as gaps; border columns 0 and 4 too."""
+    visited = np.zeros((3, 5), dtype=bool)
+    visited[:, 1] = visited[:, 3] = True
+    bits = pack_visited(visited)
+    gap = [[bool(_kernels.is_gap(bits, r, c, 3, 5)) for c in range(5)] for r in range(3)]
+    assert gap == [[True, False, True, False, True]] * 3
+    assert naive.count_gaps((3, 5), {tuple(x) for x in np.argwhere(visited)}) == 9
+    visited[:, 1] = False  # column 1 open: column 0 has no covered W-E pair, column 2 neither
+    bits = pack_visited(visited)
+    assert [bool(_kernels.is_gap(bits, 1, c, 3, 5)) for c in range(5)] == [False, False, False, False, True]
+
+
+def test_gap_penalty_changes_the_search_and_zero_is_the_plain_search():
+    """A positive penalty moves the root values; 0 reproduces the unpriced search bit for bit."""
+    p, s, b = _small_problem(seed=3, battery=60)
+    base = dict(tree_queries=300, c=7.0, max_depth=12, rollout="greedy", op_credit="sensed")
+    plain = POMCPPlanner(p, PomcpConfig(**base)).search(s, b, seed=5)
+    zero = POMCPPlanner(p, PomcpConfig(**base, gap_penalty=0.0)).search(s, b, seed=5)
+    priced = POMCPPlanner(p, PomcpConfig(**base, gap_penalty=20.0)).search(s, b, seed=5)
+    assert zero["action_values"] == plain["action_values"]
+    assert priced["action_values"] != plain["action_values"]
