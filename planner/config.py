@@ -116,6 +116,9 @@ class PomcpConfig(_Frozen):
         "cell it made (uncredited, its two opposite neighbours credited or off the grid): the "
         "flight back a gap between two swaths costs later; 0 = off",
     )
+    gap_rollout: bool = Field(
+        True, description="gap_penalty counts the gaps the rollout makes too (False: the tree's moves only)"
+    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )

@@ -242,7 +242,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, ball_dr: np.ndarray,
             ball_dc: np.ndarray, ball_w: np.ndarray, kind: int,
             mdp_policy: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
-            epsilon: float, tail: bool, gap_penalty: float, gaps: np.ndarray, rng: np.ndarray) -> float:
+            epsilon: float, tail: bool, gap_penalty: float, gaps: np.ndarray, gap_rollout: bool,
+            rng: np.ndarray) -> float:
     """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated).
 
     With ``gap_penalty > 0`` the gap cells made since the root (``gaps[0]``, counted on) cost
@@ -271,7 +272,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             radius = m
     bound_div = radius + 2.0
     b_rows = mdp_policy.shape[0]
-    track = gap_penalty > 0.0
+    track = gap_penalty > 0.0 and gap_rollout
     for _ in range(steps):
         if kind == ROLLOUT_RANDOM:
             a = randint(rng, 5)
@@ -343,7 +344,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             if v > best:
                 best = v
         total += disc * best
-    if track:
+    if gap_penalty > 0.0:
         total -= disc * gap_penalty * gaps[0]
     return total
 
@@ -361,7 +362,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     """
     root_r, root_c, root_b, root_bits, target_cdf = root
     iparams, fparams, op, ball_dr, ball_dc, ball_w = model
-    ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail, gap_penalty = settings
+    ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail, gap_penalty, gap_rollout = settings
     h_visits, ha_visits, ha_value, ha_child, counters = tree
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
@@ -458,7 +459,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                 if npath < max_depth:
                     leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
                                    ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
-                                   cand_values, epsilon, tail, gap_penalty, gaps, rng)
+                                   cand_values, epsilon, tail, gap_penalty, gaps, gap_rollout, rng)
                     open_end = False
                 break
             h = child

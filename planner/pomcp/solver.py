@@ -216,7 +216,7 @@ class POMCPPlanner:
         t0 = time.perf_counter()
         root = (int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf)
         settings = (float(cfg.c), int(cfg.max_depth), self._kind, self._mdp_policy, cand_cells, cand_values,
-                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty))
+                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty), bool(cfg.gap_rollout))
         if cfg.max_time_s <= 0:
             _kernels.search(cfg.tree_queries, root, self._model, settings, self._tree, rng)
         else:

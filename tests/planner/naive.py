@@ -105,9 +105,10 @@ def count_gaps(shape: tuple[int, int], credited: set) -> int:
 
 def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
             mdp_policy=None, cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False,
-            gap_penalty=0.0, root_gaps=0) -> float:
+            gap_penalty=0.0, root_gaps=0, gap_rollout=True) -> float:
     """Discounted return of a rollout; ``visited`` (the set of credited cells) is mutated."""
     cfg = problem.config
+    tree_gaps = count_gaps(problem.shape, visited) - root_gaps if gap_penalty > 0 else 0
     total, disc, goal = 0.0, 1.0, None
     cols = problem.shape[1]
     for _ in range(steps):
@@ -159,14 +160,15 @@ def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
             best = max(best, cand_values[k] * cfg.discount**d)
         total += disc * best
     if gap_penalty > 0:
-        total -= disc * gap_penalty * (count_gaps(problem.shape, visited) - root_gaps)
+        made = count_gaps(problem.shape, visited) - root_gaps if gap_rollout else tree_gaps
+        total -= disc * gap_penalty * made
     return total
 
 
 def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np.ndarray, *, n_sims: int,
                 c: float, max_depth: int, seed: int, kind: str = "random", mdp_policy=None,
                 cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False,
-                gap_penalty=0.0) -> dict:
+                gap_penalty=0.0, gap_rollout=True) -> dict:
     """Textbook POMCP with root sampling; returns N(h), N(h,a), Q(h,a) keyed by history tuples."""
     cfg = problem.config
     rng = SplitMix64(seed)
@@ -213,7 +215,7 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
                     leaf = rollout(problem, r, b, visited, target, max_depth - len(path), kind, rng,
                                    mdp_policy=mdp_policy, cand_cells=cand_cells, cand_values=cand_values,
                                    epsilon=epsilon, ball=ball, tail=tail,
-                                   gap_penalty=gap_penalty, root_gaps=root_gaps)
+                                   gap_penalty=gap_penalty, root_gaps=root_gaps, gap_rollout=gap_rollout)
                     open_end = False
                 break
             h = child

@@ -42,6 +42,7 @@ def _small_problem(seed: int = 0, battery: int = 25, **cfg) -> tuple[SearchProbl
         ("mdp", "visit", {"mdp_target_seed": 3}),
         ("random", "visit", {"gap_penalty": 3.0}),
         ("greedy", "sensed", {"greedy_candidates": 9, "greedy_epsilon": 0.1, "gap_penalty": 7.5}),
+        ("greedy", "sensed", {"greedy_candidates": 9, "gap_penalty": 7.5, "gap_rollout": False}),
     ],
 )
 def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
@@ -57,7 +58,7 @@ def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
         n_sims=400, c=7.0, max_depth=9, seed=42, kind=rollout, mdp_policy=planner._mdp_policy,
         cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(), epsilon=cfg.greedy_epsilon,
         ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
-        tail=cfg.greedy_tail, gap_penalty=cfg.gap_penalty,
+        tail=cfg.greedy_tail, gap_penalty=cfg.gap_penalty, gap_rollout=cfg.gap_rollout,
     )
     assert info["action_visits"] == [ref["n_ha"].get((a,), 0) for a in range(5)]
     np.testing.assert_allclose(info["action_values"], [ref["q_ha"].get((a,), 0.0) for a in range(5)], rtol=1e-12)
@@ -321,5 +322,7 @@ def test_gap_penalty_changes_the_search_and_zero_is_the_plain_search():
     plain = POMCPPlanner(p, PomcpConfig(**base)).search(s, b, seed=5)
     zero = POMCPPlanner(p, PomcpConfig(**base, gap_penalty=0.0)).search(s, b, seed=5)
     priced = POMCPPlanner(p, PomcpConfig(**base, gap_penalty=20.0)).search(s, b, seed=5)
+    tree_only = POMCPPlanner(p, PomcpConfig(**base, gap_penalty=20.0, gap_rollout=False)).search(s, b, seed=5)
     assert zero["action_values"] == plain["action_values"]
     assert priced["action_values"] != plain["action_values"]
+    assert tree_only["action_values"] not in (plain["action_values"], priced["action_values"])
