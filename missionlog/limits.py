@@ -40,6 +40,12 @@ MAX_SCENARIO_JSON_CHARS = 64 * 1024 * 1024
 MAX_GRID_SIDE = 100_000
 """Rows or columns of a grid."""
 
+MAX_CELLS_CSV_BYTES = 1024 * 1024 * 1024
+"""Bytes of a scenario's ``cells.csv`` (a million cells of 50 numbers is about 0.5 GB)."""
+
+MAX_CELLS_COLUMNS = 512
+"""Columns of a scenario's ``cells.csv`` (each numeric column becomes one grid-sized array)."""
+
 MAX_STEP_SECONDS = 86_400.0
 """Seconds per planner step (``live --step-seconds``, a recording's ``step_seconds``)."""
 

@@ -24,7 +24,12 @@ from pyproj import CRS
 
 from fusion.grid import Grid
 from missionlog.errors import InputError, validation_error_to_input_error
-from missionlog.limits import MAX_SCENARIO_JSON_CHARS, check_grid_size
+from missionlog.limits import (
+    MAX_CELLS_COLUMNS,
+    MAX_CELLS_CSV_BYTES,
+    MAX_SCENARIO_JSON_CHARS,
+    check_grid_size,
+)
 from missionlog.terrain import ground_cell_size_m
 
 EMBEDDED = "walker-ranch"
@@ -229,6 +234,9 @@ def _read_cells(path: Path, spec: GridSpec) -> dict[str, np.ndarray]:
     label = "cells.csv"
     if not path.is_file():
         raise InputError(f"{label}: file is missing")
+    size = path.stat().st_size
+    if size > MAX_CELLS_CSV_BYTES:
+        raise InputError(f"{label}: {size} bytes, over the limit of {MAX_CELLS_CSV_BYTES}")
     try:
         return _parse_cells(path, spec, label)
     except UnicodeDecodeError:
@@ -246,6 +254,8 @@ def _parse_cells(path: Path, spec: GridSpec, label: str) -> dict[str, np.ndarray
         except StopIteration:
             raise InputError(f"{label}: file is empty") from None
         header = [h.strip() for h in header]
+        if len(header) > MAX_CELLS_COLUMNS:
+            raise InputError(f"{label}: {len(header)} columns, over the limit of {MAX_CELLS_COLUMNS}")
         required = ["row", "col", "lon", "lat"] + [f"{layer}_dist_m" for layer in spec.layers]
         missing = [c for c in required if c not in header]
         if missing:

@@ -278,3 +278,33 @@ def test_walker_ranch_distances_are_from_the_cell_square() -> None:
         amount = s.columns.get(f"{layer}_length_m", s.columns.get(f"{layer}_area_m2"))
         assert amount is not None, layer
         assert np.array_equal(s.layer_distances_m[layer] == 0, amount > 0), layer
+
+
+def test_cells_csv_over_the_column_limit_is_refused(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Each numeric column becomes a grid-sized array: a header of thousands of columns is refused, not allocated."""
+    from missionlog.limits import MAX_CELLS_COLUMNS
+
+    def widen(header: list[str], body: list[list[str]]) -> None:
+        extra = MAX_CELLS_COLUMNS - len(header) + 1
+        header.extend(f"x{i}" for i in range(extra))
+        for row in body:
+            row.extend("1" for _ in range(extra))
+
+    _edit_csv(folder / "cells.csv", widen)
+    with pytest.raises(InputError, match=rf"^cells.csv: {MAX_CELLS_COLUMNS + 1} columns, over the limit of {MAX_CELLS_COLUMNS}$"):
+        load_scenario(folder)
+    code = main(["fuse", "--scenario", str(folder), "--rescuer", "1"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.strip().count("\n") == 0 and "over the limit" in err and "Traceback" not in err
+
+
+def test_cells_csv_over_the_byte_limit_is_refused(folder: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The file's size is checked before a byte of it is parsed (the limit lowered to the file's size)."""
+    import missionlog.scenario as scenario_module
+
+    size = (folder / "cells.csv").stat().st_size
+    monkeypatch.setattr(scenario_module, "MAX_CELLS_CSV_BYTES", size - 1)
+    with pytest.raises(InputError, match=rf"^cells.csv: {size} bytes, over the limit of {size - 1}$"):
+        load_scenario(folder)
+    monkeypatch.setattr(scenario_module, "MAX_CELLS_CSV_BYTES", size)
+    assert load_scenario(folder).grid.shape == (44, 59)
