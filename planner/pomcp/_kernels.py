@@ -150,25 +150,6 @@ def toward(r: int, c: int, gr: int, gc: int, rng: np.ndarray) -> int:
 
 
 @njit(cache=True, inline="always")
-def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
-           ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray) -> float:
-    """Operator reward newly credited on entering (nr, nc): every not-yet-credited cell of the ball."""
-    total = 0.0
-    for k in range(ball_dr.shape[0]):
-        r = nr + ball_dr[k]
-        c = nc + ball_dc[k]
-        if r < 0 or r >= rows or c < 0 or c >= cols:
-            continue
-        idx = r * cols + c
-        w = idx >> 6
-        bit = np.uint64(1) << np.uint64(idx & 63)
-        if not (cbuf[w] & bit):
-            cbuf[w] |= bit
-            total += ball_w[k] * op[idx]
-    return total
-
-
-@njit(cache=True, inline="always")
 def covered(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     """Credited, or outside the grid (the border needs no pass of its own beyond it)."""
     if r < 0 or r >= rows or c < 0 or c >= cols:
@@ -207,9 +188,13 @@ def gaps_around(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def credit_gaps(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
-                ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray) -> float:
-    """:func:`credit`, also adding to ``gaps[0]`` the change in the number of gap cells it makes."""
+def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
+           ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray,
+           track: bool) -> float:
+    """Operator reward newly credited on entering (nr, nc): every not-yet-credited cell of the ball.
+
+    With ``track`` it also adds to ``gaps[0]`` the change in the number of gap cells it makes.
+    """
     total = 0.0
     for k in range(ball_dr.shape[0]):
         r = nr + ball_dr[k]
@@ -220,21 +205,14 @@ def credit_gaps(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np
         w = idx >> 6
         bit = np.uint64(1) << np.uint64(idx & 63)
         if not (cbuf[w] & bit):
-            before = gaps_around(cbuf, r, c, rows, cols)
-            cbuf[w] |= bit
-            gaps[0] += gaps_around(cbuf, r, c, rows, cols) - before
+            if track:
+                before = gaps_around(cbuf, r, c, rows, cols)
+                cbuf[w] |= bit
+                gaps[0] += gaps_around(cbuf, r, c, rows, cols) - before
+            else:
+                cbuf[w] |= bit
             total += ball_w[k] * op[idx]
     return total
-
-
-@njit(cache=True, inline="always")
-def credit_any(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
-               ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray,
-               track: bool) -> float:
-    """:func:`credit_gaps` when gap cells are priced (``track``), else the plain :func:`credit`."""
-    if track:
-        return credit_gaps(nr, nc, rows, cols, cbuf, op, ball_dr, ball_dc, ball_w, gaps)
-    return credit(nr, nc, rows, cols, cbuf, op, ball_dr, ball_dc, ball_w)
 
 
 @njit(cache=True)
@@ -315,7 +293,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         found = nr == tr and nc == tc
         if found:
             rew += r_target
-        rew += credit_any(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track)
+        rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track)
         total += disc * rew
         disc *= gamma
         r = nr
@@ -433,7 +411,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
             found = nr == tr and nc == tc
             if found:
                 rew += r_target
-            rew += credit_any(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track)
+            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track)
             path_h[npath] = h
             path_a[npath] = act
             path_r[npath] = rew

@@ -294,7 +294,7 @@ def test_gap_count_follows_crediting(rows, cols, data):
     op = np.arange(rows * cols, dtype=np.float64)
     root = naive.count_gaps((rows, cols), credited)
     for r, c in data.draw(st.lists(st.sampled_from(cells), max_size=12)):
-        got = _kernels.credit_gaps(r, c, rows, cols, bits, op, dr, dc, w, gaps)
+        got = _kernels.credit(r, c, rows, cols, bits, op, dr, dc, w, gaps, True)
         fresh = {(r + a, c + b) for a, b in zip(dr, dc, strict=True)
                  if 0 <= r + a < rows and 0 <= c + b < cols} - credited
         assert got == sum(op[i * cols + j] for i, j in fresh)
