@@ -224,8 +224,9 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             rng: np.ndarray) -> float:
     """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated).
 
-    With ``gap_penalty > 0`` the gap cells made since the root (``gaps[0]``, counted on) cost
-    ``gap_penalty`` each, discounted, when the depth runs out: the return flight they will need.
+    With ``gap_penalty > 0`` the gap cells made since the root (``gaps[0]``: the tree's, and the
+    rollout's too when ``gap_rollout``) cost ``gap_penalty`` each, discounted, when the depth runs
+    out: the return flight they will need.
     """
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]

@@ -268,7 +268,8 @@ def test_map_prior_samples_targets_from_belief_times_map():
 @pytest.mark.parametrize(
     ("key", "value"),
     [("planning_discount", 0.0), ("planning_discount", 1.5), ("target_weight", 0.0), ("target_weight", -2.0),
-     ("map_prior_floor", 0.0), ("map_prior_floor", float("nan"))],
+     ("map_prior_floor", 0.0), ("map_prior_floor", float("nan")), ("gap_penalty", -1.0),
+     ("gap_penalty", float("inf"))],
 )
 def test_planner_only_knobs_are_validated(key, value):
     p, _, _ = _small_problem()
