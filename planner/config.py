@@ -156,6 +156,10 @@ class GreedyFallbackConfig(_Frozen):
         10.0, ge=0.0, allow_inf_nan=False,
         description="take the greedy action unless the inner policy's action value exceeds its value by more",
     )
+    z: float = Field(
+        0.0, ge=0.0, allow_inf_nan=False,
+        description="... and by more than z standard errors of the difference (0: the margin alone)",
+    )
 
 
 class LaunchOpeningConfig(_Frozen):

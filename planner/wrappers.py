@@ -8,8 +8,9 @@ are the model: the solver stays the solver, the heuristics are separate objects.
 
 - ``greedy_fallback`` takes the greedy baseline's action unless the inner policy's own value of
   its action (``info["action_values"]``, visited actions only) exceeds the greedy action's value
-  by more than ``greedy_fallback.margin`` (``info["fallback"]``). An inner policy that reports no
-  action values is never overruled.
+  by more than ``greedy_fallback.margin`` (and, with ``greedy_fallback.z > 0``, by more than z
+  standard errors of the difference, from ``info["action_sd"]``) (``info["fallback"]``). An inner
+  policy that reports no action values is never overruled.
 - ``launch_opening`` flies the first ``launch_opening.steps`` moves along the path of
   :mod:`planner.opening` while nothing has been sensed (``info["opening"]``); it needs the exact
   belief from a uniform prior, and hands over near the end of the battery.
@@ -36,13 +37,19 @@ from planner.policy import Policy
 
 
 class GreedyFallback:
-    """The greedy baseline's action unless the inner policy's action is worth ``margin`` more."""
+    """The greedy baseline's action unless the inner policy's action is worth ``margin`` more.
 
-    def __init__(self, inner: Policy, problem: SearchProblem, margin: float) -> None:
+    With ``z > 0`` the difference must also exceed ``z`` standard errors of the difference of the
+    two values (from ``info["action_sd"]`` and the visits): a difference the search's own noise
+    explains does not overrule greedy.
+    """
+
+    def __init__(self, inner: Policy, problem: SearchProblem, margin: float, z: float = 0.0) -> None:
         """Wrap ``inner``; the greedy baseline runs on ``problem`` with its default settings."""
         self.inner = inner
         self.problem = problem
         self.margin = float(margin)
+        self.z = float(z)
         self._greedy = GreedyPolicy(problem)
 
     def plan(self, state: AgentState, belief: Any, *, seed: int) -> tuple[int, dict[str, Any]]:
@@ -52,9 +59,20 @@ class GreedyFallback:
         if values is None:
             return action, info
         greedy_action, _ = self._greedy.plan(state, belief)
-        fallback = bool(np.isfinite(values[greedy_action]) and values[action] - values[greedy_action] <= self.margin)
+        fallback = bool(np.isfinite(values[greedy_action])
+                        and values[action] - values[greedy_action] <= self._bar(info, action, greedy_action))
         info["fallback"] = fallback
         return (int(greedy_action) if fallback else int(action)), info
+
+    def _bar(self, info: dict[str, Any], action: int, greedy_action: int) -> float:
+        """How much more the inner action must be worth: the margin, or z standard errors if larger."""
+        sd = info.get("action_sd")
+        if self.z <= 0.0 or sd is None or action == greedy_action:
+            return self.margin
+        visits = np.asarray(info["action_visits"], dtype=np.float64)
+        sd = np.asarray(sd, dtype=np.float64)
+        se = np.sqrt(sd[action] ** 2 / visits[action] + sd[greedy_action] ** 2 / visits[greedy_action])
+        return max(self.margin, self.z * float(se))
 
 
 def _visited_values(info: dict[str, Any]) -> np.ndarray | None:
@@ -126,7 +144,7 @@ WrapperFactory = Callable[[Policy, SearchProblem, PlannerSettings, Any], Policy]
 # The wrapper registry: a new wrapper is one class and one entry here.
 WRAPPERS: dict[str, WrapperFactory] = {
     "greedy_fallback": lambda inner, problem, settings, context: GreedyFallback(
-        inner, problem, settings.greedy_fallback.margin
+        inner, problem, settings.greedy_fallback.margin, settings.greedy_fallback.z
     ),
     "launch_opening": lambda inner, problem, settings, context: LaunchOpening(
         inner, problem, settings.launch_opening.steps, settings.launch_opening.width

@@ -336,13 +336,14 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     ``model`` = (iparams, fparams, op reward (flat), ball_dr, ball_dc, ball_w);
     ``settings`` = (ucb c, max depth, rollout kind, mdp policy, greedy goal cells, their values,
     greedy epsilon, greedy tail, gap penalty); ``tree`` = (h_visits, ha_visits, ha_value,
-    ha_child, counters). A simulation that reaches the depth without a terminal ends with the
+    ha_child, counters, root_m2), ``root_m2[a]`` the sum of squared deviations of the root action
+    a's returns from their mean (Welford), so the solver can report how noisy each value is. A simulation that reaches the depth without a terminal ends with the
     leaf value ``-gap_penalty x`` (gap cells made since the root), discounted like the rest.
     """
     root_r, root_c, root_b, root_bits, target_cdf = root
     iparams, fparams, op, ball_dr, ball_dc, ball_w = model
     ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail, gap_penalty, gap_rollout = settings
-    h_visits, ha_visits, ha_value, ha_child, counters = tree
+    h_visits, ha_visits, ha_value, ha_child, counters, root_m2 = tree
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
     sr = iparams[I_SR]
@@ -451,7 +452,10 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
             k = hh * 5 + path_a[i]
             h_visits[hh] += 1
             ha_visits[k] += 1
-            ha_value[k] += (g - ha_value[k]) / ha_visits[k]
+            before = ha_value[k]
+            ha_value[k] += (g - before) / ha_visits[k]
+            if i == 0:  # the root (node 0 is only ever at the head of a path)
+                root_m2[path_a[0]] += (g - before) * (g - ha_value[k])
         counters[C_SIMS] += 1
         if npath > counters[C_DEPTH]:
             counters[C_DEPTH] = npath

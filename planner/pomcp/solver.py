@@ -162,7 +162,9 @@ class POMCPPlanner:
         self._ha_value = np.zeros(cap * N_ACTIONS, dtype=np.float64)  # Q(h, a) at h * 5 + a
         self._ha_child = np.full(cap * N_ACTIONS * 6, -1, dtype=np.int32)  # node of (h, a, o) or -1
         self._counters = np.zeros(3, dtype=np.int64)  # nodes used, simulations done, deepest level
-        self._tree = (self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters)
+        self._root_m2 = np.zeros(N_ACTIONS, dtype=np.float64)  # root returns' squared deviations
+        self._tree = (self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters,
+                      self._root_m2)
         self._model = (self._iparams, self._fparams, self._op, *self._ball)
 
     def _reset_tree(self) -> None:
@@ -174,6 +176,7 @@ class POMCPPlanner:
         self._ha_child[: used * N_ACTIONS * 6] = -1
         self._counters[:] = 0
         self._counters[_kernels.C_NODES] = 1  # the root
+        self._root_m2[:] = 0.0
 
     def _candidates(
         self, credited: np.ndarray, probs: np.ndarray, robot: tuple[int, int]
@@ -231,10 +234,13 @@ class POMCPPlanner:
         elapsed_ms = (time.perf_counter() - t0) * 1e3
         visits = self._ha_visits[:N_ACTIONS].copy()
         values = np.where(visits > 0, self._ha_value[:N_ACTIONS], 0.0)
+        sd = np.sqrt(np.maximum(self._root_m2, 0.0) / np.maximum(visits - 1, 1))
+        sd = np.where(visits > 1, sd, 0.0)
         return {
             "queries": int(self._counters[_kernels.C_SIMS]),
             "action_visits": [int(v) for v in visits],
             "action_values": [float(v) for v in values],
+            "action_sd": [float(v) for v in sd],
             "depth": int(self._counters[_kernels.C_DEPTH]),
             "nodes": int(self._counters[_kernels.C_NODES]),
             "plan_ms": float(elapsed_ms),

@@ -169,7 +169,8 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
                 c: float, max_depth: int, seed: int, kind: str = "random", mdp_policy=None,
                 cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False,
                 gap_penalty=0.0, gap_rollout=True) -> dict:
-    """Textbook POMCP with root sampling; returns N(h), N(h,a), Q(h,a) keyed by history tuples."""
+    """Textbook POMCP with root sampling; returns N(h), N(h,a), Q(h,a) keyed by history tuples,
+    and every root action's returns (``root_returns``)."""
     cfg = problem.config
     rng = SplitMix64(seed)
     cdf = np.cumsum(probs.ravel())
@@ -178,6 +179,7 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
     n_ha: dict[tuple, int] = {}
     q_ha: dict[tuple, float] = {}
     max_seen = 0
+    root_returns: dict[int, list[float]] = {}
     root_gaps = count_gaps(problem.shape, set(visited_cells))
     for _ in range(n_sims):
         t = min(int(np.searchsorted(cdf, rng.uniform(), side="right")), cdf.size - 1)
@@ -224,12 +226,14 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
         g = leaf
         for hh, act, rew in reversed(path):
             g = rew + cfg.discount * g
+            if hh == ():
+                root_returns.setdefault(act, []).append(g)
             n_h[hh] += 1
             k = hh + (act,)
             n_ha[k] = n_ha.get(k, 0) + 1
             q_ha[k] = q_ha.get(k, 0.0) + (g - q_ha.get(k, 0.0)) / n_ha[k]
         max_seen = max(max_seen, len(path))
-    return {"n_h": n_h, "n_ha": n_ha, "q_ha": q_ha, "depth": max_seen}
+    return {"n_h": n_h, "n_ha": n_ha, "q_ha": q_ha, "depth": max_seen, "root_returns": root_returns}
 
 
 def naive_mdp_policy(problem: SearchProblem, target: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:

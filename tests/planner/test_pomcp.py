@@ -65,6 +65,10 @@ def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
     assert info["nodes"] == len(ref["n_h"])
     assert info["depth"] == ref["depth"]
     assert info["queries"] == 400
+    # the spread of each root action's returns: the sample standard deviation of the textbook's
+    sd = [float(np.std(ref["root_returns"][a], ddof=1)) if len(ref["root_returns"].get(a, [])) > 1 else 0.0
+          for a in range(5)]
+    np.testing.assert_allclose(info["action_sd"], sd, rtol=1e-9, atol=1e-9)
 
 
 def test_same_seed_same_plan_and_seed_matters():
@@ -134,6 +138,34 @@ def test_greedy_fallback_margin():
     for key in ("greedy_fallback_margin", "greedy_fallback.margin"):
         with pytest.raises(PlannerConfigError, match="greedy_fallback.margin"):
             make_policy("pomcp", p, overrides={key: -1.0})
+
+
+def test_greedy_fallback_z_standard_errors_hand_worked():
+    # values 30 (inner) and 10 (greedy), sd 100 and 60, 100 and 36 visits: se = sqrt(100 + 100) = 14.14;
+    # margin 10: z = 1 keeps the inner action (20 > 14.14), z = 2 falls back (20 <= 28.28)
+    from planner.baselines.greedy import GreedyPolicy
+    from planner.wrappers import GreedyFallback
+
+    p, s, b = _small_problem(seed=3, battery=40)
+    g, _ = GreedyPolicy(p).plan(s, b)
+    mine = (g + 1) % 5
+
+    class Fixed:
+        def plan(self, state, belief, *, seed):
+            values, visits, sd = [0.0] * 5, [1] * 5, [0.0] * 5
+            values[mine], values[g] = 30.0, 10.0
+            visits[mine], visits[g] = 100, 36
+            sd[mine], sd[g] = 100.0, 60.0
+            return mine, {"action_values": values, "action_visits": visits, "action_sd": sd}
+
+    assert GreedyFallback(Fixed(), p, margin=10.0).plan(s, b, seed=0)[0] == mine  # the margin alone
+    assert GreedyFallback(Fixed(), p, margin=10.0, z=1.0).plan(s, b, seed=0)[0] == mine
+    assert GreedyFallback(Fixed(), p, margin=10.0, z=2.0).plan(s, b, seed=0)[0] == g
+    assert GreedyFallback(Fixed(), p, margin=25.0, z=1.0).plan(s, b, seed=0)[0] == g  # the margin binds
+    with pytest.raises(PlannerConfigError, match="greedy_fallback.z"):
+        make_policy("pomcp", p, overrides={"greedy_fallback.z": -1.0})
+    policy = make_policy("pomcp", p, overrides={"greedy_fallback.z": 2.0, "tree_queries": 50})
+    assert policy.inner.z == 2.0  # the default preset: launch_opening around greedy_fallback
 
 
 def test_pack_visited_bit_layout():
