@@ -119,6 +119,11 @@ class PomcpConfig(_Frozen):
     gap_rollout: bool = Field(
         True, description="gap_penalty counts the gaps the rollout makes too (False: the tree's moves only)"
     )
+    expected_rollouts: bool = Field(
+        False,
+        description="greedy rollouts earn r_target x the posterior mass they newly sense (the expectation "
+        "over targets) instead of playing the sampled target, until the simulation has sensed it",
+    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )

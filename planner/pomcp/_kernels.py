@@ -190,10 +190,11 @@ def gaps_around(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> int:
 @njit(cache=True, inline="always")
 def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
            ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray,
-           track: bool) -> float:
+           track: bool, probs: np.ndarray, mass: np.ndarray, track_mass: bool) -> float:
     """Operator reward newly credited on entering (nr, nc): every not-yet-credited cell of the ball.
 
-    With ``track`` it also adds to ``gaps[0]`` the change in the number of gap cells it makes.
+    With ``track`` it also adds to ``gaps[0]`` the change in the number of gap cells it makes;
+    with ``track_mass`` it adds to ``mass[0]`` the posterior mass it newly senses (weighted).
     """
     total = 0.0
     for k in range(ball_dr.shape[0]):
@@ -212,6 +213,8 @@ def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndar
             else:
                 cbuf[w] |= bit
             total += ball_w[k] * op[idx]
+            if track_mass:
+                mass[0] += ball_w[k] * probs[idx]
     return total
 
 
@@ -221,12 +224,19 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             ball_dc: np.ndarray, ball_w: np.ndarray, kind: int,
             mdp_policy: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
             epsilon: float, tail: bool, gap_penalty: float, gaps: np.ndarray, gap_rollout: bool,
+            probs: np.ndarray, mass: np.ndarray, open_mass: float, expected: bool,
             rng: np.ndarray) -> float:
     """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated).
 
     With ``gap_penalty > 0`` the gap cells made since the root (``gaps[0]``: the tree's, and the
     rollout's too when ``gap_rollout``) cost ``gap_penalty`` each, discounted, when the depth runs
     out: the return flight they will need.
+
+    With ``expected`` (greedy rollouts) and the sampled target not yet sensed in this simulation,
+    the rollout does not play the sampled target: each step earns ``r_target`` times the
+    probability that the cells it newly senses hold the target (their posterior mass over the mass
+    not yet sensed, ``open_mass - mass[0]``), one step later, and later rewards are weighted by the
+    probability that it was not found: the expectation over targets instead of one draw.
     """
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
@@ -252,6 +262,10 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
     bound_div = radius + 2.0
     b_rows = mdp_policy.shape[0]
     track = gap_penalty > 0.0 and gap_rollout
+    ti = tr * cols + tc
+    exp_mode = expected and kind == ROLLOUT_GREEDY and not is_set(vbuf, ti)
+    alive = 1.0
+    rem = open_mass - mass[0]
     for _ in range(steps):
         if kind == ROLLOUT_RANDOM:
             a = randint(rng, 5)
@@ -261,7 +275,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         else:
             dtr = tr - r if tr >= r else r - tr
             dtc = tc - c if tc >= c else c - tc
-            if dtr + dtc <= d_obs:
+            if dtr + dtc <= d_obs and not exp_mode:
                 a = toward(r, c, tr, tc, rng)  # the sensor points at the target: follow it
             elif uniform(rng) < epsilon:
                 a = randint(rng, 5)
@@ -291,11 +305,22 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         nr, nc = move(r, c, a, rows, cols)
         b -= cost
         rew = r_time
-        found = nr == tr and nc == tc
-        if found:
-            rew += r_target
-        rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track)
-        total += disc * rew
+        if exp_mode:
+            before = mass[0]
+            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass, True)
+            q = (mass[0] - before) / rem if rem > 0.0 else 0.0
+            if q > 1.0:
+                q = 1.0
+            total += disc * alive * (rew + gamma * q * r_target)  # sensed now, found one step later
+            alive *= 1.0 - q
+            rem -= mass[0] - before
+            found = False
+        else:
+            found = nr == tr and nc == tc
+            if found:
+                rew += r_target
+            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass, False)
+            total += disc * rew
         disc *= gamma
         r = nr
         c = nc
@@ -322,9 +347,9 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             v = cand_values[k] * gamma ** d
             if v > best:
                 best = v
-        total += disc * best
+        total += disc * alive * best
     if gap_penalty > 0.0:
-        total -= disc * gap_penalty * gaps[0]
+        total -= disc * alive * gap_penalty * gaps[0]
     return total
 
 
@@ -335,14 +360,16 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     ``root`` = (robot row, robot col, battery, credited bits, target cdf over flat cells);
     ``model`` = (iparams, fparams, op reward (flat), ball_dr, ball_dc, ball_w);
     ``settings`` = (ucb c, max depth, rollout kind, mdp policy, greedy goal cells, their values,
-    greedy epsilon, greedy tail, gap penalty); ``tree`` = (h_visits, ha_visits, ha_value,
+    greedy epsilon, greedy tail, gap penalty, gap rollout, posterior (flat), its mass on
+    uncredited cells, expected rollouts); ``tree`` = (h_visits, ha_visits, ha_value,
     ha_child, counters, root_m2), ``root_m2[a]`` the sum of squared deviations of the root action
     a's returns from their mean (Welford), so the solver can report how noisy each value is. A simulation that reaches the depth without a terminal ends with the
     leaf value ``-gap_penalty x`` (gap cells made since the root), discounted like the rest.
     """
     root_r, root_c, root_b, root_bits, target_cdf = root
     iparams, fparams, op, ball_dr, ball_dc, ball_w = model
-    ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail, gap_penalty, gap_rollout = settings
+    (ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail, gap_penalty, gap_rollout,
+     probs, open_mass, expected) = settings
     h_visits, ha_visits, ha_value, ha_child, counters, root_m2 = tree
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
@@ -365,6 +392,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     path_r = np.empty(max_depth, dtype=np.float64)
     gaps = np.zeros(1, dtype=np.int64)
     track = gap_penalty > 0.0
+    mass = np.zeros(1, dtype=np.float64)  # posterior mass sensed in this simulation (expected rollouts)
     for _ in range(n_sims):
         # root sampling: a target from the belief
         t = np.searchsorted(target_cdf, uniform(rng), side="right")
@@ -380,6 +408,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
         npath = 0
         leaf = 0.0
         gaps[0] = 0
+        mass[0] = 0.0
         open_end = True  # reached the depth in the tree without a terminal or a rollout
         while npath < max_depth:
             # UCB1 action selection; untried actions first, uniformly at random
@@ -413,7 +442,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
             found = nr == tr and nc == tc
             if found:
                 rew += r_target
-            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track)
+            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass,
+                          expected)
             path_h[npath] = h
             path_a[npath] = act
             path_r[npath] = rew
@@ -439,7 +469,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                 if npath < max_depth:
                     leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
                                    ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
-                                   cand_values, epsilon, tail, gap_penalty, gaps, gap_rollout, rng)
+                                   cand_values, epsilon, tail, gap_penalty, gaps, gap_rollout, probs, mass,
+                                   open_mass, expected, rng)
                     open_end = False
                 break
             h = child

@@ -14,6 +14,8 @@ Three more planner-only settings change what the planner optimises, never the sc
 ``planning_discount`` (the discount of the tree, rollouts and backups), ``target_weight`` (its
 reward for finding the target, x ``r_target``) and ``map_prior_floor`` (root sampling and the
 greedy goals use belief x (clipped map + floor), renormalised, instead of the belief alone).
+``expected_rollouts`` makes a greedy rollout earn the expected target reward of the posterior
+mass it senses instead of playing the sampled target (less noise in the root's values).
 ``gap_penalty`` prices coverage: a simulation that reaches the depth pays that much for every
 gap cell (unsensed, between two sensed cells) it made, the flight back it will cost later.
 This is the paper's POMCP alone: the greedy fallback and the launch opening are wrappers
@@ -218,8 +220,12 @@ class POMCPPlanner:
         cfg = self.config
         t0 = time.perf_counter()
         root = (int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf)
+        total = float(probs.sum())
+        pflat = np.ascontiguousarray(probs.ravel() / total if total > 0 else probs.ravel(), dtype=np.float64)
+        open_mass = float(pflat[~credited.ravel()].sum())
         settings = (float(cfg.c), int(cfg.max_depth), self._kind, self._mdp_policy, cand_cells, cand_values,
-                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty), bool(cfg.gap_rollout))
+                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty), bool(cfg.gap_rollout),
+                    pflat, open_mass, bool(cfg.expected_rollouts))
         if cfg.max_time_s <= 0:
             _kernels.search(cfg.tree_queries, root, self._model, settings, self._tree, rng)
         else:

@@ -72,8 +72,10 @@ def toward(robot: tuple[int, int], goal: tuple[int, int], rng: SplitMix64) -> in
     return 3 if dc > 0 else 2
 
 
-def credit(problem: SearchProblem, cell: tuple[int, int], credited: set, ball) -> float:
-    """Operator reward credited on entering ``cell``: each uncredited cell of the ball, weighted."""
+def credit(problem: SearchProblem, cell: tuple[int, int], credited: set, ball, probs=None, sensed=None) -> float:
+    """Operator reward credited on entering ``cell``: each uncredited cell of the ball, weighted.
+
+    With ``probs`` the weighted posterior mass newly sensed is added to ``sensed[0]``."""
     rows, cols = problem.shape
     total = 0.0
     for dr, dc, w in ball:
@@ -81,6 +83,8 @@ def credit(problem: SearchProblem, cell: tuple[int, int], credited: set, ball) -
         if 0 <= r < rows and 0 <= c < cols and (r, c) not in credited:
             credited.add((r, c))
             total += w * float(problem.op_reward[r, c])
+            if probs is not None:
+                sensed[0] += w * float(probs[r, c])
     return total
 
 
@@ -105,11 +109,17 @@ def count_gaps(shape: tuple[int, int], credited: set) -> int:
 
 def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
             mdp_policy=None, cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False,
-            gap_penalty=0.0, root_gaps=0, gap_rollout=True) -> float:
-    """Discounted return of a rollout; ``visited`` (the set of credited cells) is mutated."""
+            gap_penalty=0.0, root_gaps=0, gap_rollout=True, probs=None, remaining=0.0) -> float:
+    """Discounted return of a rollout; ``visited`` (the set of credited cells) is mutated.
+
+    With ``probs`` (expected rollouts) and the target not yet sensed, each step earns r_target x
+    P(the newly sensed cells hold the target | not in the cells sensed so far) one step later,
+    and the rest is weighted by P(not found yet); ``remaining`` is the unsensed mass."""
     cfg = problem.config
     tree_gaps = count_gaps(problem.shape, visited) - root_gaps if gap_penalty > 0 else 0
     total, disc, goal = 0.0, 1.0, None
+    expect = probs is not None and kind == "greedy" and tuple(target) not in visited
+    alive = 1.0
     cols = problem.shape[1]
     for _ in range(steps):
         if kind == "random":
@@ -118,7 +128,7 @@ def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
             b = min(battery, mdp_policy.shape[0] - 1)
             a = int(mdp_policy[b, problem.flat(robot)]) if b >= 0 else 4
         else:
-            if abs(target[0] - robot[0]) + abs(target[1] - robot[1]) <= cfg.d_obs:
+            if not expect and abs(target[0] - robot[0]) + abs(target[1] - robot[1]) <= cfg.d_obs:
                 a = toward(robot, target, rng)
             elif rng.uniform() < epsilon:
                 a = rng.randint(5)
@@ -139,11 +149,20 @@ def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
         nxt = move(problem, robot, a)
         battery -= cfg.battery_cost
         rew = cfg.r_time
-        found = nxt == target
-        if found:
-            rew += cfg.r_target
-        rew += credit(problem, nxt, visited, ball)
-        total += disc * rew
+        if expect:
+            got = [0.0]
+            rew += credit(problem, nxt, visited, ball, probs, got)
+            q = min(got[0] / remaining, 1.0) if remaining > 0 else 0.0
+            total += disc * alive * (rew + cfg.discount * q * cfg.r_target)
+            alive *= 1.0 - q
+            remaining -= got[0]
+            found = False
+        else:
+            found = nxt == target
+            if found:
+                rew += cfg.r_target
+            rew += credit(problem, nxt, visited, ball)
+            total += disc * rew
         disc *= cfg.discount
         robot = nxt
         if found or battery - int(problem.home_distance[robot]) <= cfg.home_margin:
@@ -158,23 +177,26 @@ def rollout(problem, robot, battery, visited: set, target, steps, kind, rng, *,
             if battery - cfg.battery_cost * d - int(problem.home_distance[cell]) <= cfg.home_margin:
                 continue
             best = max(best, cand_values[k] * cfg.discount**d)
-        total += disc * best
+        total += disc * alive * best
     if gap_penalty > 0:
         made = count_gaps(problem.shape, visited) - root_gaps if gap_rollout else tree_gaps
-        total -= disc * gap_penalty * made
+        total -= disc * alive * gap_penalty * made
     return total
 
 
 def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np.ndarray, *, n_sims: int,
                 c: float, max_depth: int, seed: int, kind: str = "random", mdp_policy=None,
                 cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False,
-                gap_penalty=0.0, gap_rollout=True) -> dict:
+                gap_penalty=0.0, gap_rollout=True, expected=False) -> dict:
     """Textbook POMCP with root sampling; returns N(h), N(h,a), Q(h,a) keyed by history tuples,
     and every root action's returns (``root_returns``)."""
     cfg = problem.config
     rng = SplitMix64(seed)
     cdf = np.cumsum(probs.ravel())
     cdf = cdf / cdf[-1]
+    post = probs / probs.sum()
+    open_mass = sum(float(post[r, c]) for r in range(post.shape[0]) for c in range(post.shape[1])
+                    if (r, c) not in set(visited_cells))
     n_h: dict[tuple, int] = {(): 0}
     n_ha: dict[tuple, int] = {}
     q_ha: dict[tuple, float] = {}
@@ -189,6 +211,7 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
         path = []
         leaf = 0.0
         open_end = True
+        sensed = [0.0]
         while len(path) < max_depth:
             untried = [a for a in range(5) if n_ha.get(h + (a,), 0) == 0]
             if untried:
@@ -203,7 +226,7 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
             found = nxt == target
             if found:
                 rew += cfg.r_target
-            rew += credit(problem, nxt, visited, ball)
+            rew += credit(problem, nxt, visited, ball, post if expected else None, sensed)
             path.append((h, act, rew))
             r = nxt
             if found or b - int(problem.home_distance[r]) <= cfg.home_margin:
@@ -217,7 +240,8 @@ def naive_pomcp(problem: SearchProblem, robot, battery, visited_cells, probs: np
                     leaf = rollout(problem, r, b, visited, target, max_depth - len(path), kind, rng,
                                    mdp_policy=mdp_policy, cand_cells=cand_cells, cand_values=cand_values,
                                    epsilon=epsilon, ball=ball, tail=tail,
-                                   gap_penalty=gap_penalty, root_gaps=root_gaps, gap_rollout=gap_rollout)
+                                   gap_penalty=gap_penalty, root_gaps=root_gaps, gap_rollout=gap_rollout,
+                                   probs=post if expected else None, remaining=open_mass - sensed[0])
                     open_end = False
                 break
             h = child

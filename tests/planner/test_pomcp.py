@@ -43,6 +43,8 @@ def _small_problem(seed: int = 0, battery: int = 25, **cfg) -> tuple[SearchProbl
         ("random", "visit", {"gap_penalty": 3.0}),
         ("greedy", "sensed", {"greedy_candidates": 9, "greedy_epsilon": 0.1, "gap_penalty": 7.5}),
         ("greedy", "sensed", {"greedy_candidates": 9, "gap_penalty": 7.5, "gap_rollout": False}),
+        ("greedy", "sensed", {"greedy_candidates": 9, "greedy_epsilon": 0.1, "expected_rollouts": True}),
+        ("greedy", "visit", {"greedy_candidates": 6, "greedy_tail": True, "expected_rollouts": True}),
     ],
 )
 def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
@@ -59,6 +61,7 @@ def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
         cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(), epsilon=cfg.greedy_epsilon,
         ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
         tail=cfg.greedy_tail, gap_penalty=cfg.gap_penalty, gap_rollout=cfg.gap_rollout,
+        expected=cfg.expected_rollouts,
     )
     assert info["action_visits"] == [ref["n_ha"].get((a,), 0) for a in range(5)]
     np.testing.assert_allclose(info["action_values"], [ref["q_ha"].get((a,), 0.0) for a in range(5)], rtol=1e-12)
