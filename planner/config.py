@@ -165,6 +165,9 @@ class GreedyFallbackConfig(_Frozen):
         0.0, ge=0.0, allow_inf_nan=False,
         description="... and by more than z standard errors of the difference (0: the margin alone)",
     )
+    allow_stay_exploring: bool = Field(
+        True, description="the inner policy may overrule greedy by staying while greedy explores (nothing detected)"
+    )
 
 
 class LaunchOpeningConfig(_Frozen):

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.baselines._moves import STAY
 from planner.baselines.greedy import GreedyPolicy
 from planner.config import PlannerSettings
 from planner.errors import PlannerConfigError
@@ -41,15 +42,19 @@ class GreedyFallback:
 
     With ``z > 0`` the difference must also exceed ``z`` standard errors of the difference of the
     two values (from ``info["action_sd"]`` and the visits): a difference the search's own noise
-    explains does not overrule greedy.
+    explains does not overrule greedy. With ``allow_stay_exploring=False`` the inner policy cannot
+    overrule greedy by staying while greedy explores (no cell singled out by the belief): with
+    nothing detected, staying senses again what was just sensed.
     """
 
-    def __init__(self, inner: Policy, problem: SearchProblem, margin: float, z: float = 0.0) -> None:
+    def __init__(self, inner: Policy, problem: SearchProblem, margin: float, z: float = 0.0,
+                 allow_stay_exploring: bool = True) -> None:
         """Wrap ``inner``; the greedy baseline runs on ``problem`` with its default settings."""
         self.inner = inner
         self.problem = problem
         self.margin = float(margin)
         self.z = float(z)
+        self.allow_stay_exploring = bool(allow_stay_exploring)
         self._greedy = GreedyPolicy(problem)
 
     def plan(self, state: AgentState, belief: Any, *, seed: int) -> tuple[int, dict[str, Any]]:
@@ -58,9 +63,11 @@ class GreedyFallback:
         values = _visited_values(info)
         if values is None:
             return action, info
-        greedy_action, _ = self._greedy.plan(state, belief)
-        fallback = bool(np.isfinite(values[greedy_action])
-                        and values[action] - values[greedy_action] <= self._bar(info, action, greedy_action))
+        greedy_action, greedy_info = self._greedy.plan(state, belief)
+        idle = (not self.allow_stay_exploring and action == STAY and greedy_action != STAY
+                and greedy_info.get("mode") == "explore")
+        fallback = bool(idle or (np.isfinite(values[greedy_action])
+                        and values[action] - values[greedy_action] <= self._bar(info, action, greedy_action)))
         info["fallback"] = fallback
         return (int(greedy_action) if fallback else int(action)), info
 
@@ -144,7 +151,8 @@ WrapperFactory = Callable[[Policy, SearchProblem, PlannerSettings, Any], Policy]
 # The wrapper registry: a new wrapper is one class and one entry here.
 WRAPPERS: dict[str, WrapperFactory] = {
     "greedy_fallback": lambda inner, problem, settings, context: GreedyFallback(
-        inner, problem, settings.greedy_fallback.margin, settings.greedy_fallback.z
+        inner, problem, settings.greedy_fallback.margin, settings.greedy_fallback.z,
+        settings.greedy_fallback.allow_stay_exploring,
     ),
     "launch_opening": lambda inner, problem, settings, context: LaunchOpening(
         inner, problem, settings.launch_opening.steps, settings.launch_opening.width

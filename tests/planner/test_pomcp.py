@@ -171,6 +171,29 @@ def test_greedy_fallback_z_standard_errors_hand_worked():
     assert policy.inner.z == 2.0  # the default preset: launch_opening around greedy_fallback
 
 
+def test_greedy_fallback_refuses_an_idle_stay_while_greedy_explores():
+    # the inner policy stays with a value far above greedy's: kept by default, refused with
+    # allow_stay_exploring=False while greedy explores (uniform belief: no cell singled out)
+    from planner.baselines.greedy import GreedyPolicy
+    from planner.wrappers import GreedyFallback
+
+    p, s, _ = _small_problem(seed=3, battery=40)
+    weights = np.ones(p.shape)
+    weights[s.visited] = 0.0
+    b = DiscreteBelief.from_weights(weights)
+    g, ginfo = GreedyPolicy(p).plan(s, b)
+    assert ginfo["mode"] == "explore" and g != 4
+
+    class Stays:
+        def plan(self, state, belief, *, seed):
+            values = [0.0] * 5
+            values[4] = 500.0
+            return 4, {"action_values": values, "action_visits": [10] * 5}
+
+    assert GreedyFallback(Stays(), p, margin=10.0).plan(s, b, seed=0)[0] == 4
+    assert GreedyFallback(Stays(), p, margin=10.0, allow_stay_exploring=False).plan(s, b, seed=0)[0] == g
+
+
 def test_pack_visited_bit_layout():
     rng = np.random.default_rng(0)
     v = rng.random((7, 19)) < 0.3
