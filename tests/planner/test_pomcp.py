@@ -352,13 +352,17 @@ def test_gap_count_follows_crediting(rows, cols, data):
     w = np.ones(5)
     op = np.arange(rows * cols, dtype=np.float64)
     root = naive.count_gaps((rows, cols), credited)
+    probs = np.linspace(0.5, 1.5, rows * cols) / (rows * cols)
+    mass = np.zeros(1)
     for r, c in data.draw(st.lists(st.sampled_from(cells), max_size=12)):
-        got = _kernels.credit(r, c, rows, cols, bits, op, dr, dc, w, gaps, True)
+        got = _kernels.credit(r, c, rows, cols, bits, op, dr, dc, w, gaps, True, probs, mass, True)
         fresh = {(r + a, c + b) for a, b in zip(dr, dc, strict=True)
                  if 0 <= r + a < rows and 0 <= c + b < cols} - credited
         assert got == sum(op[i * cols + j] for i, j in fresh)
         credited |= fresh
         assert int(gaps[0]) == naive.count_gaps((rows, cols), credited) - root
+        # the posterior mass sensed so far (expected rollouts): the probabilities of every cell credited since the start
+        assert mass[0] == pytest.approx(sum(probs[i * cols + j] for i, j in credited - set(start)), abs=1e-12)
 
 
 def test_gap_cells_by_hand():
