@@ -119,6 +119,11 @@ class PomcpConfig(_Frozen):
     gap_rollout: bool = Field(
         True, description="gap_penalty counts the gaps the rollout makes too (False: the tree's moves only)"
     )
+    expected_rollouts: bool = Field(
+        False,
+        description="greedy rollouts earn r_target x the posterior mass they newly sense (the expectation "
+        "over targets) instead of playing the sampled target, until the simulation has sensed it",
+    )
     mdp_target_seed: int = Field(
         0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
     )
@@ -155,6 +160,13 @@ class GreedyFallbackConfig(_Frozen):
     margin: float = Field(
         10.0, ge=0.0, allow_inf_nan=False,
         description="take the greedy action unless the inner policy's action value exceeds its value by more",
+    )
+    z: float = Field(
+        0.0, ge=0.0, allow_inf_nan=False,
+        description="... and by more than z standard errors of the difference (0: the margin alone)",
+    )
+    allow_stay_exploring: bool = Field(
+        True, description="the inner policy may overrule greedy by staying while greedy explores (nothing detected)"
     )
 
 

@@ -14,6 +14,8 @@ Three more planner-only settings change what the planner optimises, never the sc
 ``planning_discount`` (the discount of the tree, rollouts and backups), ``target_weight`` (its
 reward for finding the target, x ``r_target``) and ``map_prior_floor`` (root sampling and the
 greedy goals use belief x (clipped map + floor), renormalised, instead of the belief alone).
+``expected_rollouts`` makes a greedy rollout earn the expected target reward of the posterior
+mass it senses instead of playing the sampled target (less noise in the root's values).
 ``gap_penalty`` prices coverage: a simulation that reaches the depth pays that much for every
 gap cell (unsensed, between two sensed cells) it made, the flight back it will cost later.
 This is the paper's POMCP alone: the greedy fallback and the launch opening are wrappers
@@ -162,7 +164,9 @@ class POMCPPlanner:
         self._ha_value = np.zeros(cap * N_ACTIONS, dtype=np.float64)  # Q(h, a) at h * 5 + a
         self._ha_child = np.full(cap * N_ACTIONS * 6, -1, dtype=np.int32)  # node of (h, a, o) or -1
         self._counters = np.zeros(3, dtype=np.int64)  # nodes used, simulations done, deepest level
-        self._tree = (self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters)
+        self._root_m2 = np.zeros(N_ACTIONS, dtype=np.float64)  # root returns' squared deviations
+        self._tree = (self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters,
+                      self._root_m2)
         self._model = (self._iparams, self._fparams, self._op, *self._ball)
 
     def _reset_tree(self) -> None:
@@ -174,6 +178,7 @@ class POMCPPlanner:
         self._ha_child[: used * N_ACTIONS * 6] = -1
         self._counters[:] = 0
         self._counters[_kernels.C_NODES] = 1  # the root
+        self._root_m2[:] = 0.0
 
     def _candidates(
         self, credited: np.ndarray, probs: np.ndarray, robot: tuple[int, int]
@@ -215,8 +220,12 @@ class POMCPPlanner:
         cfg = self.config
         t0 = time.perf_counter()
         root = (int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf)
+        total = float(probs.sum())
+        pflat = np.ascontiguousarray(probs.ravel() / total if total > 0 else probs.ravel(), dtype=np.float64)
+        open_mass = float(pflat[~credited.ravel()].sum())
         settings = (float(cfg.c), int(cfg.max_depth), self._kind, self._mdp_policy, cand_cells, cand_values,
-                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty), bool(cfg.gap_rollout))
+                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty), bool(cfg.gap_rollout),
+                    pflat, open_mass, bool(cfg.expected_rollouts))
         if cfg.max_time_s <= 0:
             _kernels.search(cfg.tree_queries, root, self._model, settings, self._tree, rng)
         else:
@@ -231,10 +240,13 @@ class POMCPPlanner:
         elapsed_ms = (time.perf_counter() - t0) * 1e3
         visits = self._ha_visits[:N_ACTIONS].copy()
         values = np.where(visits > 0, self._ha_value[:N_ACTIONS], 0.0)
+        sd = np.sqrt(np.maximum(self._root_m2, 0.0) / np.maximum(visits - 1, 1))
+        sd = np.where(visits > 1, sd, 0.0)
         return {
             "queries": int(self._counters[_kernels.C_SIMS]),
             "action_visits": [int(v) for v in visits],
             "action_values": [float(v) for v in values],
+            "action_sd": [float(v) for v in sd],
             "depth": int(self._counters[_kernels.C_DEPTH]),
             "nodes": int(self._counters[_kernels.C_NODES]),
             "plan_ms": float(elapsed_ms),

@@ -43,6 +43,8 @@ def _small_problem(seed: int = 0, battery: int = 25, **cfg) -> tuple[SearchProbl
         ("random", "visit", {"gap_penalty": 3.0}),
         ("greedy", "sensed", {"greedy_candidates": 9, "greedy_epsilon": 0.1, "gap_penalty": 7.5}),
         ("greedy", "sensed", {"greedy_candidates": 9, "gap_penalty": 7.5, "gap_rollout": False}),
+        ("greedy", "sensed", {"greedy_candidates": 9, "greedy_epsilon": 0.1, "expected_rollouts": True}),
+        ("greedy", "visit", {"greedy_candidates": 6, "greedy_tail": True, "expected_rollouts": True}),
     ],
 )
 def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
@@ -59,12 +61,17 @@ def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
         cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(), epsilon=cfg.greedy_epsilon,
         ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
         tail=cfg.greedy_tail, gap_penalty=cfg.gap_penalty, gap_rollout=cfg.gap_rollout,
+        expected=cfg.expected_rollouts,
     )
     assert info["action_visits"] == [ref["n_ha"].get((a,), 0) for a in range(5)]
     np.testing.assert_allclose(info["action_values"], [ref["q_ha"].get((a,), 0.0) for a in range(5)], rtol=1e-12)
     assert info["nodes"] == len(ref["n_h"])
     assert info["depth"] == ref["depth"]
     assert info["queries"] == 400
+    # the spread of each root action's returns: the sample standard deviation of the textbook's
+    sd = [float(np.std(ref["root_returns"][a], ddof=1)) if len(ref["root_returns"].get(a, [])) > 1 else 0.0
+          for a in range(5)]
+    np.testing.assert_allclose(info["action_sd"], sd, rtol=1e-9, atol=1e-9)
 
 
 def test_same_seed_same_plan_and_seed_matters():
@@ -134,6 +141,57 @@ def test_greedy_fallback_margin():
     for key in ("greedy_fallback_margin", "greedy_fallback.margin"):
         with pytest.raises(PlannerConfigError, match="greedy_fallback.margin"):
             make_policy("pomcp", p, overrides={key: -1.0})
+
+
+def test_greedy_fallback_z_standard_errors_hand_worked():
+    # values 30 (inner) and 10 (greedy), sd 100 and 60, 100 and 36 visits: se = sqrt(100 + 100) = 14.14;
+    # margin 10: z = 1 keeps the inner action (20 > 14.14), z = 2 falls back (20 <= 28.28)
+    from planner.baselines.greedy import GreedyPolicy
+    from planner.wrappers import GreedyFallback
+
+    p, s, b = _small_problem(seed=3, battery=40)
+    g, _ = GreedyPolicy(p).plan(s, b)
+    mine = (g + 1) % 5
+
+    class Fixed:
+        def plan(self, state, belief, *, seed):
+            values, visits, sd = [0.0] * 5, [1] * 5, [0.0] * 5
+            values[mine], values[g] = 30.0, 10.0
+            visits[mine], visits[g] = 100, 36
+            sd[mine], sd[g] = 100.0, 60.0
+            return mine, {"action_values": values, "action_visits": visits, "action_sd": sd}
+
+    assert GreedyFallback(Fixed(), p, margin=10.0).plan(s, b, seed=0)[0] == mine  # the margin alone
+    assert GreedyFallback(Fixed(), p, margin=10.0, z=1.0).plan(s, b, seed=0)[0] == mine
+    assert GreedyFallback(Fixed(), p, margin=10.0, z=2.0).plan(s, b, seed=0)[0] == g
+    assert GreedyFallback(Fixed(), p, margin=25.0, z=1.0).plan(s, b, seed=0)[0] == g  # the margin binds
+    with pytest.raises(PlannerConfigError, match="greedy_fallback.z"):
+        make_policy("pomcp", p, overrides={"greedy_fallback.z": -1.0})
+    policy = make_policy("pomcp", p, overrides={"greedy_fallback.z": 2.0, "tree_queries": 50})
+    assert policy.inner.z == 2.0  # the default preset: launch_opening around greedy_fallback
+
+
+def test_greedy_fallback_refuses_an_idle_stay_while_greedy_explores():
+    # the inner policy stays with a value far above greedy's: kept by default, refused with
+    # allow_stay_exploring=False while greedy explores (uniform belief: no cell singled out)
+    from planner.baselines.greedy import GreedyPolicy
+    from planner.wrappers import GreedyFallback
+
+    p, s, _ = _small_problem(seed=3, battery=40)
+    weights = np.ones(p.shape)
+    weights[s.visited] = 0.0
+    b = DiscreteBelief.from_weights(weights)
+    g, ginfo = GreedyPolicy(p).plan(s, b)
+    assert ginfo["mode"] == "explore" and g != 4
+
+    class Stays:
+        def plan(self, state, belief, *, seed):
+            values = [0.0] * 5
+            values[4] = 500.0
+            return 4, {"action_values": values, "action_visits": [10] * 5}
+
+    assert GreedyFallback(Stays(), p, margin=10.0).plan(s, b, seed=0)[0] == 4
+    assert GreedyFallback(Stays(), p, margin=10.0, allow_stay_exploring=False).plan(s, b, seed=0)[0] == g
 
 
 def test_pack_visited_bit_layout():
@@ -294,13 +352,17 @@ def test_gap_count_follows_crediting(rows, cols, data):
     w = np.ones(5)
     op = np.arange(rows * cols, dtype=np.float64)
     root = naive.count_gaps((rows, cols), credited)
+    probs = np.linspace(0.5, 1.5, rows * cols) / (rows * cols)
+    mass = np.zeros(1)
     for r, c in data.draw(st.lists(st.sampled_from(cells), max_size=12)):
-        got = _kernels.credit(r, c, rows, cols, bits, op, dr, dc, w, gaps, True)
+        got = _kernels.credit(r, c, rows, cols, bits, op, dr, dc, w, gaps, True, probs, mass, True)
         fresh = {(r + a, c + b) for a, b in zip(dr, dc, strict=True)
                  if 0 <= r + a < rows and 0 <= c + b < cols} - credited
         assert got == sum(op[i * cols + j] for i, j in fresh)
         credited |= fresh
         assert int(gaps[0]) == naive.count_gaps((rows, cols), credited) - root
+        # the posterior mass sensed so far (expected rollouts): the probabilities of every cell credited since the start
+        assert mass[0] == pytest.approx(sum(probs[i * cols + j] for i, j in credited - set(start)), abs=1e-12)
 
 
 def test_gap_cells_by_hand():
