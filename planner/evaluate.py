@@ -509,6 +509,18 @@ def binomial_test_p(successes: int, n: int, p0: float) -> float:
     return float(stats.binomtest(int(successes), int(n), float(p0)).pvalue)
 
 
+def paired_test_p(gained: int, lost: int) -> float:
+    """Two-sided exact McNemar test: ``gained`` targets found by one planner only, ``lost`` by the other only.
+
+    The sign test on the discordant pairs (binomial, p = 1/2); 1 when there are none.
+    """
+    if gained < 0 or lost < 0:
+        raise PlannerConfigError(f"discordant pairs: must be >= 0, got {gained} and {lost}")
+    if gained + lost == 0:
+        return 1.0
+    return float(stats.binomtest(int(gained), int(gained + lost), 0.5).pvalue)
+
+
 def z_test_p(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> float:
     """Two-sided two-sample z-test of equal means: z = (mean a - mean b) / sqrt(s_a^2/n_a + s_b^2/n_b).
 
@@ -557,12 +569,16 @@ def planner_metrics(runs: Sequence[EpisodeOutcome]) -> dict[str, Any]:
 
 
 def _comparisons(ours: Sequence[EpisodeOutcome], other: Sequence[EpisodeOutcome]) -> dict[str, float]:
-    """p-values of ``ours`` against ``other``: binomial (localization), z (reward per step)."""
+    """p-values of ``ours`` against ``other``: binomial (localization, the paper's test), z (reward
+    per step), and the paired exact McNemar test on the targets both flew (``p_localization_paired``)."""
     k = sum(o.found for o in ours)
     p0 = sum(o.found for o in other) / len(other)
+    theirs = {(o.rescuer, o.start, o.run): o.found for o in other}
+    both = [(o.found, theirs[(o.rescuer, o.start, o.run)]) for o in ours if (o.rescuer, o.start, o.run) in theirs]
     return {
         "p_localization": binomial_test_p(k, len(ours), p0),
         "p_reward": z_test_p([o.reward_per_step for o in ours], [o.reward_per_step for o in other]),
+        "p_localization_paired": paired_test_p(sum(a and not b for a, b in both), sum(b and not a for a, b in both)),
     }
 
 
@@ -572,7 +588,8 @@ def _compare_to_reference(
     """Every planner's p-values against ``reference`` (``"comparisons"``), plus the 0.1.0 keys.
 
     The 0.1.0 keys: ``p_localization``/``p_reward`` of POMCP against the reference, and
-    ``p_localization_vs_greedy``/``p_reward_vs_greedy`` of POMCP against greedy (rescuer rows).
+    ``p_localization_vs_greedy``/``p_reward_vs_greedy`` of POMCP against greedy (rescuer rows; the
+    localization one is the paired McNemar test).
     """
     out: dict[str, Any] = {}
     if reference is None:
@@ -617,7 +634,9 @@ def summarize(ev: SearchEvaluation) -> dict[str, Any]:
         row.update(_compare_to_reference(planners, reference, runs))
         if "pomcp" in planners and "greedy" in planners and reference != "greedy":
             cmp = _comparisons(runs["pomcp"], runs["greedy"])
-            row["p_localization_vs_greedy"] = cmp["p_localization"]
+            # two planners on the same targets, both near 100%: the paired test (the binomial
+            # against greedy's own ratio treats that ratio as exact, p = 0 for one miss against 100%)
+            row["p_localization_vs_greedy"] = cmp["p_localization_paired"]
             row["p_reward_vs_greedy"] = cmp["p_reward"]
         rows.append(row)
     average = _average_row(planners, rows)

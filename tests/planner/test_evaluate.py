@@ -19,6 +19,7 @@ from planner.evaluate import (
     draw_run_target,
     evaluate_search,
     mission_seed,
+    paired_test_p,
     sem,
     settings_from,
     summarize,
@@ -127,6 +128,36 @@ def test_summary_by_hand() -> None:
     curve = ev.found_curve("pomcp", horizon=40)
     assert curve[9] == 0.0 and curve[10] == 0.25 and curve[20] == 0.5 and curve[30] == 0.75
     assert curve[40] == 0.75
+
+
+def test_paired_test_by_hand() -> None:
+    assert paired_test_p(0, 0) == 1.0  # no discordant pair: no evidence either way
+    assert paired_test_p(3, 3) == pytest.approx(1.0)
+    assert paired_test_p(0, 6) == pytest.approx(2 / 64)  # 2 x P(X = 0), X ~ Bin(6, 1/2)
+    assert paired_test_p(1, 5) == pytest.approx(2 * 7 / 64)  # 2 x P(X <= 1)
+    assert paired_test_p(5, 1) == paired_test_p(1, 5)
+    with pytest.raises(PlannerConfigError, match="discordant"):
+        paired_test_p(-1, 2)
+
+
+def test_vs_greedy_is_paired_on_the_same_targets() -> None:
+    # greedy finds all 8, POMCP misses one of them: the binomial against greedy's ratio 1.0 would
+    # say p = 0; on the same targets one discordant pair is no evidence (p = 1)
+    outcomes = [_o(1, "greedy", k, True, 50, 1.0) for k in range(8)]
+    outcomes += [_o(1, "pomcp", k, k != 7, 20 if k != 7 else 100, 2.0) for k in range(8)]
+    outcomes += [_o(1, "lawnmower", k, k < 4, 80, 0.5) for k in range(8)]
+    ev = SearchEvaluation(
+        settings=settings_from({"runs_per_start": 8, "planners": ["pomcp", "lawnmower", "greedy"]}),
+        rescuers=(1,),
+        starts=("north",),
+        outcomes=tuple(outcomes),
+    )
+    row = summarize(ev)["rescuers"][0]
+    assert row["p_localization_vs_greedy"] == 1.0
+    assert binomial_test_p(7, 8, 1.0) == 0.0
+    # against the lawnmower: POMCP alone found runs 4, 5, 6 (3 discordant, none the other way)
+    assert row["comparisons"]["pomcp"]["p_localization_paired"] == pytest.approx(2 / 8)
+    assert row["comparisons"]["pomcp"]["p_localization"] == pytest.approx(binomial_test_p(7, 8, 0.5))
 
 
 # --- seeds and the runner ---------------------------------------------------------------------------
