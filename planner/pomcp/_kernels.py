@@ -218,6 +218,44 @@ def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndar
     return total
 
 
+@njit(cache=True, inline="always")
+def credit_plain(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
+                 ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray) -> float:
+    """:func:`credit` counting nothing: the tree's loop in :func:`search` uses it.
+
+    With the counting inlined there the whole search ran at half speed (1.0 against 0.55 million
+    simulations a second, random rollouts), whether or not anything was counted.
+    """
+    total = 0.0
+    for k in range(ball_dr.shape[0]):
+        r = nr + ball_dr[k]
+        c = nc + ball_dc[k]
+        if r < 0 or r >= rows or c < 0 or c >= cols:
+            continue
+        idx = r * cols + c
+        w = idx >> 6
+        bit = np.uint64(1) << np.uint64(idx & 63)
+        if not (cbuf[w] & bit):
+            cbuf[w] |= bit
+            total += ball_w[k] * op[idx]
+    return total
+
+
+@njit(cache=True)
+def count_path(root_bits: np.ndarray, sbuf: np.ndarray, path_cell: np.ndarray, npath: int, rows: int, cols: int,
+               op: np.ndarray, ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray,
+               track: bool, probs: np.ndarray, mass: np.ndarray, track_mass: bool) -> None:
+    """The gap cells made (``gaps[0]``) and posterior mass sensed (``mass[0]``) by the tree's first
+    ``npath`` moves, by crediting them again from the root in the scratch bits ``sbuf``."""
+    sbuf[:] = root_bits
+    gaps[0] = 0
+    mass[0] = 0.0
+    for i in range(npath):
+        cell = path_cell[i]
+        credit(cell // cols, cell % cols, rows, cols, sbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass,
+               track_mass)
+
+
 @njit(cache=True)
 def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: int,
             iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, ball_dr: np.ndarray,
@@ -390,9 +428,12 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     path_h = np.empty(max_depth, dtype=np.int64)
     path_a = np.empty(max_depth, dtype=np.int64)
     path_r = np.empty(max_depth, dtype=np.float64)
+    path_cell = np.empty(max_depth, dtype=np.int64)
+    sbuf = np.empty_like(root_bits)
     gaps = np.zeros(1, dtype=np.int64)
     track = gap_penalty > 0.0
     mass = np.zeros(1, dtype=np.float64)  # posterior mass sensed in this simulation (expected rollouts)
+    counting = track or expected
     for _ in range(n_sims):
         # root sampling: a target from the belief
         t = np.searchsorted(target_cdf, uniform(rng), side="right")
@@ -442,8 +483,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
             found = nr == tr and nc == tc
             if found:
                 rew += r_target
-            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass,
-                          expected)
+            rew += credit_plain(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
+            path_cell[npath] = nr * cols + nc
             path_h[npath] = h
             path_a[npath] = act
             path_r[npath] = rew
@@ -467,6 +508,9 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                     counters[C_NODES] += 1
                     ha_child[slot] = child
                 if npath < max_depth:
+                    if counting:
+                        count_path(root_bits, sbuf, path_cell, npath, rows, cols, op, ball_dr, ball_dc, ball_w,
+                                   gaps, track, probs, mass, expected)
                     leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
                                    ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
                                    cand_values, epsilon, tail, gap_penalty, gaps, gap_rollout, probs, mass,
@@ -475,6 +519,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                 break
             h = child
         if track and open_end:
+            count_path(root_bits, sbuf, path_cell, npath, rows, cols, op, ball_dr, ball_dc, ball_w,
+                       gaps, track, probs, mass, expected)
             leaf = -gap_penalty * gaps[0]
         g = leaf
         for i in range(npath - 1, -1, -1):
