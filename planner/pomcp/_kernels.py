@@ -224,7 +224,9 @@ def credit_plain(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: n
     """:func:`credit` counting nothing: the tree's loop in :func:`search` uses it.
 
     With the counting inlined there the whole search ran at half speed (1.0 against 0.55 million
-    simulations a second, random rollouts), whether or not anything was counted.
+    simulations a second, random rollouts), whether or not anything was counted; calling
+    :func:`credit` with constant ``False`` flags, or its counting out of line, was as slow
+    (measured), hence this second, plain copy of the loop.
     """
     total = 0.0
     for k in range(ball_dr.shape[0]):
