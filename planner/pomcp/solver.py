@@ -130,6 +130,9 @@ def _top(score: np.ndarray, k: int) -> np.ndarray:
     return np.argpartition(-score, k - 1)[:k]
 
 
+_EMPTY = np.zeros(0, dtype=np.float64)
+
+
 class POMCPPlanner:
     """POMCP on one SearchProblem; satisfies :class:`planner.policy.Policy`."""
 
@@ -220,9 +223,11 @@ class POMCPPlanner:
         cfg = self.config
         t0 = time.perf_counter()
         root = (int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf)
-        total = float(probs.sum())
-        pflat = np.ascontiguousarray(probs.ravel() / total if total > 0 else probs.ravel(), dtype=np.float64)
-        open_mass = float(pflat[~credited.ravel()].sum())
+        pflat, open_mass = _EMPTY, 0.0  # the posterior for expected rollouts; unread otherwise
+        if cfg.expected_rollouts:
+            total = float(probs.sum())
+            pflat = np.ascontiguousarray(probs.ravel() / total if total > 0 else probs.ravel(), dtype=np.float64)
+            open_mass = float(pflat[~credited.ravel()].sum())
         settings = (float(cfg.c), int(cfg.max_depth), self._kind, self._mdp_policy, cand_cells, cand_values,
                     float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty), bool(cfg.gap_rollout),
                     pflat, open_mass, bool(cfg.expected_rollouts))
