@@ -345,21 +345,19 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         nr, nc = move(r, c, a, rows, cols)
         b -= cost
         rew = r_time
+        found = not exp_mode and nr == tr and nc == tc
+        if found:
+            rew += r_target
+        before = mass[0]
+        rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass, exp_mode)
         if exp_mode:
-            before = mass[0]
-            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass, True)
             q = (mass[0] - before) / rem if rem > 0.0 else 0.0
             if q > 1.0:
                 q = 1.0
             total += disc * alive * (rew + gamma * q * r_target)  # sensed now, found one step later
             alive *= 1.0 - q
             rem -= mass[0] - before
-            found = False
         else:
-            found = nr == tr and nc == tc
-            if found:
-                rew += r_target
-            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass, False)
             total += disc * rew
         disc *= gamma
         r = nr
