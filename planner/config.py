@@ -168,6 +168,14 @@ class GreedyFallbackConfig(_Frozen):
     allow_stay_exploring: bool = Field(
         True, description="the inner policy may overrule greedy by staying while greedy explores (nothing detected)"
     )
+    paired: int = Field(
+        0, ge=0, le=100000,
+        description="check an overruling action on this many common-random-number rollout pairs (0: no check)",
+    )
+    paired_z: float = Field(
+        1.0, ge=0.0, allow_inf_nan=False,
+        description="... and keep it only if its mean paired advantage exceeds this many standard errors",
+    )
 
 
 class LaunchOpeningConfig(_Frozen):

@@ -35,6 +35,7 @@ from planner.errors import PlannerConfigError
 from planner.model import ACTION_DELTAS, AgentState, SearchProblem
 from planner.opening import plan_opening, predicted_beliefs
 from planner.policy import Policy
+from planner.seeding import step_seed
 
 
 class GreedyFallback:
@@ -45,16 +46,23 @@ class GreedyFallback:
     explains does not overrule greedy. With ``allow_stay_exploring=False`` the inner policy cannot
     overrule greedy by staying while greedy explores (no cell singled out by the belief): with
     nothing detected, staying senses again what was just sensed.
+
+    With ``paired > 0`` and an inner policy that has ``paired_values`` (POMCP), an overruling
+    action is checked once more: both actions are played ``paired`` times against the same
+    targets and random streams (common random numbers) and the inner action stands only if its
+    mean paired advantage exceeds ``paired_z`` standard errors of it (``info["paired"]``).
     """
 
     def __init__(self, inner: Policy, problem: SearchProblem, margin: float, z: float = 0.0,
-                 allow_stay_exploring: bool = True) -> None:
+                 allow_stay_exploring: bool = True, paired: int = 0, paired_z: float = 1.0) -> None:
         """Wrap ``inner``; the greedy baseline runs on ``problem`` with its default settings."""
         self.inner = inner
         self.problem = problem
         self.margin = float(margin)
         self.z = float(z)
         self.allow_stay_exploring = bool(allow_stay_exploring)
+        self.paired = int(paired)
+        self.paired_z = float(paired_z)
         self._greedy = GreedyPolicy(problem)
 
     def plan(self, state: AgentState, belief: Any, *, seed: int) -> tuple[int, dict[str, Any]]:
@@ -68,8 +76,22 @@ class GreedyFallback:
                 and greedy_info.get("mode") == "explore")
         fallback = bool(idle or (np.isfinite(values[greedy_action])
                         and values[action] - values[greedy_action] <= self._bar(info, action, greedy_action)))
+        if not fallback and action != greedy_action and self.paired > 0 and hasattr(self.inner, "paired_values"):
+            fallback = not self._paired_check(state, belief, int(action), int(greedy_action), info, seed)
         info["fallback"] = fallback
         return (int(greedy_action) if fallback else int(action)), info
+
+    def _paired_check(self, state: AgentState, belief: Any, action: int, greedy_action: int,
+                      info: dict[str, Any], seed: int) -> bool:
+        """Whether ``action`` beats ``greedy_action`` on common random numbers by more than ``paired_z`` SE."""
+        returns = self.inner.paired_values(  # type: ignore[attr-defined]
+            state, belief, [action, greedy_action], self.paired, seed=step_seed(seed, 0, "paired")
+        )
+        diff = returns[0] - returns[1]
+        mean = float(diff.mean())
+        se = float(diff.std(ddof=1) / np.sqrt(diff.size)) if diff.size > 1 else 0.0
+        info["paired"] = {"diff": mean, "se": se}
+        return mean > self.paired_z * se and mean > 0.0
 
     def _bar(self, info: dict[str, Any], action: int, greedy_action: int) -> float:
         """How much more the inner action must be worth: the margin, or z standard errors if larger."""
@@ -152,7 +174,8 @@ WrapperFactory = Callable[[Policy, SearchProblem, PlannerSettings, Any], Policy]
 WRAPPERS: dict[str, WrapperFactory] = {
     "greedy_fallback": lambda inner, problem, settings, context: GreedyFallback(
         inner, problem, settings.greedy_fallback.margin, settings.greedy_fallback.z,
-        settings.greedy_fallback.allow_stay_exploring,
+        settings.greedy_fallback.allow_stay_exploring, settings.greedy_fallback.paired,
+        settings.greedy_fallback.paired_z,
     ),
     "launch_opening": lambda inner, problem, settings, context: LaunchOpening(
         inner, problem, settings.launch_opening.steps, settings.launch_opening.width

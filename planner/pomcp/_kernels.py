@@ -539,6 +539,70 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
 
 
 @njit(cache=True)
+def paired_returns(actions: np.ndarray, n_pairs: int, root: tuple, model: tuple, settings: tuple,
+                   seed: int) -> np.ndarray:
+    """(len(actions), n_pairs) returns of "take the action, then roll out", with common random numbers.
+
+    Pair k draws one target from the root belief and one random stream (splitmix64 seeded from
+    ``seed`` and k) and plays every action against that same target and stream, so the pairwise
+    differences of two rows are free of the target draw's noise (the rollout's reward of up to
+    r_target dominates the spread of a single return). ``root``, ``model`` and ``settings`` are
+    those of :func:`search`; the rollout is the search's (depth ``max_depth - 1`` after the action).
+    """
+    root_r, root_c, root_b, root_bits, target_cdf = root
+    iparams, fparams, op, ball_dr, ball_dc, ball_w = model
+    (_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail, gap_penalty, gap_rollout,
+     probs, open_mass, expected) = settings
+    rows = iparams[I_ROWS]
+    cols = iparams[I_COLS]
+    sr = iparams[I_SR]
+    sc = iparams[I_SC]
+    cost = iparams[I_COST]
+    margin = iparams[I_MARGIN]
+    r_time = fparams[F_RTIME]
+    r_target = fparams[F_RTARGET]
+    gamma = fparams[F_DISCOUNT]
+    n_cells = target_cdf.shape[0]
+    out = np.zeros((actions.shape[0], n_pairs), dtype=np.float64)
+    vbuf = np.empty_like(root_bits)
+    gaps = np.zeros(1, dtype=np.int64)
+    mass = np.zeros(1, dtype=np.float64)
+    base = np.zeros(1, dtype=np.uint64)
+    rng = np.zeros(1, dtype=np.uint64)
+    base[0] = np.uint64(seed)
+    for k in range(n_pairs):
+        pair_seed = next_u64(base)  # the k-th pair's stream, shared by every action
+        for j in range(actions.shape[0]):
+            rng[0] = pair_seed
+            t = np.searchsorted(target_cdf, uniform(rng), side="right")
+            if t >= n_cells:
+                t = n_cells - 1
+            tr = t // cols
+            tc = t - tr * cols
+            vbuf[:] = root_bits
+            gaps[0] = 0
+            mass[0] = 0.0
+            nr, nc = move(root_r, root_c, actions[j], rows, cols)
+            b = root_b - cost
+            rew = r_time
+            if nr == tr and nc == tc:
+                out[j, k] = rew + r_target + credit_plain(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
+                continue
+            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps,
+                          gap_penalty > 0.0, probs, mass, expected)
+            hr = nr - sr if nr >= sr else sr - nr
+            hc = nc - sc if nc >= sc else sc - nc
+            if b - (hr + hc) <= margin or max_depth <= 1:
+                out[j, k] = rew
+                continue
+            out[j, k] = rew + gamma * rollout(nr, nc, b, vbuf, tr, tc, max_depth - 1, iparams, fparams, op,
+                                              ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
+                                              cand_values, epsilon, tail, gap_penalty, gaps, gap_rollout,
+                                              probs, mass, open_mass, expected, rng)
+    return out
+
+
+@njit(cache=True)
 def mdp_value_iteration(rows: int, cols: int, sr: int, sc: int, target: int, battery_max: int,
                         cost: int, margin: int, r_time: float, r_target: float,
                         gamma: float) -> np.ndarray:

@@ -205,8 +205,8 @@ class POMCPPlanner:
         idx = idx[np.lexsort((idx, -value[idx]))].astype(np.int64)  # best first, ties by cell
         return np.ascontiguousarray(idx), np.ascontiguousarray(value[idx])
 
-    def search(self, state: AgentState, belief: object, *, seed: int) -> dict[str, Any]:
-        """Build the tree for (state, belief) and return root statistics (no action choice)."""
+    def _inputs(self, state: AgentState, belief: object) -> tuple[tuple, tuple]:
+        """The kernels' ``root`` and ``settings`` tuples for (state, belief), validated."""
         probs = np.asarray(belief.probabilities(), dtype=np.float64)  # type: ignore[attr-defined]
         if probs.shape != self.problem.shape:
             raise PlannerConfigError(f"belief: shape {probs.shape} != grid {self.problem.shape}")
@@ -218,10 +218,7 @@ class POMCPPlanner:
         credited = state.visited if self.config.op_credit == "visit" else credited_cells(state.visited, *self._ball[:2])
         bits = pack_visited(credited)
         cand_cells, cand_values = self._candidates(credited, probs, state.robot)
-        rng = np.array([int(seed) & ((1 << 64) - 1)], dtype=np.uint64)
-        self._reset_tree()
         cfg = self.config
-        t0 = time.perf_counter()
         root = (int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf)
         pflat, open_mass = _EMPTY, 0.0  # the posterior for expected rollouts; unread otherwise
         if cfg.expected_rollouts:
@@ -231,6 +228,28 @@ class POMCPPlanner:
         settings = (float(cfg.c), int(cfg.max_depth), self._kind, self._mdp_policy, cand_cells, cand_values,
                     float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty), bool(cfg.gap_rollout),
                     pflat, open_mass, bool(cfg.expected_rollouts))
+        return root, settings
+
+    def paired_values(self, state: AgentState, belief: object, actions: list[int], n_pairs: int, *,
+                      seed: int) -> np.ndarray:
+        """(len(actions), n_pairs) returns of each root action then the rollout, on common random numbers.
+
+        Pair k plays every action against the same target drawn from the belief and the same
+        random stream, so row differences compare the actions free of the target draw's noise.
+        """
+        if n_pairs < 1 or not actions or any(not 0 <= int(a) < N_ACTIONS for a in actions):
+            raise PlannerConfigError(f"paired_values: need n_pairs >= 1 and actions in 0..4, got {n_pairs}, {actions}")
+        root, settings = self._inputs(state, belief)
+        acts = np.asarray([int(a) for a in actions], dtype=np.int64)
+        return _kernels.paired_returns(acts, int(n_pairs), root, self._model, settings, int(seed) & ((1 << 63) - 1))
+
+    def search(self, state: AgentState, belief: object, *, seed: int) -> dict[str, Any]:
+        """Build the tree for (state, belief) and return root statistics (no action choice)."""
+        root, settings = self._inputs(state, belief)
+        rng = np.array([int(seed) & ((1 << 64) - 1)], dtype=np.uint64)
+        self._reset_tree()
+        cfg = self.config
+        t0 = time.perf_counter()
         if cfg.max_time_s <= 0:
             _kernels.search(cfg.tree_queries, root, self._model, settings, self._tree, rng)
         else:

@@ -289,3 +289,32 @@ def naive_mdp_policy(problem: SearchProblem, target: tuple[int, int]) -> tuple[n
             values[b, i] = best
             policy[b, i] = next(a for a in range(5) if qs[a] > best - 1e-12)
     return policy, values
+
+
+def naive_paired_returns(problem: SearchProblem, robot, battery, visited_cells, probs: np.ndarray, actions,
+                         n_pairs: int, *, max_depth: int, seed: int, kind: str = "random", mdp_policy=None,
+                         cand_cells=(), cand_values=(), epsilon=0.0, ball=VISIT_BALL, tail=False) -> np.ndarray:
+    """Each action then a rollout, pair k of every action on the same target and random stream."""
+    cfg = problem.config
+    cdf = np.cumsum(probs.ravel())
+    cdf = cdf / cdf[-1]
+    base = SplitMix64(seed)
+    out = np.zeros((len(actions), n_pairs))
+    for k in range(n_pairs):
+        pair_seed = base.next_u64()
+        for j, act in enumerate(actions):
+            rng = SplitMix64(pair_seed)
+            target = problem.cell(min(int(np.searchsorted(cdf, rng.uniform(), side="right")), cdf.size - 1))
+            visited = set(visited_cells)
+            nxt = move(problem, tuple(robot), act)
+            b = battery - cfg.battery_cost
+            rew = cfg.r_time + credit(problem, nxt, visited, ball)
+            if nxt == target:
+                out[j, k] = rew + cfg.r_target
+            elif b - int(problem.home_distance[nxt]) <= cfg.home_margin or max_depth <= 1:
+                out[j, k] = rew
+            else:
+                out[j, k] = rew + cfg.discount * rollout(
+                    problem, nxt, b, visited, target, max_depth - 1, kind, rng, mdp_policy=mdp_policy,
+                    cand_cells=cand_cells, cand_values=cand_values, epsilon=epsilon, ball=ball, tail=tail)
+    return out
