@@ -45,6 +45,7 @@ _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 _S33 = np.uint64(33)
 _INV53 = 1.0 / 9007199254740992.0  # 2**-53
+_BELOW = 1.0 - 1e-9  # v < best * (d + 1) * _BELOW implies the rounded v / (d + 1) < best
 
 
 @njit(cache=True, inline="always")
@@ -263,7 +264,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, ball_dr: np.ndarray,
             ball_dc: np.ndarray, ball_w: np.ndarray, kind: int,
             mdp_policy: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
-            epsilon: float, tail: bool, gap_penalty: float, gaps: np.ndarray, gap_rollout: bool,
+            cand_r: np.ndarray, cand_c: np.ndarray, epsilon: float, tail: bool, gap_penalty: float, gaps: np.ndarray, gap_rollout: bool,
             probs: np.ndarray, mass: np.ndarray, open_mass: float, expected: bool,
             rng: np.ndarray) -> float:
     """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated).
@@ -277,6 +278,10 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
     probability that the cells it newly senses hold the target (their posterior mass over the mass
     not yet sensed, ``open_mass - mass[0]``), one step later, and later rewards are weighted by the
     probability that it was not found: the expectation over targets instead of one draw.
+
+    ``cand_r``, ``cand_c`` are the goal cells' rows and columns. The goal scan is most of a greedy
+    rollout's time: it neither divides the flat index nor divides a score it can bound below the
+    best one by a multiplication (1.7 times faster searches, the same choices; docs/planner.md).
     """
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
@@ -327,21 +332,24 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                 if goal < 0:
                     best = -1.0
                     for k in range(n_cand):
-                        if cand_values[k] <= bound_div * best:
+                        v = cand_values[k]
+                        if v <= bound_div * best:
                             break  # sorted by value: no later candidate can score higher
-                        ci = cand_cells[k]
-                        if is_set(vbuf, ci):
+                        dr = cand_r[k] - r
+                        dc = cand_c[k] - c
+                        d = (dr if dr >= 0 else -dr) + (dc if dc >= 0 else -dc)
+                        if v < best * (d + 1.0) * _BELOW:
+                            continue  # v / (d + 1) < best even after rounding: no division needed
+                        if is_set(vbuf, cand_cells[k]):
                             continue
-                        d = manhattan(ci, cols, r, c)
-                        score = cand_values[k] / (d + 1.0)
+                        score = v / (d + 1.0)
                         if score > best:
                             best = score
                             goal = k
                 if goal < 0:
                     a = randint(rng, 5)
                 else:
-                    gi = cand_cells[goal]
-                    a = toward(r, c, gi // cols, gi % cols, rng)
+                    a = toward(r, c, cand_r[goal], cand_c[goal], rng)
         nr, nc = move(r, c, a, rows, cols)
         b -= cost
         rew = r_time
@@ -349,7 +357,10 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         if found:
             rew += r_target
         before = mass[0]
-        rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass, exp_mode)
+        if track or exp_mode:
+            rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass, exp_mode)
+        else:
+            rew += credit_plain(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
         if exp_mode:
             q = (mass[0] - before) / rem if rem > 0.0 else 0.0
             if q > 1.0:
@@ -375,11 +386,12 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         for k in range(n_cand):
             if cand_values[k] * gamma <= best:
                 break  # sorted by value, and d >= 1
-            ci = cand_cells[k]
-            if is_set(vbuf, ci):
+            if is_set(vbuf, cand_cells[k]):
                 continue
-            d = manhattan(ci, cols, r, c)
-            home = manhattan(ci, cols, sr, sc)
+            gr = cand_r[k]
+            gc = cand_c[k]
+            d = (gr - r if gr >= r else r - gr) + (gc - c if gc >= c else c - gc)
+            home = (gr - sr if gr >= sr else sr - gr) + (gc - sc if gc >= sc else sc - gc)
             if b - cost * d - home <= margin:
                 continue
             v = cand_values[k] * gamma ** d
@@ -434,6 +446,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     track = gap_penalty > 0.0
     mass = np.zeros(1, dtype=np.float64)  # posterior mass sensed in this simulation (expected rollouts)
     counting = track or expected
+    cand_r = cand_cells // cols
+    cand_c = cand_cells - cand_r * cols
     for _ in range(n_sims):
         # root sampling: a target from the belief
         t = np.searchsorted(target_cdf, uniform(rng), side="right")
@@ -513,7 +527,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                                    gaps, track, probs, mass, expected)
                     leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
                                    ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
-                                   cand_values, epsilon, tail, gap_penalty, gaps, gap_rollout, probs, mass,
+                                   cand_values, cand_r, cand_c, epsilon, tail, gap_penalty, gaps, gap_rollout, probs, mass,
                                    open_mass, expected, rng)
                     open_end = False
                 break
@@ -570,6 +584,8 @@ def paired_returns(actions: np.ndarray, n_pairs: int, root: tuple, model: tuple,
     base = np.zeros(1, dtype=np.uint64)
     rng = np.zeros(1, dtype=np.uint64)
     base[0] = np.uint64(seed)
+    cand_r = cand_cells // cols
+    cand_c = cand_cells - cand_r * cols
     for k in range(n_pairs):
         pair_seed = next_u64(base)  # the k-th pair's stream, shared by every action
         for j in range(actions.shape[0]):
@@ -597,7 +613,7 @@ def paired_returns(actions: np.ndarray, n_pairs: int, root: tuple, model: tuple,
                 continue
             out[j, k] = rew + gamma * rollout(nr, nc, b, vbuf, tr, tc, max_depth - 1, iparams, fparams, op,
                                               ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
-                                              cand_values, epsilon, tail, gap_penalty, gaps, gap_rollout,
+                                              cand_values, cand_r, cand_c, epsilon, tail, gap_penalty, gaps, gap_rollout,
                                               probs, mass, open_mass, expected, rng)
     return out
 
