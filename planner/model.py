@@ -112,6 +112,7 @@ class SearchProblem:
         rr, cc = np.indices(arr.shape)
         # Manhattan distance of every cell to the start: the battery needed to fly home.
         self.home_distance: np.ndarray = _readonly((np.abs(rr - r0) + np.abs(cc - c0)).astype(np.int64))
+        self._windows: dict[tuple[int, int, int, int], np.ndarray] = {}  # _window_table's, read-only
 
     # --- shape -------------------------------------------------------------------------------
     @property
@@ -186,17 +187,29 @@ class SearchProblem:
         return (target is not None and state.robot == tuple(target)) or self.battery_terminal(state)
 
     # --- sensor -------------------------------------------------------------------------------
+    def _window_bounds(self, robot: tuple[int, int]) -> tuple[int, int, int, int]:
+        """(row lo, row hi, col lo, col hi) of the cells within d_obs of ``robot``, clipped to the grid."""
+        rows, cols = self.shape
+        d = self.config.d_obs
+        r0, c0 = int(robot[0]), int(robot[1])
+        return max(0, r0 - d), min(rows, r0 + d + 1), max(0, c0 - d), min(cols, c0 + d + 1)
+
     def _likelihood_table(self, robot: tuple[int, int]) -> np.ndarray:
         """(6, rows, cols): P(obs | robot, target) for every obs and target cell."""
         rows, cols = self.shape
         table = np.zeros((N_OBS, rows, cols), dtype=np.float64)
         table[Obs.NONE] = 1.0
-        d = self.config.d_obs
-        r0, c0 = int(robot[0]), int(robot[1])
-        rlo, rhi = max(0, r0 - d), min(rows, r0 + d + 1)
-        clo, chi = max(0, c0 - d), min(cols, c0 + d + 1)
+        rlo, rhi, clo, chi = self._window_bounds(robot)
         # only the window of cells within d_obs differs from "none with probability 1"
-        table[:, rlo:rhi, clo:chi] = self._window_table(r0 - rlo, c0 - clo, rhi - rlo, chi - clo)
+        table[:, rlo:rhi, clo:chi] = self._window(int(robot[0]) - rlo, int(robot[1]) - clo, rhi - rlo, chi - clo)
+        return table
+
+    def _window(self, r0: int, c0: int, h: int, w: int) -> np.ndarray:
+        """:meth:`_window_table`, computed once per window shape (a handful: the border clips it)."""
+        key = (r0, c0, h, w)
+        table = self._windows.get(key)
+        if table is None:
+            table = self._windows[key] = _readonly(self._window_table(r0, c0, h, w))
         return table
 
     def _window_table(self, r0: int, c0: int, h: int, w: int) -> np.ndarray:
@@ -240,13 +253,17 @@ class SearchProblem:
             out = np.zeros(N_OBS)
             out[Obs.NONE] = 1.0
             return out
-        return self._window_table(d, d, 2 * d + 1, 2 * d + 1)[:, d + dr, d + dc].copy()
+        return self._window(d, d, 2 * d + 1, 2 * d + 1)[:, d + dr, d + dc].copy()
 
     def observation_likelihood(self, robot: tuple[int, int], obs: int) -> np.ndarray:
         """P(obs | robot, target) for every target cell, as (rows, cols) float64."""
         if not 0 <= int(obs) < N_OBS:
             raise PlannerConfigError(f"obs: must be 0..5, got {obs!r}")
-        return self._likelihood_table(robot)[int(obs)]
+        o = int(obs)
+        layer = np.full(self.shape, 1.0 if o == Obs.NONE else 0.0)  # outside the window: "none", surely
+        rlo, rhi, clo, chi = self._window_bounds(robot)
+        layer[rlo:rhi, clo:chi] = self._window(int(robot[0]) - rlo, int(robot[1]) - clo, rhi - rlo, chi - clo)[o]
+        return layer
 
     def sample_observation(self, robot: tuple[int, int], target: tuple[int, int], rng: np.random.Generator) -> int:
         """Draw an observation from the sensor model."""

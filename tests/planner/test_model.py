@@ -100,6 +100,12 @@ def test_observation_probabilities_sum_to_one(d_obs, z, robot):
     table = np.stack([p.observation_likelihood(robot, o) for o in range(6)])
     assert np.all(table >= -1e-15)
     np.testing.assert_allclose(table.sum(axis=0), 1.0, atol=1e-12)
+    # every layer, cell by cell, is the one-target sensor model (the cached windows change nothing)
+    by_cell = np.stack([[p.observation_probabilities(robot, (r, c)) for c in range(6)] for r in range(5)])
+    np.testing.assert_array_equal(table, np.moveaxis(by_cell, 2, 0))
+    np.testing.assert_array_equal(table, p._likelihood_table(robot))
+    p.observation_likelihood(robot, 0)[:] = 7.0  # a caller's copy: writing to it changes no later answer
+    np.testing.assert_array_equal(p.observation_likelihood(robot, 0), table[0])
 
 
 def test_sampled_observations_follow_the_model():
