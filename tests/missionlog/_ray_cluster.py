@@ -9,6 +9,7 @@ processes (never `ray stop`, which would stop every Ray on the machine).
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -59,6 +60,7 @@ class RayCluster:
     address: str
     temp_dir: Path
     procs: list[subprocess.Popen] = field(default_factory=list)
+    token_env: str | None = None  # RAY_AUTH_TOKEN_PATH before this cluster set its own
 
     def worker_pids(self, node: int, running: str = "") -> list[int]:
         """Pids of the Ray worker processes of node ``node`` (0 = head) whose title contains ``running``.
@@ -96,7 +98,26 @@ class RayCluster:
                     pass
             if all(p.poll() is not None and not _group_alive(p.pid) for p in self.procs):
                 break
+        if self.token_env is None:
+            os.environ.pop("RAY_AUTH_TOKEN_PATH", None)
+        else:
+            os.environ["RAY_AUTH_TOKEN_PATH"] = self.token_env
         shutil.rmtree(self.temp_dir, ignore_errors=True)
+
+
+def _own_token(cluster: RayCluster) -> None:
+    """A token of this cluster's own for every node and driver (RAY_AUTH_TOKEN_PATH, inherited).
+
+    Ray 2.61's ``ray start`` refuses to start without an authentication token (token auth is on
+    by default), and ~/.ray/auth_token is shared by everything on the machine: a fresh machine has
+    none, and another test's local Ray may be writing it. The token file is created exclusively.
+    """
+    path = cluster.temp_dir / "auth_token"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_hex(32))
+    cluster.token_env = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(path)
 
 
 def _group_alive(pgid: int) -> bool:
@@ -140,6 +161,7 @@ def start_cluster() -> RayCluster:
     temp = Path(tempfile.mkdtemp(prefix="mlray", dir="/tmp"))
     port = free_port()
     cluster = RayCluster(address=f"{HEAD_IP}:{port}", temp_dir=temp)
+    _own_token(cluster)
     common = ["--num-cpus", "1", "--disable-usage-stats", "--object-store-memory", str(100 * 1024 * 1024)]
     try:
         cluster.procs.append(_start(["--head", "--node-ip-address", HEAD_IP, "--port", str(port),
