@@ -90,13 +90,17 @@ class _Overrules:
         return self.planner.paired_values(state, belief, actions, n_pairs, seed=seed)
 
 
-def test_paired_check_vetoes_an_overrule_the_pairs_do_not_support():
-    # target certainly west; greedy flies west; the inner policy's made-up values say east.
+def _target_west() -> tuple[SearchProblem, object, DiscreteBelief]:
+    """A flat 5 x 5 map, the drone in the middle, the target certainly in its west neighbour."""
     p = SearchProblem(np.zeros((5, 5)), (2, 2))
-    s = p.initial_state()
     w = np.zeros((5, 5))
     w[2, 1] = 1.0
-    b = DiscreteBelief.from_weights(w)
+    return p, p.initial_state(), DiscreteBelief.from_weights(w)
+
+
+def test_paired_check_vetoes_an_overrule_the_pairs_do_not_support():
+    # target certainly west; greedy flies west; the inner policy's made-up values say east.
+    p, s, b = _target_west()
     g, _ = GreedyPolicy(p).plan(s, b)
     assert g == 2
     inner = _Overrules(POMCPPlanner(p, PomcpConfig(max_depth=10, rollout="greedy")), 3)
@@ -108,11 +112,7 @@ def test_paired_check_vetoes_an_overrule_the_pairs_do_not_support():
 
 def test_paired_check_keeps_an_overrule_the_pairs_support():
     # the reverse: greedy's action is replaced by a made-up one that the pairs show is better
-    p = SearchProblem(np.zeros((5, 5)), (2, 2))
-    s = p.initial_state()
-    w = np.zeros((5, 5))
-    w[2, 1] = 1.0
-    b = DiscreteBelief.from_weights(w)
+    p, s, b = _target_west()
     fb = GreedyFallback(_Overrules(POMCPPlanner(p, PomcpConfig(max_depth=10, rollout="greedy")), 2), p,
                         margin=10.0, paired=64)
 
