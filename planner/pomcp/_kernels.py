@@ -77,14 +77,6 @@ def is_set(bits: np.ndarray, i: int) -> bool:
 
 
 @njit(cache=True, inline="always")
-def manhattan(i: int, cols: int, r: int, c: int) -> int:
-    """Manhattan distance from flat cell ``i`` of a ``cols``-wide grid to (r, c)."""
-    gr = i // cols
-    gc = i - gr * cols
-    return (gr - r if gr >= r else r - gr) + (gc - c if gc >= c else c - gc)
-
-
-@njit(cache=True, inline="always")
 def sample_obs(r: int, c: int, tr: int, tc: int, d_obs: int, z_true: float, z_prox: float,
                z_neg: float, rng: np.ndarray) -> int:
     """Draw the sensor's observation for robot (r, c) and target (tr, tc); see planner.model."""
