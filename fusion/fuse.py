@@ -46,6 +46,11 @@ class FusionResult:
     converged: bool = True
     features: str = "all"  # which features were fused: "all" or "geographic" (the fuse() argument)
 
+    @property
+    def reward_sd(self) -> np.ndarray:
+        """(rows, cols) standard deviation of the reward, ``sqrt(reward_var)`` (rounding below 0 clipped)."""
+        return np.sqrt(np.maximum(self.reward_var, 0.0))
+
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (lists, finite floats) with the contract's keys and the extras."""
         return {

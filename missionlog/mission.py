@@ -66,10 +66,16 @@ __all__ = ["InputObserver", "InputSource", "MissionParts", "MissionResult", "Mis
 
 def build_policy(planner: str, revision: MapRevision, start: tuple[int, int], settings: PlannerSettings
                  ) -> tuple[SearchProblem, Policy]:
-    """The problem on ``revision``'s reward and a fresh policy for it."""
+    """The problem on ``revision``'s reward and a fresh policy for it.
+
+    The policy gets the map's standard deviation for ``settings.optimism``: the fusion's, or zero
+    for the empty map of a mission without inputs (a flat map fused from nothing: no posterior).
+    """
     problem = SearchProblem(revision.reward, start, settings.search)
-    policy = make_policy(planner, problem, settings=settings,
-                         visit_cells=revision.visit_cells, sketch_polygons=list(revision.sketch_polygons))
+    result = revision.result
+    sd = np.zeros(problem.shape) if result is None else np.sqrt(np.maximum(np.asarray(result.reward_var, dtype=np.float64), 0.0))
+    policy = make_policy(planner, problem, settings=settings, visit_cells=revision.visit_cells,
+                         sketch_polygons=list(revision.sketch_polygons), reward_sd=sd)
     return problem, policy
 
 

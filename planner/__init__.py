@@ -80,6 +80,7 @@ def make_policy(
     settings: PlannerSettings | None = None,
     visit_cells: np.ndarray | None = None,
     sketch_polygons: Sequence[np.ndarray] | None = None,
+    reward_sd: np.ndarray | None = None,
     context: PlannerContext | None = None,
 ) -> Policy:
     """Planner ``name``'s policy for ``problem``, with the preset's wrappers around it.
@@ -87,10 +88,11 @@ def make_policy(
     ``settings`` (resolved) or ``preset``/``overrides`` give the planner's and wrappers' settings
     (the problem keeps its own search config; build it with :func:`make_problem` to apply a
     preset's). ``context`` (or ``visit_cells`` (K, 2) int and ``sketch_polygons``, (M, 2) float
-    arrays in cell coordinates) is what the baselines fly.
+    arrays in cell coordinates) is what the baselines fly; ``reward_sd`` (rows, cols) the map's
+    standard deviation, which ``settings.optimism`` plans on.
     """
     resolved = settings if settings is not None else settings_for(preset, overrides)
     ctx = context if context is not None else PlannerContext.of(
-        problem, visit_cells=visit_cells, sketch_polygons=sketch_polygons
+        problem, visit_cells=visit_cells, sketch_polygons=sketch_polygons, reward_sd=reward_sd
     )
     return build_policy(name, problem, resolved, ctx)

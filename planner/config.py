@@ -3,7 +3,8 @@
 ``SearchConfig`` is the problem (sensor, rewards, battery); ``PomcpConfig`` the paper's solver;
 ``BeliefConfig`` the belief updater; one section per built-in baseline (``lawnmower``,
 ``greedy``) and per policy wrapper (``greedy_fallback``, ``launch_opening``), which planners
-they wrap (``wrappers``) and the settings of third-party planners (``plugins``).
+they wrap (``wrappers``), how far each plans above the fused map's mean (``optimism``) and the
+settings of third-party planners (``plugins``).
 ``PlannerSettings`` groups them and is what a preset resolves to and what missionlog logs as
 JSON (``settings.model_dump(mode="json")``).
 Every bad value raises :class:`planner.errors.PlannerConfigError` whose message starts with the
@@ -203,7 +204,10 @@ class PlannerSettings(_Frozen):
     """Everything a preset fixes: problem, belief, every planner's and wrapper's settings.
 
     ``wrappers`` maps a planner name to the wrappers put around its policy, innermost first
-    (``{"pomcp": ("greedy_fallback", "launch_opening")}``); ``plugins`` holds the settings of
+    (``{"pomcp": ("greedy_fallback", "launch_opening")}``); ``optimism`` maps a planner name to
+    kappa >= 0: that planner (and its wrappers) flies the map's mean + kappa standard deviations
+    of the fusion's Laplace posterior, an upper confidence bound, while the mission is still
+    scored on the mean (``planner.registry.planning_problem``); ``plugins`` holds the settings of
     planners registered by other packages, as JSON objects keyed by planner name.
     """
 
@@ -216,6 +220,7 @@ class PlannerSettings(_Frozen):
     launch_opening: LaunchOpeningConfig = LaunchOpeningConfig()
     gap_fill: GapFillConfig = GapFillConfig()
     wrappers: dict[str, tuple[str, ...]] = Field(default_factory=dict)
+    optimism: dict[str, float] = Field(default_factory=dict)
     plugins: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
     @model_validator(mode="before")
@@ -252,6 +257,19 @@ class PlannerSettings(_Frozen):
             if unknown:
                 raise ValueError(f"{planner}: unknown wrapper {unknown[0]!r}; use one of {sorted(WRAPPERS)}")
         return value
+
+    @field_validator("optimism")
+    @classmethod
+    def _finite_nonnegative(cls, value: dict[str, float]) -> dict[str, float]:
+        """kappa is a number of standard deviations: finite and >= 0."""
+        for planner, kappa in value.items():
+            if not math.isfinite(kappa) or kappa < 0.0:
+                raise ValueError(f"{planner}: must be a finite number >= 0, got {kappa}")
+        return value
+
+    def optimism_of(self, name: str) -> float:
+        """kappa of planner ``name`` (0: it flies the map's mean)."""
+        return float(self.optimism.get(name, 0.0))
 
     def planner_section(self, name: str) -> BaseModel | dict[str, Any]:
         """The settings of planner ``name``: its section (built-ins) or its ``plugins`` object ({} if none)."""
@@ -337,7 +355,7 @@ def _override_target(key: str) -> tuple[str, ...]:
     """The path inside the settings dict that override ``key`` sets; PlannerConfigError if unknown."""
     if key == "belief":
         return ("belief", "kind")
-    if key in ("wrappers", "plugins"):
+    if key in ("wrappers", "optimism", "plugins"):
         return (key,)  # the whole mapping
     section, dot, rest = key.partition(".")
     if not dot:
@@ -347,15 +365,15 @@ def _override_target(key: str) -> tuple[str, ...]:
         if len(owners) > 1:
             raise PlannerConfigError(f"overrides.{key}: ambiguous; write {owners[0]}.{key}")
         return (owners[0], key)
-    if section == "wrappers" and rest:
-        return ("wrappers", rest)
+    if section in ("wrappers", "optimism") and rest:
+        return (section, rest)
     if section == "plugins":
         planner, dot2, field = rest.partition(".")
         if not planner:
             raise PlannerConfigError(f"overrides.{key}: write plugins.PLANNER.SETTING")
         return ("plugins", planner, field) if dot2 and field else ("plugins", planner)
     if section not in _SECTIONS:
-        names = sorted([*_SECTIONS, "wrappers", "plugins"])
+        names = sorted([*_SECTIONS, "wrappers", "optimism", "plugins"])
         raise PlannerConfigError(f"overrides.{key}: unknown section {section!r}; use one of {names}")
     if rest not in _SECTIONS[section].model_fields:
         raise PlannerConfigError(f"overrides.{key}: unknown setting {rest!r} of {section}")
@@ -366,7 +384,7 @@ def settings_overrides(settings: PlannerSettings) -> dict[str, Any]:
     """Every value of ``settings`` as overrides that rebuild it exactly from any preset."""
     out: dict[str, Any] = {}
     for section, values in settings.model_dump().items():
-        if section in ("wrappers", "plugins"):
+        if section in ("wrappers", "optimism", "plugins"):
             out[section] = values
             continue
         for key, value in values.items():
@@ -379,7 +397,8 @@ def apply_overrides(settings: PlannerSettings, overrides: Mapping[str, Any] | No
 
     Keys are dotted (``"pomcp.c"``, ``"wrappers.pomcp"``, ``"plugins.NAME.SETTING"``) or bare
     when the name belongs to one section only (``"tree_queries"``, ``"abs_reward"``);
-    ``"wrappers"``, ``"plugins"`` and ``"plugins.NAME"`` replace a whole mapping;
+    ``"wrappers"``, ``"optimism"``, ``"plugins"`` and ``"plugins.NAME"`` replace a whole mapping
+    (``"optimism.pomcp"`` sets one planner's kappa);
     ``"belief"`` alone sets ``belief.kind``. The 0.1.0 keys ``greedy_fallback_margin``,
     ``opening_steps`` and ``opening_width`` set (or, with null / 0, remove) POMCP's wrappers.
     """

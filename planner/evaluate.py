@@ -66,6 +66,7 @@ class RescuerCase:
     reward: np.ndarray  # (rows, cols) float64 operator reward map (fusion's reward_mean)
     visit_cells: np.ndarray  # (K, 2) int (row, col) visit-waypoints, for the lawnmower
     sketch_polygons: tuple[np.ndarray, ...] = ()  # (M, 2) float (row, col) vertices each
+    reward_sd: np.ndarray | None = None  # (rows, cols) the map's standard deviation (optimism plans on it)
 
 
 class EvaluationSettings(BaseModel):
@@ -238,7 +239,8 @@ class _Episodes:
         key = (rescuer, start, planner)
         if key not in self._policies:
             case, problem = self.cases[rescuer], self.problem(rescuer, start)
-            context = PlannerContext.of(problem, visit_cells=case.visit_cells, sketch_polygons=case.sketch_polygons)
+            context = PlannerContext.of(problem, visit_cells=case.visit_cells, sketch_polygons=case.sketch_polygons,
+                                        reward_sd=case.reward_sd)
             self._policies[key] = build_policy(planner, problem, self.planner_settings, context)
         return self._policies[key]
 

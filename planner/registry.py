@@ -10,7 +10,9 @@ Sources of planners, in this order: the built-ins (:data:`BUILTIN_PLANNERS`), th
 entry-point group ``missionlog.planners`` of installed packages (the entry point's name is the
 planner's name, its object the factory), and :func:`register_planner` at run time. A name is
 lower-case letters, digits, ``_`` or ``-``. :func:`build_policy` puts the wrappers that
-``settings.wrappers`` lists for the name around the factory's policy (:mod:`planner.wrappers`).
+``settings.wrappers`` lists for the name around the factory's policy (:mod:`planner.wrappers`),
+and with ``settings.optimism`` for the name hands both the map's upper confidence bound
+(:func:`planning_problem`) instead of its mean.
 Unknown names, clashing names and factories that fail to load raise
 :class:`planner.errors.PlannerConfigError` with one line naming the planner.
 """
@@ -52,20 +54,31 @@ class PlannerContext:
 
     ``launch_cell`` (row, col); ``visit_cells`` (K, 2) int64 visit-waypoints (row, col);
     ``sketch_polygons`` one (M, 2) float64 array of (row, col) vertices, in cell coordinates, per
-    sketched area, the vertices as the operator drew them (``FusionResult.sketches``).
+    sketched area, the vertices as the operator drew them (``FusionResult.sketches``);
+    ``reward_sd`` (rows, cols) the standard deviation of the reward map under the fusion's Laplace
+    posterior (``sqrt(FusionResult.reward_var)``), or None when the map came without one.
     """
 
     launch_cell: tuple[int, int]
     visit_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
     sketch_polygons: tuple[np.ndarray, ...] = ()
+    reward_sd: np.ndarray | None = None
 
     @classmethod
     def of(cls, problem: SearchProblem, *, visit_cells: Any = None,
-           sketch_polygons: Sequence[Any] | None = None) -> PlannerContext:
-        """The context of ``problem`` (its start is the launch cell) with the operator's cells and polygons."""
+           sketch_polygons: Sequence[Any] | None = None, reward_sd: Any = None) -> PlannerContext:
+        """The context of ``problem`` (its start is the launch cell) with the operator's cells, polygons
+        and the map's standard deviation (checked: the grid's shape, finite, >= 0)."""
         cells = np.zeros((0, 2), dtype=np.int64) if visit_cells is None else np.asarray(visit_cells)
         polygons = tuple(np.asarray(p, dtype=np.float64) for p in (sketch_polygons or ()))
-        return cls((int(problem.start[0]), int(problem.start[1])), cells, polygons)
+        sd = None
+        if reward_sd is not None:
+            sd = np.asarray(reward_sd, dtype=np.float64)
+            if sd.shape != problem.shape:
+                raise PlannerConfigError(f"reward_sd: shape {sd.shape} differs from the grid's {problem.shape}")
+            if not np.all(np.isfinite(sd)) or np.any(sd < 0.0):
+                raise PlannerConfigError("reward_sd: must be finite and >= 0 everywhere")
+        return cls((int(problem.start[0]), int(problem.start[1])), cells, polygons, sd)
 
 
 PlannerFactory = Callable[[SearchProblem, PlannerSettings, PlannerContext], Policy]
@@ -205,7 +218,25 @@ def build_policy(name: str, problem: SearchProblem, settings: PlannerSettings,
     if not isinstance(settings, PlannerSettings):
         raise PlannerConfigError(f"settings: must be PlannerSettings, got {type(settings).__name__}")
     ctx = context if context is not None else PlannerContext.of(problem)
-    policy = planner_factory(name)(problem, settings, ctx)
+    planning = planning_problem(problem, settings.optimism_of(name), ctx.reward_sd, name)
+    policy = planner_factory(name)(planning, settings, ctx)
     if not callable(getattr(policy, "plan", None)):
         raise PlannerConfigError(f"planner {name!r}: its factory returned {type(policy).__name__}, which has no plan()")
-    return wrap_policy(policy, settings.wrappers_of(name), problem, settings, ctx)
+    return wrap_policy(policy, settings.wrappers_of(name), planning, settings, ctx)
+
+
+def planning_problem(problem: SearchProblem, kappa: float, reward_sd: np.ndarray | None,
+                     name: str = "pomcp") -> SearchProblem:
+    """The problem a planner plans on: ``problem`` itself, or with kappa > 0 the same problem on the
+    map's upper confidence bound ``reward_map + kappa * reward_sd``.
+
+    Optimism where the fusion is unsure: a cell whose features the operator's inputs left
+    unweighted is worth a look before the map's mean says so (docs/planner.md, "Optimism").
+    The mission, its rewards and its scores stay on the mean (the engine keeps ``problem``).
+    """
+    if kappa <= 0.0:
+        return problem
+    if reward_sd is None:
+        raise PlannerConfigError(f"optimism.{name}: needs the map's standard deviation (the fusion's "
+                                 "reward_var), and this map has none")
+    return SearchProblem(np.asarray(problem.reward_map) + kappa * reward_sd, problem.start, problem.config)

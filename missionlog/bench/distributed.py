@@ -31,7 +31,8 @@ def _problem(quick: bool) -> tuple[list[RescuerCase], dict, object, list[Combina
     cases = []
     for k in rescuers:
         fused = fuse(load_rescuer_inputs(scen.load_rescuer(k)), scen.grid, scen.layer_distances_m)
-        cases.append(RescuerCase(k, fused.reward_mean, fused.visit_cells, tuple(fused.sketches.values())))
+        cases.append(RescuerCase(k, fused.reward_mean, fused.visit_cells, tuple(fused.sketches.values()),
+                                 fused.reward_sd))
     starts = {n: scen.starts[n] for n in ("north", "west")}
     settings = settings_from({"runs_per_start": 1 if quick else 2,
                               "overrides": {"tree_queries": 100} if quick else {}})

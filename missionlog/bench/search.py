@@ -45,7 +45,7 @@ def run(quick: bool = False) -> dict[str, object]:
     cases = {}
     for k in rescuers:
         f = fused if k == 1 else fuse(load_rescuer_inputs(scen.load_rescuer(k)), scen.grid, scen.layer_distances_m)
-        cases[k] = RescuerCase(k, f.reward_mean, f.visit_cells, tuple(f.sketches.values()))
+        cases[k] = RescuerCase(k, f.reward_mean, f.visit_cells, tuple(f.sketches.values()), f.reward_sd)
     builtins = tuple(BUILTIN_PLANNERS)  # the keys below are the built-ins' (plug-ins have their own benches)
     episodes = _Episodes(cases, starts, scen.truth, settings_from({"runs_per_start": 1, "planners": builtins}))
     per_planner: dict[str, float] = {}

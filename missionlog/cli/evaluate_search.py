@@ -176,6 +176,7 @@ def _cases(args: argparse.Namespace, scen: Any, rescuers: list[int]) -> list[Res
             reward=fused.reward_mean,
             visit_cells=fused.visit_cells,
             sketch_polygons=tuple(fused.sketches.values()),
+            reward_sd=fused.reward_sd,
         ))
     return cases
 
