@@ -218,25 +218,23 @@ def build_policy(name: str, problem: SearchProblem, settings: PlannerSettings,
     if not isinstance(settings, PlannerSettings):
         raise PlannerConfigError(f"settings: must be PlannerSettings, got {type(settings).__name__}")
     ctx = context if context is not None else PlannerContext.of(problem)
-    planning = planning_problem(problem, settings.optimism_of(name), ctx.reward_sd, name)
+    planning = planning_problem(problem, settings.optimism_of(name), ctx.reward_sd)
     policy = planner_factory(name)(planning, settings, ctx)
     if not callable(getattr(policy, "plan", None)):
         raise PlannerConfigError(f"planner {name!r}: its factory returned {type(policy).__name__}, which has no plan()")
     return wrap_policy(policy, settings.wrappers_of(name), planning, settings, ctx)
 
 
-def planning_problem(problem: SearchProblem, kappa: float, reward_sd: np.ndarray | None,
-                     name: str = "pomcp") -> SearchProblem:
+def planning_problem(problem: SearchProblem, kappa: float, reward_sd: np.ndarray | None) -> SearchProblem:
     """The problem a planner plans on: ``problem`` itself, or with kappa > 0 the same problem on the
     map's upper confidence bound ``reward_map + kappa * reward_sd``.
 
     Optimism where the fusion is unsure: a cell whose features the operator's inputs left
     unweighted is worth a look before the map's mean says so (docs/planner.md, "Optimism").
     The mission, its rewards and its scores stay on the mean (the engine keeps ``problem``).
+    A map that came without a standard deviation (a bare reward array) says nothing about its
+    uncertainty, so it is planned on as it is.
     """
-    if kappa <= 0.0:
+    if kappa <= 0.0 or reward_sd is None:
         return problem
-    if reward_sd is None:
-        raise PlannerConfigError(f"optimism.{name}: needs the map's standard deviation (the fusion's "
-                                 "reward_var), and this map has none")
     return SearchProblem(np.asarray(problem.reward_map) + kappa * reward_sd, problem.start, problem.config)

@@ -51,8 +51,7 @@ def test_planning_problem_is_the_upper_confidence_bound():
     np.testing.assert_array_equal(upper.reward_map, MEAN + 1.5 * SD)
     assert upper.start == problem.start and upper.config == problem.config
     np.testing.assert_array_equal(problem.reward_map, MEAN)  # the mission's map is untouched
-    with pytest.raises(PlannerConfigError, match=r"^optimism\.greedy: needs the map's standard deviation"):
-        planning_problem(problem, 1.0, None, "greedy")
+    assert planning_problem(problem, 1.0, None) is problem  # no sd: nothing to be optimistic about
 
 
 def test_context_checks_the_standard_deviation():
@@ -74,8 +73,8 @@ def test_greedy_turns_towards_the_uncertain_cell_only_when_optimistic():
     upper_policy = make_policy("greedy", problem, overrides={"optimism.greedy": 2.0}, reward_sd=SD)
     assert mean_policy.plan(state, belief, seed=0)[0] == EAST
     assert upper_policy.plan(state, belief, seed=0)[0] == WEST
-    with pytest.raises(PlannerConfigError, match=r"^optimism\.greedy"):
-        make_policy("greedy", problem, overrides={"optimism.greedy": 2.0})  # no sd to plan on
+    bare = make_policy("greedy", problem, overrides={"optimism.greedy": 2.0})  # a bare map: its mean
+    assert bare.plan(state, belief, seed=0)[0] == EAST
 
 
 def test_the_wrappers_plan_on_the_same_upper_bound():
