@@ -9,6 +9,7 @@ from missionlog.mission import record_mission, run_mission
 from missionlog.replay import replay
 
 UPPER = {"optimism.pomcp": 2.0}
+MEAN = {"optimism.pomcp": 0.0}
 
 
 def _planner_config(path) -> dict:
@@ -24,13 +25,13 @@ def test_an_optimistic_mission_records_replays_and_differs_from_the_mean(tmp_pat
     assert _planner_config(a)["optimism"] == {"pomcp": 2.0}
     report = replay(a)
     assert report.identical, [d.line() for d in report.divergences]
-    mean = run_mission(spec("pomcp", steps=25, seed=4))
+    mean = run_mission(spec("pomcp", steps=25, seed=4, extra=MEAN))
     upper = run_mission(spec("pomcp", steps=25, seed=4, extra=UPPER))
     assert upper.path.tolist() != mean.path.tolist()  # the setting reaches the mission's planner
 
 
 def test_a_mission_without_inputs_flies_the_mean_when_optimistic():
     # the empty map has no fusion posterior: its sd is zero, so optimism changes nothing
-    mean = run_mission(spec("pomcp", steps=15, seed=2, rescuer=None))
+    mean = run_mission(spec("pomcp", steps=15, seed=2, rescuer=None, extra=MEAN))
     upper = run_mission(spec("pomcp", steps=15, seed=2, rescuer=None, extra=UPPER))
     assert upper.path.tolist() == mean.path.tolist()
