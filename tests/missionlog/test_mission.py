@@ -45,7 +45,8 @@ def test_mission_without_inputs_is_the_planners_own_episode(planner):
     settings = s.settings
     problem = SearchProblem(reward, s.start, settings.search)
     policy = make_policy(planner, problem, preset="default", overrides=dict(s.overrides),
-                         visit_cells=res.visit_cells, sketch_polygons=list(res.sketches.values()))
+                         visit_cells=res.visit_cells, sketch_polygons=list(res.sketches.values()),
+                         reward_sd=res.reward_sd)
     target, _, _ = draw_target(walker(), 3)
     want = run_episode(problem, policy, make_updater(settings=settings), target, seed=3)
     assert got.steps == want.steps

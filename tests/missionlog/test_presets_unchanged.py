@@ -1,4 +1,7 @@
-"""The ``default`` and ``paper`` presets give the results of 0.1.0 to the last bit.
+"""The ``default-0.2`` and ``paper`` presets give the results of 0.1.0 to the last bit.
+
+``default-0.2`` is the default of missionlog 0.1 and 0.2 (0.3's default adds the paired check and
+optimism, docs/planner.md); the fixture calls it ``default``.
 
 POMCP's greedy fallback and launch opening moved out of the solver into wrappers
 (planner.wrappers) that the default preset puts around it. The fixture holds what 0.1.0 produced
@@ -25,6 +28,7 @@ from missionlog.log.reader import read_messages, read_outcome
 from missionlog.scenario import load_scenario
 
 FIXTURE = Path(__file__).parent / "fixtures" / "presets_before_split.json"
+FIXTURE_NAME = {"default-0.2": "default"}  # the preset's name when the fixture was made
 
 
 @cache
@@ -32,7 +36,7 @@ def _golden() -> dict:
     return json.loads(FIXTURE.read_text(encoding="utf-8"))
 
 
-@pytest.mark.parametrize("preset", ["default", "paper"])
+@pytest.mark.parametrize("preset", ["default-0.2", "paper"])
 def test_table_episodes_are_unchanged(preset: str) -> None:
     from fusion import fuse
     from fusion.inputs import load_rescuer_inputs
@@ -52,14 +56,14 @@ def test_table_episodes_are_unchanged(preset: str) -> None:
     ev = evaluate_search(cases, {n: sc.starts[n] for n in spec["starts"]}, sc.truth, settings, workers=1)
     got = [[o.rescuer, o.start, o.run, o.planner, o.found, o.steps, o.discounted_reward.hex(),
             o.baseline_score_per_step.hex()] for o in ev.outcomes]
-    assert got == spec["outcomes"][preset]
+    assert got == spec["outcomes"][FIXTURE_NAME.get(preset, preset)]
 
 
 @pytest.mark.parametrize("seed", ["7", "11"])
 def test_recorded_decisions_are_unchanged(seed: str, tmp_path: Path) -> None:
     spec = _golden()["simulate"]
     out = tmp_path / "m.mcap"
-    args = ["simulate", "--rescuer", str(spec["rescuer"]), "--start", spec["start"], "--seed", seed,
+    args = ["simulate", "--preset", "default-0.2", "--rescuer", str(spec["rescuer"]), "--start", spec["start"], "--seed", seed,
             "--set", f"max_steps={spec['max_steps']}", "-o", str(out)]
     assert main(args) == 0
     steps = read_messages(out, "/planner/step")

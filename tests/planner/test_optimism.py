@@ -35,7 +35,7 @@ def _problem() -> SearchProblem:
 def test_the_setting_is_per_planner_validated_and_round_trips():
     s = settings_for("default", {"optimism.pomcp": "2"})  # --set values arrive as text
     assert s.optimism_of("pomcp") == 2.0 and s.optimism_of("greedy") == 0.0
-    assert settings_for("default").optimism == {}
+    assert settings_for("default-0.2").optimism == {} and settings_for("default").optimism == {"pomcp": 2.0}
     again = settings_for("paper", settings_overrides(s))
     assert again == s
     assert settings_for("default", {"optimism": {"greedy": 1.5}}).optimism == {"greedy": 1.5}

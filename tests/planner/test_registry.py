@@ -130,15 +130,15 @@ def test_presets_say_which_wrappers_they_use() -> None:
     p = _problem()
     assert type(make_policy("pomcp", p, preset="paper")).__name__ == "POMCPPlanner"
     assert type(make_policy("lawnmower", p)).__name__ == "LawnmowerPolicy"  # not wrapped by the default
-    # settings of 0.1.0 (wrappers spelled as POMCP settings) read as today's default
-    old = settings_for("default").model_dump(mode="json")
+    # settings of 0.1.0 (wrappers spelled as POMCP settings) read as 0.1's default (0.2's)
+    old = settings_for("default-0.2").model_dump(mode="json")
     for key in ("greedy_fallback", "launch_opening", "wrappers", "plugins", "lawnmower", "greedy"):
         old.pop(key)
     old["pomcp"].update(greedy_fallback_margin=10.0, opening_steps=20, opening_width=256)
-    assert PlannerSettings.model_validate(old) == settings_for("default")
+    assert PlannerSettings.model_validate(old) == settings_for("default-0.2")
     old["pomcp"].update(greedy_fallback_margin=None, opening_steps=0)
     assert PlannerSettings.model_validate(old).wrappers == {}
     # every preset rebuilds exactly from its overrides, whatever the base preset
-    for name in ("paper", "default"):
-        for base in ("paper", "default"):
+    for name in ("paper", "default-0.2", "default"):
+        for base in ("paper", "default-0.2", "default"):
             assert settings_for(base, settings_overrides(settings_for(name))) == settings_for(name)
