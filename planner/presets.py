@@ -20,6 +20,18 @@ from planner.config import (
 )
 from planner.errors import PlannerConfigError
 
+# The default of missionlog 0.1 and 0.2 (see its comment in PRESETS).
+_DEFAULT_02 = PlannerSettings(
+    search=SearchConfig(abs_reward=False),
+    pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=50.0, max_depth=30, rollout="greedy",
+                      greedy_candidates=128, greedy_epsilon=0.1, op_credit="sensed",
+                      op_clip_negative=True),
+    belief=BeliefConfig(kind="exact"),
+    greedy_fallback=GreedyFallbackConfig(margin=10.0),
+    launch_opening=LaunchOpeningConfig(steps=20, width=256),
+    wrappers={"pomcp": ("greedy_fallback", "launch_opening")},
+)
+
 PRESETS: dict[str, PlannerSettings] = {
     # The paper's runs (section IV; the solver settings of the authors' HIPPO.jl, docs/reference.md):
     # 10000 queries or 0.2 s, c = 5, depth 20, random rollouts, 10000-particle bootstrap filter,
@@ -38,31 +50,12 @@ PRESETS: dict[str, PlannerSettings] = {
     # around POMCP (planner.wrappers) the greedy baseline's action unless the tree's best action
     # is worth more than 10 more, then the first 20 steps along the launch opening while nothing
     # is sensed. This was the default of missionlog 0.2; 0.3's adds the two settings below.
-    "default-0.2": PlannerSettings(
-        search=SearchConfig(abs_reward=False),
-        pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=50.0, max_depth=30, rollout="greedy",
-                          greedy_candidates=128, greedy_epsilon=0.1, op_credit="sensed",
-                          op_clip_negative=True),
-        belief=BeliefConfig(kind="exact"),
-        greedy_fallback=GreedyFallbackConfig(margin=10.0),
-        launch_opening=LaunchOpeningConfig(steps=20, width=256),
-        wrappers={"pomcp": ("greedy_fallback", "launch_opening")},
-    ),
+    "default-0.2": _DEFAULT_02,
     # The default since missionlog 0.3 (docs/planner.md, "Optimism"): 0.2's, plus a second opinion on
     # common random numbers before the tree overrules greedy (greedy_fallback.paired = 256) and
     # POMCP and its wrappers planning on the fused map's upper confidence bound, mean + 2 sd
     # (optimism.pomcp = 2); the mission is still scored on the mean.
-    "default": PlannerSettings(
-        search=SearchConfig(abs_reward=False),
-        pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=50.0, max_depth=30, rollout="greedy",
-                          greedy_candidates=128, greedy_epsilon=0.1, op_credit="sensed",
-                          op_clip_negative=True),
-        belief=BeliefConfig(kind="exact"),
-        greedy_fallback=GreedyFallbackConfig(margin=10.0, paired=256),
-        launch_opening=LaunchOpeningConfig(steps=20, width=256),
-        wrappers={"pomcp": ("greedy_fallback", "launch_opening")},
-        optimism={"pomcp": 2.0},
-    ),
+    "default": apply_overrides(_DEFAULT_02, {"greedy_fallback.paired": 256, "optimism.pomcp": 2.0}),
 }
 
 
