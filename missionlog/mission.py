@@ -73,7 +73,7 @@ def build_policy(planner: str, revision: MapRevision, start: tuple[int, int], se
     """
     problem = SearchProblem(revision.reward, start, settings.search)
     result = revision.result
-    sd = np.zeros(problem.shape) if result is None else np.sqrt(np.maximum(np.asarray(result.reward_var, dtype=np.float64), 0.0))
+    sd = np.zeros(problem.shape) if result is None else result.reward_sd
     policy = make_policy(planner, problem, settings=settings, visit_cells=revision.visit_cells,
                          sketch_polygons=list(revision.sketch_polygons), reward_sd=sd)
     return problem, policy
