@@ -68,12 +68,11 @@ def build_policy(planner: str, revision: MapRevision, start: tuple[int, int], se
                  ) -> tuple[SearchProblem, Policy]:
     """The problem on ``revision``'s reward and a fresh policy for it.
 
-    The policy gets the map's standard deviation for ``settings.optimism``: the fusion's, or zero
-    for the empty map of a mission without inputs (a flat map fused from nothing: no posterior).
+    The policy gets the fusion's standard deviation for ``settings.optimism``; the empty map of a
+    mission without inputs has no posterior, so it has none and is planned on as it is.
     """
     problem = SearchProblem(revision.reward, start, settings.search)
-    result = revision.result
-    sd = np.zeros(problem.shape) if result is None else result.reward_sd
+    sd = None if revision.result is None else revision.result.reward_sd
     policy = make_policy(planner, problem, settings=settings, visit_cells=revision.visit_cells,
                          sketch_polygons=list(revision.sketch_polygons), reward_sd=sd)
     return problem, policy

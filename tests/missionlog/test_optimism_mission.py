@@ -31,7 +31,7 @@ def test_an_optimistic_mission_records_replays_and_differs_from_the_mean(tmp_pat
 
 
 def test_a_mission_without_inputs_flies_the_mean_when_optimistic():
-    # the empty map has no fusion posterior: its sd is zero, so optimism changes nothing
+    # the empty map has no fusion posterior, so no sd: optimism changes nothing
     mean = run_mission(spec("pomcp", steps=15, seed=2, rescuer=None, extra=MEAN))
     upper = run_mission(spec("pomcp", steps=15, seed=2, rescuer=None, extra=UPPER))
     assert upper.path.tolist() == mean.path.tolist()
