@@ -184,6 +184,10 @@ class LaunchOpeningConfig(_Frozen):
 
     steps: int = Field(20, ge=1, description="fly at most this many first steps along the opening")
     width: int = Field(256, ge=1, description="beam width of the opening's path search")
+    ask_inner: bool = Field(
+        True, description="on the opening's steps also run a stateless inner policy (its statistics are logged); "
+                          "False skips that work, and the flight is the same"
+    )
 
 
 class GapFillConfig(_Frozen):

@@ -258,12 +258,19 @@ class LoggedPath:
 
 @dataclass
 class SimulatedSensor:
-    """The sensor model of the problem against a hidden target, with the step's "observe" seed."""
+    """The sensor model of the problem against a hidden target, with the step's "observe" seed.
+
+    A certain observation (the target out of range) is returned without seeding a generator: any
+    draw would give it, so the observations are those of drawing every step.
+    """
 
     target: tuple[int, int]
     mission_seed: int
 
     def observe(self, step: int, state: AgentState, problem: SearchProblem) -> int:
+        certain = problem.certain_observation(state.robot, self.target)
+        if certain is not None:
+            return certain
         return problem.sample_observation(state.robot, self.target, rng_for(self.mission_seed, step, "observe"))
 
 

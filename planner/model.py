@@ -265,6 +265,18 @@ class SearchProblem:
         layer[rlo:rhi, clo:chi] = self._window(int(robot[0]) - rlo, int(robot[1]) - clo, rhi - rlo, chi - clo)[o]
         return layer
 
+    def certain_observation(self, robot: tuple[int, int], target: tuple[int, int]) -> int | None:
+        """The observation when the sensor model allows only one (out of range: "none"), else None.
+
+        :meth:`sample_observation` returns it for every draw, so a caller may skip making the draw.
+        """
+        d = self.config.d_obs
+        if abs(int(target[0]) - int(robot[0])) + abs(int(target[1]) - int(robot[1])) > d:
+            return int(Obs.NONE)
+        p = self.observation_probabilities(robot, target)
+        nonzero = np.flatnonzero(p)
+        return int(nonzero[0]) if nonzero.size == 1 and p[nonzero[0]] == 1.0 else None
+
     def sample_observation(self, robot: tuple[int, int], target: tuple[int, int], rng: np.random.Generator) -> int:
         """Draw an observation from the sensor model."""
         p = self.observation_probabilities(robot, target)

@@ -55,7 +55,10 @@ PRESETS: dict[str, PlannerSettings] = {
     # common random numbers before the tree overrules greedy (greedy_fallback.paired = 256) and
     # POMCP and its wrappers planning on the fused map's upper confidence bound, mean + 2 sd
     # (optimism.pomcp = 2); the mission is still scored on the mean.
-    "default": apply_overrides(_DEFAULT_02, {"greedy_fallback.paired": 256, "optimism.pomcp": 2.0}),
+    # Since 0.3.1 the opening's steps do not run the tree whose answer the opening discards
+    # (launch_opening.ask_inner = False): the same flights, the tree's statistics not logged there.
+    "default": apply_overrides(_DEFAULT_02, {"greedy_fallback.paired": 256, "optimism.pomcp": 2.0,
+                                             "launch_opening.ask_inner": False}),
 }
 
 

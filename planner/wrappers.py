@@ -13,7 +13,10 @@ are the model: the solver stays the solver, the heuristics are separate objects.
   policy that reports no action values is never overruled.
 - ``launch_opening`` flies the first ``launch_opening.steps`` moves along the path of
   :mod:`planner.opening` while nothing has been sensed (``info["opening"]``); it needs the exact
-  belief from a uniform prior, and hands over near the end of the battery.
+  belief from a uniform prior, and hands over near the end of the battery. With
+  ``launch_opening.ask_inner = False`` it does not ask a *stateless* inner policy (one whose
+  answer at a step does not depend on the earlier questions: POMCP, greedy, the fallback around
+  them) on the opening's steps, whose answer it would discard: the same flight, a tenth less work.
 
 - ``gap_fill`` / ``gap_fill_late`` (:mod:`planner.gapfill`) and ``late_handover``
   (:mod:`planner.handover`): candidates measured in docs/planner.md, in no preset.
@@ -57,6 +60,7 @@ class GreedyFallback:
                  allow_stay_exploring: bool = True, paired: int = 0, paired_z: float = 1.0) -> None:
         """Wrap ``inner``; the greedy baseline runs on ``problem`` with its default settings."""
         self.inner = inner
+        self.stateless = is_stateless(inner)  # the greedy baseline keeps nothing between steps
         self.problem = problem
         self.margin = float(margin)
         self.z = float(z)
@@ -104,6 +108,11 @@ class GreedyFallback:
         return max(self.margin, self.z * float(se))
 
 
+def is_stateless(policy: Policy) -> bool:
+    """Whether ``policy`` declares that its answer at a step does not depend on the earlier questions."""
+    return bool(getattr(policy, "stateless", False))
+
+
 def _visited_values(info: dict[str, Any]) -> np.ndarray | None:
     """The inner policy's action values, -inf where an action was never tried; None when not reported."""
     if info.get("action_values") is None or info.get("action_visits") is None:
@@ -115,18 +124,22 @@ def _visited_values(info: dict[str, Any]) -> np.ndarray | None:
 class LaunchOpening:
     """The launch opening's moves while the flight is on it and nothing was sensed; the inner action after."""
 
-    def __init__(self, inner: Policy, problem: SearchProblem, steps: int, width: int) -> None:
+    def __init__(self, inner: Policy, problem: SearchProblem, steps: int, width: int, ask_inner: bool = True) -> None:
         """Wrap ``inner``; the opening's path is planned on first use (launch cell only if none)."""
         self.inner = inner
         self.problem = problem
         self.steps = int(steps)
         self.width = int(width)
+        self.ask_inner = bool(ask_inner) or not is_stateless(inner)
+        self.stateless = is_stateless(inner)
         self._opening: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def plan(self, state: AgentState, belief: Any, *, seed: int) -> tuple[int, dict[str, Any]]:
         """The inner policy's decision, replaced by the opening's next move while it applies."""
-        action, info = self.inner.plan(state, belief, seed=seed)
         opening = self._opening_action(state, belief)
+        if opening is not None and not self.ask_inner:
+            return opening, {"queries": 0, "opening": True}
+        action, info = self.inner.plan(state, belief, seed=seed)
         info["opening"] = opening is not None
         return (opening if opening is not None else int(action)), info
 
@@ -178,7 +191,8 @@ WRAPPERS: dict[str, WrapperFactory] = {
         settings.greedy_fallback.paired_z,
     ),
     "launch_opening": lambda inner, problem, settings, context: LaunchOpening(
-        inner, problem, settings.launch_opening.steps, settings.launch_opening.width
+        inner, problem, settings.launch_opening.steps, settings.launch_opening.width,
+        settings.launch_opening.ask_inner,
     ),
     # candidates of docs/planner.md ("Where POMCP loses the targets greedy finds"), in no preset
     "gap_fill": lambda inner, problem, settings, context: _gapfill().GapFill(

@@ -134,6 +134,8 @@ def step_toward(robot: Cell, goal: Cell, weights: np.ndarray, open_: np.ndarray)
 class GreedyPolicy:
     """The greedy map-follower as a ``planner.policy.Policy`` (module docstring for the rule)."""
 
+    stateless = True  # every step's goal is chosen afresh from the state and the belief
+
     def __init__(
         self,
         problem: Any,

@@ -45,7 +45,7 @@ _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 _S33 = np.uint64(33)
 _INV53 = 1.0 / 9007199254740992.0  # 2**-53
-_BELOW = 1.0 - 1e-9  # v < best * (d + 1) * _BELOW implies the rounded v / (d + 1) < best
+_BELOW = 1.0 - 1e-9  # v < (best * _BELOW) * (d + 1) implies the rounded v / (d + 1) < best
 
 
 @njit(cache=True, inline="always")
@@ -323,14 +323,16 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                         goal = -1
                 if goal < 0:
                     best = -1.0
+                    stop = -bound_div  # bound_div * best, updated with best
+                    skip = -_BELOW  # best * _BELOW, updated with best
                     for k in range(n_cand):
                         v = cand_values[k]
-                        if v <= bound_div * best:
+                        if v <= stop:
                             break  # sorted by value: no later candidate can score higher
                         dr = cand_r[k] - r
                         dc = cand_c[k] - c
                         d = (dr if dr >= 0 else -dr) + (dc if dc >= 0 else -dc)
-                        if v < best * (d + 1.0) * _BELOW:
+                        if v < skip * (d + 1.0):
                             continue  # v / (d + 1) < best even after rounding: no division needed
                         if is_set(vbuf, cand_cells[k]):
                             continue
@@ -338,6 +340,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                         if score > best:
                             best = score
                             goal = k
+                            stop = bound_div * best
+                            skip = best * _BELOW
                 if goal < 0:
                     a = randint(rng, 5)
                 else:

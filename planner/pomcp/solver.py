@@ -136,6 +136,8 @@ _EMPTY = np.zeros(0, dtype=np.float64)
 class POMCPPlanner:
     """POMCP on one SearchProblem; satisfies :class:`planner.policy.Policy`."""
 
+    stateless = True  # each plan builds its tree anew: no answer depends on an earlier question
+
     def __init__(self, problem: SearchProblem, config: PomcpConfig | None = None) -> None:
         """Precompute the kernels' inputs (and the MDP rollout policy when configured)."""
         self.problem = problem

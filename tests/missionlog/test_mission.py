@@ -187,7 +187,10 @@ def test_recorded_messages_match_the_result(tmp_path):
     assert oc.discounted_reward == result.discounted_reward
     steps = [e.message for e in envs if isinstance(e.message, PlannerStep)]
     assert [(m.robot_row, m.robot_col) for m in steps] == [tuple(c) for c in result.path[:-1].tolist()]
-    assert all(m.queries == 60 and sum(m.action_visits) == 60 for m in steps)
+    # the launch opening's steps run no tree (launch_opening.ask_inner = False); every other step runs 60 queries
+    tree = [m for m in steps if m.queries != 0]
+    assert tree and all(m.queries == 60 and sum(m.action_visits) == 60 for m in tree)
+    assert all(m.action_visits is None and m.action_values is None for m in steps if m.queries == 0)
     assert all(m.plan_seed == step_seed(2, m.step, "plan") for m in steps)
     times = [e.log_time_ns for e in envs]
     assert times == sorted(times) and len(set(times)) == len(times)
@@ -195,6 +198,24 @@ def test_recorded_messages_match_the_result(tmp_path):
     fm = next(e.message for e in envs if isinstance(e.message, FusionMap))
     reward, _ = _shipped_reward()
     np.testing.assert_array_equal(fm.reward_mean.to_numpy(), reward.astype(np.float32))
+
+
+def test_skipping_the_tree_on_the_opening_flies_the_same_mission(tmp_path):
+    """ask_inner = False only drops the discarded tree's statistics: the flight and every other message are the same."""
+    lazy = record_mission(spec("pomcp", steps=30, seed=2), tmp_path / "lazy.mcap")
+    full = record_mission(spec("pomcp", steps=30, seed=2, extra={"launch_opening.ask_inner": True}),
+                          tmp_path / "full.mcap")
+    assert lazy.path.tolist() == full.path.tolist() and lazy.discounted_reward == full.discounted_reward
+    a = [e.message for e in messages(tmp_path / "lazy.mcap") if isinstance(e.message, PlannerStep)]
+    b = [e.message for e in messages(tmp_path / "full.mcap") if isinstance(e.message, PlannerStep)]
+    skipped = [x.step for x in a if x.queries == 0]
+    assert 0 < len(skipped) <= 20 and skipped == list(range(len(skipped)))  # the opening, from launch
+    assert all(y.queries == 60 for y in b)
+    for x, y in zip(a, b, strict=True):
+        same = {"action_visits", "action_values", "queries", "depth"}
+        assert x.model_dump(exclude=same) == y.model_dump(exclude=same)
+        if x.queries:
+            assert x == y
 
 
 def test_record_timing_only_adds_the_timing_topic(tmp_path):

@@ -109,7 +109,8 @@ def test_set_applies_on_top_of_the_source_settings(source, tmp_path):
     assert {k: v for k, v in cfg["pomcp"].items() if k != "tree_queries"} == \
         {k: v for k, v in src_cfg["pomcp"].items() if k != "tree_queries"}
     steps = [e.message for e in messages(out) if isinstance(e.message, PlannerStep)]
-    assert all(m.queries == 90 for m in steps)
+    assert all(m.queries == 90 for m in steps if m.queries)  # 0: the launch opening's steps run no tree
+    assert any(m.queries for m in steps)
     assert replay(out).identical
 
 

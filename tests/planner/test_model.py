@@ -181,3 +181,25 @@ def test_paper_preset_is_the_papers_settings():
         1, 0.8, 0.1, -1.0, 1000.0)
     assert s.pomcp.op_credit == "visit"
     assert PlannerSettings.model_validate(s.model_dump(mode="json")) == s  # JSON round trip
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    d_obs=st.integers(1, 3),
+    z_neg=st.sampled_from([0.0, 0.2, 1.0]),
+    robot=st.tuples(st.integers(0, 4), st.integers(0, 5)),
+    target=st.tuples(st.integers(0, 4), st.integers(0, 5)),
+)
+def test_certain_observation_is_what_every_draw_gives(d_obs, z_neg, robot, target):
+    """The engine skips the draw when the observation is certain: it must be the draw's answer for any seed."""
+    rest = 1.0 - z_neg
+    p = SearchProblem(np.zeros((5, 6)), (0, 0), SearchConfig(d_obs=d_obs, z_true=rest, z_prox=0.0, z_neg=z_neg))
+    certain = p.certain_observation(robot, target)
+    probs = p.observation_probabilities(robot, target)
+    draws = {p.sample_observation(robot, target, np.random.default_rng(s)) for s in range(40)}
+    if certain is None:
+        assert np.count_nonzero(probs) > 1
+    else:
+        assert probs[certain] == 1.0 and draws == {certain}
+    far = abs(robot[0] - target[0]) + abs(robot[1] - target[1]) > d_obs
+    assert (certain == Obs.NONE) if far else (certain is not None) == (np.count_nonzero(probs) == 1)
