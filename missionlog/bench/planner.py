@@ -2,11 +2,13 @@
 
 Setting: Walker Ranch, rescuer 1's fused map, north start, uniform belief, one core.
 ``pomcp_sims_per_s`` runs random rollouts at depth 20 (the paper's solver settings, with a query
-budget instead of the 0.2 s cap); ``pomcp_step_ms`` is one step of the ``default`` preset;
+budget instead of the 0.2 s cap); ``pomcp_step_ms`` is one step of the ``default`` preset (its tree
+asked on the launch opening too, as before 0.3.1, so that the figure is a search);
 ``paper_step_ms`` one step of the ``paper`` preset (its 10000 queries) and ``paper_queries_in_0_2s``
 how many of those simulations 0.2 s would allow (why the query cap, not the clock, decides). The
 same-run baseline is the textbook pure-Python POMCP of ``tests/planner/naive.py`` (drawing the
-same random numbers) on the same problem, when the test tree is present.
+same random numbers) on the same problem, when the test tree is present. ``seed_hash_us`` is one
+``step_seed``, ``seed_hash_speedup_vs_numpy`` its ratio to numpy's ``SeedSequence`` in the same run.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from planner.belief import uniform_belief
 from planner.config import PomcpConfig
 from planner.model import SearchProblem
 from planner.pomcp import POMCPPlanner
+from planner.seeding import step_seed
 
 SIM_QUERIES = 20_000
 NAIVE_QUERIES = 200
@@ -69,7 +72,7 @@ def run(quick: bool = False) -> dict[str, float]:
     out: dict[str, float] = {"pomcp_sims_per_s": queries / t_sims}
 
     dproblem = make_problem(reward, start, preset="default")
-    dpolicy = make_policy("pomcp", dproblem, preset="default")
+    dpolicy = make_policy("pomcp", dproblem, preset="default", overrides={"launch_opening.ask_inner": True})
     dstate = dproblem.initial_state()
     dbelief = make_updater("default").initial(dproblem)
     out["pomcp_step_ms"] = 1e3 * median_time_s(lambda: dpolicy.plan(dstate, dbelief, seed=next(seeds)), repeats=repeats)
@@ -88,6 +91,7 @@ def run(quick: bool = False) -> dict[str, float]:
     p0 = pf.initial(problem)
     out["particle_update_ms"] = 1e3 * median_time_s(lambda: pf.update(p0, s1, 1, 0, seed=0), repeats=repeats)
 
+    out.update(_seed_hash(repeats))
     naive = _naive_module()
     if naive is not None:
         out.update(_naive_ratio(naive, problem, out["pomcp_sims_per_s"], quick=quick))
@@ -107,3 +111,18 @@ def _naive_ratio(naive: ModuleType, problem: SearchProblem, fast_sims_per_s: flo
     )
     naive_rate = n / t
     return {"pomcp_naive_sims_per_s": naive_rate, "pomcp_speedup_vs_naive": fast_sims_per_s / naive_rate}
+
+
+def _seed_hash(repeats: int, n: int = 2000) -> dict[str, float]:
+    """One compiled ``step_seed`` in microseconds, and its speed-up over numpy's SeedSequence (same inputs)."""
+    def ours() -> None:
+        for t in range(n):
+            step_seed(123456789, t, "plan")
+
+    def numpys() -> None:
+        for t in range(n):
+            int(np.random.SeedSequence([123456789, t, 1]).generate_state(1, np.uint64)[0])
+
+    fast = median_time_s(ours, repeats=repeats)
+    slow = median_time_s(numpys, repeats=repeats)
+    return {"seed_hash_us": 1e6 * fast / n, "seed_hash_speedup_vs_numpy": slow / fast}

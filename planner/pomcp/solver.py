@@ -173,6 +173,7 @@ class POMCPPlanner:
         self._tree = (self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters,
                       self._root_m2)
         self._model = (self._iparams, self._fparams, self._op, *self._ball)
+        self._last_inputs: tuple[AgentState, np.ndarray, tuple, tuple] | None = None
 
     def _reset_tree(self) -> None:
         """Clear the nodes used by the previous search."""
@@ -208,6 +209,21 @@ class POMCPPlanner:
         return np.ascontiguousarray(idx), np.ascontiguousarray(value[idx])
 
     def _inputs(self, state: AgentState, belief: object) -> tuple[tuple, tuple]:
+        """The kernels' ``root`` and ``settings`` tuples for (state, belief), built once per pair of objects.
+
+        The fallback's paired check asks again for the (state, belief) just searched: the same
+        state object (frozen, its visited cells read-only) and a belief with the same probabilities
+        reuse the tuples instead of rebuilding them (about 0.3 ms).
+        """
+        last = self._last_inputs
+        if last is not None and last[0] is state and np.array_equal(last[1], belief.probabilities()):  # type: ignore[attr-defined]
+            return last[2], last[3]
+        root, settings = self._build_inputs(state, belief)
+        probs = np.array(belief.probabilities(), dtype=np.float64)  # type: ignore[attr-defined]
+        self._last_inputs = (state, probs, root, settings)
+        return root, settings
+
+    def _build_inputs(self, state: AgentState, belief: object) -> tuple[tuple, tuple]:
         """The kernels' ``root`` and ``settings`` tuples for (state, belief), validated."""
         probs = np.asarray(belief.probabilities(), dtype=np.float64)  # type: ignore[attr-defined]
         if probs.shape != self.problem.shape:

@@ -61,3 +61,12 @@ def test_live_suite_prints_the_step_overhead() -> None:
     assert {"live_step_overhead_ms", "live_step_ms", "sim_step_ms"} <= set(figures)
     assert figures["live_step_ms"] > 0 and figures["sim_step_ms"] > 0
     assert figures["live_step_overhead_ms"] == pytest.approx(figures["live_step_ms"] - figures["sim_step_ms"])
+
+
+def test_seed_hash_figures() -> None:
+    """The planner suite's seed-hash figures: one step_seed in microseconds and its ratio to numpy's, both positive."""
+    from missionlog.bench import planner
+
+    got = planner._seed_hash(1, n=50)
+    assert set(got) == {"seed_hash_us", "seed_hash_speedup_vs_numpy"}
+    assert all(math.isfinite(v) and v > 0 for v in got.values())

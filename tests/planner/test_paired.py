@@ -133,3 +133,17 @@ def test_paired_setting_reaches_the_wrapper_and_is_validated():
     assert (policy.inner.paired, policy.inner.paired_z) == (32, 2.0)
     with pytest.raises(PlannerConfigError, match="greedy_fallback.paired"):
         make_policy("pomcp", p, overrides={"greedy_fallback.paired": -1})
+
+
+def test_paired_values_after_a_search_reuse_nothing_stale():
+    """The kernels' inputs cached by a search are those a fresh planner builds; another belief rebuilds them."""
+    p, s, b = _small_problem(seed=4, z_neg=0.1, z_true=0.7, z_prox=0.1)
+    cfg = PomcpConfig(max_depth=9, rollout="greedy", op_credit="sensed", greedy_candidates=9, tree_queries=200)
+    warm = POMCPPlanner(p, cfg)
+    warm.search(s, b, seed=3)
+    cold = POMCPPlanner(p, cfg)
+    np.testing.assert_array_equal(warm.paired_values(s, b, [0, 3], 40, seed=9), cold.paired_values(s, b, [0, 3], 40, seed=9))
+    other = DiscreteBelief.from_weights(np.roll(b.probabilities(), 1, axis=1) + 1e-3)
+    fresh = POMCPPlanner(p, cfg)
+    np.testing.assert_array_equal(warm.paired_values(s, other, [0, 3], 40, seed=9),
+                                  fresh.paired_values(s, other, [0, 3], 40, seed=9))
