@@ -174,6 +174,7 @@ class POMCPPlanner:
                       self._root_m2)
         self._model = (self._iparams, self._fparams, self._op, *self._ball)
         self._last_inputs: tuple[AgentState, np.ndarray, tuple, tuple] | None = None
+        self._cell_rc = np.divmod(np.arange(problem.shape[0] * problem.shape[1]), problem.shape[1])  # flat -> row, col
 
     def _reset_tree(self) -> None:
         """Clear the nodes used by the previous search."""
@@ -198,12 +199,13 @@ class POMCPPlanner:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
         gain = np.where(credited, 0.0, self._op_pos.reshape(credited.shape)) + self._r_target * probs
         value = ball_sum(gain, *self._ball).ravel()
-        rows, cols = credited.shape
-        rr, cc = np.divmod(np.arange(value.size), cols)
+        rr, cc = self._cell_rc
         near = value / (np.abs(rr - robot[0]) + np.abs(cc - robot[1]) + 1.0)
         k = self.config.greedy_candidates
-        picks = [_top(value, k - k // 2), _top(near, k // 2)]
-        idx = np.unique(np.concatenate(picks))
+        picked = np.zeros(value.size, dtype=bool)
+        picked[_top(value, k - k // 2)] = True
+        picked[_top(near, k // 2)] = True
+        idx = np.flatnonzero(picked)  # the union of both picks, in cell order (np.unique's answer)
         idx = idx[value[idx] > 0]
         idx = idx[np.lexsort((idx, -value[idx]))].astype(np.int64)  # best first, ties by cell
         return np.ascontiguousarray(idx), np.ascontiguousarray(value[idx])
