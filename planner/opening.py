@@ -50,38 +50,6 @@ def plan_opening(
     discount: float = 0.95,
     neighbour_delay: float = 1.3,
 ) -> np.ndarray:
-    """:func:`search_opening`, remembered: an evaluation plans the same opening for every run of a
-    (map, launch point), and one beam search is about 0.1 s (a tenth of a short POMCP episode).
-
-    The answer is a function of the arguments alone, so a repeated call returns a copy of the first.
-    """
-    p = np.ascontiguousarray(prob, dtype=np.float64)
-    key = (p.shape, p.tobytes(), (int(start[0]), int(start[1])), int(horizon), int(width), int(d_obs),
-           float(discount), float(neighbour_delay))
-    path = _OPENINGS.get(key)
-    if path is None:
-        path = search_opening(p, start, horizon=horizon, width=width, d_obs=d_obs, discount=discount,
-                              neighbour_delay=neighbour_delay)
-        if len(_OPENINGS) >= _OPENINGS_MAX:
-            _OPENINGS.pop(next(iter(_OPENINGS)))  # the oldest
-        _OPENINGS[key] = path
-    return path.copy()
-
-
-_OPENINGS: dict[tuple, np.ndarray] = {}  # plan_opening's answers in this process, oldest first
-_OPENINGS_MAX = 64
-
-
-def search_opening(
-    prob: np.ndarray,
-    start: Cell,
-    *,
-    horizon: int,
-    width: int = 256,
-    d_obs: int = 1,
-    discount: float = 0.95,
-    neighbour_delay: float = 1.3,
-) -> np.ndarray:
     """((n + 1), 2) int64 cells, ``start`` first: the best path of n <= ``horizon`` moves found.
 
     The beam keeps the ``width`` best partial paths a step (ties: the earlier one, moves in

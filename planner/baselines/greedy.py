@@ -26,6 +26,7 @@ not oscillate between goals.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -60,6 +61,14 @@ def reachable_mask(
     return manhattan_from(robot, shape) + manhattan_from(start, shape) <= battery - home_margin
 
 
+@lru_cache(maxsize=16)
+def _home_distance(start: Cell, shape: tuple[int, int]) -> np.ndarray:
+    """manhattan_from(start), once per (start, grid): the same every step of a mission (read-only)."""
+    out = manhattan_from(start, shape)
+    out.flags.writeable = False
+    return out
+
+
 def greedy_goal(
     weights: np.ndarray,
     posterior: np.ndarray,
@@ -79,18 +88,19 @@ def greedy_goal(
     """
     shape = posterior.shape
     dist = manhattan_from(robot, shape)
-    cand = reachable_mask(robot, start, battery, shape, home_margin=home_margin) & (posterior > 0)
+    open_ = posterior > 0
+    cand = (dist + _home_distance((int(start[0]), int(start[1])), shape) <= battery - home_margin) & open_  # reachable_mask, dist reused
     cand[robot] = False
     if not cand.any():
         return None, "home"
     d = np.maximum(dist, 1).astype(np.float64)
     p_max = float(posterior[cand].max())
-    n_open = int(np.count_nonzero(posterior > 0))
+    n_open = int(np.count_nonzero(open_))
     if p_max >= follow_threshold and p_max * n_open >= follow_factor * float(posterior.sum()):
         score = np.where(cand, posterior / d, -np.inf)
         mode = "follow"
     else:
-        score = np.where(cand, weights / d**distance_power, -np.inf)
+        score = np.where(cand, weights / (d if distance_power == 1.0 else d**distance_power), -np.inf)  # d**1 is d
         mode = "explore"
     flat = int(np.argmax(score))
     return (flat // shape[1], flat % shape[1]), mode

@@ -21,6 +21,8 @@ The search tree is flat arrays indexed by node id (node 0 is the root history), 
 ``ha_value[h * 5 + a]``         Q(h, a): running mean of the discounted return after (h, a)
 ``ha_child[(h * 5 + a) * 6 + o]`` id of the history node h a o, or -1 when not yet expanded
 ``counters``                    [nodes in use, simulations done, deepest tree depth reached]
+``log_visits[n]``               log(n) for n < its length (:func:`log_table`, the same log as in the
+                                loop): UCB1's log N(h) read instead of computed, 2-3% of a search
 """
 
 from __future__ import annotations
@@ -416,7 +418,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     iparams, fparams, op, ball_dr, ball_dc, ball_w = model
     (ucb_c, max_depth, kind, mdp_policy, cand_cells, cand_values, epsilon, tail, gap_penalty, gap_rollout,
      probs, open_mass, expected) = settings
-    h_visits, ha_visits, ha_value, ha_child, counters, root_m2 = tree
+    h_visits, ha_visits, ha_value, ha_child, counters, root_m2, log_visits = tree
+    n_logs = log_visits.shape[0]
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
     sr = iparams[I_SR]
@@ -478,7 +481,8 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                             break
                         pick -= 1
             else:
-                logn = np.log(h_visits[h])
+                nh = h_visits[h]
+                logn = log_visits[nh] if nh < n_logs else np.log(nh)
                 best = -np.inf
                 act = 0
                 for a in range(5):
@@ -546,6 +550,15 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
         counters[C_SIMS] += 1
         if npath > counters[C_DEPTH]:
             counters[C_DEPTH] = npath
+
+
+@njit(cache=True)
+def log_table(n: int) -> np.ndarray:
+    """log(i) for i in 0..n-1 (-inf at 0), computed as :func:`search` computes log N(h)."""
+    out = np.empty(n, dtype=np.float64)
+    for i in range(n):
+        out[i] = np.log(np.int64(i))
+    return out
 
 
 @njit(cache=True)

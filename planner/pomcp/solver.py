@@ -26,6 +26,7 @@ Episodes are always scored by ``planner.model`` with the POMDP's own reward.
 from __future__ import annotations
 
 import time
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -133,6 +134,14 @@ def _top(score: np.ndarray, k: int) -> np.ndarray:
 _EMPTY = np.zeros(0, dtype=np.float64)
 
 
+@lru_cache(maxsize=8)
+def _log_visits(n: int) -> np.ndarray:
+    """The kernels' table of log N(h) for N(h) < n, shared by the planners of one budget (read-only)."""
+    table = _kernels.log_table(n)
+    table.flags.writeable = False
+    return table
+
+
 class POMCPPlanner:
     """POMCP on one SearchProblem; satisfies :class:`planner.policy.Policy`."""
 
@@ -171,7 +180,7 @@ class POMCPPlanner:
         self._counters = np.zeros(3, dtype=np.int64)  # nodes used, simulations done, deepest level
         self._root_m2 = np.zeros(N_ACTIONS, dtype=np.float64)  # root returns' squared deviations
         self._tree = (self._h_visits, self._ha_visits, self._ha_value, self._ha_child, self._counters,
-                      self._root_m2)
+                      self._root_m2, _log_visits(cap))
         self._model = (self._iparams, self._fparams, self._op, *self._ball)
         self._last_inputs: tuple[AgentState, np.ndarray, tuple, tuple] | None = None
         self._cell_rc = np.divmod(np.arange(problem.shape[0] * problem.shape[1]), problem.shape[1])  # flat -> row, col

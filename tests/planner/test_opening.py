@@ -15,7 +15,7 @@ from planner.config import PomcpConfig, SearchConfig
 from planner.early import expected_early_score, first_find_times
 from planner.errors import PlannerConfigError
 from planner.model import ACTION_DELTAS, Obs, SearchProblem
-from planner.opening import plan_opening, predicted_beliefs, search_opening
+from planner.opening import plan_opening, predicted_beliefs
 from planner.pomcp import POMCPPlanner
 from planner.simulate import run_episode
 from planner.wrappers import LaunchOpening
@@ -190,18 +190,3 @@ def test_opening_settings_are_validated():
     for key, value, field in cases:
         with pytest.raises(PlannerConfigError, match=field):
             make_policy("pomcp", p, overrides={key: value})
-
-
-@settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), horizon=st.integers(1, 8))
-def test_remembered_openings_are_the_search_and_cannot_be_changed_by_a_caller(seed, horizon):
-    """plan_opening answers a repeated call from memory: the same path as a fresh search, a copy each time."""
-    prob = np.random.default_rng(seed).random((5, 6))
-    first = plan_opening(prob, (2, 3), horizon=horizon, width=8)
-    first[:] = -1  # the caller's copy
-    again = plan_opening(prob.copy(), (2, 3), horizon=horizon, width=8)
-    np.testing.assert_array_equal(again, search_opening(prob, (2, 3), horizon=horizon, width=8))
-    other = prob.copy()
-    other[0, 0] += 1.0  # another map is another opening's key
-    np.testing.assert_array_equal(plan_opening(other, (2, 3), horizon=horizon, width=8),
-                                  search_opening(other, (2, 3), horizon=horizon, width=8))
