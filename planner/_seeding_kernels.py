@@ -2,8 +2,9 @@
 
 The algorithm is numpy's ``SeedSequence`` (Melissa O'Neill's randutils ``seed_seq_fe``: a pool
 of four 32-bit words, hashmix and mix), entropy only, no spawn key, one 64-bit word of output.
-numpy builds it in Python objects, about 30 microseconds a call; three calls a step were a
-tenth of a greedy episode. Equality with numpy is tested on many random inputs.
+numpy's takes about 12 microseconds a call (its Python-level object set-up), this one about 3
+(``missionlog bench``: ``seed_hash_us``, ``seed_hash_speedup_vs_numpy``); three calls a step were
+a large part of a baseline's episode. Equality with numpy is tested on many random inputs.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
 that streams (planning, sensing, belief, target) are independent and a step's draws do not
 depend on how many draws earlier steps made. Seeds fit in a signed 64-bit integer (numba).
 The hash is computed by ``planner._seeding_kernels`` (numpy's algorithm, compiled; equal to
-``SeedSequence`` bit for bit, about 20 times faster).
+``SeedSequence`` bit for bit, about 4 times faster).
 """
 
 from __future__ import annotations
