@@ -1,8 +1,9 @@
 """Policy wrappers: heuristics that compose around any policy (the paper's POMCP, a baseline, a plug-in).
 
 A wrapper is built as ``wrapper(inner, problem, settings, context)`` and is itself a
-:class:`planner.policy.Policy`: it always asks the inner policy first (so the inner policy's
-random streams and statistics do not depend on the wrapper), then may replace its action.
+:class:`planner.policy.Policy`: it asks the inner policy first (so the inner policy's random
+streams and statistics do not depend on the wrapper), then may replace its action; the one
+exception is below (``launch_opening.ask_inner``).
 BasicPOMCP's ``default_action`` / ``estimate_value`` objects and pomdp_py's ``rollout_policy=``
 are the model: the solver stays the solver, the heuristics are separate objects.
 
@@ -16,7 +17,7 @@ are the model: the solver stays the solver, the heuristics are separate objects.
   belief from a uniform prior, and hands over near the end of the battery. With
   ``launch_opening.ask_inner = False`` it does not ask a *stateless* inner policy (one whose
   answer at a step does not depend on the earlier questions: POMCP, greedy, the fallback around
-  them) on the opening's steps, whose answer it would discard: the same flight, a tenth less work.
+  them) on the opening's steps, whose answer it would discard: the same flight, less work.
 
 - ``gap_fill`` / ``gap_fill_late`` (:mod:`planner.gapfill`) and ``late_handover``
   (:mod:`planner.handover`): candidates measured in docs/planner.md, in no preset.

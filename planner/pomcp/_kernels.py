@@ -15,14 +15,15 @@ word ``i // 64``. Entering a cell credits every uncredited cell of the "ball" (o
 reward).
 
 The search tree is flat arrays indexed by node id (node 0 is the root history), passed to
-:func:`search` as one tuple ``tree = (h_visits, ha_visits, ha_value, ha_child, counters)``:
+:func:`search` as one tuple ``tree = (h_visits, ha_visits, ha_value, ha_child, counters, root_m2,
+log_visits)``:
 ``h_visits[h]``                 N(h): simulations that passed through history node h
 ``ha_visits[h * 5 + a]``        N(h, a): simulations that took action a at h
 ``ha_value[h * 5 + a]``         Q(h, a): running mean of the discounted return after (h, a)
 ``ha_child[(h * 5 + a) * 6 + o]`` id of the history node h a o, or -1 when not yet expanded
 ``counters``                    [nodes in use, simulations done, deepest tree depth reached]
 ``log_visits[n]``               log(n) for n < its length (:func:`log_table`, the same log as in the
-                                loop): UCB1's log N(h) read instead of computed, 2-3% of a search
+                                loop): UCB1's log N(h) read instead of computed, a few per cent of a search
 """
 
 from __future__ import annotations
@@ -410,7 +411,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     ``settings`` = (ucb c, max depth, rollout kind, mdp policy, greedy goal cells, their values,
     greedy epsilon, greedy tail, gap penalty, gap rollout, posterior (flat), its mass on
     uncredited cells, expected rollouts); ``tree`` = (h_visits, ha_visits, ha_value,
-    ha_child, counters, root_m2), ``root_m2[a]`` the sum of squared deviations of the root action
+    ha_child, counters, root_m2, log_visits), ``root_m2[a]`` the sum of squared deviations of the root action
     a's returns from their mean (Welford), so the solver can report how noisy each value is. A simulation that reaches the depth without a terminal ends with the
     leaf value ``-gap_penalty x`` (gap cells made since the root), discounted like the rest.
     """
