@@ -54,11 +54,14 @@ def exploration_weights(reward: np.ndarray, *, reward_floor: float = 1e-3) -> np
 
 
 def reachable_mask(
-    robot: Cell, start: Cell, battery: int, shape: tuple[int, int], *, home_margin: int = 2
+    robot: Cell, start: Cell, battery: int, shape: tuple[int, int], *, home_margin: int = 2,
+    dist: np.ndarray | None = None,
 ) -> np.ndarray:
     """(rows, cols) bool: cells reachable from ``robot`` with ``home_margin`` battery left after
-    flying on to ``start``."""
-    return manhattan_from(robot, shape) + manhattan_from(start, shape) <= battery - home_margin
+    flying on to ``start`` (``dist``: ``manhattan_from(robot, shape)`` when the caller has it)."""
+    if dist is None:
+        dist = manhattan_from(robot, shape)
+    return dist + _home_distance((int(start[0]), int(start[1])), tuple(shape)) <= battery - home_margin
 
 
 @lru_cache(maxsize=16)
@@ -89,7 +92,7 @@ def greedy_goal(
     shape = posterior.shape
     dist = manhattan_from(robot, shape)
     open_ = posterior > 0
-    cand = (dist + _home_distance((int(start[0]), int(start[1])), shape) <= battery - home_margin) & open_  # reachable_mask, dist reused
+    cand = reachable_mask(robot, start, battery, shape, home_margin=home_margin, dist=dist) & open_
     cand[robot] = False
     if not cand.any():
         return None, "home"
