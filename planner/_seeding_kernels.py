@@ -24,7 +24,7 @@ _S32 = np.uint64(32)
 _POOL = 4
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _hashmix(value: np.uint64, h: np.ndarray) -> np.uint64:
     """hashmix of seed_seq_fe on 32-bit words held in uint64 (the hash constant lives in h[0])."""
     value = value ^ h[0]
@@ -33,7 +33,7 @@ def _hashmix(value: np.uint64, h: np.ndarray) -> np.uint64:
     return value ^ (value >> _S16)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _mix(x: np.uint64, y: np.uint64) -> np.uint64:
     """mix of seed_seq_fe: (L x - R y) mod 2**32, xorshifted."""
     result = ((_MIX_L * x) - (_MIX_R * y)) & _M32

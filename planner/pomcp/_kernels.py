@@ -24,6 +24,11 @@ log_visits)``:
 ``counters``                    [nodes in use, simulations done, deepest tree depth reached]
 ``log_visits[n]``               log(n) for n < its length (:func:`log_table`, the same log as in the
                                 loop): UCB1's log N(h) read instead of computed, a few per cent of a search
+
+The helpers are plain ``@njit`` functions: LLVM inlines them where it pays. numba's own
+``inline="always"`` (used up to 0.3.1) copied their IR into every caller and made a cold compile
+of the search and the paired check take 220-250 s a process; without it they compile in 30 s, run
+as fast (``bench``) and give the same trees and episodes (docs/planner.md, "Speed").
 """
 
 from __future__ import annotations
@@ -51,7 +56,7 @@ _INV53 = 1.0 / 9007199254740992.0  # 2**-53
 _BELOW = 1.0 - 1e-9  # v < (best * _BELOW) * (d + 1) implies the rounded v / (d + 1) < best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def next_u64(rng: np.ndarray) -> np.uint64:
     """splitmix64: advance the state in rng[0] and return 64 random bits."""
     s = rng[0] + _GOLDEN
@@ -61,25 +66,25 @@ def next_u64(rng: np.ndarray) -> np.uint64:
     return z ^ (z >> _S31)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def uniform(rng: np.ndarray) -> float:
     """A float in [0, 1) with 53 random bits."""
     return float(next_u64(rng) >> _S11) * _INV53
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def randint(rng: np.ndarray, n: int) -> int:
     """An int in [0, n) (31 random bits modulo n; bias below 1e-6 for n <= 2596*5)."""
     return int(next_u64(rng) >> _S33) % n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def is_set(bits: np.ndarray, i: int) -> bool:
     """Bit ``i`` of a packed uint64 bit set (the visited/credited cells)."""
     return bool((bits[i >> 6] >> np.uint64(i & 63)) & np.uint64(1))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sample_obs(r: int, c: int, tr: int, tc: int, d_obs: int, z_true: float, z_prox: float,
                z_neg: float, rng: np.ndarray) -> int:
     """Draw the sensor's observation for robot (r, c) and target (tr, tc); see planner.model."""
@@ -117,7 +122,7 @@ def sample_obs(r: int, c: int, tr: int, tc: int, d_obs: int, z_true: float, z_pr
     return p2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def move(r: int, c: int, a: int, rows: int, cols: int) -> tuple[int, int]:
     """Cell reached by action a (0 N, 1 S, 2 W, 3 E, 4 stay), clamped to the grid."""
     if a == 0:
@@ -131,7 +136,7 @@ def move(r: int, c: int, a: int, rows: int, cols: int) -> tuple[int, int]:
     return r, c
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def toward(r: int, c: int, gr: int, gc: int, rng: np.ndarray) -> int:
     """A move that shortens the Manhattan distance to (gr, gc); axis drawn by remaining length."""
     dr = gr - r
@@ -145,7 +150,7 @@ def toward(r: int, c: int, gr: int, gc: int, rng: np.ndarray) -> int:
     return 3 if dc > 0 else 2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def covered(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     """Credited, or outside the grid (the border needs no pass of its own beyond it)."""
     if r < 0 or r >= rows or c < 0 or c >= cols:
@@ -153,7 +158,7 @@ def covered(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     return is_set(bits, r * cols + c)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def is_gap(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     """An uncredited cell of the grid whose two opposite neighbours (N and S, or W and E) are covered.
 
@@ -166,7 +171,7 @@ def is_gap(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     return covered(bits, r, c - 1, rows, cols) and covered(bits, r, c + 1, rows, cols)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def gaps_around(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> int:
     """Gap cells among (r, c) and its four neighbours: the only cells whose status crediting (r, c) changes."""
     n = 0
@@ -183,7 +188,7 @@ def gaps_around(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> int:
     return n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
            ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray,
            track: bool, probs: np.ndarray, mass: np.ndarray, track_mass: bool) -> float:
@@ -214,15 +219,15 @@ def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndar
     return total
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def credit_plain(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
                  ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray) -> float:
     """:func:`credit` counting nothing: the tree's loop in :func:`search` uses it.
 
     With the counting inlined there the whole search ran at half speed (1.0 against 0.55 million
-    simulations a second, random rollouts), whether or not anything was counted; calling
-    :func:`credit` with constant ``False`` flags, or its counting out of line, was as slow
-    (measured), hence this second, plain copy of the loop.
+    simulations a second, random rollouts, measured when the helpers were inlined by numba),
+    whether or not anything was counted; calling :func:`credit` with constant ``False`` flags, or
+    its counting out of line, was as slow, hence this second, plain copy of the loop.
     """
     total = 0.0
     for k in range(ball_dr.shape[0]):
