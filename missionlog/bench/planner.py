@@ -9,11 +9,18 @@ how many of those simulations 0.2 s would allow (why the query cap, not the cloc
 same-run baseline is the textbook pure-Python POMCP of ``tests/planner/naive.py`` (drawing the
 same random numbers) on the same problem, when the test tree is present. ``seed_hash_us`` is one
 ``step_seed``, ``seed_hash_speedup_vs_numpy`` its ratio to numpy's ``SeedSequence`` in the same run.
+``kernel_cold_compile_s`` (full runs only) is what a fresh checkout's process pays once: its first
+default search and paired check in a new process with an empty numba cache.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
+import subprocess
+import sys
+import tempfile
+import time
 from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
@@ -92,6 +99,9 @@ def run(quick: bool = False) -> dict[str, float]:
     out["particle_update_ms"] = 1e3 * median_time_s(lambda: pf.update(p0, s1, 1, 0, seed=0), repeats=repeats)
 
     out.update(_seed_hash(repeats))
+    if not quick:
+        with tempfile.TemporaryDirectory(prefix="missionlog-numba-") as cache:
+            out["kernel_cold_compile_s"] = cold_compile_s(Path(cache))
     naive = _naive_module()
     if naive is not None:
         out.update(_naive_ratio(naive, problem, out["pomcp_sims_per_s"], quick=quick))
@@ -126,3 +136,28 @@ def _seed_hash(repeats: int, n: int = 2000) -> dict[str, float]:
     fast = median_time_s(ours, repeats=repeats)
     slow = median_time_s(numpys, repeats=repeats)
     return {"seed_hash_us": 1e6 * fast / n, "seed_hash_speedup_vs_numpy": slow / fast}
+
+
+def first_search_and_pair_s() -> float:
+    """Seconds of one default search and one paired check (in a new process: mostly their compilation)."""
+    reward, start = _reward_map()
+    problem = make_problem(reward, start, preset="default")
+    policy = make_policy("pomcp", problem, preset="default", overrides={"launch_opening.ask_inner": True})
+    belief = make_updater("default").initial(problem)
+    state = problem.initial_state()
+    solver = policy
+    while not isinstance(solver, POMCPPlanner):
+        solver = solver.inner  # type: ignore[attr-defined]
+    t0 = time.perf_counter()
+    policy.plan(state, belief, seed=0)
+    solver.paired_values(state, belief, [0, 1], 2, seed=0)
+    return time.perf_counter() - t0
+
+
+def cold_compile_s(cache_dir: Path) -> float:
+    """:func:`first_search_and_pair_s` in a child process whose numba cache is ``cache_dir`` (empty: a cold compile)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+    code = "from missionlog.bench.planner import first_search_and_pair_s; print(first_search_and_pair_s())"
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800,
+                          check=True)
+    return float(proc.stdout.strip().splitlines()[-1])

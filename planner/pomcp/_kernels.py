@@ -27,8 +27,9 @@ log_visits)``:
 
 The helpers are plain ``@njit`` functions: LLVM inlines them where it pays. numba's own
 ``inline="always"`` (used up to 0.3.1) copied their IR into every caller and made a cold compile
-of the search and the paired check take 220-250 s a process; without it they compile in 30 s, run
-as fast (``bench``) and give the same trees and episodes (docs/planner.md, "Speed").
+of an evaluation's kernels take about 227 s a process; without it about 12 s (``bench``:
+``kernel_cold_compile_s``), and they run as fast and give the same trees and episodes
+(docs/planner.md, "Speed").
 """
 
 from __future__ import annotations

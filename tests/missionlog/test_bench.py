@@ -70,3 +70,17 @@ def test_seed_hash_figures() -> None:
     got = planner._seed_hash(1, n=50)
     assert set(got) == {"seed_hash_us", "seed_hash_speedup_vs_numpy"}
     assert all(math.isfinite(v) and v > 0 for v in got.values())
+
+
+def test_cold_compile_figure_compiles_into_the_cache_it_names(tmp_path) -> None:
+    """``kernel_cold_compile_s``: the child compiles the search and the paired check into the empty cache it is given."""
+    from missionlog.bench import planner
+
+    got = planner.cold_compile_s(tmp_path)
+    assert math.isfinite(got) and got > 0
+    cached = {p.name.split("-")[0] for p in tmp_path.rglob("*.nbi")}
+    assert {"_kernels.search", "_kernels.paired_returns", "_kernels.rollout"} <= cached
+    # warm: the same cache now holds every kernel, so a second child compiles nothing new
+    before = sorted(p.name for p in tmp_path.rglob("*.nbc"))
+    assert math.isfinite(planner.cold_compile_s(tmp_path))
+    assert sorted(p.name for p in tmp_path.rglob("*.nbc")) == before
