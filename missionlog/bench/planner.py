@@ -24,6 +24,7 @@ import time
 from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -78,10 +79,7 @@ def run(quick: bool = False) -> dict[str, float]:
     t_sims = median_time_s(lambda: planner.plan(state, belief, seed=next(seeds)), repeats=repeats)
     out: dict[str, float] = {"pomcp_sims_per_s": queries / t_sims}
 
-    dproblem = make_problem(reward, start, preset="default")
-    dpolicy = make_policy("pomcp", dproblem, preset="default", overrides={"launch_opening.ask_inner": True})
-    dstate = dproblem.initial_state()
-    dbelief = make_updater("default").initial(dproblem)
+    dproblem, dpolicy, dstate, dbelief = _default_step()
     out["pomcp_step_ms"] = 1e3 * median_time_s(lambda: dpolicy.plan(dstate, dbelief, seed=next(seeds)), repeats=repeats)
 
     # the paper preset's step: its 10000-query budget stands in for the 0.2 s cap (docs/search.md)
@@ -138,13 +136,17 @@ def _seed_hash(repeats: int, n: int = 2000) -> dict[str, float]:
     return {"seed_hash_us": 1e6 * fast / n, "seed_hash_speedup_vs_numpy": slow / fast}
 
 
-def first_search_and_pair_s() -> float:
-    """Seconds of one default search and one paired check (in a new process: mostly their compilation)."""
+def _default_step() -> tuple[SearchProblem, Any, Any, Any]:
+    """The ``default`` preset's problem, policy (its tree asked on the opening too), state and belief at launch."""
     reward, start = _reward_map()
     problem = make_problem(reward, start, preset="default")
     policy = make_policy("pomcp", problem, preset="default", overrides={"launch_opening.ask_inner": True})
-    belief = make_updater("default").initial(problem)
-    state = problem.initial_state()
+    return problem, policy, problem.initial_state(), make_updater("default").initial(problem)
+
+
+def first_search_and_pair_s() -> float:
+    """Seconds of one default search and one paired check (in a new process: mostly their compilation)."""
+    _, policy, state, belief = _default_step()
     solver = policy
     while not isinstance(solver, POMCPPlanner):
         solver = solver.inner  # type: ignore[attr-defined]
