@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from missionlog.bench import median_time_s
+from missionlog.errors import MissionlogError
 from missionlog.scenario import load_scenario
 from planner import make_policy, make_problem, make_updater
 from planner.belief import uniform_belief
@@ -160,6 +161,12 @@ def cold_compile_s(cache_dir: Path) -> float:
     """:func:`first_search_and_pair_s` in a child process whose numba cache is ``cache_dir`` (empty: a cold compile)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
     code = "from missionlog.bench.planner import first_search_and_pair_s; print(first_search_and_pair_s())"
-    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800,
-                          check=True)
-    return float(proc.stdout.strip().splitlines()[-1])
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800)
+    except subprocess.TimeoutExpired:
+        raise MissionlogError("kernel_cold_compile_s: the child process did not finish within 1800 s") from None
+    lines = proc.stdout.strip().splitlines()
+    if proc.returncode != 0 or not lines:
+        last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise MissionlogError(f"kernel_cold_compile_s: the child process failed (exit {proc.returncode}): {last}")
+    return float(lines[-1])
