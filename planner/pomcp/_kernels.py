@@ -30,6 +30,12 @@ The helpers are plain ``@njit`` functions: LLVM inlines them where it pays. numb
 of an evaluation's kernels take about 227 s a process; without it about 12 s (``bench``:
 ``kernel_cold_compile_s``), and they run as fast and give the same trees and episodes
 (docs/planner.md, "Speed").
+
+Every kernel is compiled with ``error_model="numpy"``: numba then emits no zero-division checks
+(Python's ``ZeroDivisionError``) in its divisions and modulos. None of them can divide by zero
+(``randint`` gets n >= 1, UCB1 divides by visited counts, the goal scan by distance + 1, the
+sensed-mass share is guarded), so the trees are the same, and the simpler loops run 1-2% faster
+on the default's searches, 10-25% on random rollouts (docs/planner.md, "Speed").
 """
 
 from __future__ import annotations
@@ -57,7 +63,7 @@ _INV53 = 1.0 / 9007199254740992.0  # 2**-53
 _BELOW = 1.0 - 1e-9  # v < (best * _BELOW) * (d + 1) implies the rounded v / (d + 1) < best
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def next_u64(rng: np.ndarray) -> np.uint64:
     """splitmix64: advance the state in rng[0] and return 64 random bits."""
     s = rng[0] + _GOLDEN
@@ -67,25 +73,25 @@ def next_u64(rng: np.ndarray) -> np.uint64:
     return z ^ (z >> _S31)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def uniform(rng: np.ndarray) -> float:
     """A float in [0, 1) with 53 random bits."""
     return float(next_u64(rng) >> _S11) * _INV53
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def randint(rng: np.ndarray, n: int) -> int:
     """An int in [0, n) (31 random bits modulo n; bias below 1e-6 for n <= 2596*5)."""
     return int(next_u64(rng) >> _S33) % n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def is_set(bits: np.ndarray, i: int) -> bool:
     """Bit ``i`` of a packed uint64 bit set (the visited/credited cells)."""
     return bool((bits[i >> 6] >> np.uint64(i & 63)) & np.uint64(1))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sample_obs(r: int, c: int, tr: int, tc: int, d_obs: int, z_true: float, z_prox: float,
                z_neg: float, rng: np.ndarray) -> int:
     """Draw the sensor's observation for robot (r, c) and target (tr, tc); see planner.model."""
@@ -123,7 +129,7 @@ def sample_obs(r: int, c: int, tr: int, tc: int, d_obs: int, z_true: float, z_pr
     return p2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def move(r: int, c: int, a: int, rows: int, cols: int) -> tuple[int, int]:
     """Cell reached by action a (0 N, 1 S, 2 W, 3 E, 4 stay), clamped to the grid."""
     if a == 0:
@@ -137,7 +143,7 @@ def move(r: int, c: int, a: int, rows: int, cols: int) -> tuple[int, int]:
     return r, c
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def toward(r: int, c: int, gr: int, gc: int, rng: np.ndarray) -> int:
     """A move that shortens the Manhattan distance to (gr, gc); axis drawn by remaining length."""
     dr = gr - r
@@ -151,7 +157,7 @@ def toward(r: int, c: int, gr: int, gc: int, rng: np.ndarray) -> int:
     return 3 if dc > 0 else 2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def covered(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     """Credited, or outside the grid (the border needs no pass of its own beyond it)."""
     if r < 0 or r >= rows or c < 0 or c >= cols:
@@ -159,7 +165,7 @@ def covered(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     return is_set(bits, r * cols + c)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def is_gap(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     """An uncredited cell of the grid whose two opposite neighbours (N and S, or W and E) are covered.
 
@@ -172,7 +178,7 @@ def is_gap(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> bool:
     return covered(bits, r, c - 1, rows, cols) and covered(bits, r, c + 1, rows, cols)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gaps_around(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> int:
     """Gap cells among (r, c) and its four neighbours: the only cells whose status crediting (r, c) changes."""
     n = 0
@@ -189,7 +195,7 @@ def gaps_around(bits: np.ndarray, r: int, c: int, rows: int, cols: int) -> int:
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
            ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray,
            track: bool, probs: np.ndarray, mass: np.ndarray, track_mass: bool) -> float:
@@ -220,7 +226,7 @@ def credit(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndar
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def credit_plain(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: np.ndarray,
                  ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray) -> float:
     """:func:`credit` counting nothing: the tree's loop in :func:`search` uses it.
@@ -245,7 +251,7 @@ def credit_plain(nr: int, nc: int, rows: int, cols: int, cbuf: np.ndarray, op: n
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def count_path(root_bits: np.ndarray, sbuf: np.ndarray, path_cell: np.ndarray, npath: int, rows: int, cols: int,
                op: np.ndarray, ball_dr: np.ndarray, ball_dc: np.ndarray, ball_w: np.ndarray, gaps: np.ndarray,
                track: bool, probs: np.ndarray, mass: np.ndarray, track_mass: bool) -> None:
@@ -260,7 +266,7 @@ def count_path(root_bits: np.ndarray, sbuf: np.ndarray, path_cell: np.ndarray, n
                track_mass)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: int,
             iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, ball_dr: np.ndarray,
             ball_dc: np.ndarray, ball_w: np.ndarray, kind: int,
@@ -408,7 +414,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple, rng: np.ndarray) -> None:
     """Run ``n_sims`` POMCP simulations from the root, growing ``tree`` in place.
 
@@ -559,7 +565,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
             counters[C_DEPTH] = npath
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def log_table(n: int) -> np.ndarray:
     """log(i) for i in 0..n-1 (-inf at 0), computed as :func:`search` computes log N(h)."""
     out = np.empty(n, dtype=np.float64)
@@ -568,7 +574,7 @@ def log_table(n: int) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def paired_returns(actions: np.ndarray, n_pairs: int, root: tuple, model: tuple, settings: tuple,
                    seed: int) -> np.ndarray:
     """(len(actions), n_pairs) returns of "take the action, then roll out", with common random numbers.
@@ -634,7 +640,7 @@ def paired_returns(actions: np.ndarray, n_pairs: int, root: tuple, model: tuple,
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mdp_value_iteration(rows: int, cols: int, sr: int, sc: int, target: int, battery_max: int,
                         cost: int, margin: int, r_time: float, r_target: float,
                         gamma: float) -> np.ndarray:
