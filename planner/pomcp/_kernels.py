@@ -25,6 +25,12 @@ log_visits)``:
 ``log_visits[n]``               log(n) for n < its length (:func:`log_table`, the same log as in the
                                 loop): UCB1's log N(h) read instead of computed, a few per cent of a search
 
+A greedy rollout picks its next goal (best value / (distance + 1) among the uncredited goal
+cells) from a per-search goal table: for each cell the drone scans from, the ``GOAL_TOP`` best
+goals in score order, built on the first ask (:func:`build_goals`); the first uncredited entry is
+the answer, and only when all of them are credited is the full scan run. Every simulation of a
+search starts from the same credited cells, so a cell's table holds for the whole search.
+
 The helpers are plain ``@njit`` functions: LLVM inlines them where it pays. numba's own
 ``inline="always"`` (used up to 0.3.1) copied their IR into every caller and made a cold compile
 of an evaluation's kernels take about 227 s a process; without it about 12 s (``bench``:
@@ -61,6 +67,7 @@ _S11 = np.uint64(11)
 _S33 = np.uint64(33)
 _INV53 = 1.0 / 9007199254740992.0  # 2**-53
 _BELOW = 1.0 - 1e-9  # v < (best * _BELOW) * (d + 1) implies the rounded v / (d + 1) < best
+GOAL_TOP = 16  # goals a search keeps per cell in its goal table (see goal_table)
 
 
 @njit(cache=True, error_model="numpy")
@@ -267,13 +274,117 @@ def count_path(root_bits: np.ndarray, sbuf: np.ndarray, path_cell: np.ndarray, n
 
 
 @njit(cache=True, error_model="numpy")
+def goal_table(n_cells: int, greedy: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A search's empty goal table: ``(top, count, scores)``, ``count[cell] = -1`` until built.
+
+    ``top[cell * GOAL_TOP + j]`` is the j-th best goal from ``cell`` (see :func:`build_goals`);
+    ``scores`` is the builder's scratch. Empty (one cell) when the rollouts are not greedy.
+    """
+    n = n_cells if greedy else 1
+    return (np.empty(n * GOAL_TOP, dtype=np.int32), np.full(n, -1, dtype=np.int32),
+            np.empty(GOAL_TOP, dtype=np.float64))
+
+
+@njit(cache=True, error_model="numpy")
+def build_goals(cell: int, r: int, c: int, cand_cells: np.ndarray, cand_values: np.ndarray, cand_r: np.ndarray,
+                cand_c: np.ndarray, root_bits: np.ndarray, radius: int, bound_div: float, top: np.ndarray,
+                scores: np.ndarray) -> int:
+    """The ``GOAL_TOP`` best goals from (r, c), best score first, ties by lower index; returns how many.
+
+    Score = value / (distance + 1), as the rollout's scan. Left out: goals credited at the root
+    (credited in every simulation) and goals within the ball's radius of (r, c) (credited whenever
+    the drone is at (r, c)). Fewer than ``GOAL_TOP`` entries means every other goal was left out.
+    """
+    base = cell * GOAL_TOP
+    n = 0
+    for k in range(cand_cells.shape[0]):
+        v = cand_values[k]
+        if n == GOAL_TOP and v < (bound_div * scores[GOAL_TOP - 1]) * _BELOW:
+            break  # sorted by value, and distance + 1 >= bound_div: no later goal scores as high
+        dr = cand_r[k] - r
+        dc = cand_c[k] - c
+        d = (dr if dr >= 0 else -dr) + (dc if dc >= 0 else -dc)
+        if d <= radius or is_set(root_bits, cand_cells[k]):
+            continue
+        score = v / (d + 1.0)
+        if n < GOAL_TOP:
+            pos = n
+            n += 1
+        elif score > scores[GOAL_TOP - 1]:
+            pos = GOAL_TOP - 1  # the last entry drops out
+        else:
+            continue
+        while pos > 0 and scores[pos - 1] < score:  # after equal scores: ties keep the lower index first
+            scores[pos] = scores[pos - 1]
+            top[base + pos] = top[base + pos - 1]
+            pos -= 1
+        scores[pos] = score
+        top[base + pos] = k
+    return n
+
+
+@njit(cache=True, error_model="numpy")
+def scan_goals(r: int, c: int, vbuf: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
+               cand_r: np.ndarray, cand_c: np.ndarray, bound_div: float) -> int:
+    """The uncredited goal of best value / (distance + 1) from (r, c), -1 if none: the full scan."""
+    goal = -1
+    best = -1.0
+    stop = -bound_div  # bound_div * best, updated with best
+    skip = -_BELOW  # best * _BELOW, updated with best
+    for k in range(cand_cells.shape[0]):
+        v = cand_values[k]
+        if v <= stop:
+            break  # sorted by value: no later candidate can score higher
+        dr = cand_r[k] - r
+        dc = cand_c[k] - c
+        d = (dr if dr >= 0 else -dr) + (dc if dc >= 0 else -dc)
+        if v < skip * (d + 1.0):
+            continue  # v / (d + 1) < best even after rounding: no division needed
+        if is_set(vbuf, cand_cells[k]):
+            continue
+        score = v / (d + 1.0)
+        if score > best:
+            best = score
+            goal = k
+            stop = bound_div * best
+            skip = best * _BELOW
+    return goal
+
+
+@njit(cache=True, error_model="numpy")
+def next_goal(r: int, c: int, cols: int, vbuf: np.ndarray, root_bits: np.ndarray, cand_cells: np.ndarray,
+              cand_values: np.ndarray, cand_r: np.ndarray, cand_c: np.ndarray, radius: int, bound_div: float,
+              goals: tuple) -> int:
+    """The rollout's next goal from (r, c): the first uncredited entry of the cell's goal table.
+
+    The table is built on the first ask from a cell in a search; only when all its ``GOAL_TOP``
+    entries are credited does the full scan run. Same answer as the scan (the textbook argmax).
+    """
+    top, count, scores = goals
+    cell = r * cols + c
+    n = count[cell]
+    if n < 0:
+        n = build_goals(cell, r, c, cand_cells, cand_values, cand_r, cand_c, root_bits, radius, bound_div, top,
+                        scores)
+        count[cell] = n
+    base = cell * GOAL_TOP
+    for j in range(n):
+        k = top[base + j]
+        if not is_set(vbuf, cand_cells[k]):
+            return k
+    if n < GOAL_TOP:
+        return -1  # the table holds every goal that can be uncredited here
+    return scan_goals(r, c, vbuf, cand_cells, cand_values, cand_r, cand_c, bound_div)
+
+
+@njit(cache=True, error_model="numpy")
 def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: int,
             iparams: np.ndarray, fparams: np.ndarray, op: np.ndarray, ball_dr: np.ndarray,
             ball_dc: np.ndarray, ball_w: np.ndarray, kind: int,
             mdp_policy: np.ndarray, cand_cells: np.ndarray, cand_values: np.ndarray,
             cand_r: np.ndarray, cand_c: np.ndarray, epsilon: float, tail: bool, gap_penalty: float, gaps: np.ndarray, gap_rollout: bool,
             probs: np.ndarray, mass: np.ndarray, open_mass: float, expected: bool,
-            rng: np.ndarray) -> float:
+            rng: np.ndarray, root_bits: np.ndarray, goals: tuple) -> float:
     """Discounted return of ``steps`` rollout steps from (r, c, b) with credited bits vbuf (mutated).
 
     With ``gap_penalty > 0`` the gap cells made since the root (``gaps[0]``: the tree's, and the
@@ -286,9 +397,10 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
     not yet sensed, ``open_mass - mass[0]``), one step later, and later rewards are weighted by the
     probability that it was not found: the expectation over targets instead of one draw.
 
-    ``cand_r``, ``cand_c`` are the goal cells' rows and columns. The goal scan is most of a greedy
-    rollout's time: it neither divides the flat index nor divides a score it can bound below the
-    best one by a multiplication (1.7 times faster searches, the same choices; docs/planner.md).
+    ``cand_r``, ``cand_c`` are the goal cells' rows and columns. Choosing the next goal was most of
+    a greedy rollout's time; it now reads the search's goal table (``goals``, :func:`next_goal`:
+    the best goals from each cell, built once a search, about 30% faster episodes) and scans all
+    goals only when the table's are all credited; ``root_bits`` are the root's credited cells.
     """
     rows = iparams[I_ROWS]
     cols = iparams[I_COLS]
@@ -337,26 +449,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                     if is_set(vbuf, gi):
                         goal = -1
                 if goal < 0:
-                    best = -1.0
-                    stop = -bound_div  # bound_div * best, updated with best
-                    skip = -_BELOW  # best * _BELOW, updated with best
-                    for k in range(n_cand):
-                        v = cand_values[k]
-                        if v <= stop:
-                            break  # sorted by value: no later candidate can score higher
-                        dr = cand_r[k] - r
-                        dc = cand_c[k] - c
-                        d = (dr if dr >= 0 else -dr) + (dc if dc >= 0 else -dc)
-                        if v < skip * (d + 1.0):
-                            continue  # v / (d + 1) < best even after rounding: no division needed
-                        if is_set(vbuf, cand_cells[k]):
-                            continue
-                        score = v / (d + 1.0)
-                        if score > best:
-                            best = score
-                            goal = k
-                            stop = bound_div * best
-                            skip = best * _BELOW
+                    goal = next_goal(r, c, cols, vbuf, root_bits, cand_cells, cand_values, cand_r, cand_c, radius,
+                                     bound_div, goals)
                 if goal < 0:
                     a = randint(rng, 5)
                 else:
@@ -460,6 +554,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
     counting = track or expected
     cand_r = cand_cells // cols
     cand_c = cand_cells - cand_r * cols
+    goals = goal_table(n_cells, kind == ROLLOUT_GREEDY)
     for _ in range(n_sims):
         # root sampling: a target from the belief
         t = np.searchsorted(target_cdf, uniform(rng), side="right")
@@ -541,7 +636,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                     leaf = rollout(r, c, b, vbuf, tr, tc, max_depth - npath, iparams, fparams, op,
                                    ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
                                    cand_values, cand_r, cand_c, epsilon, tail, gap_penalty, gaps, gap_rollout, probs, mass,
-                                   open_mass, expected, rng)
+                                   open_mass, expected, rng, root_bits, goals)
                     open_end = False
                 break
             h = child
@@ -608,6 +703,7 @@ def paired_returns(actions: np.ndarray, n_pairs: int, root: tuple, model: tuple,
     base[0] = np.uint64(seed)
     cand_r = cand_cells // cols
     cand_c = cand_cells - cand_r * cols
+    goals = goal_table(n_cells, kind == ROLLOUT_GREEDY)
     for k in range(n_pairs):
         pair_seed = next_u64(base)  # the k-th pair's stream, shared by every action
         for j in range(actions.shape[0]):
@@ -636,7 +732,7 @@ def paired_returns(actions: np.ndarray, n_pairs: int, root: tuple, model: tuple,
             out[j, k] = rew + gamma * rollout(nr, nc, b, vbuf, tr, tc, max_depth - 1, iparams, fparams, op,
                                               ball_dr, ball_dc, ball_w, kind, mdp_policy, cand_cells,
                                               cand_values, cand_r, cand_c, epsilon, tail, gap_penalty, gaps, gap_rollout,
-                                              probs, mass, open_mass, expected, rng)
+                                              probs, mass, open_mass, expected, rng, root_bits, goals)
     return out
 
 
