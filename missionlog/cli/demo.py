@@ -106,7 +106,7 @@ def _small_evaluation(scen: list[str], args: argparse.Namespace, out: Path) -> N
     _verb("evaluate", "search", *scen, "--rescuers", str(args.rescuer), "--runs-per-start", str(args.eval_runs),
           "--seed", "0", "--no-progress", "--png", str(out / "demo-evaluation.png"))
     print(f"How this relates to the full table: these are {n} targets per planner, drawn from the truth model "
-          f"as in Table II (docs/search.md: 400 per rescuer, all five rescuers, seeds 2 and 4-8). At N = {n} a "
+          f"as in Table II (docs/search.md: 400 per rescuer, all five rescuers, seeds 2, 4-8 and 10). At N = {n} a "
           f"localization ratio is uncertain by up to {100 * 0.5 / n ** 0.5:.0f} points (one standard error) and mean "
           "steps by tens of steps: read it as a sample of that table, not as its result; the single incident "
           "above is one draw." + (" (Rescuer 1 in the full table, seed 4, 400 targets: POMCP 98.8% after 134 "
