@@ -308,6 +308,8 @@ def build_goals(cell: int, r: int, c: int, cand_cells: np.ndarray, cand_values: 
         d = (dr if dr >= 0 else -dr) + (dc if dc >= 0 else -dc)
         if d <= radius or is_set(root_bits, cand_cells[k]):
             continue
+        if n == GOAL_TOP and v < scores[GOAL_TOP - 1] * (d + 1.0) * _BELOW:
+            continue  # its rounded score is at most the last one's: it cannot enter (no division needed)
         score = v / (d + 1.0)
         if n < GOAL_TOP:
             pos = n
