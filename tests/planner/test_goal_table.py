@@ -24,7 +24,7 @@ def textbook_goal(r: int, c: int, credited: np.ndarray, cand_cells: np.ndarray, 
     return goal
 
 
-def _case(seed: int, rows: int, cols: int, radius: int, n_goals: int, ties: bool):
+def _case(seed: int, rows: int, cols: int, n_goals: int, ties: bool):
     """Random goals (sorted by value, best first, as POMCPPlanner._candidates gives them) and credited sets."""
     rng = np.random.default_rng(seed)
     cells = np.sort(rng.choice(rows * cols, size=min(n_goals, rows * cols), replace=False)).astype(np.int64)
@@ -40,7 +40,7 @@ def _case(seed: int, rows: int, cols: int, radius: int, n_goals: int, ties: bool
        st.booleans())
 def test_next_goal_equals_the_textbook_argmax(seed: int, rows: int, cols: int, radius: int, n_goals: int,
                                               ties: bool) -> None:
-    rng, cells, values, root = _case(seed, rows, cols, radius, n_goals, ties)
+    rng, cells, values, root = _case(seed, rows, cols, n_goals, ties)
     cand_r, cand_c = cells // cols, cells % cols
     root_bits = pack_visited(root)
     goals = K.goal_table(rows * cols, True)
