@@ -14,6 +14,7 @@ import os
 import sys
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 
 from missionlog.area.scenario import load_scenario
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
@@ -30,8 +31,8 @@ from missionlog.cli.simulate import (
 from missionlog.core.errors import InputError, printable
 from missionlog.core.limits import MAX_LINE_CHARS, MAX_STEP_SECONDS
 from missionlog.core.outputs import check_recording_output, part_of
-from missionlog.live.detections import load_calibration
 from missionlog.live.flight import LiveOptions, LiveResult, fly_live, live_overrides
+from missionlog.live.sensors import get_source, source_names
 from missionlog.live.vehicle import FlightSettings, parse_vehicle
 from missionlog.live.vehicle.flight import END_ACTIONS, EndReport
 from missionlog.live.viewers.foxglove_live import parse_host_port
@@ -79,13 +80,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "LOITER, PX4 HOLD), rtl, land or none; nothing on a pilot takeover, the autopilot's own "
                         "failsafe on a lost link (docs/live.md)")
     s = p.add_argument_group("sensor and inputs")
-    s.add_argument("--sensor", choices=("sim", "detections"), default=None,
-                   help="sim (default with --vehicle sim) or detections (default with a MAVLink vehicle)")
-    s.add_argument("--detections", default="stdin", help="stdin, FILE (one line a step), a FIFO or udp:[HOST:]PORT")
-    s.add_argument("--calibration", default=None,
-                   help="JSON file: confidence bins and what each bin means (see docs/live.md)")
-    s.add_argument("--clear-after", type=float, default=2.0,
-                   help="seconds after arriving with no report before the step counts as clear (2)")
+    names = source_names()
+    s.add_argument("--sensor", choices=names, default=None,
+                   help="the observation source: sim (default with --vehicle sim) or detections (default with a "
+                        "MAVLink vehicle); " + "; ".join(f"{n}: {get_source(n).help}" for n in names).replace("%", "%%"))
+    for name in names:  # each source brings its own flags (missionlog.live.sensors)
+        get_source(name).add_arguments(s)
     s.add_argument("--inputs", default="stdin", help="operator inputs: stdin (default), a FIFO or udp:[HOST:]PORT")
     w = p.add_argument_group("live viewers")
     w.add_argument("--foxglove", default=None, metavar="[HOST:]PORT", help="serve a Foxglove WebSocket (127.0.0.1)")
@@ -180,13 +180,15 @@ def options_from(args: argparse.Namespace) -> LiveOptions:
                             link_lost_s=args.link_lost, min_battery_pct=args.min_battery,
                             battery_grace_s=args.battery_grace, on_end=args.on_end,
                             speed_mps=args.ground_speed if vehicle.kind == "mavlink" else None)  # asked when given
+    # every source's flags are checked (a bad one is an error even for a source not chosen)
+    sections = {name: get_source(name).settings_from_args(args) for name in source_names()}
     opts = LiveOptions(
-        vehicle=vehicle, flight=flight, sensor=args.sensor, detections=args.detections,
-        calibration=load_calibration(args.calibration), clear_after_s=args.clear_after, inputs=args.inputs,
+        vehicle=vehicle, flight=flight, sensor=args.sensor, inputs=args.inputs,
         foxglove=parse_host_port(args.foxglove, "--foxglove") if args.foxglove is not None else None,
         rerun=parse_host_port(args.rerun, "--rerun") if args.rerun is not None else None,
         rerun_memory=args.rerun_memory,
     )
+    opts = replace(opts, sensor_settings=sections[opts.sensor_kind])
     opts.check()
     return opts
 

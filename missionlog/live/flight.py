@@ -34,7 +34,9 @@ from collections.abc import Callable, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import IO, Any, Literal
+from typing import IO, Any
+
+from pydantic import BaseModel
 
 from missionlog.area.clock import view_of_spec
 from missionlog.core.errors import InputError, one_line
@@ -42,8 +44,16 @@ from missionlog.core.signals import StopFlag, stop_on_signals
 from missionlog.live.detections import Calibration
 from missionlog.live.feeds import Feed, MergedFeed, PushFeed, open_feed
 from missionlog.live.pacing import StepPacer, WithTimed
-from missionlog.live.parts import BeliefTracker, FeedInputs, FlownVehicle, LiveDetections
+from missionlog.live.parts import BeliefTracker, FeedInputs, FlownVehicle
 from missionlog.live.recorder import live_recorder
+from missionlog.live.sensors.detections import DETECTOR_SENSOR_MODEL
+from missionlog.live.sensors.registry import (
+    ObservationSourceType,
+    OpenedSensor,
+    SensorContext,
+    SensorRun,
+    get_source,
+)
 from missionlog.live.vehicle import FlightSettings, MavlinkFlight, MavlinkLink, Terrain, VehicleSpec
 from missionlog.live.vehicle.flight import EndReport
 from missionlog.log import MissionWriter
@@ -55,18 +65,18 @@ from missionlog.mission.sinks import ViewerSink
 from missionlog.mission.spec import MissionSpec
 from planner.engine import Listener
 
-Sensor = Literal["sim", "detections"]
-DETECTOR_SENSOR_MODEL: dict[str, float] = {"z_true": 0.6, "z_prox": 0.1, "z_neg": 0.2}
-"""The planner's sensor model for live detections unless ``--set`` gives one: a real detector misses
-(z_neg = 0.2: "clear" next to the target), so a detection next to a cell reported clear stays possible;
-the paper's simulated sensor (z_neg = 0) would rule it out."""
+Sensor = str  # an observation source's name (missionlog.live.sensors: "sim", "detections", or a registered one)
+__all__ = ["DETECTOR_SENSOR_MODEL", "LiveOptions", "LiveResult", "end_cause", "fly_live", "live_overrides",
+           "open_session"]
 
 
 def live_overrides(overrides: dict[str, Any] | None, sensor: Sensor) -> dict[str, Any]:
-    """``overrides`` with :data:`DETECTOR_SENSOR_MODEL` added for live detections when none of its keys is set."""
+    """``overrides`` with the source's sensor model (``planner_overrides``: for live detections
+    :data:`DETECTOR_SENSOR_MODEL`) added when none of its keys is set."""
     out = dict(overrides or {})
-    if sensor == "detections" and not any(k.rsplit(".", 1)[-1] in DETECTOR_SENSOR_MODEL for k in out):
-        out.update(DETECTOR_SENSOR_MODEL)
+    model = get_source(sensor).planner_overrides
+    if model and not any(k.rsplit(".", 1)[-1] in model for k in out):
+        out.update(model)
     return out
 
 
@@ -77,9 +87,11 @@ class LiveOptions:
     vehicle: VehicleSpec = field(default_factory=lambda: VehicleSpec(kind="sim"))
     flight: FlightSettings = field(default_factory=FlightSettings)
     sensor: Sensor | None = None  # None: "sim" for the simulated vehicle, "detections" for a MAVLink one
+    # the ``detections`` source's settings when ``sensor_settings`` is None (the 0.3 fields)
     detections: str = "stdin"  # stdin | FILE | FIFO | udp:[HOST:]PORT
     calibration: Calibration = field(default_factory=Calibration)
     clear_after_s: float = 2.0
+    sensor_settings: BaseModel | None = None  # the source's settings section (None: from the fields above)
     inputs: str = "stdin"  # stdin | FIFO | udp:[HOST:]PORT
     foxglove: tuple[str, int] | None = None
     rerun: tuple[str, int] | None = None
@@ -91,22 +103,30 @@ class LiveOptions:
             return self.sensor
         return "sim" if self.vehicle.kind == "sim" else "detections"
 
+    @property
+    def sensor_source(self) -> ObservationSourceType:
+        """The registered observation source of ``sensor_kind`` (InputError naming ``--sensor`` when unknown)."""
+        return get_source(self.sensor_kind)
+
+    def sensor_section(self) -> BaseModel:
+        """The source's settings: ``sensor_settings``, else the source's own from these options."""
+        source = self.sensor_source
+        settings = self.sensor_settings if self.sensor_settings is not None else source.settings_from_options(self)
+        if not isinstance(settings, source.settings_model):
+            raise InputError(f"--sensor: the settings of {source.name!r} must be a {source.settings_model.__name__}, "
+                             f"got a {type(settings).__name__}")
+        return settings
+
     def check(self) -> None:
         """InputError naming the flag of the first bad or conflicting value."""
         self.flight.check()
-        if not (math.isfinite(self.clear_after_s) and self.clear_after_s >= 0):
-            raise InputError(f"--clear-after: must be a finite number >= 0, got {self.clear_after_s!r}")
-        if self.sensor_kind == "detections" and self.detections == "stdin" and self.inputs == "stdin":
-            raise InputError("--inputs: stdin carries the detections; give the operator inputs a FIFO or "
-                             "udp:PORT (--inputs), or the detections a file, FIFO or udp:PORT (--detections)")
+        self.sensor_source.check(self.sensor_section(), self)
 
     def settings_json(self, flight: MavlinkFlight | None) -> dict[str, Any]:
         """What ``/mission/start`` records of these options (under ``settings.live``)."""
         f = self.flight
         out: dict[str, Any] = {"vehicle": self.vehicle.label, "sensor": self.sensor_kind, "inputs": self.inputs}
-        if self.sensor_kind == "detections":
-            out.update(detections=self.detections, clear_after_s=self.clear_after_s,
-                       calibration=self.calibration.model_dump(mode="json"))
+        out.update(self.sensor_source.settings_json(self.sensor_section()))
         if flight is not None:
             out.update(autopilot=flight.guidance.name if flight.guidance else None, agl_m=f.agl_m,
                        takeoff=f.takeoff, tolerance_m=f.tolerance_m, leg_timeout_s=f.leg_timeout_s,
@@ -144,33 +164,28 @@ class _Session:
     """Everything opened for one live mission (closed in reverse order by the ExitStack)."""
 
     inputs: Feed
-    detections: Feed | None
+    sensor: OpenedSensor
     flight: MavlinkFlight | None
     listeners: list[Any]
     viewers: dict[str, str]
 
 
-def _open_feeds(opts: LiveOptions, stdin: IO[str] | None, stack: ExitStack) -> tuple[Feed, Feed | None,
-                                                                                      PushFeed, PushFeed]:
-    pushed_inputs, pushed_reports = PushFeed("foxglove"), PushFeed("foxglove")
+def _open_feeds(opts: LiveOptions, stdin: IO[str] | None, stack: ExitStack) -> tuple[Feed, OpenedSensor, PushFeed]:
+    pushed_inputs = PushFeed("foxglove")
     inputs = open_feed(opts.inputs, "--inputs", stdin=stdin)
     stack.callback(inputs.close)
-    detections = None
-    if opts.sensor_kind == "detections":
-        detections = open_feed(opts.detections, "--detections", stdin=stdin)
-        stack.callback(detections.close)
-    return inputs, detections, pushed_inputs, pushed_reports
+    sensor = opts.sensor_source.open(opts.sensor_section(), SensorContext(stack, stdin, opts.foxglove is not None))
+    return inputs, sensor, pushed_inputs
 
 
-def _open_viewers(opts: LiveOptions, pushed_inputs: PushFeed, pushed_reports: PushFeed, stack: ExitStack
+def _open_viewers(opts: LiveOptions, pushed_inputs: PushFeed, sensor: OpenedSensor, stack: ExitStack
                   ) -> tuple[list[Any], dict[str, str]]:
     listeners: list[Any] = []
     urls: dict[str, str] = {}
     if opts.foxglove is not None:
         from missionlog.live.viewers.foxglove_live import FoxgloveLive
 
-        fox = FoxgloveLive(*opts.foxglove, on_input=pushed_inputs.push,
-                           on_detection=pushed_reports.push if opts.sensor_kind == "detections" else None)
+        fox = FoxgloveLive(*opts.foxglove, on_input=pushed_inputs.push, on_detection=sensor.push)
         stack.callback(fox.close)
         listeners.append(fox)
         urls["foxglove"] = f"ws://{fox.host}:{fox.port}"
@@ -228,18 +243,17 @@ def open_session(spec: MissionSpec, opts: LiveOptions, stop: StopFlag, stack: Ex
                  on_end: Callable[[EndReport], None] | None = None) -> _Session:
     """Open feeds, viewers and the vehicle (all before the recording); InputError when any fails."""
     opts.check()
-    inputs, detections, pushed_inputs, pushed_reports = _open_feeds(opts, stdin, stack)
-    listeners, urls = _open_viewers(opts, pushed_inputs, pushed_reports, stack)
-    for name, feed in (("inputs", inputs), ("detections", detections)):
-        address = getattr(feed, "address", None)
-        if address is not None:
-            urls[name] = address
+    inputs, sensor, pushed_inputs = _open_feeds(opts, stdin, stack)
+    listeners, urls = _open_viewers(opts, pushed_inputs, sensor, stack)
+    address = getattr(inputs, "address", None)
+    if address is not None:
+        urls["inputs"] = address
+    urls.update(sensor.urls)
     flight = _open_flight(spec, opts, stop, stack, on_end)
     if on_ready is not None:  # told once everything is open (bad input stays one line)
         on_ready(urls)
     merged_inputs = MergedFeed(inputs, pushed_inputs) if opts.foxglove else inputs
-    merged_reports = (MergedFeed(detections, pushed_reports) if opts.foxglove else detections) if detections else None
-    return _Session(merged_inputs, merged_reports, flight, listeners, urls)
+    return _Session(merged_inputs, sensor, flight, listeners, urls)
 
 
 def fly_live(spec: MissionSpec, output: str | Path, opts: LiveOptions, *, stdin: IO[str] | None = None,
@@ -275,10 +289,8 @@ def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any
     flight = session.flight
     beliefs = BeliefTracker()
     vehicle = FlownVehicle(flight, flag) if flight is not None else None
-    sensor = None
-    if session.detections is not None:
-        sensor = LiveDetections(session.detections, opts.calibration, opts.clear_after_s, beliefs, flag,
-                                on_report=on_report)
+    sensor = session.sensor.build(SensorRun(beliefs, flag, on_report))
+    reports = session.sensor.reports
 
     def finish(result: Any) -> EndReport | None:
         if flight is None:
@@ -288,7 +300,7 @@ def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any
     def recorder(sink: Any) -> Recorder:
         return live_recorder(sink, spec.scenario, record_timing=spec.record_timing, flight=flight,
                              legs=vehicle.legs if vehicle is not None else None,
-                             reports=sensor.records if sensor is not None else None, sensor_label=opts.sensor_kind,
+                             reports=reports, sensor_label=opts.sensor_kind,
                              view=view_of_spec(spec), finish=finish)
 
     viewers = [ViewerSink(session.listeners)] if session.listeners else []
@@ -304,7 +316,7 @@ def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any
         why = vehicle.interruption if vehicle is not None else None
     elif mission.reason == "interrupted":
         why = f"operator: {flag.reason}"
-    records = [r for rs in (sensor.records.values() if sensor is not None else ()) for r in rs]
+    records = [r for rs in (reports.values() if reports is not None else ()) for r in rs]
     legs = list(vehicle.legs.values()) if vehicle is not None else []
     return LiveResult(mission=mission, interruption=why, legs=len(legs), timeouts=sum(1 for leg in legs if leg.timed_out),
                       reports=len(records), reports_rejected=sum(1 for r in records if not r.accepted),

@@ -1,0 +1,28 @@
+"""The observation sources of a live mission, registered by name (``--sensor``): ``sim``, ``detections``, yours.
+
+Public API::
+
+    from missionlog.live.sensors import (ObservationSourceType, OpenedSensor, SensorContext, SensorRun,
+                                         register_source, unregister_source, source_names, get_source,
+                                         source_settings, settings_of_flags)
+"""
+
+from missionlog.live.sensors.registry import (
+    BUILTIN_SOURCES,
+    ENTRY_POINT_GROUP,
+    NoSettings,
+    ObservationSourceType,
+    OpenedSensor,
+    SensorContext,
+    SensorRun,
+    get_source,
+    register_source,
+    settings_of_flags,
+    source_names,
+    source_settings,
+    unregister_source,
+)
+
+__all__ = ["BUILTIN_SOURCES", "ENTRY_POINT_GROUP", "NoSettings", "ObservationSourceType", "OpenedSensor",
+           "SensorContext", "SensorRun", "get_source", "register_source", "settings_of_flags", "source_names",
+           "source_settings", "unregister_source"]
