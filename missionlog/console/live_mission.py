@@ -18,19 +18,28 @@ import queue
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future, InvalidStateError
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
+from pydantic import BaseModel
+
+from missionlog.area.clock import view_of_spec
 from missionlog.console.bus import Bus, frame_from_json, frame_text
 from missionlog.console.planning import InputAnswer
 from missionlog.console.view import MissionView, loads
 from missionlog.core.errors import InputError, one_line
 from missionlog.core.outputs import check_recording_output
 from missionlog.core.signals import StopFlag
+from missionlog.live.flight import LiveOptions
 from missionlog.live.pacing import StepPacer
+from missionlog.live.parts import BeliefTracker
+from missionlog.live.recorder import live_recorder
+from missionlog.live.sensors import SensorContext, SensorRun
 from missionlog.log import topics
 from missionlog.log.schemas.base import LogModel
 from missionlog.mission.inputs_file import TimedInput, parse_line
+from missionlog.mission.recorder import Recorder
 from missionlog.mission.reviews import is_review
 from missionlog.mission.run import (
     MissionParts,
@@ -163,17 +172,46 @@ class LiveMission:
     """One simulated live mission recorded to ``output``, flown in a thread, shown and fed by the console."""
 
     def __init__(self, spec: MissionSpec, output: str | Path, view: MissionView, bus: Bus, *,
-                 force: bool = False) -> None:
+                 force: bool = False, sensor: str = "sim", sensor_settings: BaseModel | None = None) -> None:
         if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
             raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
         out = check_recording_output(output, force=force)  # a crashed mission's .part is kept unless force
         self.spec, self.output, self.view, self.bus = spec, out, view, bus
         self.stop_flag = StopFlag()
+        self._stack = ExitStack()  # the observation source's feeds, closed when the mission ends
+        try:
+            self._parts = self._sensor_parts(sensor, sensor_settings)
+        except BaseException:
+            self._stack.close()
+            raise
         self.inputs = ConsoleInputs(StepPacer(spec.step_seconds, self.stop_flag))
         self.result: MissionResult | None = None
         self.error: str | None = None
         self.done = threading.Event()
         self._thread = threading.Thread(target=self._run, name="missionlog-console-mission", daemon=True)
+
+    def _sensor_parts(self, name: str, settings: BaseModel | None) -> MissionParts:
+        """The mission's parts: the page's sink and the observation source ``name`` (missionlog.live.sensors),
+        opened now (InputError when it cannot be); the simulated sensor records as it always has."""
+        opts = LiveOptions(sensor=name, sensor_settings=settings, inputs="console")
+        source = opts.sensor_source
+        section = opts.sensor_section()
+        source.check(section, opts)
+        opened = source.open(section, SensorContext(self._stack))
+        beliefs = BeliefTracker()
+        built = opened.build(SensorRun(beliefs, self.stop_flag))
+        sinks = [PageSink(self._on_message)]
+        if built is None and opened.reports is None:
+            return MissionParts(sinks=sinks)
+        spec = self.spec
+
+        def recorder(sink: Any) -> Recorder:
+            return live_recorder(sink, spec.scenario, record_timing=spec.record_timing, flight=None, legs=None,
+                                 reports=opened.reports, sensor_label=source.name, view=view_of_spec(spec))
+
+        live = {"vehicle": "sim", "sensor": source.name, "inputs": "console", **source.settings_json(section)}
+        return MissionParts(sensor=built, listeners=[beliefs], sinks=sinks, recorder=recorder,
+                            start_settings={"live": live})
 
     def start(self) -> LiveMission:
         """Fly the mission in its thread."""
@@ -182,13 +220,13 @@ class LiveMission:
 
     def _run(self) -> None:
         try:
-            parts = MissionParts(sinks=[PageSink(self._on_message)])
             self.result = record_mission(self.spec, self.output, inputs=self.inputs, stop=self.stop_flag,
-                                         on_input=self.inputs.on_input, parts=parts)
+                                         on_input=self.inputs.on_input, parts=self._parts)
         except Exception as exc:  # the mission must not take the console down; the page is told why
             self.error = one_line(exc)
             self.bus.publish(frame_text("/console/error", None, {"error": f"mission: {self.error}"}))
         finally:
+            self._stack.close()
             self.done.set()
             self.inputs.fail_all(ENDED_REASON if self.error is None else f"mission: {self.error}")
 

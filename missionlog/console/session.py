@@ -37,6 +37,8 @@ from missionlog.console.replay_view import RecordingTimeline
 from missionlog.console.scenario_view import scenario_payload
 from missionlog.console.view import DETECTION_TOPIC, MODE_TOPIC, MissionView
 from missionlog.core.errors import InputError
+from missionlog.live.flight import live_overrides
+from missionlog.live.sensors import source_settings
 from missionlog.log.schemas.uas import OBSERVATION_NAMES
 from missionlog.mission.spec import Features, MissionSpec, make_spec
 from planner.registry import planner_names
@@ -70,6 +72,8 @@ class MissionRequest(BaseModel):
     preset: str = Field(default="default", min_length=1)
     seed: int = Field(default=0, ge=0, le=(1 << 63) - 1)
     step_seconds: float = Field(default=1.0, gt=0, le=600, allow_inf_nan=False)
+    sensor: str = Field(default="sim", min_length=1)  # an observation source (missionlog.live.sensors)
+    sensor_settings: dict[str, Any] | None = None  # its settings section (None: its defaults)
 
 
 class Console:
@@ -168,12 +172,15 @@ class Console:
         start = req.start if req.start is not None else next(iter(self.scenario.starts), None)
         if start is None:
             raise InputError("start: the scenario has no named launch points")
+        section = source_settings(req.sensor, req.sensor_settings, "sensor_settings")  # InputError: unknown, bad
         spec = make_spec(self.scenario, planner=req.planner, start=start, rescuer=self.config.rescuer,
                          preset=req.preset, seed=req.seed, features=self.config.features, mode="live",
-                         step_seconds=req.step_seconds, start_ns=time.time_ns(), ipp=self.config.ipp)
+                         step_seconds=req.step_seconds, start_ns=time.time_ns(), ipp=self.config.ipp,
+                         overrides=live_overrides(None, req.sensor) or None)
         g = self.scenario.grid
         view = MissionView(rows=g.rows, cols=g.cols, mode="live")
-        live = LiveMission(spec, _fresh_recording(self.config.record_dir, req.planner), view, self.bus)
+        live = LiveMission(spec, _fresh_recording(self.config.record_dir, req.planner), view, self.bus,
+                           sensor=req.sensor, sensor_settings=section)
         for payload in self.planning.entries:
             live.submit(json.dumps(payload))  # arrive during step 0; answered on the page from the log
         self.view, self.live, self.planning, self._scenario_json = view, live, None, None

@@ -89,6 +89,8 @@ class DetectionsSource(ObservationSourceType):
     def open(self, settings: BaseModel, ctx: SensorContext) -> OpenedSensor:
         """Open ``--detections`` (and take Foxglove's publishes beside it)."""
         assert isinstance(settings, DetectionsSettings)
+        if settings.detections == "stdin" and ctx.stdin is None:
+            raise InputError("--detections: there is no stdin here; give a file, FIFO or udp:[HOST:]PORT")
         feed = open_feed(settings.detections, "--detections", stdin=ctx.stdin)
         ctx.stack.callback(feed.close)
         pushed = PushFeed("foxglove")

@@ -62,7 +62,7 @@ class SensorContext:
     """What a source may use to open itself for one flight (before the recording exists).
 
     ``stack`` closes what it opens (in reverse order, after the mission); ``stdin`` is the lines of
-    standard input (when a flag of the source says ``stdin``); ``foxglove`` is true when a Foxglove
+    standard input (when a flag of the source says ``stdin``; None: there is none, as in the console); ``foxglove`` is true when a Foxglove
     viewer is served, whose ``/uas/detection`` publishes go to :attr:`OpenedSensor.push`.
     """
 
@@ -219,9 +219,11 @@ def get_source(name: str, where: str = "--sensor") -> ObservationSourceType:
     raise InputError(f"{where}: unknown observation source {name!r} (known: {', '.join(source_names())})")
 
 
-def source_settings(name: str, section: Mapping[str, Any] | None, where: str = "sensor_settings") -> BaseModel:
-    """Source ``name``'s settings from a JSON section (its defaults when None); InputError naming the field."""
-    model = get_source(name).settings_model
+def source_settings(name: str, section: Mapping[str, Any] | None, where: str = "sensor_settings",
+                    name_where: str = "sensor") -> BaseModel:
+    """Source ``name``'s settings from a JSON section (its defaults when None); InputError naming the field
+    (``name_where`` for an unknown source, ``where`` and the field path for a bad section)."""
+    model = get_source(name, name_where).settings_model
     try:
         return model.model_validate(dict(section or {}))
     except ValidationError as err:
