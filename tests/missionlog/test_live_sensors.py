@@ -257,3 +257,30 @@ def test_the_console_refuses_an_unknown_source_or_bad_settings_before_recording(
     with pytest.raises(InputError, match="^--detections: there is no stdin here"):
         console.start_mission(MissionRequest(sensor="detections", step_seconds=0.1))
     assert not list(tmp_path.iterdir())
+
+
+# --- entry points: an installed package's source ---------------------------------------------------------
+def test_an_installed_packages_entry_point_is_a_source(monkeypatch):
+    from importlib import metadata
+
+    from missionlog.live.sensors import ENTRY_POINT_GROUP, refresh_entry_points, registry
+
+    def entry_points(group):
+        assert group == ENTRY_POINT_GROUP
+        return [metadata.EntryPoint("scripted", "tests.missionlog._scripted_source:ScriptedSource", group),
+                metadata.EntryPoint("misnamed", "tests.missionlog._scripted_source:ScriptedSource", group)]
+
+    monkeypatch.setattr(registry.metadata, "entry_points", entry_points)
+    refresh_entry_points()
+    try:
+        assert source_names() == ("sim", "detections", "misnamed", "scripted")
+        src = get_source("scripted")
+        assert isinstance(src, ScriptedSource) and src is get_source("scripted")  # loaded once
+        with pytest.raises(InputError, match="^entry point 'misnamed' .*called 'scripted'"):
+            get_source("misnamed")
+        with pytest.raises(InputError, match="^register_source: 'scripted' is already an observation source"):
+            register_source(ScriptedSource)
+    finally:
+        monkeypatch.undo()
+        refresh_entry_points()
+    assert source_names() == ("sim", "detections")

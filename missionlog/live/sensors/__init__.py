@@ -3,8 +3,8 @@
 Public API::
 
     from missionlog.live.sensors import (ObservationSourceType, OpenedSensor, SensorContext, SensorRun,
-                                         register_source, unregister_source, source_names, get_source,
-                                         source_settings, settings_of_flags)
+                                         NoSettings, register_source, unregister_source, source_names,
+                                         get_source, source_settings, settings_of_flags, refresh_entry_points)
 """
 
 from missionlog.live.sensors.registry import (
@@ -16,6 +16,7 @@ from missionlog.live.sensors.registry import (
     SensorContext,
     SensorRun,
     get_source,
+    refresh_entry_points,
     register_source,
     settings_of_flags,
     source_names,
@@ -24,5 +25,5 @@ from missionlog.live.sensors.registry import (
 )
 
 __all__ = ["BUILTIN_SOURCES", "ENTRY_POINT_GROUP", "NoSettings", "ObservationSourceType", "OpenedSensor",
-           "SensorContext", "SensorRun", "get_source", "register_source", "settings_of_flags", "source_names",
-           "source_settings", "unregister_source"]
+           "SensorContext", "SensorRun", "get_source", "refresh_entry_points", "register_source",
+           "settings_of_flags", "source_names", "source_settings", "unregister_source"]

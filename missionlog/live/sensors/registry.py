@@ -205,7 +205,17 @@ def _builtin(name: str) -> ObservationSourceType:
 
 @functools.cache
 def _from_entry_point(name: str) -> ObservationSourceType:
-    return _load(_entry_points()[name], f"entry point {name!r} ({ENTRY_POINT_GROUP})")
+    where = f"entry point {name!r} ({ENTRY_POINT_GROUP})"
+    src = _load(_entry_points()[name], where)
+    if src.name != name:
+        raise InputError(f"{where}: the source it names is called {src.name!r}; the entry point's name must be its name")
+    return src
+
+
+def refresh_entry_points() -> None:
+    """Read the installed packages' entry points again (they are read once a process)."""
+    _entry_points.cache_clear()
+    _from_entry_point.cache_clear()
 
 
 def get_source(name: str, where: str = "--sensor") -> ObservationSourceType:
