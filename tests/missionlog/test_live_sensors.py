@@ -284,3 +284,26 @@ def test_an_installed_packages_entry_point_is_a_source(monkeypatch):
         monkeypatch.undo()
         refresh_entry_points()
     assert source_names() == ("sim", "detections")
+
+
+def test_the_example_in_docs_live_md_is_one_module_and_one_registration(tmp_path):
+    """The docs' example, run as it is written: its module, its registration, a flight, a replay."""
+    import types
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "live.md").read_text()
+    section = doc[doc.index("### Adding an observation source"):]
+    code = section[section.index("```python\n") + len("```python\n"):]
+    code = code[:code.index("```")]
+    module = types.ModuleType("my_sensors_scripted")
+    exec(compile(code, "docs/live.md", "exec", dont_inherit=True), module.__dict__)  # noqa: S102 - the repository's own docs
+    register_source(module.ScriptedSource)
+    try:
+        out = tmp_path / "doc.mcap"
+        settings = module.ScriptedSettings(at_step=1, report="west")
+        fly_live(_spec(3, "scripted"), out, LiveOptions(sensor="scripted", sensor_settings=settings,
+                                                        inputs="udp:127.0.0.1:0"))
+    finally:
+        unregister_source("scripted")
+    assert [o.observation for o in _messages(out, topics.UAS_OBSERVATION)] == [0, CODES["west"], 0]
+    assert replay(out).identical
