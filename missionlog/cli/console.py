@@ -73,8 +73,12 @@ def parse_live_flags(flags: list[str], console_args: argparse.Namespace) -> argp
     live_parser.error = refuse  # type: ignore[method-assign]  # one line and exit 2, not a usage block
     args = live_parser.parse_args(flags)
     defaults = vars(live_parser.parse_args(["-o", "x.mcap"]))
+    from missionlog.live.sensors import get_source, source_dests
+
+    args.sensor = args.sensor or "sim"  # the console's vehicle is the simulated one
+    allowed = LIVE_FLAGS | {"sensor"} | source_dests(get_source(args.sensor))  # the chosen source's own flags
     for dest, value in vars(args).items():
-        if dest not in LIVE_FLAGS and value != defaults.get(dest):
+        if dest not in allowed and value != defaults.get(dest):
             raise InputError(f"--live: --{dest.replace('_', '-')} is not supported by the console's live mission yet")
     if args.scenario == defaults["scenario"]:
         args.scenario = console_args.scenario
@@ -104,8 +108,11 @@ def _live_spec(args: argparse.Namespace, scenario: object, ipp: dict | None = No
         raise InputError(f"--step-seconds: must be > 0, got {args.step_seconds}")
     flight = {k: getattr(args, a) for k, a in (("agl_m", "agl"), ("ground_speed_m_s", "ground_speed"))
               if getattr(args, a, None) is not None}
+    from missionlog.live.flight import live_overrides
+
+    overrides = live_overrides(parse_set_args(args.set_items), getattr(args, "sensor", None) or "sim")
     return make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,  # type: ignore[arg-type]
-                     preset=args.preset or "default", overrides=parse_set_args(args.set_items), seed=args.seed,
+                     preset=args.preset or "default", overrides=overrides, seed=args.seed,
                      features=args.features, mode="live", step_seconds=args.step_seconds,
                      start_ns=time.time_ns(), record_timing=args.record_timing,
                      ipp=mission_ipp(scenario, ipp_of_args(args) or ipp), **flight)  # type: ignore[arg-type]
@@ -145,6 +152,10 @@ def run(args: argparse.Namespace) -> int:
         config.live_spec = _live_spec(live, scenario, given_ipp)
         config.live_output = Path(live.output)
         config.live_force = bool(getattr(live, "force", False))
+        from missionlog.live.sensors import get_source
+
+        config.live_sensor = live.sensor  # any registered observation source, with its own flags
+        config.live_sensor_settings = get_source(live.sensor).settings_from_args(live)
     console = Console(config)
     sock = bind_socket(args.host, args.port)
     app = build_app(console, access=access)

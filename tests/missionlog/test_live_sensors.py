@@ -307,3 +307,29 @@ def test_the_example_in_docs_live_md_is_one_module_and_one_registration(tmp_path
         unregister_source("scripted")
     assert [o.observation for o in _messages(out, topics.UAS_OBSERVATION)] == [0, CODES["west"], 0]
     assert replay(out).identical
+
+
+def test_console_live_flags_take_a_registered_source_and_its_flags(scripted, tmp_path):
+    import argparse
+
+    from missionlog.cli.console import _live_spec, parse_live_flags
+
+    console_args = argparse.Namespace(scenario="walker-ranch", rescuer=None)
+    args = parse_live_flags(["--sensor", "scripted", "--scripted-step", "0", "--scripted-report", "found",
+                             "--set", "max_steps=4", "--step-seconds", "0.01", "-o", "x.mcap"], console_args)
+    assert (args.sensor, args.scripted_step) == ("scripted", 0)
+    spec = _live_spec(args, SC)
+    assert spec.settings.search.z_neg == ScriptedSource.planner_overrides["z_neg"]
+    out = tmp_path / "console-live.mcap"
+    config = ConsoleConfig(scenario=SC, live_spec=spec, live_output=out, live_sensor=args.sensor,
+                           live_sensor_settings=get_source("scripted").settings_from_args(args))
+    mission = Console(config).live
+    assert isinstance(mission, LiveMission)
+    mission.start()
+    assert mission.done.wait(60.0) and mission.error is None, mission.error
+    assert mission.result is not None and mission.result.found and mission.result.steps == 1
+    assert replay(out).identical
+    # another source's flags are still refused, never ignored; the default stays the simulated sensor
+    with pytest.raises(InputError, match="^--live: --clear-after is not supported by the console's live mission yet"):
+        parse_live_flags(["--sensor", "scripted", "--clear-after", "3", "-o", "x.mcap"], console_args)
+    assert parse_live_flags(["-o", "x.mcap"], console_args).sensor == "sim"

@@ -4,7 +4,8 @@ Public API::
 
     from missionlog.live.sensors import (ObservationSourceType, OpenedSensor, SensorContext, SensorRun,
                                          NoSettings, register_source, unregister_source, source_names,
-                                         get_source, source_settings, settings_of_flags, refresh_entry_points)
+                                         get_source, source_settings, source_dests, settings_of_flags,
+                                         refresh_entry_points)
 """
 
 from missionlog.live.sensors.registry import (
@@ -19,6 +20,7 @@ from missionlog.live.sensors.registry import (
     refresh_entry_points,
     register_source,
     settings_of_flags,
+    source_dests,
     source_names,
     source_settings,
     unregister_source,
@@ -26,4 +28,4 @@ from missionlog.live.sensors.registry import (
 
 __all__ = ["BUILTIN_SOURCES", "ENTRY_POINT_GROUP", "NoSettings", "ObservationSourceType", "OpenedSensor",
            "SensorContext", "SensorRun", "get_source", "refresh_entry_points", "register_source",
-           "settings_of_flags", "source_names", "source_settings", "unregister_source"]
+           "settings_of_flags", "source_dests", "source_names", "source_settings", "unregister_source"]

@@ -229,6 +229,13 @@ def get_source(name: str, where: str = "--sensor") -> ObservationSourceType:
     raise InputError(f"{where}: unknown observation source {name!r} (known: {', '.join(source_names())})")
 
 
+def source_dests(source: ObservationSourceType) -> frozenset[str]:
+    """The argparse destinations of the flags ``source`` adds (what a caller of its flags may accept)."""
+    probe = argparse.ArgumentParser(add_help=False)
+    source.add_arguments(probe.add_argument_group(source.name))
+    return frozenset(vars(probe.parse_args([])))
+
+
 def source_settings(name: str, section: Mapping[str, Any] | None, where: str = "sensor_settings",
                     name_where: str = "sensor") -> BaseModel:
     """Source ``name``'s settings from a JSON section (its defaults when None); InputError naming the field
