@@ -9,9 +9,12 @@ with these :class:`~missionlog.mission.run.MissionParts` plugged in:
 
 - the vehicle: the simulated grid (``--vehicle sim``, paced to ``step_seconds``) or
   :class:`~missionlog.live.parts.FlownVehicle` (``--vehicle mavlink:URL``),
-- the sensor: the simulated one against a target drawn as ``simulate`` draws it (logged on
-  ``/sim/truth``; with a MAVLink vehicle it is applied at the cell the vehicle reached) or
-  :class:`~missionlog.live.parts.LiveDetections`,
+- the sensor: the observation source ``--sensor`` names, found in the registry
+  (:mod:`missionlog.live.sensors`: each source brings its settings section, flags and planner sensor
+  model, opens itself before the recording and builds the engine's part): ``sim``, the simulated one
+  against a target drawn as ``simulate`` draws it (logged on ``/sim/truth``; with a MAVLink vehicle
+  it is applied at the cell the vehicle reached), ``detections``
+  (:class:`~missionlog.live.parts.LiveDetections`), or a registered one,
 - the operator inputs of ``--inputs`` and of the Foxglove Publish panel,
 - listeners: the mission's recorder with the flight's facts and the vehicle's messages
   (:func:`~missionlog.live.recorder.live_recorder`), writing to the file and, through a
