@@ -35,7 +35,7 @@ from missionlog.live.flight import LiveOptions
 from missionlog.live.pacing import StepPacer
 from missionlog.live.parts import BeliefTracker
 from missionlog.live.recorder import live_recorder
-from missionlog.live.sensors import SensorContext, SensorRun
+from missionlog.live.sensors import SensorContext, SensorRun, build_part
 from missionlog.log import topics
 from missionlog.log.schemas.base import LogModel
 from missionlog.mission.inputs_file import TimedInput, parse_line
@@ -199,7 +199,7 @@ class LiveMission:
         source.check(section, opts)
         opened = source.open(section, SensorContext(self._stack))
         beliefs = BeliefTracker()
-        built = opened.build(SensorRun(beliefs, self.stop_flag))
+        built = build_part(source, opened, SensorRun(beliefs, self.stop_flag))
         sinks = [PageSink(self._on_message)]
         if built is None and opened.reports is None:
             return MissionParts(sinks=sinks)

@@ -55,6 +55,7 @@ from missionlog.live.sensors.registry import (
     OpenedSensor,
     SensorContext,
     SensorRun,
+    build_part,
     get_source,
 )
 from missionlog.live.vehicle import FlightSettings, MavlinkFlight, MavlinkLink, Terrain, VehicleSpec
@@ -280,19 +281,21 @@ def fly_live(spec: MissionSpec, output: str | Path, opts: LiveOptions, *, stdin:
     with ExitStack() as stack, stop_on_signals(flag):
         session = open_session(spec, opts, flag, stack, stdin=stdin if stdin is not None else sys.stdin,
                                on_ready=on_ready, on_end=on_end)
+        beliefs = BeliefTracker()  # the sensor's part is built (and checked) before the recording exists
+        sensor = build_part(opts.sensor_source, session.sensor, SensorRun(beliefs, flag, on_report))
         with MissionWriter(out) as writer:
-            return _record(spec, opts, session, writer, flag, on_input, on_report, list(listeners), timed)
+            return _record(spec, opts, session, writer, flag, on_input, (beliefs, sensor), list(listeners), timed)
     raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _record(spec: MissionSpec, opts: LiveOptions, session: _Session, writer: Any, flag: StopFlag,
-            on_input: InputObserver | None, on_report: Callable[[int, Any], None] | None,
+            on_input: InputObserver | None, sensing: tuple[BeliefTracker, Any],
             extra: list[Listener], timed: Sequence[TimedInput] = ()) -> LiveResult:
-    """Record the mission on ``writer`` through :func:`run_mission`, the session's parts plugged in."""
+    """Record the mission on ``writer`` through :func:`run_mission`, the session's parts plugged in
+    (``sensing``: the belief tracker and the observation source's engine part, None: the simulated one)."""
     flight = session.flight
-    beliefs = BeliefTracker()
+    beliefs, sensor = sensing
     vehicle = FlownVehicle(flight, flag) if flight is not None else None
-    sensor = session.sensor.build(SensorRun(beliefs, flag, on_report))
     reports = session.sensor.reports
 
     def finish(result: Any) -> EndReport | None:

@@ -9,9 +9,12 @@ observations is caught by replay.
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from missionlog.area.scenario import load_scenario
 from missionlog.cli import main
@@ -23,6 +26,7 @@ from missionlog.core.errors import InputError
 from missionlog.live.flight import DETECTOR_SENSOR_MODEL, LiveOptions, fly_live, live_overrides
 from missionlog.live.sensors import (
     NoSettings,
+    OpenedSensor,
     get_source,
     register_source,
     source_names,
@@ -333,3 +337,66 @@ def test_console_live_flags_take_a_registered_source_and_its_flags(scripted, tmp
     with pytest.raises(InputError, match="^--live: --clear-after is not supported by the console's live mission yet"):
         parse_live_flags(["--sensor", "scripted", "--clear-after", "3", "-o", "x.mcap"], console_args)
     assert parse_live_flags(["-o", "x.mcap"], console_args).sensor == "sim"
+
+
+# --- what a source says of itself is held to ---------------------------------------------------------------
+@pytest.mark.parametrize(("attrs", "message"), [
+    ({"records_reports": False}, "records_reports is False but its opened reports are a dict"),
+    ({"simulated": True}, "is simulated but built an observation source"),
+])
+def test_a_source_that_misdeclares_itself_is_refused_before_the_recording(tmp_path, attrs, message):
+    bad = type("Misdeclared", (ScriptedSource,), {"name": "misdeclared", **attrs})
+    register_source(bad)
+    try:
+        with pytest.raises(InputError, match=f"^observation source 'misdeclared': {message}"):
+            fly_live(_spec(3, "sim"), tmp_path / "bad.mcap", LiveOptions(sensor="misdeclared",
+                                                                        inputs="udp:127.0.0.1:0"))
+    finally:
+        unregister_source("misdeclared")
+    assert not list(tmp_path.glob("bad.mcap*"))
+
+
+def test_a_source_without_a_part_must_be_simulated(tmp_path):
+    class Nothing(ScriptedSource):
+        name = "nothing"
+        records_reports = False
+
+        def open(self, settings, ctx):
+            return OpenedSensor(build=lambda run: None)
+
+    register_source(Nothing)
+    try:
+        with pytest.raises(InputError, match="^observation source 'nothing': built no observation source"):
+            fly_live(_spec(3, "sim"), tmp_path / "none.mcap", LiveOptions(sensor="nothing", inputs="udp:127.0.0.1:0"))
+    finally:
+        unregister_source("nothing")
+    assert not list(tmp_path.glob("none.mcap*"))
+
+
+# --- families of settings ---------------------------------------------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5)))
+def test_clear_after_is_accepted_exactly_when_finite_and_not_negative(value):
+    ok = math.isfinite(value) and value >= 0
+    try:
+        got = source_settings("detections", {"clear_after_s": value})
+    except InputError as exc:
+        assert not ok and str(exc).startswith("sensor_settings: clear_after_s: must be a finite number >= 0, got")
+        with pytest.raises(InputError, match="^--clear-after: must be a finite number >= 0"):
+            LiveOptions(sensor="detections", detections="udp:0", clear_after_s=float(value)).check()
+    else:
+        assert ok and got.clear_after_s == value
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(at_step=st.integers(0, 4), report=st.sampled_from(sorted(CODES)), seed=st.integers(0, 1000))
+def test_every_scripted_flight_replays(scripted, tmp_path_factory, at_step, report, seed):
+    """Whatever the script, the observations are the script's and the recording replays."""
+    out = tmp_path_factory.mktemp("scripted") / "p.mcap"
+    res = fly_live(_spec(4, "scripted", seed=seed), out, LiveOptions(
+        sensor="scripted", sensor_settings=ScriptedSettings(at_step=at_step, report=report), inputs="udp:127.0.0.1:0"))
+    steps = at_step + 1 if report == "found" and at_step < 4 else 4
+    expected = [CODES[report] if t == at_step else 0 for t in range(steps)]
+    assert [o.observation for o in _messages(out, topics.UAS_OBSERVATION)] == expected
+    assert res.mission.steps == steps and res.mission.found == (report == "found" and at_step < 4)
+    assert replay(out).identical

@@ -3,7 +3,7 @@
 Public API::
 
     from missionlog.live.sensors import (ObservationSourceType, OpenedSensor, SensorContext, SensorRun,
-                                         NoSettings, register_source, unregister_source, source_names,
+                                         NoSettings, build_part, register_source, unregister_source, source_names,
                                          get_source, source_settings, source_dests, settings_of_flags,
                                          refresh_entry_points)
 """
@@ -16,6 +16,7 @@ from missionlog.live.sensors.registry import (
     OpenedSensor,
     SensorContext,
     SensorRun,
+    build_part,
     get_source,
     refresh_entry_points,
     register_source,
@@ -27,5 +28,5 @@ from missionlog.live.sensors.registry import (
 )
 
 __all__ = ["BUILTIN_SOURCES", "ENTRY_POINT_GROUP", "NoSettings", "ObservationSourceType", "OpenedSensor",
-           "SensorContext", "SensorRun", "get_source", "refresh_entry_points", "register_source",
+           "SensorContext", "SensorRun", "build_part", "get_source", "refresh_entry_points", "register_source",
            "settings_of_flags", "source_dests", "source_names", "source_settings", "unregister_source"]

@@ -135,6 +135,22 @@ class ObservationSourceType:
         raise NotImplementedError(f"observation source {self.name!r} has no open()")
 
 
+def build_part(source: ObservationSourceType, opened: OpenedSensor, run: SensorRun) -> ObservationSource | None:
+    """``opened.build(run)``, checked against what ``source`` says of itself (InputError naming it when not):
+    a ``simulated`` source builds no part, any other one does; ``records_reports`` has ``opened.reports``."""
+    part = opened.build(run)
+    where = f"observation source {source.name!r}"
+    if source.simulated != (part is None):
+        raise InputError(f"{where}: " + ("is simulated but built an observation source" if source.simulated
+                                          else "built no observation source (only a simulated one may not)"))
+    if source.records_reports != (opened.reports is not None):
+        raise InputError(f"{where}: records_reports is {source.records_reports} but its opened reports are "
+                         f"{'None' if opened.reports is None else 'a dict'}")
+    if part is not None and not callable(getattr(part, "observe", None)):
+        raise InputError(f"{where}: {type(part).__name__} has no observe(step, state, problem)")
+    return part
+
+
 def _check_name(name: Any, where: str) -> None:
     if not isinstance(name, str) or not _NAME.match(name):
         raise InputError(f"{where}: observation source name {name!r} must be lower-case letters, digits, '_' or '-' "
