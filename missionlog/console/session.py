@@ -37,6 +37,8 @@ from missionlog.console.replay_view import RecordingTimeline
 from missionlog.console.scenario_view import scenario_payload
 from missionlog.console.view import DETECTION_TOPIC, MODE_TOPIC, MissionView
 from missionlog.core.errors import InputError
+from missionlog.live.flight import live_overrides
+from missionlog.live.sensors import source_settings
 from missionlog.log.schemas.uas import OBSERVATION_NAMES
 from missionlog.mission.spec import Features, MissionSpec, make_spec
 from planner.registry import planner_names
@@ -56,6 +58,8 @@ class ConsoleConfig:
     live_spec: MissionSpec | None = None
     live_output: Path | None = None
     live_force: bool = False  # --force of the live flags: discard a crashed mission's .part there
+    live_sensor: str = "sim"  # --sensor of the live flags: the observation source (missionlog.live.sensors)
+    live_sensor_settings: BaseModel | None = None  # its settings section (None: its defaults)
     tiles: str | None = None  # basemap tile URL template ({z}/{x}/{y}), or None: no basemap
     record_dir: Path | None = None  # where missions started from the page are recorded (None: they cannot be)
     ipp: dict[str, Any] | None = None  # the incident's ipp input (--ipp/--subject or ipp.json), fused at the start
@@ -70,6 +74,8 @@ class MissionRequest(BaseModel):
     preset: str = Field(default="default", min_length=1)
     seed: int = Field(default=0, ge=0, le=(1 << 63) - 1)
     step_seconds: float = Field(default=1.0, gt=0, le=600, allow_inf_nan=False)
+    sensor: str = Field(default="sim", min_length=1)  # an observation source (missionlog.live.sensors)
+    sensor_settings: dict[str, Any] | None = None  # its settings section (None: its defaults)
 
 
 class Console:
@@ -96,7 +102,8 @@ class Console:
         if config.live_spec is not None:
             assert config.live_output is not None
             self.view.mode = "live"
-            self.live = LiveMission(config.live_spec, config.live_output, self.view, self.bus, force=config.live_force)
+            self.live = LiveMission(config.live_spec, config.live_output, self.view, self.bus, force=config.live_force,
+                                    sensor=config.live_sensor, sensor_settings=config.live_sensor_settings)
         else:
             self.view.mode = ("replay" if self.recordings and config.rescuer is None and config.ipp is None
                               else "planning")
@@ -168,12 +175,15 @@ class Console:
         start = req.start if req.start is not None else next(iter(self.scenario.starts), None)
         if start is None:
             raise InputError("start: the scenario has no named launch points")
+        section = source_settings(req.sensor, req.sensor_settings, "sensor_settings")  # InputError: unknown, bad
         spec = make_spec(self.scenario, planner=req.planner, start=start, rescuer=self.config.rescuer,
                          preset=req.preset, seed=req.seed, features=self.config.features, mode="live",
-                         step_seconds=req.step_seconds, start_ns=time.time_ns(), ipp=self.config.ipp)
+                         step_seconds=req.step_seconds, start_ns=time.time_ns(), ipp=self.config.ipp,
+                         overrides=live_overrides(None, req.sensor) or None)
         g = self.scenario.grid
         view = MissionView(rows=g.rows, cols=g.cols, mode="live")
-        live = LiveMission(spec, _fresh_recording(self.config.record_dir, req.planner), view, self.bus)
+        live = LiveMission(spec, _fresh_recording(self.config.record_dir, req.planner), view, self.bus,
+                           sensor=req.sensor, sensor_settings=section)
         for payload in self.planning.entries:
             live.submit(json.dumps(payload))  # arrive during step 0; answered on the page from the log
         self.view, self.live, self.planning, self._scenario_json = view, live, None, None
