@@ -85,12 +85,9 @@ def parse_live_flags(flags: list[str], console_args: argparse.Namespace) -> argp
 
 def recording_scenario(path: Path) -> str:
     """The scenario name a recording was made on (its /mission/start; RecordingError when it has none)."""
-    from missionlog.core.errors import RecordingError
-    from missionlog.log import iter_mission, topics
+    from missionlog.readback.reader import Recording
 
-    for env in iter_mission(path, topics=[topics.MISSION_START]):
-        return str(env.message.scenario_name)  # type: ignore[attr-defined]
-    raise RecordingError(f"{path}: no {topics.MISSION_START} message")
+    return str(Recording(path).start.scenario_name)
 
 
 def _live_spec(args: argparse.Namespace, scenario: object, ipp: dict | None = None):

@@ -18,7 +18,8 @@ from typing import Any
 from missionlog.console.bus import frame_text
 from missionlog.console.view import MODE_TOPIC, PATH_TOPIC, MissionView
 from missionlog.core.errors import RecordingError
-from missionlog.log import iter_mission, topics
+from missionlog.log import topics
+from missionlog.readback.reader import Recording
 from planner.engine import revision_in_force
 
 _WANTED = (topics.MISSION_START, topics.OPERATOR_INPUT, topics.FUSION_MAP, topics.OPERATOR_GEOJSON,
@@ -48,7 +49,7 @@ class RecordingTimeline:
         by_step: dict[int, dict[str, Any]] = {}
         start = None
         tl: RecordingTimeline | None = None
-        for env in iter_mission(p, topics=_WANTED):
+        for env in Recording(p).messages(_WANTED):
             topic, msg = env.topic, env.message
             if topic == topics.MISSION_START:
                 start = _dump(msg)

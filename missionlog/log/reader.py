@@ -354,6 +354,23 @@ def read_metadata_checked(path: str | Path) -> tuple[dict[str, dict[str, str]], 
     return out, problem
 
 
+def topic_message_counts(path: str | Path) -> dict[str, int] | None:
+    """Messages per topic from a finished file's statistics; None when it has none (unfinished, or written
+    without them) or its summary cannot be read: then only reading the messages can tell."""
+    p = Path(path)
+    buf = _load(p)
+    try:
+        summary = _mcap.read_summary(buf)
+    except _mcap.McapFormatError:
+        return None
+    if summary is None or summary.message_count is None:
+        return None
+    counts: dict[str, int] = {}
+    for cid, ch in summary.channels.items():
+        counts[ch.topic] = counts.get(ch.topic, 0) + summary.channel_message_counts.get(cid, 0)
+    return counts
+
+
 class TopicInfo(BaseModel):
     """One topic of a recording."""
 
@@ -453,4 +470,5 @@ __all__ = [
     "read_metadata",
     "read_mission_start",
     "read_outcome",
+    "topic_message_counts",
 ]

@@ -2,7 +2,8 @@
 
 :func:`load_recording` groups a recording's replay topics (never ``/sim/truth``) into a
 :class:`LoggedMission`; :func:`settings_of`, :func:`settings_of_source` and :func:`scenario_of`
-read the planner settings and scenario it was made with. Shared by :mod:`missionlog.readback.replay` and
+read the planner settings and scenario it was made with. The file is read through
+:class:`missionlog.readback.reader.Recording`. Shared by :mod:`missionlog.readback.replay` and
 :mod:`missionlog.readback.replan`.
 """
 
@@ -16,7 +17,7 @@ from pydantic import ValidationError
 
 from missionlog.area.scenario import Scenario
 from missionlog.core.errors import RecordingError, one_line
-from missionlog.log import iter_mission, topics
+from missionlog.log import topics
 from missionlog.log.schemas import (
     FoxgloveGrid,
     FusionMap,
@@ -30,6 +31,7 @@ from missionlog.log.schemas import (
     SearchPos,
     UasObservation,
 )
+from missionlog.readback.reader import Recording
 from missionlog.readback.scenario import scenario_for_recording
 from planner.config import PlannerSettings
 
@@ -86,7 +88,7 @@ def load_recording(path: str | Path, *, allow_incomplete: bool = False) -> Logge
     p = Path(path)
     start: MissionStart | None = None
     rec: LoggedMission | None = None
-    for env in iter_mission(p, topics=REPLAY_TOPICS, allow_incomplete=allow_incomplete):
+    for env in Recording(p, allow_incomplete=allow_incomplete).messages(REPLAY_TOPICS):
         msg = env.message
         if isinstance(msg, MissionStart):
             if start is None:
@@ -124,9 +126,7 @@ def load_recording(path: str | Path, *, allow_incomplete: bool = False) -> Logge
 
 def has_truth(path: str | Path, *, allow_incomplete: bool = False) -> bool:
     """Whether the recording holds ``/sim/truth`` (reads only that topic)."""
-    for _ in iter_mission(path, topics=[topics.SIM_TRUTH], allow_incomplete=allow_incomplete):
-        return True
-    return False
+    return Recording(path, allow_incomplete=allow_incomplete).has_truth()
 
 
 def file_sha256(path: str | Path) -> str:

@@ -20,7 +20,7 @@ from typing import Any
 from missionlog.area.scenario import Scenario
 from missionlog.area.terrain import DEFAULT_AGL_M
 from missionlog.core.errors import InputError, RecordingError
-from missionlog.log import MissionWriter, iter_mission, topics
+from missionlog.log import MissionWriter
 from missionlog.log.schemas import MissionStart, SimTruth
 from missionlog.mission.arrivals import TimedInputs
 from missionlog.mission.inputs_file import TimedInput, parse_input_object
@@ -31,6 +31,7 @@ from missionlog.mission.revisions import UNPARSED_KEY, MapRevision
 from missionlog.mission.run import MissionResult, policy_for_revision, pos_recorder, record_mission
 from missionlog.mission.sinks import FileSink
 from missionlog.mission.spec import MissionSpec, flat_overrides, resolve_settings
+from missionlog.readback.reader import Recording
 from missionlog.readback.recording import (
     COUNTERFACTUAL,
     LoggedMission,
@@ -90,10 +91,7 @@ def _source_summary(rec: LoggedMission) -> dict[str, Any]:
 
 
 def _read_truth(path: Path) -> SimTruth | None:
-    for env in iter_mission(path, topics=[topics.SIM_TRUTH]):
-        assert isinstance(env.message, SimTruth)
-        return env.message
-    return None
+    return Recording(path).truth()
 
 
 def new_settings_overrides(rec: LoggedMission, preset: str | None, overrides: dict[str, Any] | None

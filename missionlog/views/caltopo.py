@@ -28,8 +28,8 @@ from shapely.geometry.polygon import orient
 
 from missionlog.area.geo import area_outline_lonlat
 from missionlog.core.errors import RecordingError
-from missionlog.log import iter_mission, topics
 from missionlog.log.schemas import OperatorInputMsg
+from missionlog.readback.reader import Recording
 
 if TYPE_CHECKING:
     from missionlog.views.flightplan import FlightPath, PlanOptions
@@ -90,8 +90,7 @@ def _area_feature(outline: np.ndarray, description: str) -> dict[str, Any]:
 def recording_segments(recording: str | Path, grid: Any, *, up_to_step: int) -> list[Segment]:
     """The accepted sketches of a recording that arrived by ``up_to_step``, as lon/lat outlines as drawn."""
     out: list[Segment] = []
-    for env in iter_mission(Path(recording), topics=[topics.OPERATOR_INPUT]):
-        msg = env.message
+    for msg in Recording(Path(recording)).inputs():
         if not isinstance(msg, OperatorInputMsg) or not msg.accepted or msg.at_step > max(up_to_step, 0):
             continue
         raw = msg.raw_input

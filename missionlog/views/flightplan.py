@@ -44,8 +44,9 @@ from missionlog.area.geo import area_outline_lonlat, geofence_polygon
 from missionlog.area.terrain import DEFAULT_AGL_M, DEFAULT_GROUND_SPEED_M_S
 from missionlog.core.errors import InputError, RecordingError
 from missionlog.core.files import write_atomic
-from missionlog.log import iter_mission, topics
+from missionlog.log import topics
 from missionlog.log.schemas import MissionStart, PlannerStep, SimTruth, UasObservation
+from missionlog.readback.reader import Recording
 from missionlog.views.formats import FLIGHTPLAN_FORMATS, renderer
 from missionlog.views.profile import (
     DEFAULT_CLEARANCE_M,
@@ -544,7 +545,7 @@ def read_flight_path(mcap_path: str | Path, *, planned: bool = False, merge_stra
     target: tuple[float, float] | None = None
     cells: list[tuple[int, int]] = []
     wanted = [topics.MISSION_START, topics.SIM_TRUTH, topics.PLANNER_STEP if planned else topics.UAS_OBSERVATION]
-    for env in iter_mission(path, topics=wanted):
+    for env in Recording(path).messages(wanted, truth=True):  # the target, named as simulated
         msg = env.message
         if isinstance(msg, MissionStart):
             start = msg

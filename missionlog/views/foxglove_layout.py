@@ -18,7 +18,7 @@ from typing import Any
 
 from missionlog.core.errors import InputError
 from missionlog.core.files import write_atomic
-from missionlog.log import read_mission_start
+from missionlog.readback.reader import Recording
 
 LAYOUT_FILE = "foxglove-mission.json"
 
@@ -34,7 +34,7 @@ def layout_for(mcap_path: str | Path) -> dict[str, Any]:
     path = Path(mcap_path)
     if not path.is_file():
         raise InputError(f"recording: {str(path)!r} does not exist")
-    start = read_mission_start(path)
+    start = Recording(path).start
     g = start.grid
     cell = g.ground_cell_size_m or g.cell_size_m
     width, height = g.cols * cell, g.rows * cell

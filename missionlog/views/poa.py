@@ -25,12 +25,12 @@ import numpy as np
 from fusion.grid import Grid
 from missionlog.core.errors import InputError, RecordingError, one_line
 from missionlog.core.files import write_atomic
-from missionlog.log import iter_mission, topics
+from missionlog.log import topics
 from missionlog.log.schemas import FusionMap, MissionStart, SearchPos, UasObservation
+from missionlog.readback.reader import Recording, map_in_force
 from missionlog.views.formats import POA_FORMATS as FORMAT_TABLE
 from missionlog.views.formats import renderer
 from planner.config import SearchConfig
-from planner.engine import revision_in_force
 from planner.errors import PlannerConfigError
 from planner.search_theory import POA_PRIORS, SearchTracker, map_poa, poa_prior
 
@@ -109,8 +109,7 @@ def recording_lpb(path: Path, grid: Grid) -> np.ndarray:
     from missionlog.mission.opening import SHIPPED_SOURCE
 
     found: list[tuple[bool, IppInput]] = []
-    for env in iter_mission(path, topics=[topics.OPERATOR_INPUT]):
-        msg = env.message
+    for msg in Recording(path).inputs():
         if not isinstance(msg, OperatorInputMsg) or not msg.accepted or msg.raw_input.get("kind") != "ipp":
             continue
         try:
@@ -127,36 +126,23 @@ def recording_lpb(path: Path, grid: Grid) -> np.ndarray:
 
 
 def _read(path: Path) -> tuple[MissionStart, list[FusionMap], list[UasObservation]]:
-    start: MissionStart | None = None
-    maps: list[FusionMap] = []
-    looks: list[UasObservation] = []
-    for env in iter_mission(path, topics=[topics.MISSION_START, topics.FUSION_MAP, topics.UAS_OBSERVATION]):
-        msg = env.message
-        if isinstance(msg, MissionStart):
-            start = msg
-        elif isinstance(msg, FusionMap):
-            maps.append(msg)
-        elif isinstance(msg, UasObservation):
-            looks.append(msg)
-    if start is None:
-        raise RecordingError(f"{path}: no {topics.MISSION_START} message")
-    return start, maps, looks
+    """``/mission/start``, the fused maps and the looks, in one pass of the reader."""
+    got = Recording(path).read([topics.FUSION_MAP, topics.UAS_OBSERVATION])
+    maps = [m for m in got.of(topics.FUSION_MAP) if isinstance(m, FusionMap)]
+    looks = [m for m in got.of(topics.UAS_OBSERVATION) if isinstance(m, UasObservation)]
+    return got.start, maps, looks
 
 
 def logged_prior(recording: str | Path) -> str:
     """The POA prior a recording logged (``/mission/start`` settings ``poa_prior``), else ``map``."""
-    from missionlog.log import read_mission_start
-
-    start = read_mission_start(recording)
+    start = Recording(recording).start
     prior = start.settings.get("poa_prior") if isinstance(start.settings, dict) else None
     return str(prior) if prior in POA_PRIORS else "map"
 
 
 def _map_at(maps: list[FusionMap], step: int) -> FusionMap | None:
-    """The fused map revision in force at ``step`` (:func:`planner.engine.revision_in_force`)."""
-    ordered = sorted(maps, key=lambda m: (m.applies_from_step, m.revision))
-    i = revision_in_force([m.applies_from_step for m in ordered], max(step, 0))
-    return ordered[i] if i >= 0 else None
+    """The fused map revision in force at ``step`` (:func:`missionlog.readback.reader.map_in_force`)."""
+    return map_in_force(maps, step)
 
 
 def poa_snapshot(recording: str | Path, *, step: int | None = None, prior: str = "map") -> PoaSnapshot:
@@ -298,7 +284,7 @@ def write_poa(snap: PoaSnapshot, out_path: str | Path, fmt: str) -> Path:
 def pos_series(recording: str | Path) -> tuple[str, np.ndarray, np.ndarray]:
     """(prior, steps, cumulative POS) of a recording: ``/search/pos`` if logged, else from its looks (map prior)."""
     steps, pos, prior = [], [], None
-    for env in iter_mission(recording, topics=[topics.SEARCH_POS]):
+    for env in Recording(recording).messages([topics.SEARCH_POS]):
         msg = env.message
         if isinstance(msg, SearchPos):
             steps.append(msg.step)

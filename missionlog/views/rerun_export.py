@@ -43,7 +43,7 @@ from missionlog.area.geo import area_outline_lonlat
 from missionlog.area.scenario import Scenario, load_scenario
 from missionlog.core.errors import InputError, RecordingError
 from missionlog.core.files import atomic_path
-from missionlog.log import iter_mission, read_mission_start, topics
+from missionlog.log import topics
 from missionlog.log.schemas import (
     FusionMap,
     MissionOutcome,
@@ -56,6 +56,7 @@ from missionlog.log.schemas import (
     Timing,
     UasObservation,
 )
+from missionlog.readback.reader import Recording
 from missionlog.readback.scenario import scenario_for_recording
 from missionlog.views.blueprint import GEO, LOG, MAP, SERIES, TIMING, entity, mission_blueprint
 
@@ -600,8 +601,8 @@ class ExportSummary:
 
 
 def _read_messages(mcap_path: Path, *, allow_incomplete: bool = False) -> Iterable[object]:
-    """The typed messages of the export's topics, in log order."""
-    for env in iter_mission(mcap_path, topics=EXPORT_TOPICS, allow_incomplete=allow_incomplete):
+    """The typed messages of the export's topics, in log order, streamed (``/sim/truth``: the target is shown)."""
+    for env in Recording(mcap_path, allow_incomplete=allow_incomplete).messages(EXPORT_TOPICS, truth=True):
         yield env.message
 
 
@@ -635,7 +636,7 @@ def _labels(paths: Sequence[Path], starts: Sequence[MissionStart | None]) -> lis
 
 def _peek_start(path: Path, *, allow_incomplete: bool = False) -> MissionStart:
     """The recording's /mission/start (RecordingError when it has none)."""
-    return read_mission_start(path, allow_incomplete=allow_incomplete)
+    return Recording(path, allow_incomplete=allow_incomplete).start
 
 
 def _recording_id(paths: Sequence[Path]) -> str:
@@ -729,17 +730,7 @@ def _drain(stream: rr.BinaryStream, fh: BinaryIO) -> None:
 
 def has_topic(path: Path, topic: str) -> bool:
     """Whether the recording has messages on ``topic`` (True when its summary cannot tell)."""
-    from mcap.reader import make_reader
-
-    try:
-        with path.open("rb") as fh:
-            summary = make_reader(fh).get_summary()
-    except Exception:  # noqa: BLE001 - an unfinished file: keep the view
-        return True
-    if summary is None or summary.statistics is None:
-        return True
-    ids = [cid for cid, ch in summary.channels.items() if ch.topic == topic]
-    return any(summary.statistics.channel_message_counts.get(cid, 0) > 0 for cid in ids)
+    return Recording(path).has_topic(topic)
 
 
 def _title(start: MissionStart | None, path: Path) -> str:

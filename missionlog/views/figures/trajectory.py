@@ -23,11 +23,9 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from missionlog.core.errors import InputError, RecordingError  # noqa: E402
 from missionlog.core.files import write_atomic  # noqa: E402
-from missionlog.log import (
-    iter_mission,  # noqa: E402
-    topics,  # noqa: E402
-)
+from missionlog.log import topics  # noqa: E402
 from missionlog.log.schemas import FusionMap, MissionOutcome, MissionStart, SimTruth, UasObservation  # noqa: E402
+from missionlog.readback.reader import Recording  # noqa: E402
 
 ALPHA_START = 1.0  # opacity of the first move
 ALPHA_END = 0.12  # opacity of the last move
@@ -75,7 +73,7 @@ def panel_from_recording(mcap_path: str | Path, *, title: str | None = None) -> 
     outcome: MissionOutcome | None = None
     wanted = [topics.MISSION_START, topics.FUSION_MAP, topics.UAS_OBSERVATION, topics.SIM_TRUTH,
               topics.MISSION_OUTCOME]
-    for env in iter_mission(path, topics=wanted):
+    for env in Recording(path).messages(wanted, truth=True):  # the target is drawn: simulated only
         msg = env.message
         if isinstance(msg, MissionStart):
             start = msg
