@@ -1,6 +1,6 @@
 """Offline views of a mission log: Rerun ``.rrd`` export, Figure 7 and flight plans (.plan, KML, GPX).
 
-Everything here reads the MCAP recording (``missionlog.log.iter_mission``), never in-memory
+Everything here reads the MCAP recording (through ``missionlog.readback.reader.Recording``), never in-memory
 mission state, and runs headless. The entry points (imported lazily, so that importing one
 submodule does not load Rerun or matplotlib)::
 
