@@ -169,7 +169,10 @@ class Recording:
 
     def steps(self, parts: Iterable[str] = STEP_TOPICS) -> Iterator[LoggedStep]:
         """The logged steps in order, lazily: one :class:`LoggedStep` a step, with the ``parts`` topics."""
-        wanted = tuple(p for p in STEP_TOPICS if p in set(parts))
+        asked = set(parts)
+        if not asked <= set(STEP_TOPICS):
+            raise ValueError(f"parts: {sorted(asked - set(STEP_TOPICS))} are not step topics {STEP_TOPICS}")
+        wanted = tuple(p for p in STEP_TOPICS if p in asked)
         current: LoggedStep | None = None
         for env in self.messages(wanted):
             msg = env.message

@@ -105,6 +105,29 @@ def test_steps_with_only_some_parts(hand: Path) -> None:
     assert all(s.observation is None and s.belief is None for s in steps)
 
 
+def test_steps_with_unknown_parts_are_refused(hand: Path) -> None:
+    with pytest.raises(ValueError, match=r"parts: \['/sim/truth'\]"):
+        Recording(hand).steps(parts=[topics.PLANNER_STEP, topics.SIM_TRUTH]).__next__()
+
+
+def test_replay_and_the_console_never_read_the_truth(small: Path, tmp_path: Path) -> None:
+    """A /sim/truth off the grid fails every reading of it; replay and the console replay never make one."""
+    from missionlog.console.replay_view import RecordingTimeline
+    from missionlog.readback.replay import replay
+
+    def off_grid(env: Envelope) -> Envelope:
+        if env.topic == topics.SIM_TRUTH:
+            return env._replace(message=env.message.model_copy(update={"target_row": 10_000}))
+        return env
+
+    bad = rewrite(small, tmp_path / "truth.mcap", off_grid)
+    with pytest.raises(IntegrityError, match="/sim/truth mission: target_row/target_col"):
+        Recording(bad).truth()
+    report = replay(bad)
+    assert report.integrity and report.steps == len(list(Recording(small).steps())), report.to_json()
+    assert RecordingTimeline.load(bad).n_steps == report.steps
+
+
 def test_steps_of_a_real_recording_agree_with_the_mcap_library(small: Path) -> None:
     raw = raw_messages(small)
     rec = Recording(small)
