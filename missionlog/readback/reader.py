@@ -93,14 +93,14 @@ class Recording:
     # --- the stream every other question is built on ---------------------------------------------
     def messages(self, selection: Iterable[str], *, truth: bool = False) -> Iterator[Envelope]:
         """The envelopes of the ``selection`` topics in log order, each integrity-checked, streamed."""
-        wanted = tuple(selection)
+        wanted = _selection(selection)
         if topics.SIM_TRUTH in wanted and not truth:
             raise TruthNotAsked(f"{self.path}: {topics.SIM_TRUTH} is read only when asked (truth=True)")
         return iter_mission(self.path, topics=wanted, allow_incomplete=self.allow_incomplete)
 
     def read(self, selection: Iterable[str], *, truth: bool = False) -> Contents:
         """One pass over ``selection`` (``/mission/start`` always), grouped by topic in log order."""
-        wanted = tuple(dict.fromkeys((topics.MISSION_START, *selection)))
+        wanted = tuple(dict.fromkeys((topics.MISSION_START, *_selection(selection))))
         contents: Contents | None = None
         for env in self.messages(wanted, truth=truth):
             if contents is None:
@@ -193,6 +193,13 @@ class Recording:
     def _topic(self, topic: str) -> list[LogModel]:
         """The messages of one topic, in log order."""
         return [env.message for env in self.messages([topic])]
+
+
+def _selection(selection: Iterable[str]) -> tuple[str, ...]:
+    """The topics of a selection (a lone string is a mistake: it would select its characters)."""
+    if isinstance(selection, str):
+        raise ValueError(f"topics: a list of topics, not the string {selection!r}")
+    return tuple(selection)
 
 
 def _put(step: LoggedStep, msg: LogModel) -> None:

@@ -85,6 +85,10 @@ def test_truth_only_when_asked(hand: Path, tmp_path: Path) -> None:
             ask()
     truth = rec.truth()
     assert truth is not None and (truth.target_row, truth.target_col) == TARGET and rec.has_truth()
+    with pytest.raises(ValueError, match="not the string '/sim/truth'"):
+        rec.messages(topics.SIM_TRUTH, truth=True)
+    with pytest.raises(ValueError, match="not the string"):
+        rec.read(topics.PLANNER_STEP)
     got = rec.read([topics.PLANNER_STEP, topics.SIM_TRUTH], truth=True)
     assert len(got.of(topics.SIM_TRUTH)) == 1 and len(got.of(topics.PLANNER_STEP)) == len(ACTIONS)
     real = Recording(write_fixture(tmp_path / "real.mcap", truth=False))
