@@ -99,6 +99,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record-timing", action="store_true",
                    help="also log wall-clock timings on /timing (the file is then not reproducible)")
     add_flight_args(p, start_time=True)
+    from missionlog.cli._fleet import add_fleet_args
+
+    add_fleet_args(p)
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
     add_force_arg(p)
     add_json_arg(p)
@@ -134,13 +137,22 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--rescuer: give a rescuer (its shipped inputs), --inputs-file or an IPP (--ipp, or a "
                          "scenario with ipp.json), or several")
     overrides: dict[str, Any] = parse_set_args(args.set_items)
-    clock: dict[str, Any] = {"agl_m": args.agl, "ground_speed_m_s": args.ground_speed}
+    from missionlog.cli import _fleet
+
+    fleet = _fleet.wants_fleet(args)
+    clock: dict[str, Any] = {"agl_m": args.agl,
+                             "ground_speed_m_s": _fleet.fleet_speed(args) if fleet else args.ground_speed}
     if args.start_time is not None:
         clock.update(start_ns=parse_start_time(args.start_time), clock="given")
-    spec = make_spec(scenario, planner=args.planner or "pomcp", start=resolve_start(scenario, args.start),
+    default_planner = _fleet.DEFAULT_FLEET_PLANNER if fleet else "pomcp"
+    extra: dict[str, Any] = {"fleet": True} if fleet else {}
+    spec = make_spec(scenario, planner=args.planner or default_planner, start=resolve_start(scenario, args.start),
                      rescuer=args.rescuer, preset=args.preset or "default", overrides=overrides, seed=args.seed,
                      features=args.features, record_timing=args.record_timing, poa_prior=args.poa_prior, ipp=ipp,
-                     **clock)
+                     **extra, **clock)
+    mission_fleet = _fleet.fleet_of_args(args, spec) if fleet else None
+    if mission_fleet is not None and args.record_timing:
+        raise InputError("--record-timing: not with a fleet yet")
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     timed = read_inputs_file(args.inputs_file, ipp_from=args.ipp_from, subject=getattr(args, "subject", None),
@@ -150,6 +162,14 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--ipp-from: only with --inputs-file (a team's map)")
     check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
     stop = StopFlag()
+    if mission_fleet is not None:
+        from missionlog.mission.fleet import record_fleet_mission
+
+        with stop_on_signals(stop):
+            fresult = record_fleet_mission(spec, mission_fleet, args.output, inputs=TimedInputs(timed, "inputs-file"),
+                                           stop=stop, on_input=report_input)
+        print_json(fresult.summary()) if args.json else print(_fleet.format_fleet_result(fresult))
+        return 0
     with stop_on_signals(stop):  # Ctrl-C / SIGTERM: finish the step in flight, log "interrupted", close the file
         result = record_mission(spec, args.output, inputs=TimedInputs(timed, "inputs-file"), stop=stop,
                                 on_input=report_input)

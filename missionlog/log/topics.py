@@ -25,6 +25,7 @@ from missionlog.log.schemas import (
     UasObservation,
     UasState,
 )
+from missionlog.log.schemas.fleet import FleetAircraftStep, FleetSortie, FleetStep
 from missionlog.log.schemas.foxglove import FrameTransform
 
 MISSION_START = "/mission/start"
@@ -48,6 +49,12 @@ OPERATOR_GEOJSON = "/operator/geojson"
 FUSION_REWARD_GRID = "/fusion/reward_grid"
 PLANNER_BELIEF_GRID = "/planner/belief_grid"
 UAS_TRANSFORM = "/tf"  # foxglove.FrameTransform: the UAS ("uas") over the grids ("search_area")
+
+# a fleet mission (docs/fleet.md): no /planner/step, /uas/observation, /uas/location or /tf, these instead
+FLEET_STEP = "/fleet/step"  # every decision of a step, the order of the observations
+FLEET_AIRCRAFT = "/fleet/aircraft"  # one per aircraft that flew the step
+FLEET_SORTIE = "/fleet/sortie"  # sortie boundaries: launched, return, landed, ready
+AIRCRAFT_LOCATION_PREFIX = "/uas/"  # /uas/<name>/location: foxglove.LocationFix, one per step it flies
 
 TOPIC_MODELS: dict[str, type[LogModel]] = {
     MISSION_START: MissionStart,
@@ -76,3 +83,32 @@ FOXGLOVE_TOPICS: frozenset[str] = frozenset(
 )
 WALL_CLOCK_TOPICS: frozenset[str] = frozenset({TIMING, UAS_STATE, MAVLINK_IN, MAVLINK_OUT})
 REPRODUCIBLE_TOPICS: frozenset[str] = frozenset(TOPIC_MODELS) - WALL_CLOCK_TOPICS
+
+FLEET_TOPIC_MODELS: dict[str, type[LogModel]] = {
+    FLEET_STEP: FleetStep,
+    FLEET_AIRCRAFT: FleetAircraftStep,
+    FLEET_SORTIE: FleetSortie,
+}
+"""The fleet topics' models (kept apart from TOPIC_MODELS: a single-aircraft mission advertises none)."""
+
+
+def aircraft_location(name: str) -> str:
+    """The topic of aircraft ``name``'s positions: ``/uas/<name>/location``."""
+    return f"{AIRCRAFT_LOCATION_PREFIX}{name}/location"
+
+
+def aircraft_of_location(topic: str) -> str | None:
+    """The aircraft name of a ``/uas/<name>/location`` topic (None for any other topic)."""
+    if topic.startswith(AIRCRAFT_LOCATION_PREFIX) and topic.endswith("/location"):
+        name = topic[len(AIRCRAFT_LOCATION_PREFIX):-len("/location")]
+        if name and "/" not in name:
+            return name
+    return None
+
+
+def expected_model(topic: str) -> type[LogModel] | None:
+    """The model ``topic`` must carry (a standard, fleet or per-aircraft topic), None for any other."""
+    known = TOPIC_MODELS.get(topic) or FLEET_TOPIC_MODELS.get(topic)
+    if known is None and aircraft_of_location(topic) is not None:
+        return LocationFix
+    return known

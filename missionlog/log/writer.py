@@ -24,7 +24,7 @@ from missionlog.log.attachments import SCENARIO_ATTACHMENT, ZIP_MEDIA_TYPE
 from missionlog.log.envelope import Envelope
 from missionlog.log.schemas import MODELS, MissionStart, schema_bytes, schema_name, schema_version
 from missionlog.log.schemas.base import LogModel
-from missionlog.log.topics import MISSION_START, TOPIC_MODELS
+from missionlog.log.topics import MISSION_START, expected_model
 
 LIBRARY = f"missionlog {__version__}"  # MCAP header library string: names the writing version
 METADATA_NAME = "missionlog"  # MCAP metadata record holding the mission start
@@ -304,7 +304,7 @@ class MissionWriter:
             if known[1] is not model:
                 raise InputError(f"topic: {topic} carries {known[1].__name__}, not {model.__name__}")
             return known[0]
-        expected = TOPIC_MODELS.get(topic)
+        expected = expected_model(topic)
         if expected is not None and model is not expected:
             raise InputError(f"topic: {topic} must carry {expected.__name__}, not {model.__name__}")
         name = schema_name(model)

@@ -88,10 +88,19 @@ def make_spec(
     overrides: Mapping[str, Any] | None = None,
     seed: int = 0,
     features: str = "all",
+    fleet: bool = False,
     **kwargs: Any,
 ) -> MissionSpec:
-    """A validated MissionSpec; InputError / PlannerConfigError naming the field otherwise."""
-    if planner not in POLICY_NAMES:
+    """A validated MissionSpec; InputError / PlannerConfigError naming the field otherwise.
+
+    ``fleet``: the planner flies a fleet (mission/fleet.py): a fleet planner or any planner's K copies.
+    """
+    if fleet:
+        from planner.fleet.registry import fleet_planner_names
+
+        if planner not in fleet_planner_names():
+            raise InputError(f"planner: unknown planner {planner!r}; use one of {', '.join(fleet_planner_names())}")
+    elif planner not in POLICY_NAMES:
         raise InputError(f"planner: unknown planner {planner!r}; use one of {', '.join(POLICY_NAMES)}")
     if features not in ("all", "geographic"):
         raise InputError(f"features: must be 'all' or 'geographic', got {features!r}")

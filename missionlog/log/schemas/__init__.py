@@ -12,6 +12,7 @@ from functools import cache
 from pydantic import BaseModel
 
 from missionlog.log.schemas.base import Grid2D, JsonObject, LogModel, Message
+from missionlog.log.schemas.fleet import FleetAircraftStep, FleetDecision, FleetSortie, FleetStep
 from missionlog.log.schemas.foxglove import FOXGLOVE_MODELS, FoxgloveGrid, GeoJSON, LocationFix
 from missionlog.log.schemas.fusion import FusionMap
 from missionlog.log.schemas.mission import GridInfo, MissionOutcome, MissionStart
@@ -36,6 +37,9 @@ MESSAGE_MODELS: tuple[type[Message], ...] = (
     UasState,
     MavlinkFrame,
     SearchPos,
+    FleetStep,
+    FleetAircraftStep,
+    FleetSortie,
 )
 
 
@@ -84,6 +88,10 @@ __all__ = [
     "Timing",
     "UasObservation",
     "DetectionRecord",
+    "FleetAircraftStep",
+    "FleetDecision",
+    "FleetSortie",
+    "FleetStep",
     "MavlinkFrame",
     "UasState",
     "schema_bytes",

@@ -1,0 +1,453 @@
+"""A fleet mission (issue 29): K aircraft with sorties on one belief, flown by the fleet engine and recorded.
+
+The mission's fleet comes from ``--aircraft K`` (K identical aircraft at the ``--start`` launch
+point) or ``--fleet FILE.json`` (per aircraft ``name``, ``start``, ``endurance_min``,
+``speed_m_s``, ``swap_min``), with ``--endurance-min`` / ``--swap-min`` for identical ones. Minutes
+become steps here (the engine counts steps): a battery is the whole cells an aircraft crosses in
+its endurance at its own speed (``planner.fleet.spec.steps_of_minutes``), a swap the steps of the
+mission clock it spans, rounded up. Every aircraft moves one cell a step of the one clock
+(docs/fleet.md: speed differences between aircraft are not modelled beyond their batteries).
+
+:func:`run_fleet_mission` opens the mission exactly as :func:`missionlog.mission.run.run_mission`
+does (``open_mission``: ``/mission/start`` with the fleet in its ``settings``, ``/sim/truth``, the
+shipped inputs, revision 0) and flies :class:`planner.fleet.engine.FleetEngine`; the
+:class:`FleetRecorder` writes through the mission's :class:`~missionlog.mission.recorder.Recorder`
+and its sink (``/fleet/step``, ``/fleet/aircraft``, ``/fleet/sortie``, ``/uas/<name>/location``,
+``/planner/belief`` and its grid once a step, the inputs and revisions, ``/mission/outcome``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from missionlog.area.clock import view_of_spec
+from missionlog.area.scenario import Scenario
+from missionlog.core.errors import InputError
+from missionlog.log import MissionWriter, topics
+from missionlog.log.schemas import (
+    FleetAircraftStep,
+    FleetDecision,
+    FleetSortie,
+    FleetStep,
+    MissionOutcome,
+    MissionStart,
+)
+from missionlog.log.schemas.foxglove import grid_message, location_fix
+from missionlog.log.schemas.uas import OBSERVATION_NAMES
+from missionlog.mission.arrivals import InputObserver, InputSource, OperatorArrivals, TimedInputs
+from missionlog.mission.messages import belief_message, mission_start_message
+from missionlog.mission.opening import Truth, open_mission, shipped_input
+from missionlog.mission.recorder import Recorder
+from missionlog.mission.reviews import ReviewJudge
+from missionlog.mission.revisions import MapBook, MapRevision
+from missionlog.mission.run import _input_json, _target, initial_inputs
+from missionlog.mission.sinks import MessageSink, sink_for
+from missionlog.mission.spec import MissionSpec
+from planner import make_updater
+from planner.config import PlannerSettings
+from planner.engine import Decision, GridVehicle, StopCheck, Vehicle
+from planner.errors import PlannerConfigError
+from planner.fleet.engine import (
+    FleetEngine,
+    FleetListener,
+    FleetMoveSource,
+    FleetObservationSource,
+    FleetPolicy,
+    FleetPolicyMoves,
+    FleetResult,
+    FleetStart,
+    FleetStepRecord,
+    SimulatedFleetSensor,
+)
+from planner.fleet.episode import fleet_problems
+from planner.fleet.registry import build_fleet_policy
+from planner.fleet.spec import Fleet, fleet_from, minutes_of_steps, steps_of_minutes
+from planner.model import SearchProblem
+from planner.registry import PlannerContext
+
+FLEET_KEYS = ("name", "start", "endurance_min", "speed_m_s", "swap_min")  # a --fleet file's per-aircraft keys
+_OPTIONAL = ("sorties",)
+
+
+@dataclass(frozen=True)
+class AircraftPlan:
+    """One aircraft of a mission: as given (minutes, m/s) and as the engine flies it (steps)."""
+
+    name: str
+    start: tuple[int, int]
+    start_name: str | None
+    endurance_min: float
+    speed_m_s: float
+    swap_min: float
+    endurance_steps: int
+    swap_steps: int
+    sorties: int | None
+
+    def to_json(self) -> dict[str, Any]:
+        """As ``/mission/start`` ``settings.fleet.aircraft[i]`` records it."""
+        return {"name": self.name, "start": [self.start[0], self.start[1]], "start_name": self.start_name,
+                "endurance_min": self.endurance_min, "speed_m_s": self.speed_m_s, "swap_min": self.swap_min,
+                "endurance_steps": self.endurance_steps, "swap_steps": self.swap_steps, "sorties": self.sorties}
+
+
+@dataclass(frozen=True)
+class MissionFleet:
+    """The fleet of a mission: its aircraft (minutes and steps) and the engine's :class:`Fleet`."""
+
+    aircraft: tuple[AircraftPlan, ...]
+    source: str  # "--aircraft" or "--fleet"
+    return_reserve: int | None = None
+
+    @property
+    def fleet(self) -> Fleet:
+        """The engine's fleet (launch cells, batteries and swaps in steps)."""
+        return fleet_from({"aircraft": [{"name": a.name, "launch": a.start, "endurance_steps": a.endurance_steps,
+                                         "swap_steps": a.swap_steps, "sorties": a.sorties} for a in self.aircraft],
+                           "return_reserve": self.return_reserve})
+
+    def to_json(self) -> dict[str, Any]:
+        """``/mission/start`` ``settings.fleet``: everything a replay rebuilds the fleet from."""
+        return {"source": self.source, "return_reserve": self.return_reserve,
+                "aircraft": [a.to_json() for a in self.aircraft]}
+
+
+def fleet_of_json(data: Mapping[str, Any], where: str = "settings.fleet") -> MissionFleet:
+    """The fleet a recording's ``/mission/start`` holds (InputError naming the field when malformed)."""
+    try:
+        crafts = tuple(AircraftPlan(
+            name=str(a["name"]), start=(int(a["start"][0]), int(a["start"][1])), start_name=a.get("start_name"),
+            endurance_min=float(a["endurance_min"]), speed_m_s=float(a["speed_m_s"]), swap_min=float(a["swap_min"]),
+            endurance_steps=int(a["endurance_steps"]), swap_steps=int(a["swap_steps"]),
+            sorties=None if a.get("sorties") is None else int(a["sorties"])) for a in data["aircraft"])
+        out = MissionFleet(crafts, str(data.get("source", "--fleet")), data.get("return_reserve"))
+        out.fleet  # noqa: B018 - validates names, cells and steps
+    except (KeyError, TypeError, ValueError, IndexError, PlannerConfigError) as exc:
+        raise InputError(f"{where}: not a valid fleet ({exc})") from None
+    return out
+
+
+def _number(v: Any, where: str, *, positive: bool) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise InputError(f"{where}: must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise InputError(f"{where}: must be > 0, got {v!r}")
+    if not positive and v < 0:
+        raise InputError(f"{where}: must be >= 0, got {v!r}")
+    return float(v)
+
+
+def _start_of(scenario: Scenario, v: Any, where: str) -> tuple[tuple[int, int], str | None]:
+    """A launch point: a scenario's named start, or [row, col] inside the grid."""
+    if isinstance(v, str):
+        if v not in scenario.starts:
+            raise InputError(f"{where}: unknown launch point {v!r}; the scenario has {', '.join(scenario.starts) or 'none'}")
+        r, c = scenario.starts[v]
+        return (int(r), int(c)), v
+    if (isinstance(v, list | tuple) and len(v) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) for x in v)):
+        rows, cols = scenario.grid.shape
+        if not (0 <= v[0] < rows and 0 <= v[1] < cols):
+            raise InputError(f"{where}: cell ({v[0]}, {v[1]}) is outside the {rows} x {cols} grid")
+        return (int(v[0]), int(v[1])), None
+    raise InputError(f"{where}: must be a launch point's name or [row, col], got {v!r}")
+
+
+def swap_steps_of(swap_min: float, step_seconds: float) -> int:
+    """Whole steps of the mission clock on the ground for a swap of ``swap_min`` minutes (rounded up)."""
+    return int(math.ceil(60.0 * swap_min / step_seconds - 1e-9)) if swap_min > 0 else 0
+
+
+def _plan(scenario: Scenario, spec: MissionSpec, name: str, start: tuple[int, int], start_name: str | None,
+          endurance_min: float | None, speed: float, swap_min: float, battery_max: int, where: str) -> AircraftPlan:
+    cell_m = float(scenario.ground_cell_size_m)
+    if endurance_min is None:  # one sortie of the preset's battery
+        steps, sorties = battery_max, 1
+        endurance_min = minutes_of_steps(steps, cell_m, speed)
+    else:
+        steps, sorties = steps_of_minutes(endurance_min, cell_m, speed, where=f"{where}endurance_min"), None
+        if steps < 2:
+            raise InputError(f"{where}endurance_min: {endurance_min:g} min is {steps} cells at {speed:g} m/s; need >= 2")
+    return AircraftPlan(name, start, start_name, float(endurance_min), float(speed), float(swap_min), int(steps),
+                        swap_steps_of(swap_min, spec.step_seconds), sorties)
+
+
+def identical_aircraft(spec: MissionSpec, k: int, *, endurance_min: float | None = None,
+                       swap_min: float | None = None) -> MissionFleet:
+    """``--aircraft K``: K identical aircraft ``uas1..uasK`` at the mission's launch point."""
+    if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= 16:
+        raise InputError(f"--aircraft: must be an integer in 1..16, got {k!r}")
+    if endurance_min is not None:
+        _number(endurance_min, "--endurance-min", positive=True)
+    swap = 0.0 if swap_min is None else _number(swap_min, "--swap-min", positive=False)
+    if swap_min is not None and endurance_min is None:
+        raise InputError("--swap-min: only with --endurance-min (without it each aircraft flies one sortie)")
+    speed = float(spec.ground_speed_m_s or spec.scenario.ground_cell_size_m / spec.step_seconds)
+    battery = int(spec.settings.search.battery_max)
+    crafts = tuple(_plan(spec.scenario, spec, f"uas{i + 1}", spec.start, spec.start_name, endurance_min, speed, swap,
+                         battery, "--") for i in range(k))
+    return MissionFleet(crafts, "--aircraft")
+
+
+def fleet_of_file(spec: MissionSpec, data: Any) -> MissionFleet:
+    """``--fleet FILE.json``: a list of aircraft (or ``{"aircraft": [...]}``), each with the five keys."""
+    items = data.get("aircraft") if isinstance(data, dict) else data
+    if isinstance(data, dict) and set(data) - {"aircraft"}:
+        raise InputError(f"fleet: unknown key {sorted(set(data) - {'aircraft'})[0]!r}; use 'aircraft'")
+    if not isinstance(items, list) or not 1 <= len(items) <= 16:
+        raise InputError("fleet: must be a list of 1 to 16 aircraft (or an object with 'aircraft')")
+    crafts, names = [], set()
+    for i, a in enumerate(items):
+        w = f"fleet[{i}]"
+        if not isinstance(a, dict):
+            raise InputError(f"{w}: must be an object with {', '.join(FLEET_KEYS)}")
+        for key in a:
+            if key not in FLEET_KEYS + _OPTIONAL:
+                raise InputError(f"{w}.{key}: unknown key; use {', '.join(FLEET_KEYS + _OPTIONAL)}")
+        name = a.get("name")
+        if not isinstance(name, str) or not _valid_name(name):
+            raise InputError(f"{w}.name: must be a letter then up to 31 letters, digits, '_' or '-', got {name!r}")
+        if name in names:
+            raise InputError(f"{w}.name: {name!r} is the name of an earlier aircraft")
+        names.add(name)
+        start, start_name = _start_of(spec.scenario, a.get("start", spec.start_name or list(spec.start)), f"{w}.start")
+        if "endurance_min" not in a:
+            raise InputError(f"{w}.endurance_min: missing (minutes of flight a battery)")
+        endurance = _number(a["endurance_min"], f"{w}.endurance_min", positive=True)
+        speed = _number(a.get("speed_m_s", spec.ground_speed_m_s), f"{w}.speed_m_s", positive=True)
+        if speed > 100:
+            raise InputError(f"{w}.speed_m_s: must be <= 100, got {speed:g}")
+        swap = _number(a.get("swap_min", 0.0), f"{w}.swap_min", positive=False)
+        plan = _plan(spec.scenario, spec, name, start, start_name, endurance, speed, swap, 0, f"{w}.")
+        sorties = a.get("sorties")
+        if sorties is not None and (isinstance(sorties, bool) or not isinstance(sorties, int) or sorties < 1):
+            raise InputError(f"{w}.sorties: must be an integer >= 1, got {sorties!r}")
+        crafts.append(AircraftPlan(**{**plan.__dict__, "sorties": sorties}))
+    return MissionFleet(tuple(crafts), "--fleet")
+
+
+def _valid_name(name: str) -> bool:
+    import re
+
+    return re.fullmatch(r"[A-Za-z][A-Za-z0-9_-]{0,31}", name) is not None
+
+
+# --------------------------------------------------------------------------------------------
+# Building the fleet's problems and policy from a revision
+# --------------------------------------------------------------------------------------------
+
+
+def fleet_policy_for_revision(planner: str, revision: MapRevision, fleet: Fleet, settings: PlannerSettings
+                              ) -> tuple[list[SearchProblem], FleetPolicy]:
+    """One problem per aircraft on ``revision``'s reward and the fleet policy for them (as ``policy_for_revision``)."""
+    problems = fleet_problems(revision.reward, fleet, settings.search)
+    sd = None if revision.result is None or revision.prior_poa is not None else revision.result.reward_sd
+    contexts = [PlannerContext.of(p, visit_cells=revision.visit_cells, sketch_polygons=list(revision.sketch_polygons),
+                                  reward_sd=sd, feature_distances=revision.feature_distances,
+                                  datum_cell=revision.ipp_cell) for p in problems]
+    return problems, build_fleet_policy(planner, problems, settings, contexts)
+
+
+# --------------------------------------------------------------------------------------------
+# The recorder
+# --------------------------------------------------------------------------------------------
+
+
+class KeptDecisions:
+    """A move source that keeps the step's decisions (the waiting aircraft's too) for the recorder."""
+
+    def __init__(self, inner: FleetMoveSource) -> None:
+        self.inner = inner
+        self.last: list[Decision | None] = []
+        self.states: list[Any] = []
+
+    def decide(self, step: int, states: Sequence[Any], belief: Any, policy: FleetPolicy, revision: Any
+               ) -> list[Decision | None]:
+        self.last = list(self.inner.decide(step, states, belief, policy, revision))
+        self.states = list(states)
+        return self.last
+
+
+def decision_message(decision: Decision, state: Any, index: int, name: str) -> FleetDecision:
+    """One aircraft's decision of a step as ``/fleet/step`` logs it."""
+    info = decision.info
+    visits, values = info.get("action_visits"), info.get("action_values")
+    return FleetDecision(
+        aircraft=name, index=index, map_revision=decision.map_revision, robot_row=state.robot[0],
+        robot_col=state.robot[1], battery=int(state.battery), action=int(decision.action),
+        action_visits=[int(v) for v in visits] if visits is not None else None,
+        action_values=[float(v) for v in values] if values is not None else None,
+        queries=int(info["queries"]) if info.get("queries") is not None else None,
+        depth=int(info["depth"]) if info.get("depth") is not None else None, plan_seed=int(decision.plan_seed))
+
+
+class FleetRecorder(FleetListener):
+    """Writes a fleet mission's steps through ``recorder`` (its sink, clock and message builders)."""
+
+    def __init__(self, recorder: Recorder, fleet: Fleet, decisions: KeptDecisions) -> None:
+        self.rec = recorder
+        self.fleet = fleet
+        self.decisions = decisions
+        self.prior = np.zeros(recorder.scenario.grid.shape)
+        self.visited = np.zeros(recorder.scenario.grid.shape, dtype=bool)
+
+    def on_start(self, start: FleetStart) -> None:
+        self.prior = np.asarray(start.belief.probabilities(), dtype=np.float64).copy()
+        for a in self.fleet.aircraft:  # the engine counts every launch cell as visited
+            self.visited[a.launch] = True
+
+    def step_messages(self, record: FleetStepRecord) -> list[tuple[str, Any]]:
+        """The messages of one step, in the order they are written."""
+        sc, view, t = self.rec.scenario, self.rec.view, record.step
+        time_ns = self.rec.step_time_ns(t)
+        decided = [decision_message(d, self.decisions.states[i], i, self.fleet.aircraft[i].name)
+                   for i, d in enumerate(self.decisions.last) if d is not None]
+        out: list[tuple[str, Any]] = [(topics.FLEET_STEP, FleetStep(
+            step=t, decisions=decided, order=list(record.order), waiting=list(record.waiting),
+            reward=float(record.reward), found_by=record.found_by))]
+        for a in record.aircraft:
+            nxt = a.advance.state
+            r, c = nxt.robot
+            lon, lat = float(sc.lon_deg[r, c]), float(sc.lat_deg[r, c])
+            out.append((topics.FLEET_AIRCRAFT, FleetAircraftStep(
+                step=t, aircraft=a.name, index=a.index, role=a.role, sortie=a.sortie, from_row=a.state.robot[0],  # type: ignore[arg-type]
+                from_col=a.state.robot[1], battery_before=int(a.state.battery), requested=a.requested,
+                commanded=a.commanded, moved=a.moved, robot_row=r, robot_col=c, lon_deg=lon, lat_deg=lat,
+                battery=int(nxt.battery), observation=int(a.advance.obs),
+                observation_name=OBSERVATION_NAMES[int(a.advance.obs)], reward=float(a.advance.reward),
+                found=bool(a.advance.found), held=bool(a.held), displaced=bool(a.displaced))))
+            out.append((topics.aircraft_location(a.name), location_fix(
+                log_time_ns=time_ns, lat_deg=lat, lon_deg=lon, altitude_m=view.altitude_at(r, c), frame_id=a.name)))
+            self.visited = nxt.visited
+        for e in record.events:
+            out.append((topics.FLEET_SORTIE, FleetSortie(step=e.step, aircraft=e.aircraft, kind=e.kind,
+                                                         sortie=e.sortie, battery=int(e.battery))))
+        bel = belief_message(t, record.belief, self.prior, self.visited)
+        out.append((topics.PLANNER_BELIEF, bel))
+        out.append((topics.PLANNER_BELIEF_GRID, grid_message(bel.probabilities.to_numpy(), log_time_ns=time_ns,
+                                                              cell_size_m=view.cell_size_m, row_0_is=sc.grid.row_0_is)))
+        return out
+
+    def on_step(self, record: FleetStepRecord) -> None:
+        if not self.rec.active:
+            return
+        for topic, msg in self.step_messages(record):
+            self.rec.write_message(topic, msg, record.step)
+        self.rec.flush()
+
+    def on_arrivals(self, step: int, arrivals: Sequence[Any]) -> None:
+        self.rec.on_arrivals(step, arrivals)
+
+    def on_end(self, result: FleetResult) -> None:
+        self.rec.arrived(max(result.steps - 1, 0), result.leftovers)
+        self.rec.outcome(outcome_message(result, self.rec.outcome_reason), result.steps)
+
+
+def outcome_message(result: FleetResult, reason: str | None = None) -> MissionOutcome:
+    """``/mission/outcome`` of a fleet mission (no single final cell nor battery: those are per aircraft)."""
+    return MissionOutcome(found=result.found, steps=result.steps, reason=reason or result.reason,
+                          discounted_reward=float(result.discounted_reward),
+                          undiscounted_reward=float(result.undiscounted_reward))
+
+
+# --------------------------------------------------------------------------------------------
+# The mission
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FleetMissionResult:
+    """How a fleet mission ended, and what every aircraft did (steps and minutes)."""
+
+    found: bool
+    found_by: str | None
+    steps: int
+    reason: str
+    discounted_reward: float
+    undiscounted_reward: float
+    step_seconds: float
+    aircraft: list[dict[str, Any]]
+    target: tuple[int, int] | None
+    map_revisions: int
+    inputs_accepted: int
+    inputs_rejected: int
+    output: Path | None = None
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready: the mission's outcome in steps and minutes, then one entry per aircraft."""
+        return {"found": self.found, "found_by": self.found_by, "steps": self.steps,
+                "minutes": self.steps * self.step_seconds / 60.0, "reason": self.reason,
+                "discounted_reward": self.discounted_reward, "undiscounted_reward": self.undiscounted_reward,
+                "reward_per_step": self.discounted_reward / self.steps if self.steps else 0.0,
+                "target": list(self.target) if self.target is not None else None, "fleet": self.aircraft,
+                "map_revisions": self.map_revisions, "inputs_accepted": self.inputs_accepted,
+                "inputs_rejected": self.inputs_rejected, "output": str(self.output) if self.output else None}
+
+
+def fleet_start_message(spec: MissionSpec, mfleet: MissionFleet) -> MissionStart:
+    """``/mission/start`` of a fleet mission: the spec's, with the fleet in ``settings.fleet``."""
+    start = mission_start_message(spec)
+    return start.model_copy(update={"settings": {**start.settings, "fleet": mfleet.to_json()}})
+
+
+def track_summaries(result: FleetResult, mfleet: MissionFleet, step_seconds: float) -> list[dict[str, Any]]:
+    """Per aircraft: name, start, sorties ([launch, landing] steps), steps flown and their minutes."""
+    out = []
+    for a, tr in zip(mfleet.aircraft, result.tracks, strict=True):
+        out.append({"name": a.name, "start": [a.start[0], a.start[1]], "sorties": len(tr.sorties),
+                    "steps": len(tr.steps), "minutes_flown": len(tr.steps) * step_seconds / 60.0,
+                    "sortie_steps": [list(s) for s in tr.sorties]})
+    return out
+
+
+def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: MissionWriter | None = None,
+                      inputs: InputSource | None = None, stop: StopCheck | None = None,
+                      on_input: InputObserver | None = None, vehicles: Sequence[Vehicle] | None = None,
+                      sensor: FleetObservationSource | None = None, sinks: Sequence[MessageSink] = ()
+                      ) -> FleetMissionResult:
+    """Fly the fleet mission of ``spec`` (recorded to ``writer``, None: not recorded); see the module docstring."""
+    settings = spec.settings
+    fleet = mfleet.fleet.check_grid(spec.scenario.grid.shape)
+    sink = sink_for(writer, sinks)
+    rec = Recorder(sink, spec.scenario, record_timing=False, view=view_of_spec(spec))
+    target, truth = None, None
+    if sensor is None:
+        target, drawn_from, target_seed = _target(spec)
+        truth = Truth(target, drawn_from, target_seed)
+    book = MapBook(spec.scenario, spec.features)
+    shipped = [shipped_input(i, model, _input_json(model)) for i, model in enumerate(initial_inputs(spec))]
+    rev = open_mission(rec, book, shipped, start=fleet_start_message(spec, mfleet), truth=truth)
+    judge = ReviewJudge()
+    feed = OperatorArrivals(inputs if inputs is not None else TimedInputs(), book, len(shipped), on_input, reviews=judge)
+    moves = KeptDecisions(FleetPolicyMoves(spec.seed))
+    engine = FleetEngine(
+        build=lambda r: fleet_policy_for_revision(spec.planner, r, fleet, settings), fleet=fleet,
+        updater=make_updater(settings=settings), moves=moves,
+        vehicles=list(vehicles) if vehicles is not None else [GridVehicle() for _ in fleet.aircraft],
+        sensor=sensor if sensor is not None else SimulatedFleetSensor(target, spec.seed),  # type: ignore[arg-type]
+        mission_seed=spec.seed, arrivals=feed, listeners=[FleetRecorder(rec, fleet, moves)], stop=stop)
+    res = engine.run(rev, settings.search.max_steps)
+    out_path = writer.finish() if writer is not None else None
+    return FleetMissionResult(
+        found=res.found, found_by=res.found_by, steps=res.steps, reason=res.reason,
+        discounted_reward=float(res.discounted_reward), undiscounted_reward=float(res.undiscounted_reward),
+        step_seconds=spec.step_seconds, aircraft=track_summaries(res, mfleet, spec.step_seconds), target=target,
+        map_revisions=len(book.revisions), inputs_accepted=feed.next_index - feed.rejected,
+        inputs_rejected=feed.rejected, output=out_path)
+
+
+def record_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, **kwargs: Any
+                         ) -> FleetMissionResult:
+    """Run the fleet mission recording to ``output`` (``output.part`` until a clean finish)."""
+    out = Path(output)
+    if out.suffix != ".mcap":
+        raise InputError(f"-o: {str(out)!r} must end in .mcap")
+    if not out.parent.exists():
+        raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
+    with MissionWriter(out) as writer:
+        return run_fleet_mission(spec, mfleet, writer=writer, **kwargs)
