@@ -7,6 +7,7 @@ import argparse
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.core.errors import printable_lines
 from missionlog.log.reader import RecordingInfo, summarize
+from missionlog.readback.fleet import fleet_summary, is_fleet, load_fleet
 from missionlog.views.poa import pos_series
 
 
@@ -62,16 +63,32 @@ def pos_lines(prior: str, steps: list[int], pos: list[float], *, points: int = 8
     return [f"  cumulative POS ({prior} prior) against step: {series}"]
 
 
+def fleet_lines(fleet: list[dict]) -> list[str]:
+    """One line an aircraft of a fleet recording: launch cell, sorties, steps and minutes flown."""
+    lines = [f"  fleet: {len(fleet)} aircraft"]
+    for a in fleet:
+        lines.append(f"    {a['name']}: launch ({a['start'][0]}, {a['start'][1]}), {a['sorties']} sorties, "
+                     f"{a['steps']} steps flown ({a['minutes_flown']:.1f} min); battery {a['endurance_min']:.1f} min "
+                     f"({a['endurance_steps']} cells at {a['speed_m_s']:g} m/s), swap {a['swap_min']:g} min "
+                     f"({a['swap_steps']} steps)")
+    return lines
+
+
 def run(args: argparse.Namespace) -> int:
     info = summarize(args.recording)
     search = None
     if info.finished and info.mission_start is not None:
         prior, steps, pos = pos_series(args.recording)
         search = {"prior": prior, "steps": steps.tolist(), "pos": pos.tolist()}
+    fleet = None
+    if info.mission_start is not None and is_fleet(info.mission_start):
+        fleet = fleet_summary(load_fleet(args.recording, allow_incomplete=not info.finished))
     if args.json:
-        print_json({**info.model_dump(mode="json"), "search_pos": search})
+        print_json({**info.model_dump(mode="json"), "search_pos": search, "fleet": fleet})
     else:
         text = format_info(info)
+        if fleet is not None:
+            text += "\n" + "\n".join(fleet_lines(fleet))
         if search is not None:
             text += "\n" + "\n".join(pos_lines(search["prior"], search["steps"], search["pos"]))
         print(printable_lines(text.rstrip("\n")))  # names and versions come from the file: never raw

@@ -19,6 +19,9 @@ from missionlog.core.errors import IntegrityError, RecordingError
 from missionlog.core.limits import MAX_GRID_CELLS, MAX_GRID_SIDE, MAX_STEP_SECONDS
 from missionlog.log.envelope import Envelope
 from missionlog.log.schemas import (
+    FleetAircraftStep,
+    FleetSortie,
+    FleetStep,
     FusionMap,
     Grid2D,
     MissionOutcome,
@@ -52,7 +55,11 @@ class IntegrityChecker:
             SimTruth: self._truth,  # type: ignore[dict-item]
             MissionOutcome: self._outcome,  # type: ignore[dict-item]
             OperatorInputMsg: self._input,  # type: ignore[dict-item]
+            FleetStep: self._fleet_step,  # type: ignore[dict-item]
+            FleetAircraftStep: self._fleet_aircraft,  # type: ignore[dict-item]
+            FleetSortie: self._fleet_sortie,  # type: ignore[dict-item]
         }
+        self.last_sortie_step: dict[str, int] = {}
 
     def check(self, env: Envelope) -> None:
         """Raise IntegrityError when ``env``'s message is out of range or inconsistent."""
@@ -134,6 +141,27 @@ class IntegrityChecker:
         for name in ("discounted_reward", "undiscounted_reward"):
             if not math.isfinite(getattr(m, name)):
                 raise self.fail(topic, m.steps, name, "not a finite number")
+
+    def _fleet_step(self, topic: str, m: FleetStep) -> None:
+        self._step(topic, m.step)
+        for i, d in enumerate(m.decisions):
+            self._cell(topic, m.step, f"decisions[{i}].robot_row/robot_col", d.robot_row, d.robot_col)
+            if self.last_revision >= 0 and d.map_revision > self.last_revision:
+                raise self.fail(topic, m.step, f"decisions[{i}].map_revision",
+                                f"revision {d.map_revision} was never logged (last {self.last_revision})")
+            if d.action_values is not None and not all(math.isfinite(v) for v in d.action_values):
+                raise self.fail(topic, m.step, f"decisions[{i}].action_values", "holds a non-finite value")
+
+    def _fleet_aircraft(self, topic: str, m: FleetAircraftStep) -> None:
+        self._step(f"{topic}[{m.aircraft}]", m.step)  # each aircraft's steps strictly increase
+        self._cell(topic, m.step, "from_row/from_col", m.from_row, m.from_col)
+        self._cell(topic, m.step, "robot_row/robot_col", m.robot_row, m.robot_col)
+
+    def _fleet_sortie(self, topic: str, m: FleetSortie) -> None:
+        last = self.last_sortie_step.get(m.aircraft)
+        if last is not None and m.step < last:
+            raise self.fail(topic, m.step, "step", f"{m.aircraft}'s event comes after its step {last}")
+        self.last_sortie_step[m.aircraft] = m.step
 
     def _input(self, topic: str, m: OperatorInputMsg) -> None:
         if m.input_index <= self.last_input:

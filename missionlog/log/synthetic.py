@@ -18,6 +18,10 @@ from missionlog import __version__
 from missionlog.log import topics
 from missionlog.log.schemas import (
     OBSERVATION_NAMES,
+    FleetAircraftStep,
+    FleetDecision,
+    FleetSortie,
+    FleetStep,
     FusionMap,
     Grid2D,
     GridInfo,
@@ -105,6 +109,15 @@ def one_of_each() -> list[tuple[str, LogModel]]:
                                          sysid=1, compid=1, data_b64="/QkAAAABAQAAAAQAAAACA4EEAwNW")),  # a real MAVLink 2 HEARTBEAT
         (topics.UAS_TRANSFORM, FrameTransform(timestamp=FoxgloveTime.from_ns(1_000_000_001),
                                               translation=Vector3(x=150.0, y=50.0, z=60.0))),
+        (topics.FLEET_STEP, FleetStep(step=1, decisions=[FleetDecision(
+            aircraft="uas1", index=0, map_revision=1, robot_row=1, robot_col=1, battery=12, action=3,
+            action_visits=[1, 2, 3, 4, 5], action_values=[0.1, 0.2, 0.3, 0.4, 0.5], queries=15, depth=4,
+            plan_seed=78)], order=["uas1"], waiting=["uas2"], reward=1.5)),
+        (topics.FLEET_AIRCRAFT, FleetAircraftStep(step=1, aircraft="uas1", index=0, role="search", sortie=1, from_row=1,
+                                                  from_col=1, battery_before=12, requested=3, commanded=3, moved=3,
+                                                  robot_row=1, robot_col=2, lon_deg=-105.3, lat_deg=39.9, battery=11,
+                                                  observation=0, observation_name="none", reward=1.5, found=False)),
+        (topics.FLEET_SORTIE, FleetSortie(step=1, aircraft="uas2", kind="ready", sortie=2, battery=12)),
         (topics.TIMING, Timing(step=1, plan_ms=12.5, other_ms={"belief": 0.5})),
         (topics.MISSION_OUTCOME, MissionOutcome(found=True, steps=2, reason="found", discounted_reward=12.5,
                                                 undiscounted_reward=20.0, final_row=1, final_col=1, battery=994)),

@@ -45,7 +45,9 @@ def test_every_model_is_sampled_and_on_its_topic() -> None:
     msgs = one_of_each()
     assert {type(m) for _, m in msgs} == set(MODELS.values())
     for topic, msg in msgs:
-        assert isinstance(msg, topics.TOPIC_MODELS[topic])
+        assert isinstance(msg, topics.expected_model(topic))
+    assert topics.expected_model("/uas/alpha/location") is LocationFix
+    assert topics.expected_model("/uas/a/b/location") is None and topics.aircraft_of_location("/uas/location") is None
 
 
 @pytest.mark.parametrize("index", range(13))

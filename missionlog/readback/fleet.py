@@ -1,0 +1,332 @@
+"""A fleet recording read back (issue 29): its fleet, its aircraft's sorties, and its replay.
+
+:func:`load_fleet` groups the fleet topics (``/fleet/step``, ``/fleet/aircraft``, ``/fleet/sortie``,
+``/uas/<name>/location``, the belief once a step, the outcome); :func:`fleet_summary` is what
+``info`` shows (``fleet``: per aircraft ``name``, ``start``, ``sorties``, ``steps``);
+:func:`replay_fleet` answers replay's two questions for a fleet. *Integrity*: the maps are fused
+again (:func:`missionlog.readback.replay.replay_maps`), then the fleet engine flies again following
+the log (the logged decisions, the logged observations of each aircraft, the logged arrivals), and
+every message of every step (the step and its decisions' states, each aircraft's move and
+observation, its ``LocationFix``, the sortie boundaries, the belief and its grid) and the outcome
+must come out as logged. *Reproducibility*: at every step this version's fleet planner is asked
+again and its decisions compared with the logged ones. ``/sim/truth`` is never read.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from missionlog import __version__
+from missionlog.area.clock import view_of_start
+from missionlog.core.errors import RecordingError, one_line
+from missionlog.log import iter_mission, topics
+from missionlog.log.integrity import check_metadata_copy
+from missionlog.log.reader import read_metadata_checked
+from missionlog.log.schemas import (
+    FleetAircraftStep,
+    FleetSortie,
+    FleetStep,
+    FoxgloveGrid,
+    LocationFix,
+    MissionOutcome,
+    MissionStart,
+    PlannerBelief,
+)
+from missionlog.mission.fleet import (
+    FleetRecorder,
+    KeptDecisions,
+    MissionFleet,
+    decision_message,
+    fleet_of_json,
+    fleet_policy_for_revision,
+    outcome_message,
+)
+from missionlog.mission.recorder import Recorder
+from missionlog.mission.revisions import MapRevision
+from missionlog.readback.compare import (
+    PLANNER_FIELDS,
+    Divergence,
+    ReplayReport,
+    compare_messages,
+    planner_version,
+)
+from missionlog.readback.recording import load_recording, scenario_of, settings_of
+from missionlog.readback.replay import LoggedArrivals, replay_maps
+from planner import make_updater
+from planner.belief import Belief, BeliefImpossibleError
+from planner.engine import Decision, GridVehicle
+from planner.errors import PlannerConfigError
+from planner.fleet.engine import FleetEngine, FleetListener, FleetPolicy, FleetStepRecord, stream
+from planner.model import AgentState
+from planner.seeding import step_seed
+
+FLEET_READ_TOPICS = (topics.MISSION_START, topics.FLEET_STEP, topics.FLEET_AIRCRAFT, topics.FLEET_SORTIE,
+                     topics.PLANNER_BELIEF, topics.PLANNER_BELIEF_GRID, topics.MISSION_OUTCOME)
+
+
+def is_fleet(start: MissionStart) -> bool:
+    """Whether a recording is a fleet mission's (its ``/mission/start`` settings hold a fleet)."""
+    return isinstance(start.settings.get("fleet"), dict)
+
+
+@dataclass
+class LoggedFleet:
+    """The fleet topics of a recording, grouped by step (and by aircraft)."""
+
+    path: Path
+    start: MissionStart
+    fleet: MissionFleet
+    steps: dict[int, FleetStep] = field(default_factory=dict)
+    aircraft: dict[int, list[FleetAircraftStep]] = field(default_factory=dict)  # step -> in the logged order
+    sorties: dict[int, list[FleetSortie]] = field(default_factory=dict)
+    locations: dict[str, list[LocationFix]] = field(default_factory=dict)  # aircraft -> one per step it flew
+    beliefs: dict[int, PlannerBelief] = field(default_factory=dict)
+    belief_grids: list[FoxgloveGrid] = field(default_factory=list)
+    outcome: MissionOutcome | None = None
+    stray_topics: list[str] = field(default_factory=list)  # /uas/<name>/location of no aircraft of the fleet
+
+    @property
+    def n_steps(self) -> int:
+        """Steps logged (each with its /fleet/step and belief: a step cut by a crash does not count)."""
+        n = 0
+        while n in self.steps and n in self.beliefs:
+            n += 1
+        return n
+
+    def flown_steps(self, name: str) -> list[int]:
+        """The steps aircraft ``name`` flew, as ``/fleet/aircraft`` logs them."""
+        return [t for t in sorted(self.aircraft) for a in self.aircraft[t] if a.aircraft == name]
+
+    def location(self, name: str, step: int) -> LocationFix | None:
+        """Aircraft ``name``'s fix of ``step`` (its k-th fix is its k-th flown step)."""
+        flown = self.flown_steps(name)
+        fixes = self.locations.get(name, [])
+        k = flown.index(step) if step in flown else -1
+        return fixes[k] if 0 <= k < len(fixes) else None
+
+
+def load_fleet(path: str | Path, *, allow_incomplete: bool = False) -> LoggedFleet:
+    """Read a fleet recording's fleet topics (RecordingError when it is not a fleet recording)."""
+    p = Path(path)
+    out: LoggedFleet | None = None
+    for env in iter_mission(p, allow_incomplete=allow_incomplete):
+        msg = env.message
+        if isinstance(msg, MissionStart):
+            if not is_fleet(msg):
+                raise RecordingError(f"{p}: not a fleet recording (no settings.fleet in {topics.MISSION_START})")
+            try:
+                out = LoggedFleet(p, msg, fleet_of_json(msg.settings["fleet"]))
+            except ValueError as exc:
+                raise RecordingError(f"{p}: {one_line(exc)}") from None
+            continue
+        if out is None:
+            raise RecordingError(f"{p}: first message is {env.topic}, not {topics.MISSION_START}")
+        _add(out, env.topic, msg)
+    if out is None:
+        raise RecordingError(f"{p}: no {topics.MISSION_START} message")
+    return out
+
+
+def _add(out: LoggedFleet, topic: str, msg: Any) -> None:
+    if isinstance(msg, FleetStep):
+        out.steps[msg.step] = msg
+    elif isinstance(msg, FleetAircraftStep):
+        out.aircraft.setdefault(msg.step, []).append(msg)
+    elif isinstance(msg, FleetSortie):
+        out.sorties.setdefault(msg.step, []).append(msg)
+    elif isinstance(msg, PlannerBelief):
+        out.beliefs[msg.step] = msg
+    elif isinstance(msg, FoxgloveGrid) and topic == topics.PLANNER_BELIEF_GRID:
+        out.belief_grids.append(msg)
+    elif isinstance(msg, MissionOutcome):
+        out.outcome = msg
+    elif isinstance(msg, LocationFix):
+        name = topics.aircraft_of_location(topic)
+        if name is not None and name in {a.name for a in out.fleet.aircraft}:
+            out.locations.setdefault(name, []).append(msg)
+        elif name is not None:
+            out.stray_topics.append(topic)
+
+
+def fleet_summary(lf: LoggedFleet) -> list[dict[str, Any]]:
+    """``info``'s ``fleet``: per aircraft its name, launch cell, sorties flown and steps flown (and minutes)."""
+    step_min = lf.start.step_seconds / 60.0
+    out = []
+    for a in lf.fleet.aircraft:
+        launched = sum(1 for evs in lf.sorties.values() for e in evs if e.aircraft == a.name and e.kind == "launched")
+        steps = len(lf.flown_steps(a.name))
+        out.append({"name": a.name, "start": [a.start[0], a.start[1]], "sorties": launched, "steps": steps,
+                    "minutes_flown": steps * step_min, "endurance_min": a.endurance_min, "speed_m_s": a.speed_m_s,
+                    "swap_min": a.swap_min, "endurance_steps": a.endurance_steps, "swap_steps": a.swap_steps})
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Replay
+# --------------------------------------------------------------------------------------------
+
+
+class LoggedFleetObservations:
+    """Each aircraft's logged observation of each step (0 where none was logged: the step check fails then)."""
+
+    def __init__(self, lf: LoggedFleet) -> None:
+        self.obs = {(t, a.index): a.observation for t, steps in lf.aircraft.items() for a in steps}
+
+    def observe(self, step: int, index: int, state: AgentState, problem: Any) -> int:
+        return self.obs.get((step, index), 0)
+
+
+class _FleetChecker(FleetListener):
+    """The replay's move source (logged decisions, the planner asked too) and its per-step integrity check."""
+
+    def __init__(self, lf: LoggedFleet, builder: FleetRecorder, report: ReplayReport) -> None:
+        self.lf, self.builder, self.report = lf, builder, report
+        self.stopped = False
+        self.next_step = 0
+
+    def is_set(self) -> bool:
+        return self.stopped
+
+    def _fail(self, divs: list[Divergence]) -> None:
+        if divs:
+            self.report.divergences.extend(replace(d, kind="integrity") for d in divs)
+            self.stopped = True
+
+    def decide(self, step: int, states: Sequence[AgentState | None], belief: Belief, policy: FleetPolicy,
+               revision: Any) -> list[Decision | None]:
+        self.next_step = step
+        logged = {d.index: d for d in self.lf.steps[step].decisions}
+        seeds = [step_seed(self.lf.start.seed, step, stream("plan", i)) for i in range(len(states))]
+        asked = [i for i, s in enumerate(states) if s is not None]
+        if sorted(logged) != asked:
+            self._fail([Divergence(step, topics.FLEET_STEP, "decisions", sorted(logged), asked)])
+            return [None if s is None else Decision(step, 4, {}, seeds[i], revision.revision)
+                    for i, s in enumerate(states)]
+        planned = policy.plan_fleet(states, belief, seeds=seeds)
+        out: list[Decision | None] = []
+        differs = False
+        for i, st in enumerate(states):
+            if st is None:
+                out.append(None)
+                continue
+            got = planned[i]
+            mine = decision_message(Decision(step, int(got[0]), dict(got[1]), seeds[i], revision.revision), st, i,
+                                    self.lf.fleet.aircraft[i].name) if got is not None else None
+            m = logged[i]
+            if mine is None:
+                differs = True
+            else:
+                where = f"{topics.FLEET_STEP}.decisions[{m.aircraft}]"
+                state_fields = tuple(f for f in type(m).model_fields if f in PLANNER_FIELDS)
+                self._fail(compare_messages(m, mine, step=step, topic=where, skip=state_fields))
+                planner = compare_messages(m, mine, step=step, topic=where,
+                                           skip=tuple(f for f in type(m).model_fields if f not in PLANNER_FIELDS))
+                if planner:
+                    differs = True
+                    if self.report.first_planner_difference_step is None:
+                        self.report.first_planner_difference_step = step
+                        self.report.divergences.extend(replace(d, kind="planner") for d in planner)
+            out.append(Decision(step, m.action, {"action_visits": m.action_visits, "action_values": m.action_values,
+                                                 "queries": m.queries, "depth": m.depth}, m.plan_seed, m.map_revision))
+        self.report.planner_steps_compared += 1
+        self.report.planner_steps_differing += int(differs)
+        return out
+
+    def on_step(self, record: FleetStepRecord) -> None:
+        t, lf = record.step, self.lf
+        mine = self.builder.step_messages(record)
+        logged: list[tuple[str, Any]] = [(topics.FLEET_STEP, lf.steps[t])]
+        for a in lf.aircraft.get(t, []):
+            logged.append((topics.FLEET_AIRCRAFT, a))
+            logged.append((topics.aircraft_location(a.aircraft), lf.location(a.aircraft, t)))
+        logged += [(topics.FLEET_SORTIE, e) for e in lf.sorties.get(t, [])]
+        logged.append((topics.PLANNER_BELIEF, lf.beliefs.get(t)))
+        logged.append((topics.PLANNER_BELIEF_GRID, lf.belief_grids[t] if t < len(lf.belief_grids) else None))
+        divs: list[Divergence] = []
+        if [topic for topic, _ in logged] != [topic for topic, _ in mine]:
+            divs.append(Divergence(t, topics.FLEET_AIRCRAFT, "messages", [topic for topic, _ in logged],
+                                   [topic for topic, _ in mine]))
+        else:
+            for (topic, a), (_, b) in zip(logged, mine, strict=True):
+                if a is None:
+                    divs.append(Divergence(t, topic, "message", "missing", "replayed"))
+                else:
+                    divs += compare_messages(a, b, step=t, topic=topic)
+        self._fail(divs)
+        if not self.stopped:
+            self.report.steps = t + 1
+
+
+def replay_fleet(path: str | Path, *, scenario: str | Path | None = None,
+                 allow_incomplete: bool = False) -> ReplayReport:
+    """Replay a fleet recording through the fleet engine, following the log; see the module docstring."""
+    rec = load_recording(path, allow_incomplete=allow_incomplete)
+    metadata, damage = read_metadata_checked(path)
+    check_metadata_copy(path, rec.start, metadata, damage=damage)
+    lf = load_fleet(path, allow_incomplete=allow_incomplete)
+    start = lf.start
+    report = ReplayReport(path=Path(path))
+    report.recorded_planner_version = planner_version(start.software_version, start.planner, start.planner_config)
+    try:
+        sc = scenario_of(start, scenario, recording=path)
+    except RecordingError as exc:
+        report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
+        return report
+    settings = settings_of(start)
+    report.running_planner_version = planner_version(__version__, start.planner, settings.model_dump(mode="json"))
+    if lf.stray_topics:
+        report.divergences.append(Divergence(None, lf.stray_topics[0], "aircraft", "an aircraft of the fleet",
+                                             "no such aircraft"))
+        return report
+    book = replay_maps(rec, sc, report)
+    if report.divergences:
+        return report
+    fleet = lf.fleet.fleet
+    n = lf.n_steps
+
+    def rebuild(rev: MapRevision) -> Any:
+        try:
+            return fleet_policy_for_revision(start.planner, rev, fleet, settings)
+        except PlannerConfigError as exc:
+            raise RecordingError(f"planner: cannot rebuild {start.planner!r} ({one_line(exc)})") from None
+
+    recorder = Recorder(None, sc, record_timing=False, view=view_of_start(start, sc))
+    recorder.start(start)  # the clock only: nothing is written
+    checker = _FleetChecker(lf, None, report)  # type: ignore[arg-type]
+    moves = KeptDecisions(checker)
+    builder = FleetRecorder(recorder, fleet, moves)
+    checker.builder = builder
+    arrivals = LoggedArrivals(rec, book, log_inputs=False)
+    arrivals.n = n
+    engine = FleetEngine(build=rebuild, fleet=fleet, updater=make_updater(settings=settings), moves=moves,
+                         vehicles=[GridVehicle() for _ in fleet.aircraft], sensor=LoggedFleetObservations(lf),
+                         mission_seed=start.seed, arrivals=arrivals, listeners=[builder, checker], stop=checker)
+    try:
+        res = engine.run(book.revisions[0], n)
+    except BeliefImpossibleError as exc:
+        report.divergences.append(Divergence(checker.next_step, topics.FLEET_AIRCRAFT, "observation", "logged",
+                                             f"impossible under the replayed belief ({one_line(exc)})"))
+        return report
+    if not report.integrity:
+        return report
+    if res.steps < n:
+        report.divergences.append(Divergence(res.steps - 1, topics.FLEET_STEP, "steps", f"{n} steps logged",
+                                             f"mission ends after step {res.steps - 1}"))
+        return report
+    extra = sorted(set(lf.steps) - set(range(n)))
+    if extra:
+        report.divergences.append(Divergence(extra[0], topics.FLEET_STEP, "step", "logged", "missing before it"))
+        return report
+    if lf.outcome is None:
+        report.truncated = True
+        return report
+    report.outcome_checked = True
+    reason = res.reason
+    if reason == "max_steps" and n < settings.search.max_steps:
+        reason = "interrupted"  # cut short by a stop, not by the clock
+    report.divergences.extend(compare_messages(lf.outcome, outcome_message(res, reason), step=n,
+                                               topic=topics.MISSION_OUTCOME))
+    return report

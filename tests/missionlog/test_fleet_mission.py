@@ -1,0 +1,263 @@
+"""Fleet missions recorded and replayed (issue 29): simulate --fleet / --aircraft, the typed fleet topics read
+back with the ``mcap`` library's own reader, sorties against the track, replay --strict, tampering, info --json."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+from _mission_helpers import rewrite, walker
+from mcap.reader import make_reader
+
+from missionlog.cli import main
+from missionlog.log import topics
+from missionlog.log.schemas import FleetAircraftStep, LocationFix
+
+FLEET = [
+    {"name": "alpha", "start": "north", "endurance_min": 4, "speed_m_s": 5, "swap_min": 1},
+    {"name": "bravo", "start": "west", "endurance_min": 3, "speed_m_s": 4, "swap_min": 0.5},
+]
+STEPS = 70
+
+
+@pytest.fixture(scope="module")
+def fleet_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("fleet") / "fleet.json"
+    p.write_text(json.dumps(FLEET))
+    return p
+
+
+@pytest.fixture(scope="module")
+def recording(fleet_file: Path) -> Path:
+    out = fleet_file.parent / "f.mcap"
+    assert main(["simulate", "--rescuer", "1", "--seed", "4", "--fleet", str(fleet_file), "--planner", "fleet_greedy",
+                 "--set", f"max_steps={STEPS}", "-o", str(out), "--json"]) == 0
+    return out
+
+
+def _second_reader(path: Path) -> dict[str, list[tuple[str, int, dict]]]:
+    """topic -> [(schema name, log time, decoded JSON)] by the mcap library's reader."""
+    out: dict[str, list[tuple[str, int, dict]]] = defaultdict(list)
+    with path.open("rb") as fh:
+        for schema, channel, message in make_reader(fh).iter_messages():
+            assert channel.message_encoding == "json"
+            out[channel.topic].append((schema.name, message.log_time, json.loads(message.data)))
+    return out
+
+
+def test_per_aircraft_topics_by_a_second_reader(recording: Path) -> None:
+    got = _second_reader(recording)
+    start = got[topics.MISSION_START][0][2]
+    sc = walker()
+    # the clock runs at the slowest aircraft's speed (4 m/s): one ground cell a step
+    assert start["step_seconds"] == pytest.approx(sc.ground_cell_size_m / 4.0)
+    assert topics.PLANNER_STEP not in got and topics.UAS_LOCATION not in got
+    steps = got[topics.FLEET_AIRCRAFT]
+    assert {s[0] for s in steps} == {"missionlog.FleetAircraftStep"}
+    for name in ("alpha", "bravo"):
+        mine = [m for _, _, m in steps if m["aircraft"] == name]
+        fixes = got[f"/uas/{name}/location"]
+        assert mine and len(fixes) == len(mine)  # one LocationFix per flown step
+        assert {f[0] for f in fixes} == {"foxglove.LocationFix"}
+        for (_, log_time, fix), m in zip(fixes, mine, strict=True):
+            r, c = m["robot_row"], m["robot_col"]
+            assert fix["latitude"] == pytest.approx(float(sc.lat_deg[r, c]), abs=1e-12)
+            assert fix["longitude"] == pytest.approx(float(sc.lon_deg[r, c]), abs=1e-12)
+            step_ns = start["start_ns"] + round(m["step"] * start["step_seconds"] * 1e9)
+            assert step_ns <= log_time < step_ns + 1000  # the step's mission clock (bumped by ns within it)
+            assert fix["timestamp"]["sec"] * 10**9 + fix["timestamp"]["nsec"] == step_ns
+    # the order of the observations is the recorded one: /fleet/step's order lists those that flew
+    by_step = defaultdict(list)
+    for _, _, m in steps:
+        by_step[m["step"]].append(m["aircraft"])
+    for _, _, s in got[topics.FLEET_STEP]:
+        assert s["order"] == by_step.get(s["step"], [])
+
+
+def test_sorties_agree_with_the_track(recording: Path) -> None:
+    got = _second_reader(recording)
+    sc = walker()
+    launch = {"alpha": sc.starts["north"], "bravo": sc.starts["west"]}
+    # hand-worked: 4 min at 5 m/s over 76.6 m cells = 15 cells, a 1-min swap at 19.15 s a step = 4 steps;
+    # 3 min at 4 m/s = 9 cells, 30 s = 2 steps
+    cells_m = sc.ground_cell_size_m
+    endurance = {"alpha": math.floor(240 * 5 / cells_m), "bravo": math.floor(180 * 4 / cells_m)}
+    swap = {"alpha": math.ceil(60 / (cells_m / 4)), "bravo": math.ceil(30 / (cells_m / 4))}
+    assert endurance == {"alpha": 15, "bravo": 9} and swap == {"alpha": 4, "bravo": 2}
+    flown = defaultdict(dict)
+    for _, _, m in got[topics.FLEET_AIRCRAFT]:
+        flown[m["aircraft"]][m["step"]] = m
+    events = defaultdict(list)
+    for _, _, e in got[topics.FLEET_SORTIE]:
+        events[e["aircraft"]].append(e)
+    cells_at = defaultdict(list)
+    for per in flown.values():
+        for t, m in per.items():
+            cells_at[t].append((m["robot_row"], m["robot_col"]))
+    assert all(len(set(v)) == len(v) for v in cells_at.values())  # never two aircraft in one cell
+    for name in ("alpha", "bravo"):
+        evs, per = events[name], flown[name]
+        launches = [e for e in evs if e["kind"] == "launched"]
+        landings = [e for e in evs if e["kind"] == "landed"]
+        assert len(launches) >= 2 and len(landings) >= 1, "short batteries: several sorties in 70 steps"
+        for k, e in enumerate(launches):
+            first = per[e["step"]]
+            assert first["role"] == "launch" and first["sortie"] == k + 1
+            assert (first["from_row"], first["from_col"]) == launch[name]
+            assert first["battery_before"] == endurance[name] == e["battery"]
+            end = next((x["step"] for x in landings if x["sortie"] == k + 1), None)
+            sortie_steps = [t for t in per if t >= e["step"] and (end is None or t <= end)]
+            assert sortie_steps == list(range(e["step"], e["step"] + len(sortie_steps)))  # flown without a gap
+            assert len(sortie_steps) <= endurance[name]  # within its battery
+            for t in sortie_steps:
+                assert per[t]["battery"] == per[t]["battery_before"] - 1 >= 0
+            if end is not None:
+                assert (per[end]["robot_row"], per[end]["robot_col"]) == launch[name]  # landed at its launch
+                if k + 1 < len(launches):  # on the ground for the swap, then ready and relaunched
+                    nxt = launches[k + 1]["step"]
+                    assert nxt >= end + swap[name] + 1
+                    assert not any(end < t < nxt for t in per)
+                    ready = [x for x in evs if x["kind"] == "ready" and x["sortie"] == k + 2]
+                    assert [x["step"] for x in ready] == [end + swap[name] + 1]
+
+
+def test_replay_strict_and_info(recording: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(recording), "--strict"]) == 0
+    assert "integrity holds" in capsys.readouterr().out
+    assert main(["info", str(recording), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    got = _second_reader(recording)
+    fleet = {a["name"]: a for a in info["fleet"]}
+    assert list(fleet) == ["alpha", "bravo"]
+    sc = walker()
+    for name, start in (("alpha", "north"), ("bravo", "west")):
+        a = fleet[name]
+        assert {"name", "start", "sorties", "steps"} <= set(a)
+        assert tuple(a["start"]) == sc.starts[start]
+        assert a["steps"] == len(got[f"/uas/{name}/location"])
+        assert a["sorties"] == sum(1 for *_, e in got[topics.FLEET_SORTIE] if e["aircraft"] == name
+                                   and e["kind"] == "launched")
+    assert (fleet["alpha"]["endurance_steps"], fleet["alpha"]["swap_steps"]) == (15, 4)
+    assert main(["info", str(recording)]) == 0
+    assert "fleet: 2 aircraft" in capsys.readouterr().out
+
+
+def test_tampered_fleet_recording_fails_replay(recording: Path, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    seen = {"n": 0}
+
+    def move_fix(env):
+        if env.topic == "/uas/bravo/location":
+            seen["n"] += 1
+            if seen["n"] == 5:
+                m = env.message
+                return type(env)(env.topic, env.log_time_ns, env.sequence,
+                                 m.model_copy(update={"latitude": m.latitude + 1e-4}))
+        return env
+
+    bad = rewrite(recording, tmp_path / "bad.mcap", move_fix)
+    assert main(["replay", str(bad)]) == 1
+    out = capsys.readouterr().out
+    assert "integrity FAILS" in out and "/uas/bravo/location" in out
+
+    def flip_observation(env):
+        m = env.message
+        if isinstance(m, FleetAircraftStep) and m.aircraft == "alpha" and m.step == 3:
+            return type(env)(env.topic, env.log_time_ns, env.sequence, m.model_copy(update={"held": not m.held}))
+        return env
+
+    bad2 = rewrite(recording, tmp_path / "bad2.mcap", flip_observation)
+    assert main(["replay", str(bad2), "--json"]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert report["integrity"] is False
+
+    def drop_sortie(env):
+        return None if env.topic == topics.FLEET_SORTIE and env.message.kind == "landed" else env
+
+    bad3 = rewrite(recording, tmp_path / "bad3.mcap", drop_sortie)
+    assert main(["replay", str(bad3)]) == 1
+    assert "integrity FAILS" in capsys.readouterr().out
+
+
+def test_one_aircraft_with_sorties_and_determinism(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["simulate", "--rescuer", "2", "--seed", "9", "--aircraft", "1", "--endurance-min", "3", "--swap-min", "1",
+            "--planner", "greedy", "--set", "max_steps=50", "--json"]
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    assert main([*args, "-o", str(a)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert main([*args, "-o", str(b)]) == 0
+    capsys.readouterr()
+    assert a.read_bytes() == b.read_bytes()  # a function of the command and seed
+    assert [x["name"] for x in summary["fleet"]] == ["uas1"]
+    assert summary["fleet"][0]["sorties"] >= 2
+    assert summary["minutes"] == pytest.approx(summary["steps"] * walker().ground_cell_size_m / 5.0 / 60)
+    assert main(["replay", str(a), "--strict"]) == 0
+
+
+def test_single_aircraft_mission_has_no_fleet_topics(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "s.mcap"
+    assert main(["simulate", "--rescuer", "1", "--planner", "greedy", "--set", "max_steps=5", "-o", str(out)]) == 0
+    capsys.readouterr()
+    got = _second_reader(out)
+    assert not [t for t in got if t.startswith("/fleet/")] and len(got[topics.UAS_LOCATION]) == 5
+    assert main(["info", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["fleet"] is None
+
+
+@pytest.mark.parametrize(("entry", "message"), [
+    ({"speed_m_s": 0}, "fleet[1].speed_m_s: must be > 0"),
+    ({"speed_m_s": -3}, "fleet[1].speed_m_s: must be > 0"),
+    ({"endurance_min": "long"}, "fleet[1].endurance_min: must be a finite number"),
+    ({"swap_min": -1}, "fleet[1].swap_min: must be >= 0"),
+    ({"start": [0, 999]}, "fleet[1].start: cell (0, 999) is outside"),
+    ({"start": "nowhere"}, "fleet[1].start: unknown launch point 'nowhere'"),
+    ({"name": "alpha"}, "fleet[1].name: 'alpha' is the name of an earlier aircraft"),
+    ({"name": "1x"}, "fleet[1].name: must be a letter"),
+    ({"colour": "red"}, "fleet[1].colour: unknown key"),
+    ({"endurance_min": 0.1}, "fleet[1].endurance_min: 0.1 min is 0 cells"),
+])
+def test_bad_fleet_files_exit_2_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                 entry: dict, message: str) -> None:
+    f = tmp_path / "fleet.json"
+    f.write_text(json.dumps([FLEET[0], {**FLEET[1], **entry}]))
+    out = tmp_path / "x.mcap"
+    assert main(["simulate", "--rescuer", "1", "--fleet", str(f), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not out.exists() and not Path(f"{out}.part").exists()
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--aircraft", "0"], "--aircraft: must be an integer in 1..16"),
+    (["--aircraft", "17"], "--aircraft: must be an integer in 1..16"),
+    (["--aircraft", "2", "--endurance-min", "-1"], "--endurance-min: must be > 0"),
+    (["--aircraft", "2", "--swap-min", "2"], "--swap-min: only with --endurance-min"),
+    (["--aircraft", "2", "--planner", "nope"], "planner: unknown planner 'nope'"),
+])
+def test_bad_fleet_flags_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: list[str],
+                                message: str) -> None:
+    out = tmp_path / "x.mcap"
+    assert main(["simulate", "--rescuer", "1", *flags, "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not out.exists()
+
+
+def test_location_topic_must_carry_a_location_fix(tmp_path: Path) -> None:
+    from _mission_helpers import messages
+
+    from missionlog.core.errors import InputError
+    from missionlog.log import MissionWriter
+    from missionlog.log.schemas import Timing
+    from missionlog.log.schemas.foxglove import location_fix
+
+    start = messages(Path(__file__).parent / "fixtures" / "mission-v1.mcap")[0].message
+    with MissionWriter(tmp_path / "w.mcap") as w:
+        w.start(start)
+        assert isinstance(location_fix(log_time_ns=start.start_ns + 1, lat_deg=1, lon_deg=2), LocationFix)
+        w.write("/uas/alpha/location", location_fix(log_time_ns=start.start_ns + 1, lat_deg=1, lon_deg=2), step=0)
+        with pytest.raises(InputError, match="/uas/bravo/location must carry LocationFix"):
+            w.write("/uas/bravo/location", Timing(step=0), step=0)
