@@ -6,6 +6,7 @@ import argparse
 
 from missionlog.cli._common import add_json_arg, parse_set_args, print_json
 from missionlog.cli.simulate import add_force_arg, add_planner_args
+from missionlog.core.errors import InputError
 from missionlog.core.outputs import check_recording_output
 from missionlog.readback.replan import ReplanReport, replan
 
@@ -15,6 +16,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("recording", help="the source MCAP recording")
     add_planner_args(p)
     p.add_argument("--scenario", default=None, help="scenario name or folder (default: the recording's)")
+    p.add_argument("--aircraft", type=int, default=None, metavar="K",
+                   help="fly the source's simulated incident again with K identical aircraft from its launch point "
+                   "(needs /sim/truth; default planner: the source's as a fleet planner, e.g. fleet_pomcp)")
+    p.add_argument("--endurance-min", type=float, default=None,
+                   help="with --aircraft: minutes of flight a battery (then sorties; default one sortie)")
+    p.add_argument("--swap-min", type=float, default=None, help="with --aircraft: minutes on the ground between sorties")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
     add_force_arg(p)
     add_json_arg(p)
@@ -49,8 +56,18 @@ def format_report(report: ReplanReport) -> str:
 
 def run(args: argparse.Namespace) -> int:
     check_recording_output(args.output, force=args.force, inputs=[("recording", args.recording)])
-    report = replan(args.recording, args.output, planner=args.planner, preset=args.preset,
-                    overrides=parse_set_args(args.set_items), scenario=args.scenario)
+    if args.aircraft is not None:
+        from missionlog.readback.replan_fleet import replan_fleet
+
+        report = replan_fleet(args.recording, args.output, aircraft=args.aircraft, planner=args.planner,
+                              preset=args.preset, overrides=parse_set_args(args.set_items), scenario=args.scenario,
+                              endurance_min=args.endurance_min, swap_min=args.swap_min)
+    else:
+        for flag, v in (("--endurance-min", args.endurance_min), ("--swap-min", args.swap_min)):
+            if v is not None:
+                raise InputError(f"{flag}: only with --aircraft K")
+        report = replan(args.recording, args.output, planner=args.planner, preset=args.preset,
+                            overrides=parse_set_args(args.set_items), scenario=args.scenario)
     if args.json:
         print_json(report.to_json())
     else:

@@ -261,3 +261,60 @@ def test_location_topic_must_carry_a_location_fix(tmp_path: Path) -> None:
         w.write("/uas/alpha/location", location_fix(log_time_ns=start.start_ns + 1, lat_deg=1, lon_deg=2), step=0)
         with pytest.raises(InputError, match="/uas/bravo/location must carry LocationFix"):
             w.write("/uas/bravo/location", Timing(step=0), step=0)
+
+
+@pytest.fixture(scope="module")
+def single(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("single") / "s.mcap"
+    assert main(["simulate", "--rescuer", "1", "--seed", "2", "--planner", "greedy", "--set", "max_steps=120",
+                 "-o", str(out)]) == 0
+    return out
+
+
+def test_replan_a_single_aircraft_incident_with_two(single: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    out = tmp_path / "two.mcap"
+    assert main(["replan", str(single), "--aircraft", "2", "-o", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["mode"] == "resimulated"
+    got, src = _second_reader(out), _second_reader(single)
+    t_got, t_src = got[topics.SIM_TRUTH][0][2], src[topics.SIM_TRUTH][0][2]
+    assert (t_got["target_row"], t_got["target_col"]) == (t_src["target_row"], t_src["target_col"])  # same target
+    assert t_got["drawn_from"] == f"source:{t_src['drawn_from']}"
+    start = got[topics.MISSION_START][0][2]
+    assert start["mode"] == "replan" and start["planner"] == "fleet_greedy"  # greedy's fleet planner
+    assert start["source_recording_hash"] == report["source_hash"]
+    assert [a["name"] for a in start["settings"]["fleet"]["aircraft"]] == ["uas1", "uas2"]
+    assert {a["name"] for a in report["replanned_mission"]["fleet"]} == {"uas1", "uas2"}
+    assert report["replanned_mission"]["steps"] == len(got[topics.FLEET_STEP])
+    assert len(got["/uas/uas2/location"]) > 0
+    assert main(["replay", str(out), "--strict"]) == 0
+
+
+def test_replan_with_one_aircraft_is_the_source_mission(single: Path, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """A fleet of one, one sortie, the same planner: the source's flight cell by cell and its rewards."""
+    capsys.readouterr()
+    out = tmp_path / "one.mcap"
+    assert main(["replan", str(single), "--aircraft", "1", "--planner", "greedy", "-o", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    a, b = report["source_mission"], report["replanned_mission"]
+    assert (a["found"], a["steps"]) == (b["found"], b["steps"])
+    assert a["discounted_reward"] == pytest.approx(b["discounted_reward"], rel=1e-12)
+    src, got = _second_reader(single), _second_reader(out)
+    logged = [(m["robot_row"], m["robot_col"], m["observation"]) for *_, m in src[topics.UAS_OBSERVATION]]
+    flown = [(m["robot_row"], m["robot_col"], m["observation"]) for *_, m in got[topics.FLEET_AIRCRAFT]]
+    assert flown == logged
+
+
+def test_replan_aircraft_needs_a_truth_and_a_single_source(recording: Path, single: Path, tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    no_truth = rewrite(single, tmp_path / "real.mcap", lambda e: None if e.topic == topics.SIM_TRUTH else e)
+    assert main(["replan", str(no_truth), "--aircraft", "2", "-o", str(tmp_path / "x.mcap")]) == 2
+    assert "--aircraft: the source holds no simulated truth" in capsys.readouterr().err
+    assert main(["replan", str(recording), "--aircraft", "2", "-o", str(tmp_path / "y.mcap")]) == 2
+    assert "fleet recording already" in capsys.readouterr().err
+    assert main(["replan", str(single), "--endurance-min", "5", "-o", str(tmp_path / "z.mcap")]) == 2
+    assert "--endurance-min: only with --aircraft K" in capsys.readouterr().err
+    assert not any((tmp_path / n).exists() for n in ("x.mcap", "y.mcap", "z.mcap"))
