@@ -318,3 +318,96 @@ def test_replan_aircraft_needs_a_truth_and_a_single_source(recording: Path, sing
     assert main(["replan", str(single), "--endurance-min", "5", "-o", str(tmp_path / "z.mcap")]) == 2
     assert "--endurance-min: only with --aircraft K" in capsys.readouterr().err
     assert not any((tmp_path / n).exists() for n in ("x.mcap", "y.mcap", "z.mcap"))
+
+
+@pytest.fixture(scope="module")
+def shared_launch(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("shared") / "k2.mcap"
+    assert main(["simulate", "--rescuer", "1", "--seed", "0", "--aircraft", "2", "--endurance-min", "4",
+                 "--swap-min", "1", "--planner", "fleet_greedy", "--set", "max_steps=60", "-o", str(out)]) == 0
+    return out
+
+
+def _geodesic_m(lon1: float, lat1: float, lon2: float, lat2: float) -> float:
+    from pyproj import Geod
+
+    return float(Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)[2])
+
+
+def test_flightplans_one_per_aircraft_and_sortie(shared_launch: Path, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    got = _second_reader(shared_launch)
+    fleet = {a["name"]: a for a in got[topics.MISSION_START][0][2]["settings"]["fleet"]["aircraft"]}
+    sorties = defaultdict(int)
+    for *_, e in got[topics.FLEET_SORTIE]:
+        sorties[e["aircraft"]] += e["kind"] == "launched"
+    sc = walker()
+    plans = tmp_path / "plans"
+    assert main(["flightplan", str(shared_launch), "-o", str(plans), "--format", "plan", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    expected = {f"{n}-sortie{k}.plan" for n, m in sorties.items() for k in range(1, m + 1)}
+    assert {p.name for p in plans.iterdir()} == expected and len(expected) >= 4
+    assert len(report["plans"]) == len(expected)
+    for index, name in enumerate(("uas1", "uas2")):
+        a = fleet[name]
+        r, c = a["start"]
+        for k in range(1, sorties[name] + 1):
+            doc = json.loads((plans / f"{name}-sortie{k}.plan").read_text())
+            items = doc["mission"]["items"]
+            assert items[0]["command"] == 22 and items[-1]["command"] == 20  # take-off, ..., return to launch
+            wps = [it for it in items if it["command"] == 16]
+            lat0, lon0 = float(sc.lat_deg[r, c]), float(sc.lon_deg[r, c])
+            assert items[0]["params"][4:6] == pytest.approx([lat0, lon0], abs=1e-7)  # starts at its launch
+            assert wps[-1]["params"][4:6] == pytest.approx([lat0, lon0], abs=1e-7)  # and ends there
+            legs = sum(_geodesic_m(p["params"][5], p["params"][4], q["params"][5], q["params"][4])
+                       for p, q in zip(wps[:-1], wps[1:], strict=True))
+            assert legs / a["speed_m_s"] <= a["endurance_min"] * 60  # within its endurance at its speed
+            assert min(w["Altitude"] for w in wps) == pytest.approx(60 + 20 * index)  # separated by 20 m
+            assert doc["mission"]["cruiseSpeed"] == a["speed_m_s"]
+
+
+def test_flightplans_kml_separated_and_one_by_name(shared_launch: Path, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    import xml.etree.ElementTree as ET
+
+    capsys.readouterr()
+    kml = tmp_path / "kml"
+    assert main(["flightplan", str(shared_launch), "-o", str(kml), "--format", "kml", "--separation-m", "35"]) == 0
+    capsys.readouterr()
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    lowest: dict[str, dict[tuple[float, float], float]] = {"uas1": {}, "uas2": {}}
+    for f in kml.iterdir():
+        name = f.name.split("-")[0]
+        root = ET.parse(f).getroot()
+        line = next(ls for ls in root.iter("{http://www.opengis.net/kml/2.2}LineString"))
+        assert line.find("k:altitudeMode", ns).text == "absolute"
+        for triple in line.find("k:coordinates", ns).text.split():
+            lon, lat, alt = (float(v) for v in triple.split(","))
+            key = (round(lon, 9), round(lat, 9))
+            lowest[name][key] = min(lowest[name].get(key, math.inf), alt)
+    shared = set(lowest["uas1"]) & set(lowest["uas2"])
+    assert shared  # at least their common launch point
+    for key in shared:
+        assert lowest["uas2"][key] - lowest["uas1"][key] == pytest.approx(35.0)
+    one = tmp_path / "one.kml"
+    assert main(["flightplan", str(shared_launch), "--aircraft", "uas2", "--sortie", "2", "-o", str(one),
+                 "--separation-m", "35"]) == 0
+    capsys.readouterr()
+    assert one.read_text() == (kml / "uas2-sortie2.kml").read_text()
+
+
+def test_flightplan_fleet_flags_bad_input(shared_launch: Path, single: Path, tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    for flags, message in ((["--aircraft", "nope", "--sortie", "1"], "--aircraft: 'nope' is not an aircraft"),
+                           (["--aircraft", "uas1", "--sortie", "99"], "--sortie: uas1 flew no sortie 99"),
+                           (["--sortie", "1"], "--sortie: give --aircraft NAME"),
+                           (["--separation-m", "-5"], "--separation-m: must be a finite number >= 0")):
+        out = tmp_path / "p.plan"
+        assert main(["flightplan", str(shared_launch), "-o", str(out), *flags]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0]
+        assert not out.exists()
+    assert main(["flightplan", str(single), "-o", str(tmp_path / "s.plan"), "--aircraft", "uas1"]) == 2
+    assert "--aircraft: only for a fleet recording" in capsys.readouterr().err
