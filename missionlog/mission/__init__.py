@@ -6,6 +6,7 @@ Uses core, area, log, fusion and planner. Public API::
     from missionlog.mission.opening import open_mission     # start, truth, shipped inputs, revision 0
     from missionlog.mission.revisions import MapRevision, MapBook
     from missionlog.mission.recorder import Recorder        # a pure engine listener over a MessageSink
+    from missionlog.mission.fleet import run_fleet_mission, record_fleet_mission, MissionFleet  # K aircraft
 """
 
 from missionlog.core.lazy import lazy_api

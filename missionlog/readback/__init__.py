@@ -5,6 +5,8 @@ Uses core, area, log and mission. Public API::
     from missionlog.readback import load_recording, replay, replan
     from missionlog.readback.recording import LoggedMission       # the replay topics, typed
     from missionlog.readback.scenario import scenario_for_recording
+    from missionlog.readback.fleet import load_fleet, replay_fleet, fleet_summary   # a fleet recording
+    from missionlog.readback.replan_fleet import replan_fleet   # replan REC --aircraft K
 """
 
 from missionlog.core.lazy import lazy_api

@@ -345,6 +345,9 @@ def _follows_log(start: MissionStart) -> bool:
 def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomplete: bool = False) -> ReplayReport:
     """Replay a recording through the engine, following the log; see the module docstring."""
     rec = load_recording(path, allow_incomplete=allow_incomplete)
+    if isinstance(rec.start.settings.get("fleet"), dict):  # its steps are /fleet/*, replayed by the fleet engine
+        raise InputError(f"recording: {path} is a fleet recording; replay it with "
+                         "missionlog.readback.fleet.replay_fleet (missionlog replay does)")
     # the copy of /mission/start in the file's metadata (outside every chunk: no CRC) must agree
     metadata, damage = read_metadata_checked(path)
     check_metadata_copy(path, rec.start, metadata, damage=damage)
