@@ -6,6 +6,7 @@ import argparse
 import sys
 from typing import Any
 
+from missionlog.area.terrain import DEFAULT_GROUND_SPEED_M_S
 from missionlog.core.errors import InputError
 from missionlog.core.json_input import parse_json
 from missionlog.core.limits import MAX_FUSE_INPUTS_BYTES, read_bounded
@@ -39,9 +40,11 @@ def fleet_speed(args: argparse.Namespace) -> float | None:
         return args.ground_speed
     data = _read_fleet(args.fleet)
     items = data.get("aircraft") if isinstance(data, dict) else data
-    speeds = [a.get("speed_m_s") for a in items or [] if isinstance(a, dict)] if isinstance(items, list) else []
+    if not isinstance(items, list):
+        return None  # fleet_of_file says what is wrong with it
+    speeds = [a.get("speed_m_s", DEFAULT_GROUND_SPEED_M_S) for a in items if isinstance(a, dict)]
     good = [float(v) for v in speeds if isinstance(v, int | float) and not isinstance(v, bool) and 0 < v <= 100]
-    return min(good) if good and len(good) == len(speeds) else None
+    return min(good) if good and len(good) == len(speeds) else None  # a bad speed: fleet_of_file names it
 
 
 def wants_fleet(args: argparse.Namespace) -> bool:

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 from _mission_helpers import rewrite, walker
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from missionlog.cli import main
@@ -411,3 +413,32 @@ def test_flightplan_fleet_flags_bad_input(shared_launch: Path, single: Path, tmp
         assert not out.exists()
     assert main(["flightplan", str(single), "-o", str(tmp_path / "s.plan"), "--aircraft", "uas1"]) == 2
     assert "--aircraft: only for a fleet recording" in capsys.readouterr().err
+
+
+@settings(max_examples=150, deadline=None)
+@given(endurance=st.floats(0.05, 120, allow_nan=False), speed=st.floats(0.5, 100, allow_nan=False),
+       swap=st.floats(0, 30, allow_nan=False), clock=st.floats(0.5, 100, allow_nan=False))
+def test_minutes_become_cells_and_steps_that_fit(endurance: float, speed: float, swap: float, clock: float) -> None:
+    """A battery is the whole cells flown in the endurance at the aircraft's speed; a swap the clock's steps, rounded up."""
+    from _mission_helpers import spec
+
+    from missionlog.core.errors import InputError
+    from missionlog.mission.fleet import fleet_of_file
+
+    s = spec("greedy", ground_speed_m_s=clock)
+    cell = walker().ground_cell_size_m
+    entry = {"name": "a", "start": "north", "endurance_min": endurance, "speed_m_s": speed, "swap_min": swap}
+    cells = 60 * endurance * speed / cell
+    if math.floor(cells + 1e-9) < 2:
+        with pytest.raises(InputError, match=r"fleet\[0\]\.endurance_min"):
+            fleet_of_file(s, [entry])
+        return
+    a = fleet_of_file(s, [entry]).aircraft[0]
+    flown_s = a.endurance_steps * cell / speed
+    assert flown_s <= 60 * endurance * (1 + 1e-12) + 1e-9  # the legs fit the endurance at its speed
+    assert (a.endurance_steps + 1) * cell / speed > 60 * endurance * (1 - 1e-9)  # and no whole cell more does
+    assert s.step_seconds == pytest.approx(cell / clock)
+    # the ground time covers the swap (to within the 1e-9 step the rounding forgives float noise)
+    assert a.swap_steps * s.step_seconds >= 60 * swap - 1e-9 * s.step_seconds
+    assert a.swap_steps == 0 or (a.swap_steps - 1) * s.step_seconds < 60 * swap  # by whole steps, rounded up
+    assert a.sorties is None and (a.start, a.start_name) == (walker().starts["north"], "north")
