@@ -442,3 +442,23 @@ def test_minutes_become_cells_and_steps_that_fit(endurance: float, speed: float,
     assert a.swap_steps * s.step_seconds >= 60 * swap - 1e-9 * s.step_seconds
     assert a.swap_steps == 0 or (a.swap_steps - 1) * s.step_seconds < 60 * swap  # by whole steps, rounded up
     assert a.sorties is None and (a.start, a.start_name) == (walker().starts["north"], "north")
+
+
+def test_timed_inputs_reach_the_fleet_and_replay(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Inputs arriving during the flight are fused into revisions every aircraft plans on from the next step."""
+    inputs = Path(__file__).resolve().parents[1] / "fixtures" / "recordings-0.1.0" / "inputs.jsonl"
+    out = tmp_path / "in.mcap"
+    assert main(["simulate", "--rescuer", "1", "--aircraft", "2", "--endurance-min", "4", "--planner", "fleet_greedy",
+                 "--set", "max_steps=30", "--inputs-file", str(inputs), "-o", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    got = _second_reader(out)
+    maps = [(m["revision"], m["applies_from_step"]) for *_, m in got[topics.FUSION_MAP]]
+    assert summary["map_revisions"] == len(maps) > 1
+    decided = [s for *_, s in got[topics.FLEET_STEP] if s["decisions"]]  # steps with someone searching
+    assert len(decided) > 20
+    for s in decided:
+        in_force = max(r for r, applies in maps if applies <= s["step"])
+        assert {d["map_revision"] for d in s["decisions"]} == {in_force}
+    assert max(d["map_revision"] for s in decided for d in s["decisions"]) == maps[-1][0]
+    assert summary["inputs_rejected"] == sum(1 for *_, m in got[topics.OPERATOR_INPUT] if not m["accepted"]) > 0
+    assert main(["replay", str(out), "--strict"]) == 0
