@@ -92,3 +92,26 @@ def format_fleet_result(result: FleetMissionResult) -> str:
 def note(text: str) -> None:
     """A line on stderr from the fleet path."""
     print(f"missionlog: {text}", file=sys.stderr)
+
+
+def is_fleet_recording(recording: str) -> bool:
+    """Whether ``recording`` is a readable fleet recording (False otherwise: the verb reports on it)."""
+    from pathlib import Path
+
+    from missionlog.core.errors import RecordingError
+    from missionlog.log.reader import read_mission_start
+    from missionlog.readback.fleet import is_fleet
+
+    if not Path(recording).is_file():
+        return False
+    try:
+        return is_fleet(read_mission_start(recording, allow_incomplete=True))
+    except (RecordingError, InputError):
+        return False
+
+
+def refuse_fleet(recording: str, verb: str) -> None:
+    """InputError (exit 2) for a fleet recording given to a verb that reads single-aircraft ones only."""
+    if is_fleet_recording(recording):
+        raise InputError(f"recording: {recording!r} is a fleet recording; {verb} reads single-aircraft recordings "
+                         "only so far (docs/fleet.md, what of issue 29 remains)")

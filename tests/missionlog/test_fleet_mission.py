@@ -462,3 +462,13 @@ def test_timed_inputs_reach_the_fleet_and_replay(tmp_path: Path, capsys: pytest.
     assert max(d["map_revision"] for s in decided for d in s["decisions"]) == maps[-1][0]
     assert summary["inputs_rejected"] == sum(1 for *_, m in got[topics.OPERATOR_INPUT] if not m["accepted"]) > 0
     assert main(["replay", str(out), "--strict"]) == 0
+
+
+def test_single_aircraft_views_refuse_a_fleet_recording(recording: Path, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """poa and the Rerun export read /uas/observation: a fleet recording is refused, never a silent empty view."""
+    for verb, out in (("poa", tmp_path / "p.geojson"), ("export", tmp_path / "e.rrd")):
+        assert main([verb, str(recording), "-o", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is a fleet recording" in err[0]
+        assert not out.exists()
