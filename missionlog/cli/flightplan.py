@@ -127,6 +127,8 @@ def _run_fleet(args: argparse.Namespace) -> int:
 
     if args.planned:
         raise InputError("--planned: not for a fleet recording (its plans are the flown sorties)")
+    if args.include_truth:
+        raise InputError("--include-truth: not for a fleet recording's sortie plans")
     if args.sortie is not None and args.aircraft is None:
         raise InputError("--sortie: give --aircraft NAME with it")
     fmt = args.format or ({"geojson": "caltopo"}.get(Path(args.output).suffix.lstrip(".").lower(),

@@ -87,6 +87,7 @@ class LoggedFleet:
     belief_grids: list[FoxgloveGrid] = field(default_factory=list)
     outcome: MissionOutcome | None = None
     stray_topics: list[str] = field(default_factory=list)  # /uas/<name>/location of no aircraft of the fleet
+    _fix_of: dict[tuple[str, int], LocationFix] | None = field(default=None, repr=False)
 
     @property
     def n_steps(self) -> int:
@@ -102,10 +103,13 @@ class LoggedFleet:
 
     def location(self, name: str, step: int) -> LocationFix | None:
         """Aircraft ``name``'s fix of ``step`` (its k-th fix is its k-th flown step)."""
-        flown = self.flown_steps(name)
-        fixes = self.locations.get(name, [])
-        k = flown.index(step) if step in flown else -1
-        return fixes[k] if 0 <= k < len(fixes) else None
+        if self._fix_of is None:
+            self._fix_of = {}
+            for a in self.fleet.aircraft:
+                fixes = self.locations.get(a.name, [])
+                for k, t in enumerate(self.flown_steps(a.name)[:len(fixes)]):
+                    self._fix_of[(a.name, t)] = fixes[k]
+        return self._fix_of.get((name, step))
 
 
 def load_fleet(path: str | Path, *, allow_incomplete: bool = False) -> LoggedFleet:
