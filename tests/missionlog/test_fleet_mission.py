@@ -472,3 +472,29 @@ def test_single_aircraft_views_refuse_a_fleet_recording(recording: Path, tmp_pat
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "is a fleet recording" in err[0]
         assert not out.exists()
+
+
+def test_a_cut_fleet_recording_recovers_and_replays(recording: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """One chunk a step: a fleet recording cut mid-flight loses at most the step in flight."""
+    from mcap.reader import SeekingReader
+
+    data = recording.read_bytes()
+    with recording.open("rb") as fh:
+        chunks = SeekingReader(fh).get_summary().chunk_indexes
+    keep = 2 + 20  # the opening's chunks (start; inputs and revision 0), then 20 steps
+    cut = chunks[keep - 1]
+    part = tmp_path / "cut.mcap.part"
+    part.write_bytes(data[: cut.chunk_start_offset + cut.chunk_length + 7])
+    capsys.readouterr()
+    assert main(["replay", str(part), "--allow-incomplete", "--strict", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["integrity"] is True and report["truncated"] is True and report["steps"] == 20
+    out = tmp_path / "rec.mcap"
+    assert main(["recover", str(part), "-o", str(out)]) == 0
+    assert main(["replay", str(out), "--strict"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(out), "--json"]) == 0
+    fleet = json.loads(capsys.readouterr().out)["fleet"]
+    flown = sum(1 for *_, m in _second_reader(recording)[topics.FLEET_AIRCRAFT] if m["step"] < 20)
+    assert sum(a["steps"] for a in fleet) == flown
