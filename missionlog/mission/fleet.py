@@ -43,6 +43,7 @@ from missionlog.log.schemas.uas import OBSERVATION_NAMES
 from missionlog.mission.arrivals import InputObserver, InputSource, OperatorArrivals, TimedInputs
 from missionlog.mission.messages import belief_message, mission_start_message
 from missionlog.mission.opening import Truth, open_mission, shipped_input
+from missionlog.mission.pos import PosLog
 from missionlog.mission.recorder import Recorder
 from missionlog.mission.reviews import ReviewJudge
 from missionlog.mission.revisions import MapBook, MapRevision
@@ -51,7 +52,7 @@ from missionlog.mission.sinks import MessageSink, sink_for
 from missionlog.mission.spec import MissionSpec
 from planner import make_updater
 from planner.config import PlannerSettings
-from planner.engine import Decision, GridVehicle, StopCheck, Vehicle
+from planner.engine import Decision, GridVehicle, StopCheck, Vehicle, revision_in_force
 from planner.errors import PlannerConfigError
 from planner.fleet.engine import (
     FleetEngine,
@@ -348,6 +349,36 @@ class FleetRecorder(FleetListener):
         self.rec.outcome(outcome_message(result, self.rec.outcome_reason), result.steps)
 
 
+class FleetPosRecorder(FleetListener):
+    """Each step's ``/search/pos`` of a fleet: every aircraft's look, in the order of the observations.
+
+    List it before the :class:`FleetRecorder`, which ends the step (the message lands in its chunk).
+    """
+
+    def __init__(self, recorder: Recorder, log: PosLog) -> None:
+        self.rec = recorder
+        self.log = log
+        self.applies: list[int] = []  # applies_from_step of each revision, in order
+        self.last: Any = None  # the last step's message (replay compares it)
+
+    def on_start(self, start: FleetStart) -> None:
+        self.applies = [int(start.revision.applies_from_step)]
+
+    def on_arrivals(self, step: int, arrivals: Sequence[Any]) -> None:
+        self.applies += [int(a.revision.applies_from_step) for a in arrivals if a.revision is not None]
+
+    def message(self, record: FleetStepRecord) -> Any:
+        """The step's SearchPos (the map revision in force at the step, the problems' reward)."""
+        looks = [(a.advance.state.robot, int(a.advance.obs)) for a in record.aircraft]
+        return self.log.fleet_step(record.step, looks, revision=revision_in_force(self.applies, record.step),
+                                   reward=np.asarray(record.problems[0].reward_map))
+
+    def on_step(self, record: FleetStepRecord) -> None:
+        msg = self.last = self.message(record)
+        if self.rec.active:
+            self.rec.write_message(topics.SEARCH_POS, msg, record.step)
+
+
 def outcome_message(result: FleetResult, reason: str | None = None) -> MissionOutcome:
     """``/mission/outcome`` of a fleet mission (no single final cell nor battery: those are per aircraft)."""
     return MissionOutcome(found=result.found, steps=result.steps, reason=reason or result.reason,
@@ -405,6 +436,13 @@ def track_summaries(result: FleetResult, mfleet: MissionFleet, step_seconds: flo
     return out
 
 
+def pos_log(spec: MissionSpec, settings: PlannerSettings, *, lpb: np.ndarray | None = None) -> PosLog:
+    """The POS log of a fleet mission: the mission's prior (``--poa-prior``) and sensor, as for one aircraft."""
+    truth = spec.scenario.truth if spec.poa_prior == "truth" else None
+    return PosLog(settings.search, spec.poa_prior, spec.scenario.grid.shape, truth=truth,
+                  lpb=lpb if spec.poa_prior == "lpb" else None)
+
+
 def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: MissionWriter | None = None,
                       inputs: InputSource | None = None, stop: StopCheck | None = None,
                       on_input: InputObserver | None = None, vehicles: Sequence[Vehicle] | None = None,
@@ -425,12 +463,13 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
     judge = ReviewJudge()
     feed = OperatorArrivals(inputs if inputs is not None else TimedInputs(), book, len(shipped), on_input, reviews=judge)
     moves = KeptDecisions(FleetPolicyMoves(spec.seed))
+    pos = FleetPosRecorder(rec, pos_log(spec, settings, lpb=rev.prior_poa))
     engine = FleetEngine(
         build=lambda r: fleet_policy_for_revision(spec.planner, r, fleet, settings), fleet=fleet,
         updater=make_updater(settings=settings), moves=moves,
         vehicles=list(vehicles) if vehicles is not None else [GridVehicle() for _ in fleet.aircraft],
         sensor=sensor if sensor is not None else SimulatedFleetSensor(target, spec.seed),  # type: ignore[arg-type]
-        mission_seed=spec.seed, arrivals=feed, listeners=[FleetRecorder(rec, fleet, moves)], stop=stop)
+        mission_seed=spec.seed, arrivals=feed, listeners=[pos, FleetRecorder(rec, fleet, moves)], stop=stop)
     res = engine.run(rev, settings.search.max_steps)
     out_path = writer.finish() if writer is not None else None
     return FleetMissionResult(

@@ -55,6 +55,30 @@ class PosLog:
         )
 
 
+    def fleet_step(self, step: int, looks: list[tuple[tuple[int, int], int]], *, revision: int,
+                   reward: np.ndarray) -> SearchPos:
+        """One message for a fleet's step: every aircraft's look in the order of the observations
+        (``looks``: (cell, obs) each; none when every aircraft was on the ground or on its way)."""
+        if self.prior == "map" and revision != self.revision:
+            self.tracker.rebase(map_poa(reward))
+            self.revision = revision
+        rows: list[int] = []
+        cols: list[int] = []
+        pods: list[float] = []
+        increment = 0.0
+        for robot, obs in looks:
+            self.tracker.look((int(robot[0]), int(robot[1])), int(obs))
+            r, c, p = self.tracker.last_look
+            increment += self.tracker.last_increment
+            rows += [int(x) for x in r]
+            cols += [int(x) for x in c]
+            pods += [float(x) for x in p]
+        return SearchPos(
+            step=step, prior=self.prior, map_revision=self.revision if self.prior == "map" else None,  # type: ignore[arg-type]
+            pos=float(min(max(self.tracker.pos, 0.0), 1.0)), pos_increment=float(min(max(increment, 0.0), 1.0)),
+            poa=Grid2D.from_numpy(self.tracker.poa(), dtype="float64"), look_rows=rows, look_cols=cols, look_pod=pods)
+
+
 class PosRecorder(Listener):
     """An engine listener that writes each step's ``/search/pos`` message to the mission's sink.
 

@@ -34,8 +34,10 @@ from missionlog.log.schemas import (
     MissionOutcome,
     MissionStart,
     PlannerBelief,
+    SearchPos,
 )
 from missionlog.mission.fleet import (
+    FleetPosRecorder,
     FleetRecorder,
     KeptDecisions,
     MissionFleet,
@@ -44,6 +46,7 @@ from missionlog.mission.fleet import (
     fleet_policy_for_revision,
     outcome_message,
 )
+from missionlog.mission.pos import PosLog
 from missionlog.mission.recorder import Recorder
 from missionlog.mission.revisions import MapRevision
 from missionlog.readback.compare import (
@@ -84,6 +87,7 @@ class LoggedFleet:
     sorties: dict[int, list[FleetSortie]] = field(default_factory=dict)
     locations: dict[str, list[LocationFix]] = field(default_factory=dict)  # aircraft -> one per step it flew
     beliefs: dict[int, PlannerBelief] = field(default_factory=dict)
+    search_pos: dict[int, SearchPos] = field(default_factory=dict)
     belief_grids: list[FoxgloveGrid] = field(default_factory=list)
     outcome: MissionOutcome | None = None
     stray_topics: list[str] = field(default_factory=list)  # /uas/<name>/location of no aircraft of the fleet
@@ -143,6 +147,8 @@ def _add(out: LoggedFleet, topic: str, msg: Any) -> None:
         out.sorties.setdefault(msg.step, []).append(msg)
     elif isinstance(msg, PlannerBelief):
         out.beliefs[msg.step] = msg
+    elif isinstance(msg, SearchPos):
+        out.search_pos[msg.step] = msg
     elif isinstance(msg, FoxgloveGrid) and topic == topics.PLANNER_BELIEF_GRID:
         out.belief_grids.append(msg)
     elif isinstance(msg, MissionOutcome):
@@ -186,8 +192,9 @@ class LoggedFleetObservations:
 class _FleetChecker(FleetListener):
     """The replay's move source (logged decisions, the planner asked too) and its per-step integrity check."""
 
-    def __init__(self, lf: LoggedFleet, builder: FleetRecorder, report: ReplayReport) -> None:
-        self.lf, self.builder, self.report = lf, builder, report
+    def __init__(self, lf: LoggedFleet, builder: FleetRecorder, report: ReplayReport,
+                 pos: FleetPosRecorder | None = None) -> None:
+        self.lf, self.builder, self.report, self.pos = lf, builder, report, pos
         self.stopped = False
         self.next_step = 0
 
@@ -249,6 +256,9 @@ class _FleetChecker(FleetListener):
         logged += [(topics.FLEET_SORTIE, e) for e in lf.sorties.get(t, [])]
         logged.append((topics.PLANNER_BELIEF, lf.beliefs.get(t)))
         logged.append((topics.PLANNER_BELIEF_GRID, lf.belief_grids[t] if t < len(lf.belief_grids) else None))
+        if self.pos is not None:  # /search/pos, rebuilt from the replayed looks (written before the step)
+            logged.insert(0, (topics.SEARCH_POS, lf.search_pos.get(t)))
+            mine = [(topics.SEARCH_POS, self.pos.last), *mine]
         divs: list[Divergence] = []
         if [topic for topic, _ in logged] != [topic for topic, _ in mine]:
             divs.append(Divergence(t, topics.FLEET_AIRCRAFT, "messages", [topic for topic, _ in logged],
@@ -299,7 +309,13 @@ def replay_fleet(path: str | Path, *, scenario: str | Path | None = None,
 
     recorder = Recorder(None, sc, record_timing=False, view=view_of_start(start, sc))
     recorder.start(start)  # the clock only: nothing is written
-    checker = _FleetChecker(lf, None, report)  # type: ignore[arg-type]
+    pos = None
+    if lf.search_pos:
+        prior = lf.search_pos[min(lf.search_pos)].prior
+        pos = FleetPosRecorder(recorder, PosLog(settings.search, prior, sc.grid.shape,
+                                                truth=sc.truth if prior == "truth" else None,
+                                                lpb=book.revisions[0].prior_poa if prior == "lpb" else None))
+    checker = _FleetChecker(lf, None, report, pos)  # type: ignore[arg-type]
     moves = KeptDecisions(checker)
     builder = FleetRecorder(recorder, fleet, moves)
     checker.builder = builder
@@ -307,7 +323,8 @@ def replay_fleet(path: str | Path, *, scenario: str | Path | None = None,
     arrivals.n = n
     engine = FleetEngine(build=rebuild, fleet=fleet, updater=make_updater(settings=settings), moves=moves,
                          vehicles=[GridVehicle() for _ in fleet.aircraft], sensor=LoggedFleetObservations(lf),
-                         mission_seed=start.seed, arrivals=arrivals, listeners=[builder, checker], stop=checker)
+                         mission_seed=start.seed, arrivals=arrivals,
+                         listeners=[*([pos] if pos is not None else []), builder, checker], stop=checker)
     try:
         res = engine.run(book.revisions[0], n)
     except BeliefImpossibleError as exc:

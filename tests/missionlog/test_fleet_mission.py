@@ -498,3 +498,49 @@ def test_a_cut_fleet_recording_recovers_and_replays(recording: Path, tmp_path: P
     fleet = json.loads(capsys.readouterr().out)["fleet"]
     flown = sum(1 for *_, m in _second_reader(recording)[topics.FLEET_AIRCRAFT] if m["step"] < 20)
     assert sum(a["steps"] for a in fleet) == flown
+
+
+def test_search_pos_of_a_fleet_counts_every_look(recording: Path, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """/search/pos once a step, every aircraft's look in the recorded order; checked by replay and recomputed here."""
+    import base64
+
+    import numpy as np
+
+    from missionlog.log.schemas import SearchPos
+    from planner.presets import settings_for
+    from planner.search_theory import SearchTracker, map_poa
+
+    got = _second_reader(recording)
+    pos = [m for *_, m in got[topics.SEARCH_POS]]
+    assert [m["step"] for m in pos] == list(range(STEPS))
+    fmap = got[topics.FUSION_MAP][0][2]["reward_mean"]
+    assert fmap["dtype"] == "float32"
+    reward = np.frombuffer(base64.b64decode(fmap["data_b64"]), dtype="<f4").reshape(fmap["shape"])
+    config = settings_for("default", {"max_steps": STEPS}).search
+    tracker = SearchTracker(config, map_poa(reward))
+    looks = defaultdict(list)
+    for *_, m in got[topics.FLEET_AIRCRAFT]:
+        looks[m["step"]].append(((m["robot_row"], m["robot_col"]), m["observation"]))
+    before = 0.0
+    for m in pos:
+        for cell, obs in looks.get(m["step"], []):
+            tracker.look(cell, obs)
+        assert m["pos"] == pytest.approx(tracker.pos, rel=1e-5)  # the map as logged (float32) against float64
+        assert m["pos"] >= before and m["pos_increment"] == pytest.approx(m["pos"] - before, abs=1e-9)
+        before = m["pos"]
+        assert (len(m["look_rows"]) > 0) == bool(looks.get(m["step"]))
+    assert before > 0.01
+    capsys.readouterr()
+    assert main(["info", str(recording), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["search_pos"]["pos"][-1] == pytest.approx(before)
+
+    def bump(env):
+        m = env.message
+        if isinstance(m, SearchPos) and m.step == 10:
+            return type(env)(env.topic, env.log_time_ns, env.sequence, m.model_copy(update={"pos": min(1.0, m.pos + 0.01)}))
+        return env
+
+    bad = rewrite(recording, tmp_path / "pos.mcap", bump)
+    assert main(["replay", str(bad)]) == 1
+    assert "/search/pos" in capsys.readouterr().out
