@@ -544,3 +544,16 @@ def test_search_pos_of_a_fleet_counts_every_look(recording: Path, tmp_path: Path
     bad = rewrite(recording, tmp_path / "pos.mcap", bump)
     assert main(["replay", str(bad)]) == 1
     assert "/search/pos" in capsys.readouterr().out
+
+
+def test_batch_replay_takes_a_fleet_recording(recording: Path, single: Path, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    folder = tmp_path / "recs"
+    folder.mkdir()
+    (folder / "fleet.mcap").write_bytes(recording.read_bytes())
+    (folder / "single.mcap").write_bytes(single.read_bytes())
+    capsys.readouterr()
+    assert main(["batch", "replay", str(folder), "--workers", "1", "--no-progress"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0] == f"{folder / 'fleet.mcap'}: identical ({STEPS} steps, 1 map revisions)"
+    assert lines[1].startswith(f"{folder / 'single.mcap'}: identical (120 steps")
