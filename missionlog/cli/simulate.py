@@ -9,12 +9,14 @@ from typing import Any
 from missionlog.area.clock import DEFAULT_START_TIME, parse_start_time
 from missionlog.area.scenario import Scenario, load_scenario
 from missionlog.area.terrain import DEFAULT_AGL_M, DEFAULT_GROUND_SPEED_M_S
+from missionlog.cli import _fleet
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
 from missionlog.cli._ipp import add_ipp_args, ipp_of_args
 from missionlog.core.errors import InputError, printable
 from missionlog.core.outputs import check_recording_output
 from missionlog.core.signals import StopFlag, stop_on_signals
 from missionlog.mission.arrivals import TimedInputs
+from missionlog.mission.fleet import record_fleet_mission
 from missionlog.mission.inputs_file import TimedInput, read_inputs_file
 from missionlog.mission.ipp import mission_ipp
 from missionlog.mission.run import MissionResult, record_mission
@@ -99,9 +101,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record-timing", action="store_true",
                    help="also log wall-clock timings on /timing (the file is then not reproducible)")
     add_flight_args(p, start_time=True)
-    from missionlog.cli._fleet import add_fleet_args
-
-    add_fleet_args(p)
+    _fleet.add_fleet_args(p)
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
     add_force_arg(p)
     add_json_arg(p)
@@ -137,8 +137,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--rescuer: give a rescuer (its shipped inputs), --inputs-file or an IPP (--ipp, or a "
                          "scenario with ipp.json), or several")
     overrides: dict[str, Any] = parse_set_args(args.set_items)
-    from missionlog.cli import _fleet
-
     fleet = _fleet.wants_fleet(args)
     clock: dict[str, Any] = {"agl_m": args.agl,
                              "ground_speed_m_s": _fleet.fleet_speed(args) if fleet else args.ground_speed}
@@ -162,13 +160,14 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--ipp-from: only with --inputs-file (a team's map)")
     check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
     stop = StopFlag()
-    if mission_fleet is not None:
-        from missionlog.mission.fleet import record_fleet_mission
-
+    if mission_fleet is not None:  # K aircraft on one belief (docs/fleet.md)
         with stop_on_signals(stop):
             fresult = record_fleet_mission(spec, mission_fleet, args.output, inputs=TimedInputs(timed, "inputs-file"),
                                            stop=stop, on_input=report_input)
-        print_json(fresult.summary()) if args.json else print(_fleet.format_fleet_result(fresult))
+        if args.json:
+            print_json(fresult.summary())
+        else:
+            print(_fleet.format_fleet_result(fresult))
         return 0
     with stop_on_signals(stop):  # Ctrl-C / SIGTERM: finish the step in flight, log "interrupted", close the file
         result = record_mission(spec, args.output, inputs=TimedInputs(timed, "inputs-file"), stop=stop,
