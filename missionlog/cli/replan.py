@@ -46,6 +46,13 @@ def format_report(report: ReplanReport) -> str:
         who = f"{s['planner']}/{s['preset']}"
         lines.append(f"  {label:<10} {who:<18} {_fmt(s['found'], ''):>5} {s['steps']:>6} "
                      f"{_fmt(s['discounted_reward'], '.4g'):>10} {_fmt(s['reward_per_step'], '.4g'):>12}")
+    fleet = report.replanned_summary.get("fleet")
+    if fleet:  # replan --aircraft K: the source's and the fleet's minutes, then one line an aircraft
+        src, new = report.source_summary, report.replanned_summary
+        by = f", found by {new['found_by']}" if new.get("found_by") else ""
+        lines.append(f"  minutes: source {src['minutes']:.1f}, fleet {new['minutes']:.1f}{by}")
+        lines += [f"  {a['name']}: {a['sorties']} sorties, {a['steps']} steps flown ({a['minutes_flown']:.1f} min)"
+                  for a in fleet]
     if report.agreement:
         a = report.agreement
         first = a["first_disagreement_step"]

@@ -557,3 +557,17 @@ def test_batch_replay_takes_a_fleet_recording(recording: Path, single: Path, tmp
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0] == f"{folder / 'fleet.mcap'}: identical ({STEPS} steps, 1 map revisions)"
     assert lines[1].startswith(f"{folder / 'single.mcap'}: identical (120 steps")
+
+
+def test_replan_aircraft_text_report(single: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    out = tmp_path / "three.mcap"
+    assert main(["replan", str(single), "--aircraft", "3", "--endurance-min", "10", "--swap-min", "2",
+                 "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "minutes: source 30.7" in text  # 120 steps of 15.3 s
+    assert [line.split(":")[0].strip() for line in text.splitlines() if line.strip().startswith("uas")] == \
+        ["uas1", "uas2", "uas3"]
+    assert main(["info", str(out), "--json"]) == 0
+    fleet = json.loads(capsys.readouterr().out)["fleet"]
+    assert all(a["sorties"] >= 2 and a["swap_steps"] == math.ceil(120 / walker().ground_cell_size_m * 5) for a in fleet)
