@@ -19,6 +19,7 @@ and its sink (``/fleet/step``, ``/fleet/aircraft``, ``/fleet/sortie``, ``/uas/<n
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -233,8 +234,7 @@ def fleet_of_file(spec: MissionSpec, data: Any) -> MissionFleet:
 
 
 def _valid_name(name: str) -> bool:
-    import re
-
+    """An aircraft name as :class:`planner.fleet.spec.Aircraft` takes it (a topic part: /uas/<name>/...)."""
     return re.fullmatch(r"[A-Za-z][A-Za-z0-9_-]{0,31}", name) is not None
 
 

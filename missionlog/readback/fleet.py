@@ -66,9 +66,6 @@ from planner.fleet.engine import FleetEngine, FleetListener, FleetPolicy, FleetS
 from planner.model import AgentState
 from planner.seeding import step_seed
 
-FLEET_READ_TOPICS = (topics.MISSION_START, topics.FLEET_STEP, topics.FLEET_AIRCRAFT, topics.FLEET_SORTIE,
-                     topics.PLANNER_BELIEF, topics.PLANNER_BELIEF_GRID, topics.MISSION_OUTCOME)
-
 
 def is_fleet(start: MissionStart) -> bool:
     """Whether a recording is a fleet mission's (its ``/mission/start`` settings hold a fleet)."""
