@@ -9,7 +9,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import pytest
-from _mission_helpers import rewrite, walker
+from _mission_helpers import rewrite, spec, walker
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -420,8 +420,6 @@ def test_flightplan_fleet_flags_bad_input(shared_launch: Path, single: Path, tmp
        swap=st.floats(0, 30, allow_nan=False), clock=st.floats(0.5, 100, allow_nan=False))
 def test_minutes_become_cells_and_steps_that_fit(endurance: float, speed: float, swap: float, clock: float) -> None:
     """A battery is the whole cells flown in the endurance at the aircraft's speed; a swap the clock's steps, rounded up."""
-    from _mission_helpers import spec
-
     from missionlog.core.errors import InputError
     from missionlog.mission.fleet import fleet_of_file
 
@@ -571,3 +569,45 @@ def test_replan_aircraft_text_report(single: Path, tmp_path: Path, capsys: pytes
     assert main(["info", str(out), "--json"]) == 0
     fleet = json.loads(capsys.readouterr().out)["fleet"]
     assert all(a["sorties"] >= 2 and a["swap_steps"] == math.ceil(120 / walker().ground_cell_size_m * 5) for a in fleet)
+
+
+@settings(max_examples=8, deadline=None)
+@given(k=st.integers(1, 3), endurance=st.floats(2.0, 6.0), swap=st.floats(0.0, 2.0), seed=st.integers(0, 10_000),
+       shared=st.booleans())
+def test_random_fleets_record_and_replay(tmp_path_factory: pytest.TempPathFactory, k: int, endurance: float,
+                                         swap: float, seed: int, shared: bool) -> None:
+    """Any small fleet: one fix per flown step, never two aircraft in a cell, sorties from and to the launch,
+    and the recording replays with integrity and the same decisions."""
+    from missionlog.log import MissionWriter
+    from missionlog.mission.fleet import fleet_of_file, run_fleet_mission
+    from missionlog.readback.fleet import replay_fleet
+
+    starts = ["north", "south", "west"]
+    s = spec("fleet_greedy", steps=40, seed=seed, fleet=True)
+    entries = [{"name": f"a{i}", "start": "north" if shared else starts[i], "endurance_min": endurance,
+                "speed_m_s": 5, "swap_min": swap} for i in range(k)]
+    mfleet = fleet_of_file(s, entries)
+    out = tmp_path_factory.mktemp("rand") / "r.mcap"
+    with MissionWriter(out) as w:
+        res = run_fleet_mission(s, mfleet, writer=w)
+    got = _second_reader(out)
+    launch = {a.name: a.start for a in mfleet.aircraft}
+    cells_at = defaultdict(set)
+    for e in entries:
+        mine = [m for *_, m in got[topics.FLEET_AIRCRAFT] if m["aircraft"] == e["name"]]
+        assert len(mine) == len(got.get(f"/uas/{e['name']}/location", []))
+        landed = {ev["step"] for *_, ev in got[topics.FLEET_SORTIE] if ev["aircraft"] == e["name"]
+                  and ev["kind"] == "landed"}
+        for m in mine:
+            if m["step"] not in landed:  # landing puts it on the ground: in no cell at the end of the step
+                assert (m["robot_row"], m["robot_col"]) not in cells_at[m["step"]]
+                cells_at[m["step"]].add((m["robot_row"], m["robot_col"]))
+            if m["role"] == "launch":
+                assert (m["from_row"], m["from_col"]) == launch[e["name"]]
+        for *_, ev in got[topics.FLEET_SORTIE]:
+            if ev["aircraft"] == e["name"] and ev["kind"] == "landed":
+                last = next(m for m in mine if m["step"] == ev["step"])
+                assert (last["robot_row"], last["robot_col"]) == launch[e["name"]]
+    assert res.steps == len(got[topics.FLEET_STEP])
+    report = replay_fleet(out)
+    assert report.integrity and report.planner_reproduced is True, [d.line() for d in report.divergences]
