@@ -611,3 +611,28 @@ def test_random_fleets_record_and_replay(tmp_path_factory: pytest.TempPathFactor
     assert res.steps == len(got[topics.FLEET_STEP])
     report = replay_fleet(out)
     assert report.integrity and report.planner_reproduced is True, [d.line() for d in report.divergences]
+
+
+def test_a_stopped_fleet_mission_ends_interrupted_and_replays(tmp_path: Path) -> None:
+    """A stop after the step in flight (Ctrl-C): outcome 'interrupted', the file finished, replay holds."""
+    from missionlog.log import MissionWriter
+    from missionlog.mission.fleet import identical_aircraft, run_fleet_mission
+    from missionlog.readback.fleet import load_fleet, replay_fleet
+
+    class StopAfter:
+        def __init__(self, n: int) -> None:
+            self.n = n
+
+        def is_set(self) -> bool:
+            self.n -= 1
+            return self.n < 0
+
+    s = spec("fleet_greedy", steps=200, seed=3, fleet=True)
+    out = tmp_path / "stopped.mcap"
+    with MissionWriter(out) as w:
+        res = run_fleet_mission(s, identical_aircraft(s, 2, endurance_min=4), writer=w, stop=StopAfter(12))
+    assert (res.reason, res.steps) == ("interrupted", 13)
+    lf = load_fleet(out)
+    assert lf.outcome is not None and lf.outcome.reason == "interrupted" and lf.n_steps == 13
+    report = replay_fleet(out)
+    assert report.integrity and report.outcome_checked and report.planner_reproduced is True
