@@ -14,8 +14,11 @@ import os
 import sys
 import time
 from collections.abc import Iterator
+from typing import Any
 
 from missionlog.area.scenario import load_scenario
+from missionlog.area.terrain import DEFAULT_GROUND_SPEED_M_S
+from missionlog.cli import _fleet
 from missionlog.cli._common import add_json_arg, add_scenario_arg, parse_set_args, print_json
 from missionlog.cli._ipp import add_ipp_args, ipp_of_args
 from missionlog.cli.simulate import (
@@ -97,6 +100,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="attach to a running `missionlog console` (e.g. http://127.0.0.1:8750): shown on its page, "
                         "inputs from it instead of stdin")
     add_force_arg(p)
+    _fleet.add_fleet_args(p)
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -200,18 +204,29 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     opts = options_from(args)
     ipp = mission_ipp(scenario, ipp_of_args(args, subject_alone_ok=bool(args.inputs_file)))
-    spec = make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,
-                     preset=args.preset or "default", seed=args.seed,
+    fleet = _fleet.wants_fleet(args)
+    if fleet:
+        from missionlog.live.fleet import check_fleet_options
+
+        check_fleet_options(opts)
+        if getattr(args, "console", None) or args.record_timing:
+            raise InputError("--aircraft: a live fleet takes neither --console nor --record-timing yet")
+    speed = (_fleet.fleet_speed(args) or DEFAULT_GROUND_SPEED_M_S) if fleet else args.ground_speed
+    spec = make_spec(scenario, planner=args.planner or (_fleet.DEFAULT_FLEET_PLANNER if fleet else "pomcp"),
+                     start=start, rescuer=args.rescuer, preset=args.preset or "default", seed=args.seed,
                      overrides=live_overrides(parse_set_args(args.set_items), opts.sensor_kind),
                      features=args.features, mode="live", step_seconds=args.step_seconds,
                      start_ns=time.time_ns(), clock="wall-clock", record_timing=args.record_timing,
-                     agl_m=args.agl, ground_speed_m_s=args.ground_speed, ipp=ipp)
+                     agl_m=args.agl, ground_speed_m_s=speed, ipp=ipp, **({"fleet": True} if fleet else {}))
+    mission_fleet = _fleet.fleet_of_args(args, spec) if fleet else None
     timed = read_inputs_file(args.inputs_file, ipp_from=args.ipp_from, subject=getattr(args, "subject", None),
                              note=lambda text: print(f"missionlog live: {printable(text)}", file=sys.stderr)
                              ) if args.inputs_file else []
     if args.ipp_from is not None and not args.inputs_file:
         raise InputError("--ipp-from: only with --inputs-file (a team's map)")
     check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
+    if mission_fleet is not None:
+        return _run_fleet(args, spec, mission_fleet, opts, timed)
     try:
         if getattr(args, "console", None):
             from missionlog.console.attach import run_attached
@@ -245,4 +260,25 @@ def run(args: argparse.Namespace) -> int:
         if result.end is not None:
             print(f"  end: --on-end {result.end.action}: {result.end.commanded or 'nothing sent'}; "
                   f"{printable(result.end.result)}")
+    return 0
+
+
+def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: LiveOptions,
+               timed: list[TimedInput]) -> int:
+    """``live --aircraft K`` / ``--fleet``: the simulated fleet in real time (missionlog.live.fleet)."""
+    from missionlog.live.fleet import fly_live_fleet
+
+    try:
+        result, _, why = fly_live_fleet(spec, mission_fleet, args.output, opts, stdin=stdin_lines(),  # type: ignore[arg-type]
+                                        on_input=_report, on_ready=_ready, timed=timed)
+    except KeyboardInterrupt:
+        print("missionlog live: interrupted twice; the fleet's recording is left as it is (recover the .part)",
+              file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+    if why:
+        print(f"missionlog live: mission interrupted: {why}", file=sys.stderr, flush=True)
+    if args.json:
+        print_json(result.summary())
+    else:
+        print(_fleet.format_fleet_result(result))
     return 0

@@ -6,4 +6,5 @@ Uses core, area, log, mission and views. Public API::
     from missionlog.live.flight import fly_live
     from missionlog.live.detections import Calibration, judge_report
     from missionlog.live.pacing import StepPacer
+    from missionlog.live.fleet import fly_live_fleet     # K simulated aircraft in real time
 """

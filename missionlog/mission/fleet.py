@@ -160,6 +160,14 @@ def _start_of(scenario: Scenario, v: Any, where: str) -> tuple[tuple[int, int], 
     raise InputError(f"{where}: must be a launch point's name or [row, col], got {v!r}")
 
 
+def flight_step_seconds(spec: MissionSpec) -> float:
+    """Seconds of flight a step: one ground cell at the mission's ground speed (a live simulated
+    mission paces its steps faster or slower, ``step_seconds``, but flies at that speed)."""
+    if spec.ground_speed_m_s:
+        return float(spec.scenario.ground_cell_size_m) / float(spec.ground_speed_m_s)
+    return float(spec.step_seconds)
+
+
 def swap_steps_of(swap_min: float, step_seconds: float) -> int:
     """Whole steps of the mission clock on the ground for a swap of ``swap_min`` minutes (rounded up)."""
     return int(math.ceil(60.0 * swap_min / step_seconds - 1e-9)) if swap_min > 0 else 0
@@ -176,7 +184,7 @@ def _plan(scenario: Scenario, spec: MissionSpec, name: str, start: tuple[int, in
         if steps < 2:
             raise InputError(f"{where}endurance_min: {endurance_min:g} min is {steps} cells at {speed:g} m/s; need >= 2")
     return AircraftPlan(name, start, start_name, float(endurance_min), float(speed), float(swap_min), int(steps),
-                        swap_steps_of(swap_min, spec.step_seconds), sorties)
+                        swap_steps_of(swap_min, flight_step_seconds(spec)), sorties)
 
 
 def identical_aircraft(spec: MissionSpec, k: int, *, endurance_min: float | None = None,
@@ -189,7 +197,7 @@ def identical_aircraft(spec: MissionSpec, k: int, *, endurance_min: float | None
     swap = 0.0 if swap_min is None else _number(swap_min, "--swap-min", positive=False)
     if swap_min is not None and endurance_min is None:
         raise InputError("--swap-min: only with --endurance-min (without it each aircraft flies one sortie)")
-    speed = float(spec.ground_speed_m_s or spec.scenario.ground_cell_size_m / spec.step_seconds)
+    speed = float(spec.scenario.ground_cell_size_m / flight_step_seconds(spec))
     battery = int(spec.settings.search.battery_max)
     crafts = tuple(_plan(spec.scenario, spec, f"uas{i + 1}", spec.start, spec.start_name, endurance_min, speed, swap,
                          battery, "--") for i in range(k))
@@ -446,8 +454,8 @@ def pos_log(spec: MissionSpec, settings: PlannerSettings, *, lpb: np.ndarray | N
 def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: MissionWriter | None = None,
                       inputs: InputSource | None = None, stop: StopCheck | None = None,
                       on_input: InputObserver | None = None, vehicles: Sequence[Vehicle] | None = None,
-                      sensor: FleetObservationSource | None = None, sinks: Sequence[MessageSink] = ()
-                      ) -> FleetMissionResult:
+                      sensor: FleetObservationSource | None = None, sinks: Sequence[MessageSink] = (),
+                      start_settings: Mapping[str, Any] | None = None) -> FleetMissionResult:
     """Fly the fleet mission of ``spec`` (recorded to ``writer``, None: not recorded); see the module docstring."""
     settings = spec.settings
     fleet = mfleet.fleet.check_grid(spec.scenario.grid.shape)
@@ -459,7 +467,10 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
         truth = Truth(target, drawn_from, target_seed)
     book = MapBook(spec.scenario, spec.features)
     shipped = [shipped_input(i, model, _input_json(model)) for i, model in enumerate(initial_inputs(spec))]
-    rev = open_mission(rec, book, shipped, start=fleet_start_message(spec, mfleet), truth=truth)
+    start = fleet_start_message(spec, mfleet)
+    if start_settings:  # a live fleet's settings.live
+        start = start.model_copy(update={"settings": {**start.settings, **start_settings}})
+    rev = open_mission(rec, book, shipped, start=start, truth=truth)
     judge = ReviewJudge()
     feed = OperatorArrivals(inputs if inputs is not None else TimedInputs(), book, len(shipped), on_input, reviews=judge)
     moves = KeptDecisions(FleetPolicyMoves(spec.seed))
@@ -475,7 +486,8 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
     return FleetMissionResult(
         found=res.found, found_by=res.found_by, steps=res.steps, reason=res.reason,
         discounted_reward=float(res.discounted_reward), undiscounted_reward=float(res.undiscounted_reward),
-        step_seconds=spec.step_seconds, aircraft=track_summaries(res, mfleet, spec.step_seconds), target=target,
+        step_seconds=flight_step_seconds(spec), aircraft=track_summaries(res, mfleet, flight_step_seconds(spec)),
+        target=target,
         map_revisions=len(book.revisions), inputs_accepted=feed.next_index - feed.rejected,
         inputs_rejected=feed.rejected, output=out_path)
 

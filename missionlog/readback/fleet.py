@@ -160,7 +160,9 @@ def _add(out: LoggedFleet, topic: str, msg: Any) -> None:
 
 def fleet_summary(lf: LoggedFleet) -> list[dict[str, Any]]:
     """``info``'s ``fleet``: per aircraft its name, launch cell, sorties flown and steps flown (and minutes)."""
-    step_min = lf.start.step_seconds / 60.0
+    st = lf.start
+    cell, speed = st.grid.ground_cell_size_m, st.ground_speed_m_s
+    step_min = (cell / speed if cell and speed else st.step_seconds) / 60.0  # flight minutes (live paces steps)
     out = []
     for a in lf.fleet.aircraft:
         launched = sum(1 for evs in lf.sorties.values() for e in evs if e.aircraft == a.name and e.kind == "launched")

@@ -1,0 +1,69 @@
+"""A live fleet (issue 29): K simulated aircraft on one belief in real time, watched live, recorded.
+
+``missionlog live --aircraft K`` / ``--fleet FILE.json`` with the simulated vehicle: every step is
+paced to ``--step-seconds`` of wall time (:class:`~missionlog.live.pacing.StepPacer`), operator
+inputs arrive from ``--inputs`` and Foxglove's Publish panel as in a single live mission, and the
+fleet's messages (docs/fleet.md: ``/fleet/*``, ``/uas/<name>/location``, the belief) go to the
+recording and, through a :class:`~missionlog.mission.sinks.ViewerSink`, to the live viewers (each
+aircraft's ``LocationFix`` appears on Foxglove's map as it flies). The mission itself is
+:func:`missionlog.mission.fleet.run_fleet_mission`; ``/mission/start`` records ``settings.live``.
+Not yet: MAVLink vehicles (one link per aircraft) and live detections; both are refused (exit 2).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Sequence
+from contextlib import ExitStack
+from pathlib import Path
+from typing import IO, Any
+
+from missionlog.core.errors import InputError
+from missionlog.core.signals import StopFlag, stop_on_signals
+from missionlog.live.flight import LiveOptions, open_session
+from missionlog.live.pacing import StepPacer, WithTimed
+from missionlog.live.parts import FeedInputs
+from missionlog.log import MissionWriter
+from missionlog.mission.arrivals import InputObserver
+from missionlog.mission.fleet import FleetMissionResult, MissionFleet, run_fleet_mission
+from missionlog.mission.inputs_file import TimedInput
+from missionlog.mission.sinks import ViewerSink
+from missionlog.mission.spec import MissionSpec
+
+
+def check_fleet_options(opts: LiveOptions) -> None:
+    """InputError for what a live fleet cannot do yet: a MAVLink vehicle, live detections."""
+    if opts.vehicle.kind != "sim":
+        raise InputError("--vehicle: a live fleet flies simulated aircraft only so far (--vehicle sim); "
+                         "MAVLink vehicles, one per aircraft, are not built yet")
+    if opts.sensor_kind != "sim":
+        raise InputError("--sensor: a live fleet's sensors are simulated only so far (--sensor sim)")
+
+
+def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, opts: LiveOptions, *,
+                   stdin: IO[str] | None = None, stop: StopFlag | None = None,
+                   on_input: InputObserver | None = None, on_ready: Callable[[dict[str, str]], None] | None = None,
+                   timed: Sequence[TimedInput] = ()) -> tuple[FleetMissionResult, dict[str, str], str | None]:
+    """Fly the fleet live (module docstring): (the mission's result, the viewers' addresses, why it was stopped)."""
+    check_fleet_options(opts)
+    out = Path(output)
+    if out.suffix != ".mcap":
+        raise InputError(f"-o: {str(out)!r} must end in .mcap")
+    if not out.parent.exists():
+        raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
+    if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
+        raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
+    flag = stop if stop is not None else StopFlag()
+    with ExitStack() as stack, stop_on_signals(flag):
+        session = open_session(spec, opts, flag, stack, stdin=stdin if stdin is not None else sys.stdin,
+                               on_ready=on_ready)
+        live: Any = FeedInputs(session.inputs, StepPacer(spec.step_seconds, flag))
+        inputs = WithTimed(live, timed) if timed else live
+        viewers = [ViewerSink(session.listeners)] if session.listeners else []
+        with MissionWriter(out) as writer:
+            result = run_fleet_mission(spec, mfleet, writer=writer, inputs=inputs, stop=flag, on_input=on_input,
+                                       sinks=viewers, start_settings={"live": opts.settings_json(None)})
+        why = f"operator: {flag.reason}" if result.reason == "interrupted" else None
+        return result, dict(session.viewers), why
+    raise AssertionError("unreachable")  # pragma: no cover
