@@ -8,4 +8,5 @@ Uses core, area, log, mission and views. Public API::
     from missionlog.live.detections import Calibration, judge_report
     from missionlog.live.pacing import StepPacer
     from missionlog.live.sensors import ObservationSourceType, register_source, get_source
+    from missionlog.live.fleet import fly_live_fleet     # K simulated aircraft in real time
 """
