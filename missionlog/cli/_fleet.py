@@ -99,13 +99,13 @@ def is_fleet_recording(recording: str) -> bool:
     from pathlib import Path
 
     from missionlog.core.errors import RecordingError
-    from missionlog.log.reader import read_mission_start
     from missionlog.readback.fleet import is_fleet
+    from missionlog.readback.reader import Recording
 
     if not Path(recording).is_file():
         return False
     try:
-        return is_fleet(read_mission_start(recording, allow_incomplete=True))
+        return is_fleet(Recording(recording, allow_incomplete=True).start)
     except (RecordingError, InputError):
         return False
 

@@ -93,13 +93,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _is_fleet(recording: str) -> bool:
     """Whether ``recording`` is a fleet mission's (False for anything the single-aircraft path reports on)."""
-    from missionlog.log.reader import read_mission_start
     from missionlog.readback.fleet import is_fleet
+    from missionlog.readback.reader import Recording
 
     if not Path(recording).is_file():
         return False
     try:
-        return is_fleet(read_mission_start(recording))
+        return is_fleet(Recording(recording).start)
     except (RecordingError, InputError):
         return False  # the single-aircraft path says what is wrong with it
 

@@ -6,9 +6,9 @@ import argparse
 
 from missionlog.cli._common import add_json_arg, print_json
 from missionlog.core.errors import CorruptRecordingError, IntegrityError, one_line, printable_lines
-from missionlog.log.reader import read_mission_start
 from missionlog.readback.compare import ReplayReport
 from missionlog.readback.fleet import is_fleet, replay_fleet
+from missionlog.readback.reader import Recording
 from missionlog.readback.replay import replay
 
 
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     such, never as a planner divergence.
     """
     try:
-        if is_fleet(read_mission_start(args.recording, allow_incomplete=args.allow_incomplete)):
+        if is_fleet(Recording(args.recording, allow_incomplete=args.allow_incomplete).start):
             report = replay_fleet(args.recording, scenario=args.scenario, allow_incomplete=args.allow_incomplete)
         else:
             report = replay(args.recording, scenario=args.scenario, allow_incomplete=args.allow_incomplete)

@@ -57,11 +57,11 @@ def replan_outputs(sources: Sequence[Path], outdir: str | Path) -> list[Path]:
 
 def _replay_item(shared: Mapping[str, Any], cache: dict, key: Hashable, item: str) -> dict[str, Any]:
     """Worker side: replay one recording, its JSON report."""
-    from missionlog.log.reader import read_mission_start
     from missionlog.readback.fleet import is_fleet, replay_fleet
+    from missionlog.readback.reader import Recording
     from missionlog.readback.replay import replay
 
-    if is_fleet(read_mission_start(item)):  # a fleet's steps are replayed by the fleet engine
+    if is_fleet(Recording(item).start):  # a fleet's steps are replayed by the fleet engine
         return replay_fleet(item, scenario=shared.get("scenario")).to_json()
     return replay(item, scenario=shared.get("scenario")).to_json()
 

@@ -22,7 +22,7 @@ from typing import Any
 from missionlog import __version__
 from missionlog.area.clock import view_of_start
 from missionlog.core.errors import RecordingError, one_line
-from missionlog.log import iter_mission, topics
+from missionlog.log import topics
 from missionlog.log.integrity import check_metadata_copy
 from missionlog.log.reader import read_metadata_checked
 from missionlog.log.schemas import (
@@ -56,6 +56,7 @@ from missionlog.readback.compare import (
     compare_messages,
     planner_version,
 )
+from missionlog.readback.reader import Recording
 from missionlog.readback.recording import load_recording, scenario_of, settings_of
 from missionlog.readback.replay import LoggedArrivals, replay_maps
 from planner import make_updater
@@ -117,7 +118,7 @@ def load_fleet(path: str | Path, *, allow_incomplete: bool = False) -> LoggedFle
     """Read a fleet recording's fleet topics (RecordingError when it is not a fleet recording)."""
     p = Path(path)
     out: LoggedFleet | None = None
-    for env in iter_mission(p, allow_incomplete=allow_incomplete):
+    for env in Recording(p, allow_incomplete=allow_incomplete).messages(None):
         msg = env.message
         if isinstance(msg, MissionStart):
             if not is_fleet(msg):

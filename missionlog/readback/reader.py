@@ -91,8 +91,12 @@ class Recording:
         self._start: MissionStart | None = None
 
     # --- the stream every other question is built on ---------------------------------------------
-    def messages(self, selection: Iterable[str], *, truth: bool = False) -> Iterator[Envelope]:
-        """The envelopes of the ``selection`` topics in log order, each integrity-checked, streamed."""
+    def messages(self, selection: Iterable[str] | None, *, truth: bool = False) -> Iterator[Envelope]:
+        """The envelopes of the ``selection`` topics (None: every topic, ``/sim/truth`` only with ``truth``)
+        in log order, each integrity-checked, streamed."""
+        if selection is None:
+            every = iter_mission(self.path, allow_incomplete=self.allow_incomplete)
+            return every if truth else (env for env in every if env.topic != topics.SIM_TRUTH)
         wanted = _selection(selection)
         if topics.SIM_TRUTH in wanted and not truth:
             raise TruthNotAsked(f"{self.path}: {topics.SIM_TRUTH} is read only when asked (truth=True)")
