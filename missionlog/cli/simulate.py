@@ -133,6 +133,10 @@ def resolve_start(scenario: Scenario, start: str | None) -> str:
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     ipp = mission_ipp(scenario, ipp_of_args(args, subject_alone_ok=bool(args.inputs_file)))
+    if args.rescuer is None and not args.inputs_file and ipp is None and scenario.rescuer_files:
+        args.rescuer = min(scenario.rescuer_files)  # the embedded default's first rescuer, as `make demo` flies
+        print(f"missionlog simulate: no --rescuer, --inputs-file or --ipp: flying rescuer {args.rescuer}'s shipped "
+              "inputs", file=sys.stderr)
     if args.rescuer is None and not args.inputs_file and ipp is None:
         raise InputError("--rescuer: give a rescuer (its shipped inputs), --inputs-file or an IPP (--ipp, or a "
                          "scenario with ipp.json), or several")

@@ -636,3 +636,15 @@ def test_a_stopped_fleet_mission_ends_interrupted_and_replays(tmp_path: Path) ->
     assert lf.outcome is not None and lf.outcome.reason == "interrupted" and lf.n_steps == 13
     report = replay_fleet(out)
     assert report.integrity and report.outcome_checked and report.planner_reproduced is True
+
+
+def test_the_issue_command_as_written(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`simulate --aircraft 2 -o f.mcap` (no inputs named: the first rescuer's) then `replay --strict` exits 0."""
+    f = tmp_path / "f.mcap"
+    assert main(["simulate", "--aircraft", "2", "--set", "max_steps=12", "-o", str(f)]) == 0
+    assert "flying rescuer 1's shipped inputs" in capsys.readouterr().err
+    assert main(["replay", str(f), "--strict"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(f), "--json"]) == 0
+    fleet = json.loads(capsys.readouterr().out)["fleet"]
+    assert [a["name"] for a in fleet] == ["uas1", "uas2"] and all(a["steps"] >= 1 for a in fleet)

@@ -119,8 +119,10 @@ def test_default_epoch_is_fixed(tmp_path: Path, capsys: pytest.CaptureFixture[st
         assert err.startswith(f"missionlog simulate: error: {field}:") and "\n" not in err
     assert not list(tmp_path.glob("x.mcap*"))
     capsys.readouterr()
-    assert main(["simulate", "--planner", "greedy", "-o", str(tmp_path / "y.mcap")]) == 2
-    assert "--rescuer: give a rescuer" in capsys.readouterr().err
+    # no input at all: the scenario's first rescuer, said on stderr (the fleet's `simulate --aircraft 2 -o f.mcap`)
+    assert main(["simulate", "--planner", "greedy", "--set", "max_steps=3", "-o", str(tmp_path / "y.mcap")]) == 0
+    assert "flying rescuer 1's shipped inputs" in capsys.readouterr().err
+    assert read_mission_start(tmp_path / "y.mcap").rescuer == 1
 
 
 def test_gpx_times_give_the_ground_speed(rec: Path, tmp_path: Path) -> None:
