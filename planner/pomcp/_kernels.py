@@ -14,6 +14,12 @@ word ``i // 64``. Entering a cell credits every uncredited cell of the "ball" (o
 ``ball_dr``, ``ball_dc`` with weights ``ball_w``; just (0, 0) with weight 1 for the POMDP's own
 reward).
 
+The step rule is one function: :func:`step_rule` (move, battery, time reward, target reward) and
+:func:`home_terminal` (the home-margin terminal), called by :func:`rollout`, :func:`search`,
+:func:`paired_returns` and :func:`mdp_value_iteration`; the operator reward is :func:`credit`'s
+(:func:`credit_plain` in the tree). ``tests/planner/test_step_rule.py`` checks them against
+``planner.model`` and that no kernel keeps a copy.
+
 The search tree is flat arrays indexed by node id (node 0 is the root history), passed to
 :func:`search` as one tuple ``tree = (h_visits, ha_visits, ha_value, ha_child, counters, root_m2,
 log_visits)``:
@@ -148,6 +154,31 @@ def move(r: int, c: int, a: int, rows: int, cols: int) -> tuple[int, int]:
     if a == 3:
         return r, (c + 1 if c < cols - 1 else c)
     return r, c
+
+
+@njit(cache=True, error_model="numpy")
+def step_rule(r: int, c: int, a: int, b: int, tr: int, tc: int, rows: int, cols: int, cost: int, r_time: float,
+              r_target: float, can_find: bool) -> tuple[int, int, int, float, bool]:
+    """The POMDP's step (planner.model) as every kernel plays it: move, battery, time and target reward.
+
+    Returns (row, col, battery, reward, found); ``found`` needs ``can_find`` (an expected rollout
+    earns the target's reward as the mass it senses instead) and entering (tr, tc). The operator
+    reward is :func:`credit`'s and the terminal :func:`home_terminal`'s, added by the caller.
+    """
+    nr, nc = move(r, c, a, rows, cols)
+    rew = r_time
+    found = can_find and nr == tr and nc == tc
+    if found:
+        rew += r_target
+    return nr, nc, b - cost, rew, found
+
+
+@njit(cache=True, error_model="numpy")
+def home_terminal(r: int, c: int, b: int, sr: int, sc: int, margin: int) -> bool:
+    """The battery terminal: battery - manhattan((r, c), start) <= home_margin (just enough to fly home)."""
+    hr = r - sr if r >= sr else sr - r
+    hc = c - sc if c >= sc else sc - c
+    return b - (hr + hc) <= margin
 
 
 @njit(cache=True, error_model="numpy")
@@ -459,12 +490,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
                     a = randint(rng, 5)
                 else:
                     a = toward(r, c, cand_r[goal], cand_c[goal], rng)
-        nr, nc = move(r, c, a, rows, cols)
-        b -= cost
-        rew = r_time
-        found = not exp_mode and nr == tr and nc == tc
-        if found:
-            rew += r_target
+        nr, nc, b, rew, found = step_rule(r, c, a, b, tr, tc, rows, cols, cost, r_time, r_target, not exp_mode)
         before = mass[0]
         if track or exp_mode:
             rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps, track, probs, mass, exp_mode)
@@ -482,11 +508,7 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
         disc *= gamma
         r = nr
         c = nc
-        if found:
-            return total
-        hr = r - sr if r >= sr else sr - r
-        hc = c - sc if c >= sc else sc - c
-        if b - (hr + hc) <= margin:
+        if found or home_terminal(r, c, b, sr, sc, margin):
             return total
     if tail and kind == ROLLOUT_GREEDY:
         # the depth ran out before a terminal: add the discounted value of the best goal that
@@ -500,9 +522,8 @@ def rollout(r: int, c: int, b: int, vbuf: np.ndarray, tr: int, tc: int, steps: i
             gr = cand_r[k]
             gc = cand_c[k]
             d = (gr - r if gr >= r else r - gr) + (gc - c if gc >= c else c - gc)
-            home = (gr - sr if gr >= sr else sr - gr) + (gc - sc if gc >= sc else sc - gc)
-            if b - cost * d - home <= margin:
-                continue
+            if home_terminal(gr, gc, b - cost * d, sr, sc, margin):
+                continue  # the goal is reached too late to fly home from
             v = cand_values[k] * gamma ** d
             if v > best:
                 best = v
@@ -603,12 +624,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
                     if score > best:
                         best = score
                         act = a
-            nr, nc = move(r, c, act, rows, cols)
-            b -= cost
-            rew = r_time
-            found = nr == tr and nc == tc
-            if found:
-                rew += r_target
+            nr, nc, b, rew, found = step_rule(r, c, act, b, tr, tc, rows, cols, cost, r_time, r_target, True)
             rew += credit_plain(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
             path_cell[npath] = nr * cols + nc
             path_h[npath] = h
@@ -617,12 +633,7 @@ def search(n_sims: int, root: tuple, model: tuple, settings: tuple, tree: tuple,
             npath += 1
             r = nr
             c = nc
-            if found:
-                open_end = False
-                break
-            hr = r - sr if r >= sr else sr - r
-            hc = c - sc if c >= sc else sc - c
-            if b - (hr + hc) <= margin:
+            if found or home_terminal(r, c, b, sr, sc, margin):
                 open_end = False
                 break
             o = sample_obs(r, c, tr, tc, d_obs, z_true, z_prox, z_neg, rng)
@@ -720,17 +731,14 @@ def paired_returns(actions: np.ndarray, n_pairs: int, root: tuple, model: tuple,
             vbuf[:] = root_bits
             gaps[0] = 0
             mass[0] = 0.0
-            nr, nc = move(root_r, root_c, actions[j], rows, cols)
-            b = root_b - cost
-            rew = r_time
-            if nr == tr and nc == tc:
-                out[j, k] = rew + r_target + credit_plain(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
+            nr, nc, b, rew, found = step_rule(root_r, root_c, actions[j], root_b, tr, tc, rows, cols, cost, r_time,
+                                              r_target, True)
+            if found:
+                out[j, k] = rew + credit_plain(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w)
                 continue
             rew += credit(nr, nc, rows, cols, vbuf, op, ball_dr, ball_dc, ball_w, gaps,
                           gap_penalty > 0.0, probs, mass, expected)
-            hr = nr - sr if nr >= sr else sr - nr
-            hc = nc - sc if nc >= sc else sc - nc
-            if b - (hr + hc) <= margin or max_depth <= 1:
+            if home_terminal(nr, nc, b, sr, sc, margin) or max_depth <= 1:
                 out[j, k] = rew
                 continue
             out[j, k] = rew + gamma * rollout(nr, nc, b, vbuf, tr, tc, max_depth - 1, iparams, fparams, op,
@@ -750,26 +758,22 @@ def mdp_value_iteration(rows: int, cols: int, sr: int, sc: int, target: int, bat
     Terminal: the target is reached or battery - manhattan(cell, start) <= margin (value 0).
     """
     n = rows * cols
+    tr = target // cols
+    tc = target - tr * cols
     policy = np.full((battery_max + 1, n), 4, dtype=np.int8)
     values = np.zeros((battery_max + 1, n), dtype=np.float64)
     for b in range(battery_max + 1):
-        nb = b - cost
         for i in range(n):
             r = i // cols
             c = i - r * cols
-            home = abs(r - sr) + abs(c - sc)
-            if i == target or b - home <= margin:
+            if i == target or home_terminal(r, c, b, sr, sc, margin):
                 continue  # terminal: value 0
             best = -np.inf
             best_a = 4
             for a in range(5):
-                nr, nc = move(r, c, a, rows, cols)
-                j = nr * cols + nc
-                q = r_time
-                if j == target:
-                    q += r_target
-                elif nb >= 0 and nb - (abs(nr - sr) + abs(nc - sc)) > margin:
-                    q += gamma * values[nb, j]
+                nr, nc, nb, q, found = step_rule(r, c, a, b, tr, tc, rows, cols, cost, r_time, r_target, True)
+                if not found and nb >= 0 and not home_terminal(nr, nc, nb, sr, sc, margin):
+                    q += gamma * values[nb, nr * cols + nc]
                 if q > best + 1e-12:
                     best = q
                     best_a = a
