@@ -20,13 +20,12 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from planner.errors import PlannerConfigError
+from planner.sections import SettingsSection
 
-RolloutKind = Literal["random", "mdp", "greedy"]
 BeliefKind = Literal["exact", "particle"]
 
 
-class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+_Frozen = SettingsSection  # every section's base (planner.sections; heuristics and wrappers register theirs)
 
 
 class SearchConfig(_Frozen):
@@ -66,68 +65,32 @@ class PomcpConfig(_Frozen):
     )
     c: float = Field(5.0, ge=0.0, allow_inf_nan=False, description="UCB1 exploration constant")
     max_depth: int = Field(20, ge=1, description="depth of a simulation (tree + rollout), steps")
-    rollout: RolloutKind = Field("random", description="rollout policy beyond the tree")
-    greedy_candidates: int = Field(
-        64, ge=1, description="greedy rollout: best cells kept as goals at each planning step"
+    rollout: str = Field(
+        "random", description="rollout policy beyond the tree, by name (planner.pomcp.heuristics: random, "
+        "greedy, mdp); its settings are its own section (rollout_greedy, rollout_mdp)"
     )
-    greedy_epsilon: float = Field(
-        0.1, ge=0.0, le=1.0, description="greedy rollout: probability of a random move"
+    leaf: str = Field(
+        "zero", description="leaf estimate of a simulation that reaches the depth, by name "
+        "(planner.pomcp.heuristics: zero, gap_penalty); its settings are its own section (leaf_gap)"
     )
-    greedy_tail: bool = Field(
-        False,
-        description="greedy rollout: when the depth runs out, add gamma**d x value of the best "
-        "goal still reachable (so distant goals pull the search)",
-    )
-    op_credit: Literal["visit", "sensed"] = Field(
-        "visit",
-        description="planner's operator reward: on visiting a cell (the POMDP's) or on first "
-        "sensing it (visited or within d_obs; neighbours weighted by 1 - z_neg)",
-    )
-    op_clip_negative: bool = Field(
-        False, description="planner's operator reward ignores negative values (max(r, 0))"
-    )
-    planning_discount: float | None = Field(
-        None,
-        gt=0.0,
-        le=1.0,
-        allow_inf_nan=False,
-        description="discount the planner optimises with (tree, rollouts, backups); None = the "
-        "problem's search.discount, which always scores the episodes",
-    )
-    target_weight: float = Field(
-        1.0,
-        gt=0.0,
-        allow_inf_nan=False,
-        description="planner's reward for finding the target = target_weight x search.r_target "
-        "(tree, rollouts, greedy goals); episodes are scored with search.r_target",
-    )
-    map_prior_floor: float | None = Field(
-        None,
-        gt=0.0,
-        allow_inf_nan=False,
-        description="planner's target distribution for root sampling and greedy goals: belief x "
-        "(max(op_reward, 0) + floor x max(op_reward)), renormalised (the operator's map as a "
-        "prior); None = the belief alone",
-    )
-    gap_penalty: float = Field(
-        0.0,
-        ge=0.0,
-        allow_inf_nan=False,
-        description="leaf value: a simulation that reaches the depth pays this much for each gap "
-        "cell it made (uncredited, its two opposite neighbours credited or off the grid): the "
-        "flight back a gap between two swaths costs later; 0 = off",
-    )
-    gap_rollout: bool = Field(
-        True, description="gap_penalty counts the gaps the rollout makes too (False: the tree's moves only)"
-    )
-    expected_rollouts: bool = Field(
-        False,
-        description="greedy rollouts earn r_target x the posterior mass they newly sense (the expectation "
-        "over targets) instead of playing the sampled target, until the simulation has sensed it",
-    )
-    mdp_target_seed: int = Field(
-        0, ge=0, description="mdp rollout: seed of the target sampled at problem start"
-    )
+
+    @field_validator("rollout")
+    @classmethod
+    def _known_rollout(cls, value: str) -> str:
+        from planner.pomcp.heuristics import rollout_names
+
+        if value not in rollout_names():
+            raise ValueError(f"unknown rollout {value!r}; use one of {list(rollout_names())}")
+        return value
+
+    @field_validator("leaf")
+    @classmethod
+    def _known_leaf(cls, value: str) -> str:
+        from planner.pomcp.heuristics import leaf_names
+
+        if value not in leaf_names():
+            raise ValueError(f"unknown leaf estimate {value!r}; use one of {list(leaf_names())}")
+        return value
 
 
 class BeliefConfig(_Frozen):
@@ -231,57 +194,11 @@ class HastyConfig(_PatternConfig):
         return _name_list(value)
 
 
-class GreedyFallbackConfig(_Frozen):
-    """The ``greedy_fallback`` wrapper: the greedy baseline's action unless the inner policy's is worth more."""
-
-    margin: float = Field(
-        10.0, ge=0.0, allow_inf_nan=False,
-        description="take the greedy action unless the inner policy's action value exceeds its value by more",
-    )
-    z: float = Field(
-        0.0, ge=0.0, allow_inf_nan=False,
-        description="... and by more than z standard errors of the difference (0: the margin alone)",
-    )
-    allow_stay_exploring: bool = Field(
-        True, description="the inner policy may overrule greedy by staying while greedy explores (nothing detected)"
-    )
-    paired: int = Field(
-        0, ge=0, le=100000,
-        description="check an overruling action on this many common-random-number rollout pairs (0: no check)",
-    )
-    paired_z: float = Field(
-        1.0, ge=0.0, allow_inf_nan=False,
-        description="... and keep it only if its mean paired advantage exceeds this many standard errors",
-    )
-
-
-class LaunchOpeningConfig(_Frozen):
-    """The ``launch_opening`` wrapper: a path planned at launch, flown while nothing is sensed."""
-
-    steps: int = Field(20, ge=1, description="fly at most this many first steps along the opening")
-    width: int = Field(256, ge=1, description="beam width of the opening's path search")
-    ask_inner: bool = Field(
-        True, description="on the opening's steps also run a stateless inner policy (its statistics are logged); "
-                          "False skips that work, and the flight is the same"
-    )
-
-
-class GapFillConfig(_Frozen):
-    """The ``gap_fill`` wrapper (planner.wrappers.gap_fill): sense the one-cell gaps left between swaths."""
-
-    after_map_pos: float = Field(0.0, ge=0.0, le=1.0, allow_inf_nan=False,
-                                 description="only once the looks covered this share of the map's POA (0: always)")
-    max_coverage_loss: int | None = Field(
-        None, ge=0, description="only a gap move sensing at most this many fewer new cells than the inner move (None: any)"
-    )
-    battery_reserve: int = Field(2, ge=0, description="only while more than this is left above the fly-home need")
-
-
 WRAPPER_ORDER: tuple[str, ...] = ("greedy_fallback", "launch_opening")  # how the 0.1.0 keys nest them
 
 
 class PlannerSettings(_Frozen):
-    """Everything a preset fixes: problem, belief, every planner's and wrapper's settings.
+    """Everything a preset fixes: problem, belief, every planner's, heuristic's and wrapper's settings.
 
     ``wrappers`` maps a planner name to the wrappers put around its policy, innermost first
     (``{"pomcp": ("greedy_fallback", "launch_opening")}``); ``optimism`` maps a planner name to
@@ -289,16 +206,21 @@ class PlannerSettings(_Frozen):
     of the fusion's Laplace posterior, an upper confidence bound, while the mission is still
     scored on the mean (``planner.registry.planning_problem``); ``plugins`` holds the settings of
     planners registered by other packages, as JSON objects keyed by planner name.
+
+    The registered sections follow the fields (:func:`registered_sections`): POMCP's heuristics
+    (``rollout_greedy``, ``rollout_mdp``, ``leaf_gap``, ``shaping``: planner.pomcp.heuristics) and
+    the wrappers' (``greedy_fallback``, ``launch_opening``, ``gap_fill``: planner.wrappers), each
+    filled with its defaults when absent and read as an attribute (``settings.greedy_fallback``)
+    or with :meth:`section`. The flat POMCP keys of 0.3.x and 0.1.0 are moved into them.
     """
+
+    model_config = ConfigDict(extra="allow", frozen=True)  # the extras are the registered sections only
 
     search: SearchConfig = SearchConfig()
     pomcp: PomcpConfig = PomcpConfig()
     belief: BeliefConfig = BeliefConfig()
     lawnmower: LawnmowerConfig = LawnmowerConfig()
     greedy: GreedyConfig = GreedyConfig()
-    greedy_fallback: GreedyFallbackConfig = GreedyFallbackConfig()
-    launch_opening: LaunchOpeningConfig = LaunchOpeningConfig()
-    gap_fill: GapFillConfig = GapFillConfig()
     expanding_square: ExpandingSquareConfig = ExpandingSquareConfig()
     sector: SectorConfig = SectorConfig()
     parallel_track: ParallelTrackConfig = ParallelTrackConfig()
@@ -310,16 +232,28 @@ class PlannerSettings(_Frozen):
     @model_validator(mode="before")
     @classmethod
     def _upcast_legacy(cls, data: Any) -> Any:
-        """Settings logged by version 0.1.0 kept the two wrappers inside ``pomcp``: move them out."""
-        if isinstance(data, Mapping) and isinstance(data.get("pomcp"), Mapping):
+        """Move the flat POMCP keys of 0.3.x and 0.1.0 into their sections, then build the registered sections."""
+        if not isinstance(data, Mapping):
+            return data
+        data = dict(data)
+        if isinstance(data.get("pomcp"), Mapping):
             pomcp = dict(data["pomcp"])
-            if any(key in pomcp for key in _LEGACY_POMCP_KEYS):
-                data = dict(data)
-                for key in _LEGACY_POMCP_KEYS:
-                    if key in pomcp:
-                        _apply_legacy(data, key, pomcp.pop(key))
-                data["pomcp"] = pomcp
-        return data
+            data["pomcp"] = pomcp
+            for key in [k for k in pomcp if k in _LEGACY_POMCP_KEYS]:
+                _apply_legacy(data, key, pomcp.pop(key))
+            for key in [k for k in pomcp if k in _legacy_fields()]:
+                _apply_legacy_field(data, key, pomcp.pop(key))
+        return _with_sections(cls, data)
+
+    def section(self, name: str) -> BaseModel:
+        """The registered section ``name`` (its defaults if it was registered after these settings were made)."""
+        extra = self.__pydantic_extra__ or {}
+        if name in extra:
+            return extra[name]
+        model = registered_sections().get(name)
+        if model is None:
+            raise PlannerConfigError(f"{name}: unknown settings section; use one of {sorted(registered_sections())}")
+        return model()
 
     @field_validator("wrappers", mode="before")
     @classmethod
@@ -373,6 +307,72 @@ def _name_list(value: Any) -> Any:
     return value
 
 
+def registered_sections() -> dict[str, type[BaseModel]]:
+    """Section -> model of the registered sections: POMCP's heuristics, then the wrappers (imported on use)."""
+    from planner.pomcp.heuristics import heuristic_sections
+    from planner.wrappers import wrapper_sections
+
+    heuristics, wrappers = heuristic_sections(), wrapper_sections()
+    taken = [n for n in wrappers if n in heuristics or n in PlannerSettings.model_fields]
+    if taken:
+        raise PlannerConfigError(f"wrappers.{taken[0]}: a settings section of that name exists already")
+    return {**heuristics, **wrappers}
+
+
+def section_names() -> tuple[str, ...]:
+    """Every settings section: the fields of PlannerSettings and the registered sections."""
+    return (*PlannerSettings.model_fields, *registered_sections())
+
+
+def _section_dict(data: Mapping[str, Any], name: str) -> dict[str, Any]:
+    """Section ``name`` of settings dict ``data`` as a plain dict (a model is dumped; absent: {})."""
+    value = data.get(name)
+    if isinstance(value, BaseModel):
+        return value.model_dump()
+    return dict(value) if isinstance(value, Mapping) else {}
+
+
+def _with_sections(cls: type[BaseModel], data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with every registered section validated (defaults when absent); unknown sections rejected."""
+    sections = registered_sections()
+    errors = [{"type": "extra_forbidden", "loc": (key,), "input": data[key]}
+              for key in data if key not in cls.model_fields and key not in sections]
+    out = {k: v for k, v in data.items() if k in cls.model_fields}
+    for name, model in sections.items():
+        value = data.get(name, {})
+        try:
+            out[name] = value if isinstance(value, model) else model.model_validate(value)
+        except ValidationError as err:
+            errors += [{**e, "loc": (name, *e["loc"])} for e in err.errors()]
+    if errors:
+        raise ValidationError.from_exception_data(cls.__name__, errors)  # type: ignore[arg-type]
+    return out
+
+
+def _legacy_fields() -> Mapping[str, tuple[str, str]]:
+    """The flat POMCP keys of 0.3.x -> (section, field) (planner.pomcp.heuristics.LEGACY_POMCP_FIELDS)."""
+    from planner.pomcp.heuristics import LEGACY_POMCP_FIELDS
+
+    return LEGACY_POMCP_FIELDS
+
+
+def _apply_legacy_field(data: dict[str, Any], key: str, value: Any) -> str:
+    """Write flat POMCP setting ``key`` of 0.3.x into its section of ``data``; returns the new path.
+
+    ``gap_penalty`` also picks the leaf estimate: > 0 is ``gap_penalty`` with that penalty, 0 is
+    ``zero`` (the penalty of ``leaf_gap`` is then left as it is).
+    """
+    section, field = _legacy_fields()[key]
+    if key == "gap_penalty":
+        pomcp = _section_dict(data, "pomcp")
+        if isinstance(value, int | float) and not isinstance(value, bool) and value == 0:
+            data["pomcp"] = {**pomcp, "leaf": "zero"}
+            return "pomcp.leaf"
+        data["pomcp"] = {**pomcp, "leaf": "gap_penalty"}
+    data[section] = {**_section_dict(data, section), field: value}
+    return f"{section}.{field}"
+
+
 # The settings of a built-in planner, by planner name (third-party planners use ``plugins``).
 _PLANNER_SECTIONS: dict[str, str] = {"pomcp": "pomcp", "lawnmower": "lawnmower", "greedy": "greedy",
                                      "expanding_square": "expanding_square", "sector": "sector",
@@ -384,14 +384,17 @@ _SECTIONS: dict[str, type[_Frozen]] = {
     "belief": BeliefConfig,
     "lawnmower": LawnmowerConfig,
     "greedy": GreedyConfig,
-    "greedy_fallback": GreedyFallbackConfig,
-    "launch_opening": LaunchOpeningConfig,
-    "gap_fill": GapFillConfig,
     "expanding_square": ExpandingSquareConfig,
     "sector": SectorConfig,
     "parallel_track": ParallelTrackConfig,
     "hasty": HastyConfig,
 }
+
+
+def _all_sections() -> dict[str, type[BaseModel]]:
+    """The fixed sections and the registered ones, in the settings' order."""
+    return {**_SECTIONS, **registered_sections()}
+
 
 # 0.1.0 spelled the two POMCP wrappers as POMCP settings; these keys still work (logs, --set).
 _LEGACY_POMCP_KEYS: tuple[str, ...] = ("greedy_fallback_margin", "opening_steps", "opening_width")
@@ -448,9 +451,10 @@ def _override_target(key: str) -> tuple[str, ...]:
         return ("belief", "kind")
     if key in ("wrappers", "optimism", "plugins"):
         return (key,)  # the whole mapping
+    sections = _all_sections()
     section, dot, rest = key.partition(".")
     if not dot:
-        owners = [s for s, m in _SECTIONS.items() if key in m.model_fields]
+        owners = [s for s, m in sections.items() if key in m.model_fields]
         if not owners:
             raise PlannerConfigError(f"overrides.{key}: unknown setting")
         if len(owners) > 1:
@@ -463,10 +467,10 @@ def _override_target(key: str) -> tuple[str, ...]:
         if not planner:
             raise PlannerConfigError(f"overrides.{key}: write plugins.PLANNER.SETTING")
         return ("plugins", planner, field) if dot2 and field else ("plugins", planner)
-    if section not in _SECTIONS:
-        names = sorted([*_SECTIONS, "wrappers", "optimism", "plugins"])
+    if section not in sections:
+        names = sorted([*sections, "wrappers", "optimism", "plugins"])
         raise PlannerConfigError(f"overrides.{key}: unknown section {section!r}; use one of {names}")
-    if rest not in _SECTIONS[section].model_fields:
+    if rest not in sections[section].model_fields:
         raise PlannerConfigError(f"overrides.{key}: unknown setting {rest!r} of {section}")
     return (section, rest)
 
@@ -491,17 +495,24 @@ def apply_overrides(settings: PlannerSettings, overrides: Mapping[str, Any] | No
     ``"wrappers"``, ``"optimism"``, ``"plugins"`` and ``"plugins.NAME"`` replace a whole mapping
     (``"optimism.pomcp"`` sets one planner's kappa);
     ``"belief"`` alone sets ``belief.kind``. The 0.1.0 keys ``greedy_fallback_margin``,
-    ``opening_steps`` and ``opening_width`` set (or, with null / 0, remove) POMCP's wrappers.
+    ``opening_steps`` and ``opening_width`` set (or, with null / 0, remove) POMCP's wrappers; the
+    flat POMCP keys of 0.3.x (``pomcp.greedy_epsilon``, ``op_credit``, ``gap_penalty``, ...) set
+    their sections' fields (planner.pomcp.heuristics.LEGACY_POMCP_FIELDS), and an error names the
+    key as given.
     """
     if not overrides:
         return settings
     data = settings.model_dump()
+    given: dict[str, str] = {}  # new path -> the flat key the user wrote
     for key, value in overrides.items():
         if not isinstance(key, str) or not key:
             raise PlannerConfigError(f"overrides: key {key!r} must be a non-empty string")
         legacy = key.removeprefix("pomcp.")
         if legacy in _LEGACY_POMCP_KEYS:
             _apply_legacy(data, legacy, value)
+            continue
+        if legacy in _legacy_fields():
+            given[_apply_legacy_field(data, legacy, value)] = key
             continue
         path = _override_target(key)
         node = data
@@ -511,4 +522,15 @@ def apply_overrides(settings: PlannerSettings, overrides: Mapping[str, Any] | No
     try:
         return PlannerSettings.model_validate(data)
     except ValidationError as err:
-        raise PlannerConfigError(validation_message(err)) from None
+        message = validation_message(err)
+        path, sep, rest = message.partition(": ")
+        raise PlannerConfigError(f"{given[path]}: {rest}" if sep and path in given else message) from None
+
+
+def __getattr__(name: str) -> Any:
+    """The wrapper settings models, which moved to their wrappers' modules, still importable from here."""
+    if name in ("GreedyFallbackConfig", "LaunchOpeningConfig", "GapFillConfig"):
+        import planner.wrappers as wrappers
+
+        return getattr(wrappers, name)
+    raise AttributeError(f"module 'planner.config' has no attribute {name!r}")

@@ -11,8 +11,6 @@ from typing import Any
 
 from planner.config import (
     BeliefConfig,
-    GreedyFallbackConfig,
-    LaunchOpeningConfig,
     PlannerSettings,
     PomcpConfig,
     SearchConfig,
@@ -20,15 +18,17 @@ from planner.config import (
 )
 from planner.errors import PlannerConfigError
 
-# The default of missionlog 0.1 and 0.2 (see its comment in PRESETS).
+# The default of missionlog 0.1 and 0.2 (see its comment in PRESETS). POMCP's own settings are the
+# paper's fields; the heuristics are sections of their own (planner.pomcp.heuristics): greedy
+# rollouts, the operator reward credited when sensed with negatives ignored; the wrappers' sections.
 _DEFAULT_02 = PlannerSettings(
     search=SearchConfig(abs_reward=False),
-    pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=50.0, max_depth=30, rollout="greedy",
-                      greedy_candidates=128, greedy_epsilon=0.1, op_credit="sensed",
-                      op_clip_negative=True),
+    pomcp=PomcpConfig(tree_queries=1000, max_time_s=0.0, c=50.0, max_depth=30, rollout="greedy"),
+    rollout_greedy={"candidates": 128, "epsilon": 0.1},
+    shaping={"op_credit": "sensed", "op_clip_negative": True},
     belief=BeliefConfig(kind="exact"),
-    greedy_fallback=GreedyFallbackConfig(margin=10.0),
-    launch_opening=LaunchOpeningConfig(steps=20, width=256),
+    greedy_fallback={"margin": 10.0},
+    launch_opening={"steps": 20, "width": 256},
     wrappers={"pomcp": ("greedy_fallback", "launch_opening")},
 )
 
@@ -41,7 +41,7 @@ PRESETS: dict[str, PlannerSettings] = {
     # without it a recording replays step for step (docs/search.md, "The paper's POMCP").
     "paper": PlannerSettings(
         search=SearchConfig(abs_reward=True),
-        pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.0, c=5.0, max_depth=20, rollout="random"),
+        pomcp=PomcpConfig(tree_queries=10000, max_time_s=0.0, c=5.0, max_depth=20, rollout="random", leaf="zero"),
         belief=BeliefConfig(kind="particle", n_particles=10000),
     ),
     # Ours (docs/planner.md): exact Bayes posterior; operator reward credited when a cell is first

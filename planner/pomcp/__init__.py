@@ -10,5 +10,5 @@ __all__ = ["POMCPPlanner", "make_pomcp"]
 
 
 def make_pomcp(problem: Any, settings: Any, context: Any) -> POMCPPlanner:
-    """The registry's factory (planner.registry): the paper's POMCP with the ``pomcp`` settings."""
-    return POMCPPlanner(problem, settings.pomcp)
+    """The registry's factory (planner.registry): the paper's POMCP (``pomcp``) with the heuristics the settings choose."""
+    return POMCPPlanner.from_settings(problem, settings)

@@ -8,14 +8,19 @@ over battery levels (the battery strictly decreases, so one sweep is exact).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from planner.model import SearchProblem
 from planner.pomcp import _kernels
 
 
-def solve_mdp(problem: SearchProblem, target: tuple[int, int]) -> np.ndarray:
-    """int8 (battery_max + 1, rows * cols): the optimal action for each battery level and cell."""
+def solve_mdp(problem: Any, target: tuple[int, int]) -> np.ndarray:
+    """int8 (battery_max + 1, rows * cols): the optimal action for each battery level and cell of ``problem``.
+
+    ``problem`` is a :class:`planner.model.SearchProblem` (not imported: planner.pomcp.heuristics, which
+    the settings read, uses this module).
+    """
     cfg = problem.config
     rows, cols = problem.shape
     return _kernels.mdp_value_iteration(
@@ -24,7 +29,7 @@ def solve_mdp(problem: SearchProblem, target: tuple[int, int]) -> np.ndarray:
     )
 
 
-def sample_mdp_target(problem: SearchProblem, seed: int) -> tuple[int, int]:
+def sample_mdp_target(problem: Any, seed: int) -> tuple[int, int]:
     """The target cell of the abstraction: uniform over the grid (the initial belief), seeded."""
     rng = np.random.default_rng(seed)
     return problem.cell(int(rng.integers(problem.n_cells)))

@@ -38,9 +38,17 @@ from planner.config import PomcpConfig
 from planner.errors import PlannerConfigError
 from planner.model import N_ACTIONS, AgentState, SearchProblem
 from planner.pomcp import _kernels
-from planner.pomcp.mdp import sample_mdp_target, solve_mdp
+from planner.pomcp.heuristics import (
+    LeafEstimate,
+    MdpRollout,
+    RewardShaping,
+    RolloutPolicy,
+    ShapingConfig,
+    leaf_estimate,
+    reward_shaping,
+    rollout_policy,
+)
 
-_ROLLOUT_KINDS = {"random": _kernels.ROLLOUT_RANDOM, "mdp": _kernels.ROLLOUT_MDP, "greedy": _kernels.ROLLOUT_GREEDY}
 _TIME_CHUNK = 64  # simulations between clock checks under a time budget
 
 
@@ -150,30 +158,44 @@ class POMCPPlanner:
 
     stateless = True  # each plan builds its tree anew: no answer depends on an earlier question
 
-    def __init__(self, problem: SearchProblem, config: PomcpConfig | None = None) -> None:
-        """Precompute the kernels' inputs (and the MDP rollout policy when configured)."""
+    def __init__(self, problem: SearchProblem, config: PomcpConfig | None = None, *,
+                 rollout: RolloutPolicy | None = None, leaf: LeafEstimate | None = None,
+                 shaping: RewardShaping | ShapingConfig | None = None) -> None:
+        """Precompute the kernels' inputs (and the MDP rollout policy when configured).
+
+        ``config`` holds the paper's settings; ``rollout`` and ``leaf`` are the heuristic objects
+        (planner.pomcp.heuristics; default: those ``config.rollout`` / ``config.leaf`` name, with
+        their default settings; an object given wins and its name is written into ``config``),
+        ``shaping`` the planner's reward (default: the POMDP's). :meth:`from_settings` builds all
+        of them from a PlannerSettings.
+        """
         self.problem = problem
-        self.config = config if config is not None else PomcpConfig()
-        if not isinstance(self.config, PomcpConfig):
+        config = config if config is not None else PomcpConfig()
+        if not isinstance(config, PomcpConfig):
             raise PlannerConfigError(f"config: must be a PomcpConfig, got {type(config).__name__}")
+        self.rollout = rollout if rollout is not None else rollout_policy(config.rollout)
+        self.leaf = leaf if leaf is not None else leaf_estimate(config.leaf)
+        if not isinstance(self.rollout, RolloutPolicy) or not isinstance(self.leaf, LeafEstimate):
+            raise PlannerConfigError("rollout, leaf: must be a RolloutPolicy and a LeafEstimate "
+                                     "(planner.pomcp.heuristics)")
+        self.shaping = shaping if isinstance(shaping, RewardShaping) else RewardShaping(shaping or ShapingConfig())
+        self.config = config.model_copy(update={"rollout": self.rollout.name, "leaf": self.leaf.name})
         self._iparams, self._fparams = problem_params(problem)
-        cfg = self.config
-        if cfg.planning_discount is not None:
-            self._fparams[_kernels.F_DISCOUNT] = cfg.planning_discount
-        self._fparams[_kernels.F_RTARGET] *= cfg.target_weight
+        shape = self.shaping.settings
+        if shape.planning_discount is not None:
+            self._fparams[_kernels.F_DISCOUNT] = shape.planning_discount
+        self._fparams[_kernels.F_RTARGET] *= shape.target_weight
         self._r_target = float(self._fparams[_kernels.F_RTARGET])
         op = problem.op_reward.ravel()
-        self._op = np.ascontiguousarray(np.maximum(op, 0.0) if cfg.op_clip_negative else op, dtype=np.float64)
-        self._prior = None if cfg.map_prior_floor is None else map_prior(problem.op_reward, cfg.map_prior_floor)
+        self._op = np.ascontiguousarray(np.maximum(op, 0.0) if shape.op_clip_negative else op, dtype=np.float64)
+        self._prior = None if shape.map_prior_floor is None else map_prior(problem.op_reward, shape.map_prior_floor)
         self._op_pos = np.maximum(self._op, 0.0)
-        self._kind = _ROLLOUT_KINDS[self.config.rollout]
-        self._ball = sensor_ball(problem, self.config.op_credit)
-        if self.config.rollout == "mdp":
-            self.mdp_target = sample_mdp_target(problem, self.config.mdp_target_seed)
-            self._mdp_policy = solve_mdp(problem, self.mdp_target)
-        else:
-            self.mdp_target = None
-            self._mdp_policy = np.full((1, 1), 4, dtype=np.int8)
+        self._ball = sensor_ball(problem, shape.op_credit)
+        self._roll = self.rollout.kernel_params(problem)
+        self._kind = self._roll.kind
+        self._mdp_policy = self._roll.mdp_policy
+        self.mdp_target = self.rollout.target(problem) if isinstance(self.rollout, MdpRollout) else None
+        self._gap_penalty, self._gap_rollout = self.leaf.gap_params()
         cap = self.config.tree_queries + 1  # one new node per simulation at most, plus the root
         # the tree, flat arrays indexed by node id h (0 = root), see planner.pomcp._kernels
         self._h_visits = np.zeros(cap, dtype=np.int64)  # N(h)
@@ -213,7 +235,7 @@ class POMCPPlanner:
         value = ball_sum(gain, *self._ball).ravel()
         rr, cc = self._cell_rc
         near = value / (np.abs(rr - robot[0]) + np.abs(cc - robot[1]) + 1.0)
-        k = self.config.greedy_candidates
+        k = self._roll.candidates
         picked = np.zeros(value.size, dtype=bool)
         picked[_top(value, k - k // 2)] = True
         picked[_top(near, k // 2)] = True
@@ -247,20 +269,28 @@ class POMCPPlanner:
         if self._prior is not None:
             probs = planning_probabilities(probs, self._prior)
         cdf = target_cdf(probs)
-        credited = state.visited if self.config.op_credit == "visit" else credited_cells(state.visited, *self._ball[:2])
+        credited = (state.visited if self.shaping.settings.op_credit == "visit"
+                    else credited_cells(state.visited, *self._ball[:2]))
         bits = pack_visited(credited)
         cand_cells, cand_values = self._candidates(credited, probs, state.robot)
-        cfg = self.config
+        cfg, roll = self.config, self._roll
         root = (int(state.robot[0]), int(state.robot[1]), int(state.battery), bits, cdf)
         pflat, open_mass = _EMPTY, 0.0  # the posterior for expected rollouts; unread otherwise
-        if cfg.expected_rollouts:
+        if roll.expected:
             total = float(probs.sum())
             pflat = np.ascontiguousarray(probs.ravel() / total if total > 0 else probs.ravel(), dtype=np.float64)
             open_mass = float(pflat[~credited.ravel()].sum())
         settings = (float(cfg.c), int(cfg.max_depth), self._kind, self._mdp_policy, cand_cells, cand_values,
-                    float(cfg.greedy_epsilon), bool(cfg.greedy_tail), float(cfg.gap_penalty), bool(cfg.gap_rollout),
-                    pflat, open_mass, bool(cfg.expected_rollouts))
+                    float(roll.epsilon), bool(roll.tail), float(self._gap_penalty), bool(self._gap_rollout),
+                    pflat, open_mass, bool(roll.expected))
         return root, settings
+
+    @classmethod
+    def from_settings(cls, problem: SearchProblem, settings: Any) -> POMCPPlanner:
+        """POMCP with the ``pomcp`` section of ``settings`` (PlannerSettings), its rollout, leaf and shaping."""
+        cfg = settings.pomcp
+        return cls(problem, cfg, rollout=rollout_policy(cfg.rollout, settings), leaf=leaf_estimate(cfg.leaf, settings),
+                   shaping=reward_shaping(settings))
 
     def paired_values(self, state: AgentState, belief: object, actions: list[int], n_pairs: int, *,
                       seed: int) -> np.ndarray:

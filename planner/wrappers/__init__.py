@@ -24,8 +24,11 @@ are the model: the solver stays the solver, the heuristics are separate objects.
 
 ``PlannerSettings.wrappers`` says which wrappers a planner gets, innermost first; presets fill it.
 
-A wrapper is one module and one registration: :data:`BUILTIN_WRAPPERS` names its factory
-(``module:attribute``, imported on first use), or :func:`register_wrapper` adds one at run time.
+A wrapper is one module and one registration: :data:`BUILTIN_WRAPPERS` names its factory and,
+if it has settings, its settings model (``module:factory:Model``, imported on first use), or
+:func:`register_wrapper` adds one at run time. The model is the wrapper's section of
+:class:`planner.config.PlannerSettings`, named as the wrapper (``greedy_fallback.margin``):
+adding a wrapper edits no settings file (docs/planner.md, "Adding a wrapper").
 This module imports no other planner module, so the settings can check wrapper names against it.
 """
 
@@ -41,20 +44,25 @@ from planner.errors import PlannerConfigError
 # module imports no other planner module (planner.wrappers.base.WrapperFactory is the full type)
 Factory = Callable[[Any, Any, Any, Any], Any]
 
-# name -> "module:attribute" of the factory(inner, problem, settings, context) -> Policy
+# name -> "module:factory[:SettingsModel]": the factory(inner, problem, settings, context) -> Policy and
+# the model of the wrapper's settings section (named as the wrapper), if it has settings
 BUILTIN_WRAPPERS: dict[str, str] = {
-    "greedy_fallback": "planner.wrappers.greedy_fallback:make_greedy_fallback",
-    "launch_opening": "planner.wrappers.launch_opening:make_launch_opening",
+    "greedy_fallback": "planner.wrappers.greedy_fallback:make_greedy_fallback:GreedyFallbackConfig",
+    "launch_opening": "planner.wrappers.launch_opening:make_launch_opening:LaunchOpeningConfig",
     # candidates of docs/planner.md ("Where POMCP loses the targets greedy finds"), in no preset
-    "gap_fill": "planner.wrappers.gap_fill:make_gap_fill",
+    "gap_fill": "planner.wrappers.gap_fill:make_gap_fill:GapFillConfig",
     "gap_fill_late": "planner.wrappers.gap_fill:make_gap_fill_late",
     "late_handover": "planner.wrappers.late_handover:make_late_handover",
 }
 _RUNTIME: dict[str, Factory] = {}
+_RUNTIME_SECTIONS: dict[str, Any] = {}  # name -> settings model of a wrapper registered at run time
 _CLASSES = {  # the wrapper classes, importable from here as before
     "GreedyFallback": "planner.wrappers.greedy_fallback",
     "LaunchOpening": "planner.wrappers.launch_opening",
     "GapFill": "planner.wrappers.gap_fill",
+    "GreedyFallbackConfig": "planner.wrappers.greedy_fallback",
+    "LaunchOpeningConfig": "planner.wrappers.launch_opening",
+    "GapFillConfig": "planner.wrappers.gap_fill",
     "LateHandover": "planner.wrappers.late_handover",
     "is_stateless": "planner.wrappers.base",
 }
@@ -65,11 +73,28 @@ def wrapper_names() -> tuple[str, ...]:
     return tuple(sorted({*BUILTIN_WRAPPERS, *_RUNTIME}))
 
 
-def register_wrapper(name: str, factory: Factory) -> None:
-    """Add a wrapper at run time; PlannerConfigError when the name is taken."""
+def register_wrapper(name: str, factory: Factory, settings: Any = None) -> None:
+    """Add a wrapper at run time, with its settings model (a section named ``name``) if it has one.
+
+    PlannerConfigError when the name is taken by a wrapper (the settings reject a section name taken).
+    """
     if name in BUILTIN_WRAPPERS or name in _RUNTIME:
         raise PlannerConfigError(f"wrappers: a wrapper named {name!r} exists already")
+    if settings is not None:
+        _RUNTIME_SECTIONS[name] = settings  # planner.config.registered_sections rejects a section name taken
     _RUNTIME[name] = factory
+
+
+def wrapper_sections() -> dict[str, Any]:
+    """Section name -> settings model of every wrapper that has settings (imports their modules)."""
+    out: dict[str, Any] = {}
+    for name, target in BUILTIN_WRAPPERS.items():
+        module, _, rest = target.partition(":")
+        model = rest.partition(":")[2]
+        if model:
+            out[name] = getattr(importlib.import_module(module), model)
+    out.update(_RUNTIME_SECTIONS)
+    return out
 
 
 def wrapper_factory(name: str) -> Factory:
@@ -79,8 +104,8 @@ def wrapper_factory(name: str) -> Factory:
     target = BUILTIN_WRAPPERS.get(name)
     if target is None:
         raise PlannerConfigError(f"wrappers: unknown wrapper {name!r}; use one of {list(wrapper_names())}")
-    module, _, attr = target.partition(":")
-    return getattr(importlib.import_module(module), attr)
+    module, _, rest = target.partition(":")
+    return getattr(importlib.import_module(module), rest.partition(":")[0])
 
 
 def wrap_policy(policy: Any, names: tuple[str, ...], problem: Any, settings: Any, context: Any = None) -> Any:

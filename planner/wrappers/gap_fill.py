@@ -15,11 +15,24 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
 from planner.model import N_ACTIONS, AgentState, SearchProblem
 from planner.policy import Policy
 from planner.search_theory import look_window, map_poa
+from planner.sections import SettingsSection
 from planner.wrappers.late_handover import covered_cells
+
+
+class GapFillConfig(SettingsSection):
+    """The ``gap_fill`` wrapper (planner.wrappers.gap_fill): sense the one-cell gaps left between swaths."""
+
+    after_map_pos: float = Field(0.0, ge=0.0, le=1.0, allow_inf_nan=False,
+                                 description="only once the looks covered this share of the map's POA (0: always)")
+    max_coverage_loss: int | None = Field(
+        None, ge=0, description="only a gap move sensing at most this many fewer new cells than the inner move (None: any)"
+    )
+    battery_reserve: int = Field(2, ge=0, description="only while more than this is left above the fly-home need")
 
 
 def gap_cells(sensed: np.ndarray, open_: np.ndarray) -> np.ndarray:

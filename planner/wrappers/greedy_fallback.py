@@ -5,13 +5,40 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
 from planner.baselines.greedy import GreedyPolicy
 from planner.config import PlannerSettings
 from planner.model import Action, AgentState, SearchProblem
 from planner.policy import Policy
+from planner.sections import SettingsSection
 from planner.seeding import step_seed
 from planner.wrappers.base import is_stateless
+
+
+class GreedyFallbackConfig(SettingsSection):
+    """The ``greedy_fallback`` wrapper: the greedy baseline's action unless the inner policy's is worth more."""
+
+    margin: float = Field(
+        10.0, ge=0.0, allow_inf_nan=False,
+        description="take the greedy action unless the inner policy's action value exceeds its value by more",
+    )
+    z: float = Field(
+        0.0, ge=0.0, allow_inf_nan=False,
+        description="... and by more than z standard errors of the difference (0: the margin alone)",
+    )
+    allow_stay_exploring: bool = Field(
+        True, description="the inner policy may overrule greedy by staying while greedy explores (nothing detected)"
+    )
+    paired: int = Field(
+        0, ge=0, le=100000,
+        description="check an overruling action on this many common-random-number rollout pairs (0: no check)",
+    )
+    paired_z: float = Field(
+        1.0, ge=0.0, allow_inf_nan=False,
+        description="... and keep it only if its mean paired advantage exceeds this many standard errors",
+    )
+
 
 STAY = int(Action.STAY)
 

@@ -5,12 +5,25 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
 from planner.config import PlannerSettings
 from planner.model import ACTION_DELTAS, AgentState, SearchProblem
 from planner.opening import plan_opening, predicted_beliefs
 from planner.policy import Policy
+from planner.sections import SettingsSection
 from planner.wrappers.base import is_stateless
+
+
+class LaunchOpeningConfig(SettingsSection):
+    """The ``launch_opening`` wrapper: a path planned at launch, flown while nothing is sensed."""
+
+    steps: int = Field(20, ge=1, description="fly at most this many first steps along the opening")
+    width: int = Field(256, ge=1, description="beam width of the opening's path search")
+    ask_inner: bool = Field(
+        True, description="on the opening's steps also run a stateless inner policy (its statistics are logged); "
+                          "False skips that work, and the flight is the same"
+    )
 
 
 class LaunchOpening:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import naive
 import numpy as np
 import pytest
+from _flat import flat_pomcp
 from test_pomcp import _small_problem
 
 from planner import make_policy
@@ -28,8 +29,7 @@ from planner.wrappers import GreedyFallback
 )
 def test_paired_returns_equal_the_textbook_ones(rollout, op_credit, extra):
     p, s, b = _small_problem(seed=4, z_neg=0.1, z_true=0.7, z_prox=0.1)
-    cfg = PomcpConfig(max_depth=9, rollout=rollout, op_credit=op_credit, **extra)
-    planner = POMCPPlanner(p, cfg)
+    planner = flat_pomcp(p, max_depth=9, rollout=rollout, op_credit=op_credit, **extra)
     actions = [0, 3, 4]
     got = planner.paired_values(s, b, actions, 60, seed=77)
     ball = planner._ball
@@ -38,8 +38,8 @@ def test_paired_returns_equal_the_textbook_ones(rollout, op_credit, extra):
     ref = naive.naive_paired_returns(
         p, s.robot, s.battery, {tuple(x) for x in np.argwhere(credited)}, b.probabilities(), actions, 60,
         max_depth=9, seed=77, kind=rollout, cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(),
-        epsilon=cfg.greedy_epsilon, ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
-        tail=cfg.greedy_tail,
+        epsilon=planner._roll.epsilon, ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
+        tail=planner._roll.tail,
     )
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
 
@@ -47,7 +47,7 @@ def test_paired_returns_equal_the_textbook_ones(rollout, op_credit, extra):
 def test_paired_rows_share_their_draws():
     # the same action twice gives the same row; another seed gives other draws
     p, s, b = _small_problem(seed=5)
-    planner = POMCPPlanner(p, PomcpConfig(max_depth=12, rollout="greedy", greedy_epsilon=0.3))
+    planner = flat_pomcp(p, max_depth=12, rollout="greedy", greedy_epsilon=0.3)
     out = planner.paired_values(s, b, [2, 2, 1], 200, seed=3)
     np.testing.assert_array_equal(out[0], out[1])
     np.testing.assert_array_equal(out, planner.paired_values(s, b, [2, 2, 1], 200, seed=3))
@@ -67,7 +67,7 @@ def test_paired_value_of_a_sure_find_hand_worked():
     s = p.initial_state()
     w = np.zeros((5, 5))
     w[2, 1] = 1.0
-    planner = POMCPPlanner(p, PomcpConfig(max_depth=10, rollout="greedy", op_credit="visit"))
+    planner = flat_pomcp(p, max_depth=10, rollout="greedy", op_credit="visit")
     out = planner.paired_values(s, DiscreteBelief.from_weights(w), [2, 3], 50, seed=1)
     cfg = p.config
     np.testing.assert_allclose(out[0], cfg.r_time + cfg.r_target + 3.0)
@@ -138,12 +138,12 @@ def test_paired_setting_reaches_the_wrapper_and_is_validated():
 def test_paired_values_after_a_search_reuse_nothing_stale():
     """The kernels' inputs cached by a search are those a fresh planner builds; another belief rebuilds them."""
     p, s, b = _small_problem(seed=4, z_neg=0.1, z_true=0.7, z_prox=0.1)
-    cfg = PomcpConfig(max_depth=9, rollout="greedy", op_credit="sensed", greedy_candidates=9, tree_queries=200)
-    warm = POMCPPlanner(p, cfg)
+    cfg = dict(max_depth=9, rollout="greedy", op_credit="sensed", greedy_candidates=9, tree_queries=200)
+    warm = flat_pomcp(p, **cfg)
     warm.search(s, b, seed=3)
-    cold = POMCPPlanner(p, cfg)
+    cold = flat_pomcp(p, **cfg)
     np.testing.assert_array_equal(warm.paired_values(s, b, [0, 3], 40, seed=9), cold.paired_values(s, b, [0, 3], 40, seed=9))
     other = DiscreteBelief.from_weights(np.roll(b.probabilities(), 1, axis=1) + 1e-3)
-    fresh = POMCPPlanner(p, cfg)
+    fresh = flat_pomcp(p, **cfg)
     np.testing.assert_array_equal(warm.paired_values(s, other, [0, 3], 40, seed=9),
                                   fresh.paired_values(s, other, [0, 3], 40, seed=9))

@@ -7,6 +7,7 @@ import time
 import naive
 import numpy as np
 import pytest
+from _flat import flat_pomcp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -49,8 +50,8 @@ def _small_problem(seed: int = 0, battery: int = 25, **cfg) -> tuple[SearchProbl
 )
 def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
     p, s, b = _small_problem(z_neg=0.1, z_true=0.7, z_prox=0.1)
-    cfg = PomcpConfig(tree_queries=400, c=7.0, max_depth=9, rollout=rollout, op_credit=op_credit, **extra)
-    planner = POMCPPlanner(p, cfg)
+    planner = flat_pomcp(p, tree_queries=400, c=7.0, max_depth=9, rollout=rollout, op_credit=op_credit, **extra)
+    roll = planner._roll
     info = planner.search(s, b, seed=42)
     ball = planner._ball
     credited = credited_cells(s.visited, *ball[:2]) if op_credit == "sensed" else s.visited
@@ -58,10 +59,10 @@ def test_kernel_tree_equals_naive_pomcp(rollout, op_credit, extra):
     ref = naive.naive_pomcp(
         p, s.robot, s.battery, {tuple(x) for x in np.argwhere(credited)}, b.probabilities(),
         n_sims=400, c=7.0, max_depth=9, seed=42, kind=rollout, mdp_policy=planner._mdp_policy,
-        cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(), epsilon=cfg.greedy_epsilon,
+        cand_cells=cand_cells.tolist(), cand_values=cand_values.tolist(), epsilon=roll.epsilon,
         ball=tuple(zip(ball[0].tolist(), ball[1].tolist(), ball[2].tolist(), strict=True)),
-        tail=cfg.greedy_tail, gap_penalty=cfg.gap_penalty, gap_rollout=cfg.gap_rollout,
-        expected=cfg.expected_rollouts,
+        tail=roll.tail, gap_penalty=planner._gap_penalty, gap_rollout=planner._gap_rollout,
+        expected=roll.expected,
     )
     assert info["action_visits"] == [ref["n_ha"].get((a,), 0) for a in range(5)]
     np.testing.assert_allclose(info["action_values"], [ref["q_ha"].get((a,), 0.0) for a in range(5)], rtol=1e-12)
@@ -257,15 +258,15 @@ def test_planning_discount_is_the_problem_discount_for_the_planner_only():
     # of the plain planner on the same problem discounted at g; None keeps the problem's discount
     p, s, b = _small_problem(seed=4, battery=30)
     p_low, _, _ = _small_problem(seed=4, battery=30, discount=0.6)
-    cfg = PomcpConfig(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
-    assert _search_stats(POMCPPlanner(p, cfg.model_copy(update={"planning_discount": 0.6})), s, b) == _search_stats(
-        POMCPPlanner(p_low, cfg), s, b
+    cfg = dict(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
+    assert _search_stats(flat_pomcp(p, **cfg, planning_discount=0.6), s, b) == _search_stats(
+        flat_pomcp(p_low, **cfg), s, b
     )
-    assert _search_stats(POMCPPlanner(p, cfg.model_copy(update={"planning_discount": 0.95})), s, b) == _search_stats(
-        POMCPPlanner(p, cfg), s, b
+    assert _search_stats(flat_pomcp(p, **cfg, planning_discount=0.95), s, b) == _search_stats(
+        flat_pomcp(p, **cfg), s, b
     )
-    assert _search_stats(POMCPPlanner(p, cfg.model_copy(update={"planning_discount": 0.6})), s, b) != _search_stats(
-        POMCPPlanner(p, cfg), s, b
+    assert _search_stats(flat_pomcp(p, **cfg, planning_discount=0.6), s, b) != _search_stats(
+        flat_pomcp(p, **cfg), s, b
     )
     assert p.config.discount == 0.95  # the problem (which scores episodes) is untouched
 
@@ -277,9 +278,9 @@ def test_steep_planning_discount_prefers_the_near_reward():
     reward[0, 4] = 10.0
     reward[0, 10] = 100.0
     p = SearchProblem(reward, (0, 5), SearchConfig(battery_max=10, r_target=1.0))
-    base = PomcpConfig(tree_queries=3000, c=20.0, rollout="greedy", greedy_epsilon=0.0, max_depth=8)
-    far, _ = POMCPPlanner(p, base).plan(p.initial_state(), uniform_belief(p), seed=2)
-    near, _ = POMCPPlanner(p, base.model_copy(update={"planning_discount": 0.3})).plan(
+    base = dict(tree_queries=3000, c=20.0, rollout="greedy", greedy_epsilon=0.0, max_depth=8)
+    far, _ = flat_pomcp(p, **base).plan(p.initial_state(), uniform_belief(p), seed=2)
+    near, _ = flat_pomcp(p, **base, planning_discount=0.3).plan(
         p.initial_state(), uniform_belief(p), seed=2
     )
     assert (far, near) == (3, 2)  # east, west
@@ -288,13 +289,13 @@ def test_steep_planning_discount_prefers_the_near_reward():
 def test_target_weight_scales_the_planners_r_target_only():
     p, s, b = _small_problem(seed=5, battery=30)  # r_target 50
     p4 = SearchProblem(p.op_reward, p.start, p.config.model_copy(update={"r_target": 200.0}))
-    cfg = PomcpConfig(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
-    weighted = POMCPPlanner(p, cfg.model_copy(update={"target_weight": 4.0}))
-    assert _search_stats(weighted, s, b) == _search_stats(POMCPPlanner(p4, cfg), s, b)
-    assert _search_stats(weighted, s, b) != _search_stats(POMCPPlanner(p, cfg), s, b)
+    cfg = dict(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
+    weighted = flat_pomcp(p, **cfg, target_weight=4.0)
+    assert _search_stats(weighted, s, b) == _search_stats(flat_pomcp(p4, **cfg), s, b)
+    assert _search_stats(weighted, s, b) != _search_stats(flat_pomcp(p, **cfg), s, b)
     credited = credited_cells(s.visited, *weighted._ball[:2])
     cells, values = weighted._candidates(credited, b.probabilities(), s.robot)
-    cells4, values4 = POMCPPlanner(p4, cfg)._candidates(credited, b.probabilities(), s.robot)
+    cells4, values4 = flat_pomcp(p4, **cfg)._candidates(credited, b.probabilities(), s.robot)
     np.testing.assert_array_equal(cells, cells4)
     np.testing.assert_allclose(values, values4)
     assert p.config.r_target == 50.0
@@ -309,11 +310,11 @@ def test_map_prior_samples_targets_from_belief_times_map():
     r = np.asarray(p.op_reward)
     np.testing.assert_allclose(prior, np.maximum(r, 0.0) + floor * r.max())
     assert prior.min() > 0.0
-    cfg = PomcpConfig(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
-    with_prior = POMCPPlanner(p, cfg.model_copy(update={"map_prior_floor": floor}))
+    cfg = dict(tree_queries=400, c=7.0, max_depth=10, rollout="greedy", op_credit="sensed")
+    with_prior = flat_pomcp(p, **cfg, map_prior_floor=floor)
     reweighted = DiscreteBelief.from_weights(b.probabilities() * prior)
-    assert _search_stats(with_prior, s, b) == _search_stats(POMCPPlanner(p, cfg), s, reweighted)
-    assert _search_stats(with_prior, s, b) != _search_stats(POMCPPlanner(p, cfg), s, b)
+    assert _search_stats(with_prior, s, b) == _search_stats(flat_pomcp(p, **cfg), s, reweighted)
+    assert _search_stats(with_prior, s, b) != _search_stats(flat_pomcp(p, **cfg), s, b)
     q = planning_probabilities(b.probabilities(), prior)
     assert q.sum() == pytest.approx(1.0)
     assert np.all((q > 0) == (b.probabilities() > 0))  # the prior never revives an excluded cell
@@ -382,10 +383,10 @@ def test_gap_penalty_changes_the_search_and_zero_is_the_plain_search():
     """A positive penalty moves the root values; 0 reproduces the unpriced search bit for bit."""
     p, s, b = _small_problem(seed=3, battery=60)
     base = dict(tree_queries=300, c=7.0, max_depth=12, rollout="greedy", op_credit="sensed")
-    plain = POMCPPlanner(p, PomcpConfig(**base)).search(s, b, seed=5)
-    zero = POMCPPlanner(p, PomcpConfig(**base, gap_penalty=0.0)).search(s, b, seed=5)
-    priced = POMCPPlanner(p, PomcpConfig(**base, gap_penalty=20.0)).search(s, b, seed=5)
-    tree_only = POMCPPlanner(p, PomcpConfig(**base, gap_penalty=20.0, gap_rollout=False)).search(s, b, seed=5)
+    plain = flat_pomcp(p, **base).search(s, b, seed=5)
+    zero = flat_pomcp(p, **base, gap_penalty=0.0).search(s, b, seed=5)
+    priced = flat_pomcp(p, **base, gap_penalty=20.0).search(s, b, seed=5)
+    tree_only = flat_pomcp(p, **base, gap_penalty=20.0, gap_rollout=False).search(s, b, seed=5)
     assert zero["action_values"] == plain["action_values"]
     assert priced["action_values"] != plain["action_values"]
     assert tree_only["action_values"] not in (plain["action_values"], priced["action_values"])
