@@ -239,10 +239,12 @@ class PlannerSettings(_Frozen):
         if isinstance(data.get("pomcp"), Mapping):
             pomcp = dict(data["pomcp"])
             data["pomcp"] = pomcp
-            for key in [k for k in pomcp if k in _LEGACY_POMCP_KEYS]:
-                _apply_legacy(data, key, pomcp.pop(key))
-            for key in [k for k in pomcp if k in _legacy_fields()]:
-                _apply_legacy_field(data, key, pomcp.pop(key))
+            wrapper_keys = {k: pomcp.pop(k) for k in [k for k in pomcp if k in _LEGACY_POMCP_KEYS]}
+            field_keys = {k: pomcp.pop(k) for k in [k for k in pomcp if k in _legacy_fields()]}
+            for key, value in wrapper_keys.items():
+                _apply_legacy(data, key, value)
+            for key, value in field_keys.items():
+                _apply_legacy_field(data, key, value)
         return _with_sections(cls, data)
 
     def section(self, name: str) -> BaseModel:
