@@ -179,7 +179,8 @@ def test_paper_preset_is_the_papers_settings():
     assert s.search.abs_reward and s.search.discount == 0.95 and s.search.battery_max == 1000
     assert (s.search.d_obs, s.search.z_true, s.search.z_prox, s.search.r_time, s.search.r_target) == (
         1, 0.8, 0.1, -1.0, 1000.0)
-    assert s.pomcp.op_credit == "visit"
+    assert s.pomcp.leaf == "zero" and s.shaping.op_credit == "visit"  # the POMDP's own reward, no leaf value
+    assert s.shaping == type(s.shaping)()  # no shaping at all
     assert PlannerSettings.model_validate(s.model_dump(mode="json")) == s  # JSON round trip
 
 
