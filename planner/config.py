@@ -1,10 +1,14 @@
 """Validated, frozen settings of the target-search POMDP (paper III-B) and of its solver (III-C).
 
-``SearchConfig`` is the problem (sensor, rewards, battery); ``PomcpConfig`` the paper's solver;
-``BeliefConfig`` the belief updater; one section per built-in baseline (``lawnmower``,
-``greedy``, and the SAR patterns ``expanding_square``, ``sector``, ``parallel_track``, ``hasty``) and per policy wrapper (``greedy_fallback``, ``launch_opening``), which planners
-they wrap (``wrappers``), how far each plans above the fused map's mean (``optimism``) and the
-settings of third-party planners (``plugins``).
+``SearchConfig`` is the problem (sensor, rewards, battery); ``PomcpConfig`` the paper's solver
+(its fields only, and the names of its rollout policy and leaf estimate); ``BeliefConfig`` the
+belief updater; one section per built-in baseline (``lawnmower``, ``greedy``, and the SAR
+patterns ``expanding_square``, ``sector``, ``parallel_track``, ``hasty``), which planners they
+wrap (``wrappers``), how far each plans above the fused map's mean (``optimism``) and the
+settings of third-party planners (``plugins``). The sections of POMCP's heuristics
+(planner.pomcp.heuristics: ``rollout_greedy``, ``rollout_mdp``, ``leaf_gap``, ``shaping``) and
+of the wrappers (planner.wrappers: ``greedy_fallback``, ``launch_opening``, ``gap_fill``) are
+registered there, not written here (:func:`registered_sections`).
 ``PlannerSettings`` groups them and is what a preset resolves to and what missionlog logs as
 JSON (``settings.model_dump(mode="json")``).
 Every bad value raises :class:`planner.errors.PlannerConfigError` whose message starts with the

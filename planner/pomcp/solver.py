@@ -4,24 +4,16 @@ Each call of ``plan`` rebuilds the tree (as the paper's runs did), samples the t
 simulation from the belief's probabilities (root sampling), and runs the compiled simulations
 of ``planner.pomcp._kernels``. With ``max_time_s == 0`` the number of simulations is exactly
 ``tree_queries`` and the same (problem, state, belief, seed) gives the same action and tree.
-Rollouts: ``random`` (uniform moves), ``mdp`` (the paper's value-iteration abstraction with a
-target sampled at problem start) or ``greedy`` (toward the uncredited goal of best
-value/(distance + 1) among ``greedy_candidates`` cells ranked by credited operator reward +
-r_target x posterior, following the sensor when the simulated target is in range).
-The planner's operator reward is the POMDP's (``op_credit="visit"``) or credited when a cell is
-first sensed (``"sensed"``), optionally with negative values ignored (``op_clip_negative``).
-Three more planner-only settings change what the planner optimises, never the scoring:
-``planning_discount`` (the discount of the tree, rollouts and backups), ``target_weight`` (its
-reward for finding the target, x ``r_target``) and ``map_prior_floor`` (root sampling and the
-greedy goals use belief x (clipped map + floor), renormalised, instead of the belief alone).
-``expected_rollouts`` makes a greedy rollout earn the expected target reward of the posterior
-mass it senses instead of playing the sampled target (less noise in the root's values).
-``gap_penalty`` prices coverage: a simulation that reaches the depth pays that much for every
-gap cell (unsensed, between two sensed cells) it made, the flight back it will cost later.
-The paper's POMCP is these settings at their ``paper`` preset values; the greedy rollout, the
-goal table, the gap penalty, expected rollouts, the map-prior floor and the target weight are our
-heuristics inside the same search (issue #27, part 3, would make the rollout policy and the leaf
-estimate objects of their own). The greedy fallback and the launch opening are wrappers
+What it plays beyond the tree, what a simulation that reaches the depth is worth and how its
+reward differs from the POMDP's are objects of :mod:`planner.pomcp.heuristics` (rollout
+``random`` / ``mdp`` / ``greedy``, leaf ``zero`` / ``gap_penalty``, the reward shaping), each with
+its settings section; the paper's POMCP is ``random`` + ``zero`` + no shaping. The kernels get
+their parameters from them: greedy rollouts walk toward the uncredited goal of best
+value/(distance + 1) among the section's ``candidates`` cells ranked by credited operator reward
++ r_target x posterior (following the sensor when the simulated target is in range); the
+shaping's ``op_credit="sensed"`` credits the operator reward when a cell is first sensed,
+``planning_discount``, ``target_weight`` and ``map_prior_floor`` change what the planner
+optimises, never the scoring. The greedy fallback and the launch opening are wrappers
 (``planner.wrappers``) that a preset may put around it.
 Episodes are always scored by ``planner.model`` with the POMDP's own reward.
 """
