@@ -144,6 +144,8 @@ def test_unknown_sections_and_bad_section_values_are_errors_with_their_path() ->
         validated(PlannerSettings, {"greedy_fallback": {"nope": 1}})
     with pytest.raises(PlannerConfigError, match=r"^overrides\.shaping\.nope: unknown setting 'nope' of shaping"):
         settings_for("default", {"shaping.nope": 1})
+    with pytest.raises(PlannerConfigError, match=r"^nope: unknown settings section"):
+        PlannerSettings().section("nope")
 
 
 @settings(max_examples=25, deadline=None)
