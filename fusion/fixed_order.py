@@ -35,6 +35,7 @@ __all__ = [
     "log1p",
     "log1pexp",
     "log2",
+    "log_positive",
     "matmul",
     "matvec",
     "rowdot",
@@ -282,6 +283,50 @@ def log(x: np.ndarray | float) -> np.ndarray:
         special = np.where(x == 0.0, -np.inf, np.where(x == np.inf, np.inf, np.nan))
         out = np.where(bad, special, out)
     return out
+
+
+def log_positive(x: np.ndarray) -> np.ndarray:
+    """:func:`log` of an array of positive finite float64 values, bit for bit, in a few buffers.
+
+    The same operations in the same order as :func:`log` (each ``+ - * /`` rounds exactly, so
+    doing it in place changes no bit), without its masks for zero, negative and non-finite
+    input: the caller guarantees there are none (a belief's nonzero cells: the recording's
+    ``entropy_nats`` once a step). About half the time of :func:`log` on a 44 x 59 grid.
+    """
+    m, e = np.frexp(np.asarray(x, dtype=np.float64))
+    low = m < _SQRT_HALF
+    np.multiply(m, 2.0, out=m, where=low)  # exact: a power of two
+    k = e.astype(np.float64)
+    k -= low  # (e - low) as float64: small integers, exact
+    f = m
+    f -= 1.0  # exact (Sterbenz)
+    s = f + 2.0
+    np.divide(f, s, out=s)
+    z = s * s
+    w = z * z
+    t1 = w * _LG6  # w (LG2 + w (LG4 + w LG6))
+    t1 += _LG4
+    t1 *= w
+    t1 += _LG2
+    t1 *= w
+    r = w * _LG7  # z (LG1 + w (LG3 + w (LG5 + w LG7)))
+    r += _LG5
+    r *= w
+    r += _LG3
+    r *= w
+    r += _LG1
+    r *= z
+    r += t1  # R = t2 + t1
+    hfsq = np.multiply(f, 0.5, out=z)  # 0.5 f f
+    hfsq *= f
+    r += hfsq  # s (hfsq + R) + k LN2_LO
+    r *= s
+    r += np.multiply(k, _LN2_LO, out=t1)
+    np.subtract(hfsq, r, out=r)
+    r -= f
+    k *= _LN2_HI
+    k -= r  # k LN2_HI - ((hfsq - (s (hfsq + R) + k LN2_LO)) - f)
+    return k
 
 
 def log1p(x: np.ndarray | float) -> np.ndarray:
