@@ -12,6 +12,8 @@ rebuilds it from the looks under the map prior) for ``missionlog info`` and the 
 from __future__ import annotations
 
 import numpy as np
+import pybase64
+from pydantic_core import to_json
 
 from missionlog.core.errors import InputError
 from missionlog.log import topics
@@ -39,20 +41,52 @@ class PosLog:
         self.tracker = SearchTracker(config, first)
         self.revision: int | None = None
 
-    def step(self, step: int, robot: tuple[int, int], obs: int, *, revision: int, reward: np.ndarray) -> SearchPos:
-        """The message after the look of ``step`` from ``robot`` that saw ``obs`` (map ``revision``)."""
+    def _advance(self, robot: tuple[int, int], obs: int, revision: int, reward: np.ndarray
+                 ) -> tuple[float, float, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Take the look; (pos, pos_increment, POA, (rows, cols, pods) of the look), as the message gives them."""
         if self.prior == "map" and revision != self.revision:
             self.tracker.rebase(map_poa(reward))
             self.revision = revision
         self.tracker.look((int(robot[0]), int(robot[1])), int(obs))
-        r, c, p = self.tracker.last_look
+        pos = float(min(max(self.tracker.pos, 0.0), 1.0))
+        increment = float(min(max(self.tracker.last_increment, 0.0), 1.0))
+        return pos, increment, self.tracker.poa(), self.tracker.last_look
+
+    def step(self, step: int, robot: tuple[int, int], obs: int, *, revision: int, reward: np.ndarray) -> SearchPos:
+        """The message after the look of ``step`` from ``robot`` that saw ``obs`` (map ``revision``)."""
+        return self._message(step, *self._advance(robot, obs, revision, reward))
+
+    def _message(self, step: int, pos: float, increment: float, poa: np.ndarray,
+                 look: tuple[np.ndarray, np.ndarray, np.ndarray]) -> SearchPos:
+        r, c, p = look
         return SearchPos(
             step=step, prior=self.prior, map_revision=self.revision if self.prior == "map" else None,  # type: ignore[arg-type]
-            pos=float(min(max(self.tracker.pos, 0.0), 1.0)),
-            pos_increment=float(min(max(self.tracker.last_increment, 0.0), 1.0)),
-            poa=Grid2D.from_numpy(self.tracker.poa(), dtype="float64"),
+            pos=pos, pos_increment=increment, poa=Grid2D.from_numpy(poa, dtype="float64"),
             look_rows=[int(x) for x in r], look_cols=[int(x) for x in c], look_pod=[float(x) for x in p],
         )
+
+    def step_json(self, step: int, robot: tuple[int, int], obs: int, *, revision: int, reward: np.ndarray) -> bytes:
+        """:meth:`step`'s message as its JSON bytes, without building the model (the recording's hot path).
+
+        The bytes are the model's (``to_json`` formats every number as pydantic does; tested on
+        real missions and random values); a value the model would refuse (a non-finite POA, a
+        POS outside [0, 1]) goes through the model, which raises as :meth:`step` does.
+        """
+        advanced = self._advance(robot, obs, revision, reward)
+        pos, increment, poa, (r, c, p) = advanced
+        grid = np.ascontiguousarray(poa, dtype="<f8")
+        if not (step >= 0 and 0.0 <= pos <= 1.0 and 0.0 <= increment <= 1.0 and grid.ndim == 2
+                and np.isfinite(grid).all() and bool(((p >= 0.0) & (p <= 1.0)).all())):
+            msg = self._message(step, *advanced)
+            return msg.__pydantic_serializer__.to_json(msg)
+        revision_json = to_json(int(self.revision)) if self.prior == "map" and self.revision is not None else b"null"
+        return b"".join((
+            b'{"schema_version":1,"step":', to_json(int(step)), b',"prior":', to_json(self.prior),
+            b',"map_revision":', revision_json, b',"pos":', to_json(pos), b',"pos_increment":', to_json(increment),
+            b',"poa":{"shape":', to_json([int(grid.shape[0]), int(grid.shape[1])]),
+            b',"dtype":"float64","data_b64":"', pybase64.b64encode(grid), b'"},"look_rows":', to_json(r.tolist()),
+            b',"look_cols":', to_json(c.tolist()), b',"look_pod":', to_json(p.tolist()), b"}",
+        ))
 
 
 class PosRecorder(Listener):
@@ -70,7 +104,7 @@ class PosRecorder(Listener):
     def on_step(self, record: StepRecord) -> None:
         """The look of the step: the cell reached, the observation, under the step's map revision."""
         adv = record.advance
-        msg = self.log.step(record.step, adv.state.robot, adv.obs, revision=record.decision.map_revision,
-                            reward=np.asarray(record.problem.reward_map))
+        data = self.log.step_json(record.step, adv.state.robot, adv.obs, revision=record.decision.map_revision,
+                                  reward=np.asarray(record.problem.reward_map))
         if self.sink is not None:
-            self.sink.write(topics.SEARCH_POS, SearchPos, msg.__pydantic_serializer__.to_json(msg), record.step)
+            self.sink.write(topics.SEARCH_POS, SearchPos, data, record.step)
