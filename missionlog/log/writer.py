@@ -56,6 +56,16 @@ def mission_metadata(start: MissionStart) -> dict[str, str]:
 _N, _I, _MINUS = ord("N"), ord("I"), ord("-")
 
 
+class FiniteJson(bytes):
+    """JSON bytes whose encoder checked every number in them finite: the writer skips its scan for NaN.
+
+    For the per-step encoders (``missionlog.mission.step_json``, ``missionlog.mission.pos``), which
+    know each float they format and mark their bytes so only when all of them are finite; plain
+    ``bytes`` are scanned as always. Anything that takes bytes takes these (a subclass)."""
+
+    __slots__ = ()
+
+
 def _may_hold_non_finite(data: bytes) -> bool:
     """True when compact JSON ``data`` may hold a bare NaN/Infinity/-Infinity (confirm by parsing).
 
@@ -271,7 +281,7 @@ class MissionWriter:
     def _append(self, topic: str, model: type[LogModel], data: bytes, t: int, last_step: int) -> int:
         """Check ``data`` for non-finite numbers, add it to the chunk; returns its sequence number."""
         assert self._writer is not None
-        if _may_hold_non_finite(data):
+        if type(data) is not FiniteJson and _may_hold_non_finite(data):
             _reject_non_finite(topic, data)
         channel_id = self._channel(topic, model)
         seq = self._sequence

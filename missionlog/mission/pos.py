@@ -18,6 +18,7 @@ from pydantic_core import to_json
 from missionlog.core.errors import InputError
 from missionlog.log import topics
 from missionlog.log.schemas import Grid2D, SearchPos
+from missionlog.log.writer import FiniteJson
 from missionlog.mission.sinks import MessageSink
 from planner.config import SearchConfig
 from planner.engine import Listener, StepRecord
@@ -80,13 +81,13 @@ class PosLog:
             msg = self._message(step, *advanced)
             return msg.__pydantic_serializer__.to_json(msg)
         revision_json = to_json(int(self.revision)) if self.prior == "map" and self.revision is not None else b"null"
-        return b"".join((
+        return FiniteJson(b"".join((  # every float checked finite just above: the writer need not scan
             b'{"schema_version":1,"step":', to_json(int(step)), b',"prior":', to_json(self.prior),
             b',"map_revision":', revision_json, b',"pos":', to_json(pos), b',"pos_increment":', to_json(increment),
             b',"poa":{"shape":', to_json([int(grid.shape[0]), int(grid.shape[1])]),
             b',"dtype":"float64","data_b64":"', pybase64.b64encode(grid), b'"},"look_rows":', to_json(r.tolist()),
             b',"look_cols":', to_json(c.tolist()), b',"look_pod":', to_json(p.tolist()), b"}",
-        ))
+        )))
 
 
 class PosRecorder(Listener):

@@ -13,6 +13,7 @@ the schema (the MCAP schema is their JSON Schema) and what readers validate agai
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -32,6 +33,7 @@ from missionlog.log.schemas import (
 from missionlog.log.schemas.base import LogModel
 from missionlog.log.schemas.foxglove import GRID_FRAME_ID, UAS_FRAME_ID, grid_message
 from missionlog.log.schemas.planner import entropy_nats
+from missionlog.log.writer import FiniteJson
 
 _NAMES = tuple(to_json(n) for n in OBSERVATION_NAMES)
 
@@ -63,6 +65,7 @@ class StepEncoder:
         self._view = view
         self._lon = scenario.lon_deg
         self._lat = scenario.lat_deg
+        self._lonlat_finite = bool(np.isfinite(self._lon).all() and np.isfinite(self._lat).all())
         grid = scenario.grid
         self._north_up = grid.row_0_is == "north"
         rows, cols = int(self._lon.shape[0]), int(self._lon.shape[1])
@@ -118,20 +121,27 @@ class StepEncoder:
             pybase64.b64encode(enc), b'"},"entropy_nats":', _num(entropy),
             b',"searched_mass":', _num(searched), b"}",
         ))
+        altitude = self._view.altitude_at(r, c)
         sec, nsec = divmod(int(time_ns), 1_000_000_000)
         stamp = b'{"timestamp":{"sec":' + _num(sec) + b',"nsec":' + _num(nsec) + b"}"
         fix = b"".join((
             stamp, self._fix_tail, b',"latitude":', lat, b',"longitude":', lon,
-            b',"altitude":', _num(self._view.altitude_at(r, c)),
+            b',"altitude":', _num(altitude),
             b',"position_covariance":[0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0],'
             b'"position_covariance_type":0}',
         ))
         view = np.ascontiguousarray(enc[::-1]) if self._north_up else enc
         fox = b"".join((stamp, self._fox_middle, pybase64.b64encode(view), b'"}'))
+        # Marked FiniteJson (the writer skips its NaN scan) only when every float formatted is finite;
+        # the Foxglove grid's numbers are the stamp's ints, the base64 and the validated probe's middle.
+        values = info.get("action_values")
+        step_finite = values is None or all(math.isfinite(float(v)) for v in values)
+        place_finite = self._lonlat_finite and math.isfinite(altitude)
         return [
-            (topics.PLANNER_STEP, PlannerStep, step),
-            (topics.UAS_OBSERVATION, UasObservation, obs),
-            (topics.PLANNER_BELIEF, PlannerBelief, belief),
-            (topics.UAS_LOCATION, LocationFix, fix),
-            (topics.PLANNER_BELIEF_GRID, FoxgloveGrid, fox),
+            (topics.PLANNER_STEP, PlannerStep, FiniteJson(step) if step_finite else step),
+            (topics.UAS_OBSERVATION, UasObservation, FiniteJson(obs) if self._lonlat_finite else obs),
+            (topics.PLANNER_BELIEF, PlannerBelief,
+             FiniteJson(belief) if math.isfinite(entropy) and math.isfinite(searched) else belief),
+            (topics.UAS_LOCATION, LocationFix, FiniteJson(fix) if place_finite else fix),
+            (topics.PLANNER_BELIEF_GRID, FoxgloveGrid, FiniteJson(fox)),
         ]
