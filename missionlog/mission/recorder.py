@@ -36,7 +36,6 @@ from missionlog.log.schemas import (
     SimTruth,
     Timing,
 )
-from missionlog.log.schemas.foxglove import uas_transform
 from missionlog.log.schemas.vehicle import DetectionRecord
 from missionlog.log.writer import step_time_ns
 from missionlog.mission.arrivals import LoggedInput
@@ -157,7 +156,7 @@ class Recorder(Listener):
                 self.write_message(topic, fact, t)
             else:
                 self.write_json(topic, model, data, t)
-        self.write_message(topics.UAS_TRANSFORM, uas_transform(self.scenario, self.view, adv.state.robot, time_ns), t)
+        self.write_json(*self._steps.transform(adv.state.robot, time_ns), t)  # = uas_transform(...)'s bytes
         if self.record_timing and timing is not None:
             self.write_message(topics.TIMING, Timing(step=t, plan_ms=timing["plan_ms"], update_ms=timing["update_ms"],
                                           write_ms=timing.get("write_ms"), step_ms=timing.get("step_ms")), t)

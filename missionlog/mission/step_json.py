@@ -31,7 +31,14 @@ from missionlog.log.schemas import (
     UasObservation,
 )
 from missionlog.log.schemas.base import LogModel
-from missionlog.log.schemas.foxglove import GRID_FRAME_ID, UAS_FRAME_ID, grid_message
+from missionlog.log.schemas.foxglove import (
+    GRID_FRAME_ID,
+    UAS_FRAME_ID,
+    FrameTransform,
+    grid_message,
+    uas_position_m,
+    uas_transform,
+)
 from missionlog.log.schemas.planner import entropy_nats
 from missionlog.log.writer import FiniteJson
 
@@ -78,6 +85,13 @@ class StepEncoder:
         self._fox_middle = probe[start:end]
         self._fix_tail = (b',"frame_id":' + to_json(UAS_FRAME_ID))
         assert GRID_FRAME_ID.encode() in self._fox_middle
+        # /uas/transform: the frames between the stamp and x, and the rotation after z, cut from a real one
+        self._grid = grid
+        self._agl = float(view.agl_m) if view.agl_m is not None else 0.0
+        tf = uas_transform(scenario, view, (0, 0), 0).model_dump_json().encode()
+        self._tf_middle = tf[tf.index(b',"parent_frame_id":'):tf.index(b'"translation":{"x":') + len(b'"translation":{"x":')]
+        self._tf_tail = tf[tf.index(b'},"rotation":'):]
+        self._tf_finite = math.isfinite(self._agl) and math.isfinite(view.cell_size_m)
 
     def encode(self, state: Any, decision: Any, adv: Any, prior: np.ndarray,
                time_ns: int) -> list[tuple[str, type[LogModel], bytes]]:
@@ -145,3 +159,12 @@ class StepEncoder:
             (topics.UAS_LOCATION, LocationFix, FiniteJson(fix) if place_finite else fix),
             (topics.PLANNER_BELIEF_GRID, FoxgloveGrid, FiniteJson(fox)),
         ]
+
+    def transform(self, cell: tuple[int, int], time_ns: int) -> tuple[str, type[LogModel], bytes]:
+        """(topic, model, JSON bytes) of ``/uas/transform`` over ``cell``: the bytes of
+        ``missionlog.log.schemas.foxglove.uas_transform``'s model, without building it."""
+        x, y = uas_position_m(self._grid, self._view.cell_size_m, int(cell[0]), int(cell[1]))
+        sec, nsec = divmod(int(time_ns), 1_000_000_000)
+        data = b"".join((b'{"timestamp":{"sec":', _num(sec), b',"nsec":', _num(nsec), b"}", self._tf_middle, _num(x),
+                         b',"y":', _num(y), b',"z":', _num(self._agl), self._tf_tail))
+        return topics.UAS_TRANSFORM, FrameTransform, FiniteJson(data) if self._tf_finite else data
