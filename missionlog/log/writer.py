@@ -70,7 +70,11 @@ def _may_hold_non_finite(data: bytes) -> bool:
     """True when compact JSON ``data`` may hold a bare NaN/Infinity/-Infinity (confirm by parsing).
 
     Such a token always follows ``:``, ``,`` or ``[``; those bytes are found with memchr, while
-    a plain search for "NaN" crawls through base64 grids (13 us for one 44 x 59 grid)."""
+    a plain search for "NaN" crawls through base64 grids (13 us for one 44 x 59 grid). Text dense
+    in separators (an input's vertices, a revision's GeoJSON: 1.5 ms for 3000 commas this way) is
+    searched for "NaN" and "Infinity" instead (70 us there): every bare token holds one of them."""
+    if data.count(b",") * 32 > len(data):
+        return b"NaN" in data or b"Infinity" in data
     end = len(data) - 1
     for sep in b":,[":
         i = data.find(sep)
