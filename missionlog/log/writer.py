@@ -20,7 +20,6 @@ from missionlog import __version__
 from missionlog.core.errors import InputError, OutputPathError, RecordingError
 from missionlog.core.outputs import create_exclusive, naming, replace_onto
 from missionlog.log._mcap_write import McapWriter
-from missionlog.log._sync import BackgroundSync
 from missionlog.log.attachments import SCENARIO_ATTACHMENT, ZIP_MEDIA_TYPE
 from missionlog.log.envelope import Envelope
 from missionlog.log.schemas import MODELS, MissionStart, schema_bytes, schema_name, schema_version
@@ -116,7 +115,6 @@ class MissionWriter:
         fsync: bool = False,
         chunk_size: int = 64 * 1024 * 1024,
         force: bool = False,
-        background_sync: bool = True,
     ) -> None:
         if compression not in _COMPRESSION:
             raise InputError(f"compression: {compression!r} is not one of {list(_COMPRESSION)}")
@@ -125,8 +123,6 @@ class MissionWriter:
         self._compression: Literal["zstd", "lz4", "none"] = compression
         self._fsync = fsync
         self._force = force  # discard a .part left by an earlier run (else refuse: recover it)
-        self._background_sync = background_sync and not fsync  # fsync the steps off the mission's thread
-        self._sync: BackgroundSync | None = None
         self._chunk_size = chunk_size  # large: chunks close at flush_step, not mid-step
         self._stream = None
         self._writer: McapWriter | None = None
@@ -163,8 +159,6 @@ class MissionWriter:
         # Unbuffered: the writer hands each step's bytes to the OS in one write.
         self._stream = os.fdopen(fd, "wb", buffering=0)  # noqa: SIM115 - closed in finish/abort
         self._writer = McapWriter(self._stream, compression=self._compression, chunk_size=self._chunk_size)
-        if self._background_sync:  # missionlog/log/_sync.py: only fsyncs what flush_step handed to the OS
-            self._sync = BackgroundSync(fd)
         self._writer.start(profile="", library=LIBRARY)
         meta = mission_metadata(mission_start)
         if scenario_zip is not None:
@@ -188,7 +182,6 @@ class MissionWriter:
         assert self._writer is not None and self._stream is not None
         try:
             self._writer.finish()
-            self._stop_sync()
             os.fsync(self._stream.fileno())
         except OSError as exc:
             raise naming(exc, self.part_path) from None
@@ -206,10 +199,6 @@ class MissionWriter:
         if self._state != "open":
             return
         assert self._stream is not None
-        try:
-            self._stop_sync()
-        except OSError:
-            pass  # stopping anyway: the .part is as the OS has it
         self._stream.close()  # unbuffered: only what flush_step wrote is on disk
         self._state = "aborted"
 
@@ -314,18 +303,10 @@ class MissionWriter:
             self._writer.flush()
             if self._fsync:
                 os.fsync(self._stream.fileno())
-            elif self._sync is not None:
-                self._sync.kick()
         except OSError as exc:  # a full disk names the recording's .part (exit 1; recover it)
             raise naming(exc, self.part_path) from None
 
     # --- internals -------------------------------------------------------------------------
-    def _stop_sync(self) -> None:
-        """Join the background fsync (before the final fsync or the close); OSError if one failed."""
-        sync, self._sync = self._sync, None
-        if sync is not None:
-            sync.close()
-
     def _require_open(self) -> None:
         if self._state != "open":
             raise RecordingError(f"{self.path}: writer is {self._state}, not open (call start() first)")
