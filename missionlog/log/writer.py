@@ -56,11 +56,25 @@ def mission_metadata(start: MissionStart) -> dict[str, str]:
 _N, _I, _MINUS = ord("N"), ord("I"), ord("-")
 
 
+class FiniteJson(bytes):
+    """JSON bytes whose encoder checked every number in them finite: the writer skips its scan for NaN.
+
+    For the per-step encoders (``missionlog.mission.step_json``, ``missionlog.mission.pos``), which
+    know each float they format and mark their bytes so only when all of them are finite; plain
+    ``bytes`` are scanned as always. Anything that takes bytes takes these (a subclass)."""
+
+    __slots__ = ()
+
+
 def _may_hold_non_finite(data: bytes) -> bool:
     """True when compact JSON ``data`` may hold a bare NaN/Infinity/-Infinity (confirm by parsing).
 
     Such a token always follows ``:``, ``,`` or ``[``; those bytes are found with memchr, while
-    a plain search for "NaN" crawls through base64 grids (13 us for one 44 x 59 grid)."""
+    a plain search for "NaN" crawls through base64 grids (13 us for one 44 x 59 grid). Text dense
+    in separators (an input's vertices, a revision's GeoJSON: 1.5 ms for 3000 commas this way) is
+    searched for "NaN" and "Infinity" instead (70 us there): every bare token holds one of them."""
+    if data.count(b",") * 32 > len(data):
+        return b"NaN" in data or b"Infinity" in data
     end = len(data) - 1
     for sep in b":,[":
         i = data.find(sep)
@@ -271,7 +285,7 @@ class MissionWriter:
     def _append(self, topic: str, model: type[LogModel], data: bytes, t: int, last_step: int) -> int:
         """Check ``data`` for non-finite numbers, add it to the chunk; returns its sequence number."""
         assert self._writer is not None
-        if _may_hold_non_finite(data):
+        if type(data) is not FiniteJson and _may_hold_non_finite(data):
             _reject_non_finite(topic, data)
         channel_id = self._channel(topic, model)
         seq = self._sequence

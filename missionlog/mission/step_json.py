@@ -13,6 +13,7 @@ the schema (the MCAP schema is their JSON Schema) and what readers validate agai
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -30,8 +31,16 @@ from missionlog.log.schemas import (
     UasObservation,
 )
 from missionlog.log.schemas.base import LogModel
-from missionlog.log.schemas.foxglove import GRID_FRAME_ID, UAS_FRAME_ID, grid_message
+from missionlog.log.schemas.foxglove import (
+    GRID_FRAME_ID,
+    UAS_FRAME_ID,
+    FrameTransform,
+    grid_message,
+    uas_position_m,
+    uas_transform,
+)
 from missionlog.log.schemas.planner import entropy_nats
+from missionlog.log.writer import FiniteJson
 
 _NAMES = tuple(to_json(n) for n in OBSERVATION_NAMES)
 
@@ -63,6 +72,7 @@ class StepEncoder:
         self._view = view
         self._lon = scenario.lon_deg
         self._lat = scenario.lat_deg
+        self._lonlat_finite = bool(np.isfinite(self._lon).all() and np.isfinite(self._lat).all())
         grid = scenario.grid
         self._north_up = grid.row_0_is == "north"
         rows, cols = int(self._lon.shape[0]), int(self._lon.shape[1])
@@ -75,6 +85,13 @@ class StepEncoder:
         self._fox_middle = probe[start:end]
         self._fix_tail = (b',"frame_id":' + to_json(UAS_FRAME_ID))
         assert GRID_FRAME_ID.encode() in self._fox_middle
+        # /uas/transform: the frames between the stamp and x, and the rotation after z, cut from a real one
+        self._grid = grid
+        self._agl = float(view.agl_m) if view.agl_m is not None else 0.0
+        tf = uas_transform(scenario, view, (0, 0), 0).model_dump_json().encode()
+        self._tf_middle = tf[tf.index(b',"parent_frame_id":'):tf.index(b'"translation":{"x":') + len(b'"translation":{"x":')]
+        self._tf_tail = tf[tf.index(b'},"rotation":'):]
+        self._tf_finite = math.isfinite(self._agl) and math.isfinite(view.cell_size_m)
 
     def encode(self, state: Any, decision: Any, adv: Any, prior: np.ndarray,
                time_ns: int) -> list[tuple[str, type[LogModel], bytes]]:
@@ -118,20 +135,36 @@ class StepEncoder:
             pybase64.b64encode(enc), b'"},"entropy_nats":', _num(entropy),
             b',"searched_mass":', _num(searched), b"}",
         ))
+        altitude = self._view.altitude_at(r, c)
         sec, nsec = divmod(int(time_ns), 1_000_000_000)
         stamp = b'{"timestamp":{"sec":' + _num(sec) + b',"nsec":' + _num(nsec) + b"}"
         fix = b"".join((
             stamp, self._fix_tail, b',"latitude":', lat, b',"longitude":', lon,
-            b',"altitude":', _num(self._view.altitude_at(r, c)),
+            b',"altitude":', _num(altitude),
             b',"position_covariance":[0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0],'
             b'"position_covariance_type":0}',
         ))
         view = np.ascontiguousarray(enc[::-1]) if self._north_up else enc
         fox = b"".join((stamp, self._fox_middle, pybase64.b64encode(view), b'"}'))
+        # Marked FiniteJson (the writer skips its NaN scan) only when every float formatted is finite;
+        # the Foxglove grid's numbers are the stamp's ints, the base64 and the validated probe's middle.
+        values = info.get("action_values")
+        step_finite = values is None or all(math.isfinite(float(v)) for v in values)
+        place_finite = self._lonlat_finite and math.isfinite(altitude)
         return [
-            (topics.PLANNER_STEP, PlannerStep, step),
-            (topics.UAS_OBSERVATION, UasObservation, obs),
-            (topics.PLANNER_BELIEF, PlannerBelief, belief),
-            (topics.UAS_LOCATION, LocationFix, fix),
-            (topics.PLANNER_BELIEF_GRID, FoxgloveGrid, fox),
+            (topics.PLANNER_STEP, PlannerStep, FiniteJson(step) if step_finite else step),
+            (topics.UAS_OBSERVATION, UasObservation, FiniteJson(obs) if self._lonlat_finite else obs),
+            (topics.PLANNER_BELIEF, PlannerBelief,
+             FiniteJson(belief) if math.isfinite(entropy) and math.isfinite(searched) else belief),
+            (topics.UAS_LOCATION, LocationFix, FiniteJson(fix) if place_finite else fix),
+            (topics.PLANNER_BELIEF_GRID, FoxgloveGrid, FiniteJson(fox)),
         ]
+
+    def transform(self, cell: tuple[int, int], time_ns: int) -> tuple[str, type[LogModel], bytes]:
+        """(topic, model, JSON bytes) of ``/uas/transform`` over ``cell``: the bytes of
+        ``missionlog.log.schemas.foxglove.uas_transform``'s model, without building it."""
+        x, y = uas_position_m(self._grid, self._view.cell_size_m, int(cell[0]), int(cell[1]))
+        sec, nsec = divmod(int(time_ns), 1_000_000_000)
+        data = b"".join((b'{"timestamp":{"sec":', _num(sec), b',"nsec":', _num(nsec), b"}", self._tf_middle, _num(x),
+                         b',"y":', _num(y), b',"z":', _num(self._agl), self._tf_tail))
+        return topics.UAS_TRANSFORM, FrameTransform, FiniteJson(data) if self._tf_finite else data
