@@ -33,10 +33,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Export the .rrd (and PNG) or the Foxglove layout, print a short summary; exit code."""
-    if args.format != "foxglove-layout":
-        from missionlog.cli._fleet import refuse_fleet
-
-        refuse_fleet(args.recording, "export to Rerun")
     check_outputs([("-o", args.output), ("--png", args.png)],
                   inputs=[("recording", args.recording), ("--compare", args.compare),
                           ("--scenario", scenario_folder(args.scenario))])

@@ -20,7 +20,7 @@ TIMING = "timing"
 LOG = "log"
 
 # Overlays drawn on top of every 2D map view.
-_OVERLAYS = ("outline", "start", "target", "sketches", "waypoints", "trajectory", "uas")
+_OVERLAYS = ("outline", "start", "target", "sketches", "waypoints", "trajectory", "uas", "fleet")
 
 
 def entity(root: str, *parts: str) -> str:

@@ -31,7 +31,7 @@ import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import matplotlib
 import numpy as np
@@ -45,6 +45,9 @@ from missionlog.core.errors import InputError, RecordingError
 from missionlog.core.files import atomic_path
 from missionlog.log import topics
 from missionlog.log.schemas import (
+    FleetAircraftStep,
+    FleetSortie,
+    FleetStep,
     FusionMap,
     MissionOutcome,
     MissionStart,
@@ -80,6 +83,9 @@ EXPORT_TOPICS: tuple[str, ...] = (
     topics.MISSION_OUTCOME,
     topics.TIMING,
     topics.SEARCH_POS,
+    topics.FLEET_STEP,  # a fleet recording's aircraft: views/rerun_fleet.py
+    topics.FLEET_AIRCRAFT,
+    topics.FLEET_SORTIE,
 )
 
 # Draw order in the 2D views: images below, overlays above.
@@ -137,6 +143,7 @@ class ExportContext:
     n_beliefs: int = 0
     outcome: MissionOutcome | None = None
     truth: SimTruth | None = None
+    fleet: Any = None  # a fleet recording's views.rerun_fleet.FleetView (None for a single aircraft)
 
     @property
     def step_seconds(self) -> float:
@@ -151,6 +158,28 @@ class ExportContext:
         """Record a warning (also sent to the ``missionlog.views`` logger)."""
         self.warnings.append(text)
         LOGGER.warning(text)
+
+    # What views/rerun_fleet.py draws with (it does not import this module: no import circle).
+    def at(self, rec: rr.RecordingStream, step: int) -> None:
+        """Set ``rec``'s timelines to ``step`` (:func:`_at`)."""
+        _at(rec, self, step)
+
+    def xy(self, rows: np.ndarray | float, cols: np.ndarray | float) -> np.ndarray:
+        """2D-view positions of cells (:func:`_xy`)."""
+        return _xy(rows, cols)
+
+    def lat_lon(self, rc: np.ndarray) -> np.ndarray:
+        """(lat, lon) of fractional (row, col) cells (:func:`_lat_lon`)."""
+        return _lat_lon(self, rc)
+
+    def send_series(self, rec: rr.RecordingStream, path: str, name: str, steps: Sequence[int],
+                    values: Sequence[float], color: tuple[int, int, int]) -> None:
+        """A batched time series (:func:`_send_series`)."""
+        _send_series(rec, self, path, name, steps, values, color)
+
+    def path_rows(self, n_steps: int) -> list[int]:
+        """Which of ``n_steps`` steps get a path row (:func:`trajectory_rows`)."""
+        return trajectory_rows(n_steps)
 
 
 # --- helpers -----------------------------------------------------------------------------------
@@ -471,6 +500,15 @@ def log_search_pos(rec: rr.RecordingStream, msg: SearchPos, ctx: ExportContext) 
     ctx.pos.append(float(msg.pos))
 
 
+def log_fleet_message(rec: rr.RecordingStream, msg: FleetStep | FleetAircraftStep | FleetSortie,
+                      ctx: ExportContext) -> None:
+    """A fleet message: each aircraft's own entities (:mod:`missionlog.views.rerun_fleet`)."""
+    from missionlog.views import rerun_fleet
+
+    {FleetStep: rerun_fleet.log_fleet_step, FleetAircraftStep: rerun_fleet.log_fleet_aircraft,
+     FleetSortie: rerun_fleet.log_fleet_sortie}[type(msg)](rec, msg, ctx)  # type: ignore[operator]
+
+
 LOGGERS = {
     MissionStart: log_mission_start,
     OperatorInputMsg: log_operator_input,
@@ -482,6 +520,9 @@ LOGGERS = {
     MissionOutcome: log_mission_outcome,
     Timing: log_timing,
     SearchPos: log_search_pos,
+    FleetStep: log_fleet_message,
+    FleetAircraftStep: log_fleet_message,
+    FleetSortie: log_fleet_message,
 }
 """Message class -> its log function."""
 
@@ -521,6 +562,11 @@ def _send_series(rec: rr.RecordingStream, ctx: ExportContext, path: str, name: s
                      columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
 
 
+def _is_fleet(start: MissionStart) -> bool:
+    """Whether ``/mission/start`` is a fleet mission's (its settings hold a fleet)."""
+    return isinstance(start.settings, dict) and isinstance(start.settings.get("fleet"), dict)
+
+
 def trajectory_rows(n_steps: int, max_rows: int | None = None) -> list[int]:
     """Which of ``n_steps`` steps get a trajectory row: all up to ``max_rows``, else an even stride
     ending at the last step (the cumulative strips grow quadratically with the step count)."""
@@ -557,6 +603,10 @@ def finish(rec: rr.RecordingStream, ctx: ExportContext) -> None:
     for step, waypoints in sorted(ctx.waypoint_steps.items()):
         _at(rec, ctx, step)
         _log_waypoints(rec, ctx, waypoints)
+    if ctx.fleet is not None or _is_fleet(ctx.start):
+        from missionlog.views.rerun_fleet import finish_fleet
+
+        finish_fleet(rec, ctx)
     if not ctx.obs_steps:
         return
     s = ctx.start
@@ -593,7 +643,7 @@ class ExportSummary:
 
     rrd_path: Path
     labels: list[str]
-    steps: list[int]  # UAS observations per recording
+    steps: list[int]  # UAS observations per recording (a fleet recording: its steps)
     beliefs: list[int]
     maps: list[int]
     inputs: list[int]
@@ -713,7 +763,7 @@ def export_rrd(
     return ExportSummary(
         rrd_path=out,
         labels=list(titles),
-        steps=[len(c.obs_steps) for c in contexts],
+        steps=[len(c.fleet.reward_steps) if c.fleet is not None else len(c.obs_steps) for c in contexts],
         beliefs=[c.n_beliefs for c in contexts],
         maps=[c.n_maps for c in contexts],
         inputs=[c.n_inputs for c in contexts],

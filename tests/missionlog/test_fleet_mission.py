@@ -464,8 +464,9 @@ def test_timed_inputs_reach_the_fleet_and_replay(tmp_path: Path, capsys: pytest.
 
 def test_single_aircraft_views_refuse_a_fleet_recording(recording: Path, tmp_path: Path,
                                                         capsys: pytest.CaptureFixture[str]) -> None:
-    """poa and the Rerun export read /uas/observation: a fleet recording is refused, never a silent empty view."""
-    for verb, out in (("poa", tmp_path / "p.geojson"), ("export", tmp_path / "e.rrd")):
+    """poa reads /uas/observation: a fleet recording is refused, never a silent empty view (export to Rerun
+    shows the fleet: tests/missionlog/test_export_rerun_fleet.py)."""
+    for verb, out in (("poa", tmp_path / "p.geojson"),):
         assert main([verb, str(recording), "-o", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "is a fleet recording" in err[0]
