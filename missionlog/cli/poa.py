@@ -47,9 +47,6 @@ def _format(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Compute the snapshot, write the file, print a short summary."""
-    from missionlog.cli._fleet import refuse_fleet
-
-    refuse_fleet(args.recording, "poa")
     fmt = _format(args)
     out = Path(args.output)
     check_outputs([("-o", args.output)], inputs=[("recording", args.recording)])

@@ -2,7 +2,9 @@
 
 ``poa_snapshot(recording, step=, prior=)`` rebuilds the search-theory state of a mission at a
 step from what the recording logged: the grid and sensor settings (``/mission/start``), the
-fused maps (``/fusion/map``, for the ``map`` prior) and every look (``/uas/observation``); the
+fused maps (``/fusion/map``, for the ``map`` prior) and every look (``/uas/observation``; a fleet
+recording's ``/fleet/aircraft``, every aircraft's in the order of the observations, with each
+aircraft's covered cells, looks and POS in ``coverage``/``aircraft_looks``/``aircraft_pos``); the
 ``truth`` prior is the scenario's truth model (simulated scenarios only), never ``/sim/truth``.
 ``write_poa`` writes it as GeoJSON (one polygon a cell, properties ``row``, ``col``, ``poa``,
 ``pod``, ``searched``), KML (one placemark a cell, shaded by POA) or CSV, atomically. POA sums
@@ -26,7 +28,14 @@ from fusion.grid import Grid
 from missionlog.core.errors import InputError, RecordingError, one_line
 from missionlog.core.files import write_atomic
 from missionlog.log import topics
-from missionlog.log.schemas import FusionMap, MissionStart, SearchPos, UasObservation
+from missionlog.log.schemas import (
+    FleetAircraftStep,
+    FleetStep,
+    FusionMap,
+    MissionStart,
+    SearchPos,
+    UasObservation,
+)
 from missionlog.readback.reader import Recording, map_in_force
 from missionlog.views.formats import POA_FORMATS as FORMAT_TABLE
 from missionlog.views.formats import renderer
@@ -56,15 +65,28 @@ class PoaSnapshot:
     pos: float  # cumulative POS under the prior
     pos_curve: np.ndarray  # (step + 2,) cumulative POS before any look, then after each
     prior_poa: np.ndarray | None = None  # (rows, cols) the prior in force, which the POD applies to (sums to 1)
+    # a fleet recording: per aircraft (fleet order) the cells its looks covered (bool) and its looks' POS
+    coverage: dict[str, np.ndarray] | None = None
+    aircraft_pos: dict[str, float] | None = None
+    aircraft_looks: dict[str, int] | None = None
 
     def summary(self) -> dict[str, Any]:
-        """A JSON-ready summary (no per-cell arrays)."""
-        return {
+        """A JSON-ready summary (no per-cell arrays; a fleet's ``aircraft``: each one's looks, cells, POS)."""
+        out: dict[str, Any] = {
             "recording": self.recording, "scenario": self.scenario, "prior": self.prior, "step": self.step,
             "last_step": self.last_step, "map_revision": self.map_revision, "pos": self.pos,
             "searched_cells": int(self.searched.sum()), "poa_sum": float(self.poa.sum()),
             "convention": CONVENTION,
         }
+        if self.coverage is not None:
+            out["aircraft"] = [{"name": n, "looks": (self.aircraft_looks or {}).get(n, 0),
+                                "searched_cells": int(cov.sum()), "pos": (self.aircraft_pos or {}).get(n, 0.0)}
+                               for n, cov in self.coverage.items()]
+        return out
+
+    def covered_by(self, row: int, col: int) -> list[str]:
+        """The aircraft whose looks covered cell (row, col), in the fleet's order ([] for one aircraft)."""
+        return [n for n, cov in (self.coverage or {}).items() if cov[row, col]]
 
 
 def grid_of(start: MissionStart) -> Grid:
@@ -125,12 +147,19 @@ def recording_lpb(path: Path, grid: Grid) -> np.ndarray:
     return lpb_prior(grid, chosen.lon, chosen.lat, chosen.subject, chosen.ecoregion, chosen.terrain).poa
 
 
-def _read(path: Path) -> tuple[MissionStart, list[FusionMap], list[UasObservation]]:
-    """``/mission/start``, the fused maps and the looks, in one pass of the reader."""
-    got = Recording(path).read([topics.FUSION_MAP, topics.UAS_OBSERVATION])
+Look = UasObservation | FleetAircraftStep  # a look: its step, cell after the move and observation
+
+
+def _read(path: Path) -> tuple[MissionStart, list[FusionMap], list[Look], int]:
+    """``/mission/start``, the fused maps, the looks (a fleet's: every aircraft's, in the order of the
+    observations) and the last step, in one pass of the reader."""
+    got = Recording(path).read([topics.FUSION_MAP, topics.UAS_OBSERVATION, topics.FLEET_AIRCRAFT, topics.FLEET_STEP])
     maps = [m for m in got.of(topics.FUSION_MAP) if isinstance(m, FusionMap)]
-    looks = [m for m in got.of(topics.UAS_OBSERVATION) if isinstance(m, UasObservation)]
-    return got.start, maps, looks
+    looks: list[Look] = [m for m in got.of(topics.UAS_OBSERVATION) if isinstance(m, UasObservation)]
+    looks += [m for m in got.of(topics.FLEET_AIRCRAFT) if isinstance(m, FleetAircraftStep)]
+    steps = [m.step for m in got.of(topics.FLEET_STEP) if isinstance(m, FleetStep)]
+    last = max([o.step for o in looks] + steps, default=-1)
+    return got.start, maps, looks, last
 
 
 def logged_prior(recording: str | Path) -> str:
@@ -150,9 +179,8 @@ def poa_snapshot(recording: str | Path, *, step: int | None = None, prior: str =
     path = Path(recording)
     if prior not in POA_PRIORS:
         raise InputError(f"--poa-prior: unknown prior {prior!r}; use one of {', '.join(POA_PRIORS)}")
-    start, maps, looks = _read(path)
+    start, maps, looks, last = _read(path)
     grid = grid_of(start)
-    last = max((o.step for o in looks), default=-1)
     at = last if step is None else int(step)
     if not -1 <= at <= last:
         raise InputError(f"--step: {at} is outside the recording's steps 0..{last}" if last >= 0
@@ -166,26 +194,63 @@ def poa_snapshot(recording: str | Path, *, step: int | None = None, prior: str =
     except PlannerConfigError as exc:
         raise InputError(f"--poa-prior: {exc}") from None
     tracker = SearchTracker(search_config_of(start), p0)
-    curve = [0.0]
+    pos_at: dict[int, float] = {}
+    fleet = _FleetCoverage(start, grid.shape)
     shown = fmap.revision if fmap is not None else None
-    for o in sorted(looks, key=lambda o: o.step):
+    for o in sorted(looks, key=lambda o: o.step):  # stable: a fleet's step keeps the order of its observations
         if o.step > at:
             break
         if not (o.robot_row < grid.rows and o.robot_col < grid.cols):
-            raise RecordingError(f"{path}: /uas/observation step {o.step}: cell outside the grid")
+            raise RecordingError(f"{path}: {_topic(o)} step {o.step}: cell outside the grid")
         now = _map_at(maps, o.step) if prior == "map" else None
         if now is not None and now.revision != shown:  # the curve follows the map in force, as recorded
             tracker.rebase(map_poa(now.reward_mean.to_numpy()))
             shown = now.revision
-        curve.append(tracker.look((o.robot_row, o.robot_col), o.observation))
+        pos_at[o.step] = tracker.look((o.robot_row, o.robot_col), o.observation)
+        fleet.add(o, tracker)
+    curve, p = [0.0], 0.0
+    for t in range(at + 1):  # one value a step (a fleet's step where nobody flew keeps the last)
+        p = pos_at.get(t, p)
+        curve.append(p)
     if prior == "map" and fmap is not None and shown != fmap.revision:
         tracker.rebase(p0)
     return PoaSnapshot(
         recording=str(path), scenario=start.scenario_name, grid=grid, prior=prior, step=at, last_step=last,
         map_revision=fmap.revision if fmap is not None and prior == "map" else None, poa=tracker.poa(),
         pod=tracker.cumulative_pod(), searched=tracker.searched(), pos=tracker.pos,
-        pos_curve=np.asarray(curve), prior_poa=tracker.prior.copy(),
+        pos_curve=np.asarray(curve), prior_poa=tracker.prior.copy(), **fleet.fields(),
     )
+
+
+def _topic(o: Look) -> str:
+    return topics.FLEET_AIRCRAFT if isinstance(o, FleetAircraftStep) else topics.UAS_OBSERVATION
+
+
+class _FleetCoverage:
+    """Per aircraft of a fleet recording: the cells its looks covered, its looks and their POS increments."""
+
+    def __init__(self, start: MissionStart, shape: tuple[int, int]) -> None:
+        fleet = start.settings.get("fleet") if isinstance(start.settings, dict) else None
+        names = [str(a.get("name")) for a in fleet.get("aircraft", [])] if isinstance(fleet, dict) else []
+        self.active = bool(names)
+        self.coverage = {n: np.zeros(shape, dtype=bool) for n in names}
+        self.pos = dict.fromkeys(names, 0.0)
+        self.looks = dict.fromkeys(names, 0)
+
+    def add(self, o: Look, tracker: SearchTracker) -> None:
+        """Book the look just applied to ``tracker`` (a fleet aircraft's only)."""
+        if not isinstance(o, FleetAircraftStep) or o.aircraft not in self.coverage:
+            return
+        r, c, p = tracker.last_look
+        self.coverage[o.aircraft][r[p > 0], c[p > 0]] = True
+        self.pos[o.aircraft] += tracker.last_increment
+        self.looks[o.aircraft] += 1
+
+    def fields(self) -> dict[str, Any]:
+        """The snapshot's fleet fields (empty for a single-aircraft recording)."""
+        if not self.active:
+            return {}
+        return {"coverage": self.coverage, "aircraft_pos": self.pos, "aircraft_looks": self.looks}
 
 
 # --- cell geometry ---------------------------------------------------------------------------------
@@ -221,7 +286,8 @@ def geojson_text(snap: PoaSnapshot) -> str:
             "type": "Feature",
             "geometry": {"type": "Polygon", "coordinates": [[[round(x, 8), round(y, 8)] for x, y in rings[r, c]]]},
             "properties": {"row": r, "col": c, "poa": float(snap.poa[r, c]), "pod": float(snap.pod[r, c]),
-                           "searched": bool(snap.searched[r, c]), "prior": snap.prior},
+                           "searched": bool(snap.searched[r, c]), "prior": snap.prior,
+                           **({"aircraft": snap.covered_by(r, c)} if snap.coverage is not None else {})},
         })
     doc = {"type": "FeatureCollection", "name": f"missionlog POA ({snap.prior} prior, step {snap.step})",
            "missionlog": _header(snap), "features": feats}

@@ -462,17 +462,6 @@ def test_timed_inputs_reach_the_fleet_and_replay(tmp_path: Path, capsys: pytest.
     assert main(["replay", str(out), "--strict"]) == 0
 
 
-def test_single_aircraft_views_refuse_a_fleet_recording(recording: Path, tmp_path: Path,
-                                                        capsys: pytest.CaptureFixture[str]) -> None:
-    """poa reads /uas/observation: a fleet recording is refused, never a silent empty view (export to Rerun
-    shows the fleet: tests/missionlog/test_export_rerun_fleet.py)."""
-    for verb, out in (("poa", tmp_path / "p.geojson"),):
-        assert main([verb, str(recording), "-o", str(out)]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "is a fleet recording" in err[0]
-        assert not out.exists()
-
-
 def test_a_cut_fleet_recording_recovers_and_replays(recording: Path, tmp_path: Path,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
     """One chunk a step: a fleet recording cut mid-flight loses at most the step in flight."""
