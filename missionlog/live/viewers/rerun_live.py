@@ -3,7 +3,8 @@
 Each recorded message goes through the export's own ``log_<message>`` functions
 (:func:`missionlog.views.rerun_export.log_message`), so the entities are those of
 ``missionlog export``; what the export batches at the end (time series, the UAS position and
-its trajectory, sketches, waypoints) is sent here row by row after each step. The server is
+its trajectory, sketches, waypoints; a fleet's aircraft, :mod:`missionlog.views.rerun_fleet`) is sent here
+row by row after each step. The server is
 Rerun's gRPC server sink (what ``rr.serve_grpc`` starts), bound to 127.0.0.1 unless a host is
 given (``rr.serve_grpc`` itself binds every interface); open it with ``rerun --connect URL``.
 The server keeps at most ``memory_limit`` of the stream for viewers that connect late. The
@@ -36,6 +37,7 @@ from missionlog.views.rerun_export import (
     log_message,
     resolve_scenario,
 )
+from missionlog.views.rerun_fleet import fleet_names, send_fleet_rows
 
 SERIES_STYLE = {  # entity -> (name, colour), as the export names them
     "battery": ("battery", (80, 160, 255)),
@@ -143,7 +145,10 @@ class RerunLive:
     def _series(self, key: str, steps: list[int], values: list) -> None:
         path = self.ctx.path(SERIES, key)
         if not self._styled:
+            fleet = bool(fleet_names(self.ctx.start)) if self.ctx.start is not None else False
             for k, (name, color) in SERIES_STYLE.items():
+                if fleet and k == "battery":  # a fleet's batteries are per aircraft (series/fleet/<name>/battery)
+                    continue
                 self.rec.log(self.ctx.path(SERIES, k), rr.SeriesLines(names=[name], colors=[color]), static=True)
             self._styled = True
         for i in range(self._sent.get(key, 0), len(steps)):
@@ -160,14 +165,17 @@ class RerunLive:
         self._series("battery", ctx.battery_steps, ctx.battery)
         self._series("belief_entropy", ctx.belief_steps, ctx.entropy)
         self._series("p_found", ctx.belief_steps, ctx.searched_mass)
-        self._series("cumulative_reward", ctx.obs_steps, ctx.reward_cum)
-        self._series("found", ctx.obs_steps, ctx.found)
+        reward_steps = ctx.fleet.reward_steps if ctx.fleet is not None else ctx.obs_steps  # a fleet: /fleet/step
+        self._series("cumulative_reward", reward_steps, ctx.reward_cum)
+        self._series("found", reward_steps, ctx.found)
         pos_steps, pos = getattr(ctx, "pos_steps", []), getattr(ctx, "pos", [])
         if pos_steps and "pos" not in self._sent:  # /search/pos: the cumulative probability of success
             self.rec.log(ctx.path(SERIES, "pos"), rr.SeriesLines(names=[f"cumulative POS ({ctx.pos_prior} prior)"],
                                                                colors=[(160, 90, 255)]), static=True)
         if pos_steps:
             self._series("pos", pos_steps, pos)
+        if ctx.fleet is not None:  # every aircraft's entities, as the export's (views/rerun_fleet.py)
+            send_fleet_rows(self.rec, ctx)
         n, done = len(ctx.obs_steps), self._sent.get("uas", 0)
         if n == done:
             return
