@@ -38,12 +38,12 @@ from missionlog.live.recorder import live_recorder
 from missionlog.live.sensors import SensorContext, SensorRun, build_part
 from missionlog.log import topics
 from missionlog.log.schemas.base import LogModel
+from missionlog.mission.fleet import MissionFleet, record_fleet_mission
 from missionlog.mission.inputs_file import TimedInput, parse_line
 from missionlog.mission.recorder import Recorder
 from missionlog.mission.reviews import is_review
 from missionlog.mission.run import (
     MissionParts,
-    MissionResult,
     MissionSpec,
     record_mission,
 )
@@ -165,18 +165,23 @@ class PageSink:
 
 
 SHOWN_TOPICS = frozenset({topics.MISSION_START, topics.OPERATOR_INPUT, topics.FUSION_MAP, topics.OPERATOR_GEOJSON,
-                           topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.MISSION_OUTCOME})
+                           topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.MISSION_OUTCOME,
+                           topics.FLEET_AIRCRAFT, topics.FLEET_SORTIE})  # a fleet's aircraft: console/fleet_view.py
 
 
 class LiveMission:
     """One simulated live mission recorded to ``output``, flown in a thread, shown and fed by the console."""
 
     def __init__(self, spec: MissionSpec, output: str | Path, view: MissionView, bus: Bus, *,
-                 force: bool = False, sensor: str = "sim", sensor_settings: BaseModel | None = None) -> None:
+                 force: bool = False, sensor: str = "sim", sensor_settings: BaseModel | None = None,
+                 fleet: MissionFleet | None = None) -> None:
+        if fleet is not None and sensor != "sim":
+            raise InputError("sensor: a fleet flies with the simulated sensor only so far (sim)")
         if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
             raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
         out = check_recording_output(output, force=force)  # a crashed mission's .part is kept unless force
         self.spec, self.output, self.view, self.bus = spec, out, view, bus
+        self.fleet = fleet  # a simulated fleet (missionlog.mission.fleet), None: one aircraft
         self.stop_flag = StopFlag()
         self._stack = ExitStack()  # the observation source's feeds, closed when the mission ends
         try:
@@ -185,7 +190,7 @@ class LiveMission:
             self._stack.close()
             raise
         self.inputs = ConsoleInputs(StepPacer(spec.step_seconds, self.stop_flag))
-        self.result: MissionResult | None = None
+        self.result: Any = None  # MissionResult, or a fleet's FleetMissionResult
         self.error: str | None = None
         self.done = threading.Event()
         self._thread = threading.Thread(target=self._run, name="missionlog-console-mission", daemon=True)
@@ -218,10 +223,19 @@ class LiveMission:
         self._thread.start()
         return self
 
+    def _fly(self) -> Any:
+        """Record the mission: one aircraft's (``record_mission``) or the fleet's (``record_fleet_mission``)."""
+        if self.fleet is None:
+            return record_mission(self.spec, self.output, inputs=self.inputs, stop=self.stop_flag,
+                                  on_input=self.inputs.on_input, parts=self._parts)
+        live = {"vehicle": "sim", "sensor": "sim", "inputs": "console"}
+        return record_fleet_mission(self.spec, self.fleet, self.output, inputs=self.inputs, stop=self.stop_flag,
+                                    on_input=self.inputs.on_input, sinks=self._parts.sinks,
+                                    start_settings={"live": live})
+
     def _run(self) -> None:
         try:
-            self.result = record_mission(self.spec, self.output, inputs=self.inputs, stop=self.stop_flag,
-                                         on_input=self.inputs.on_input, parts=self._parts)
+            self.result = self._fly()
         except Exception as exc:  # the mission must not take the console down; the page is told why
             self.error = one_line(exc)
             self.bus.publish(frame_text("/console/error", None, {"error": f"mission: {self.error}"}))

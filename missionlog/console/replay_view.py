@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from missionlog.console.bus import frame_text
+from missionlog.console.fleet_view import FLEET_TOPIC, FLEET_TOPICS, FleetBoard, fleet_aircraft
 from missionlog.console.view import MODE_TOPIC, PATH_TOPIC, MissionView
 from missionlog.core.errors import RecordingError
 from missionlog.log import topics
@@ -23,7 +24,8 @@ from missionlog.readback.reader import Recording
 from planner.engine import revision_in_force
 
 _WANTED = (topics.MISSION_START, topics.OPERATOR_INPUT, topics.FUSION_MAP, topics.OPERATOR_GEOJSON,
-           topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.MISSION_OUTCOME)
+           topics.PLANNER_STEP, topics.UAS_OBSERVATION, topics.PLANNER_BELIEF, topics.MISSION_OUTCOME,
+           *FLEET_TOPICS)  # a fleet recording's aircraft (console/fleet_view.py)
 
 
 def _dump(msg: Any) -> dict[str, Any]:
@@ -65,6 +67,8 @@ class RecordingTimeline:
                 tl.inputs.append((int(msg.at_step), _dump(msg)))  # type: ignore[attr-defined]
             elif topic == topics.MISSION_OUTCOME:
                 tl.outcome = _dump(msg)
+            elif topic in FLEET_TOPICS:
+                by_step.setdefault(int(msg.step), {}).setdefault("fleet", []).append((topic, _dump(msg)))  # type: ignore[attr-defined]
             else:
                 key = {topics.PLANNER_STEP: "planner_step", topics.UAS_OBSERVATION: "observation",
                        topics.PLANNER_BELIEF: "belief"}[topic]
@@ -73,6 +77,19 @@ class RecordingTimeline:
             raise RecordingError(f"{p}: no {topics.MISSION_START} message")
         tl.steps = [by_step[k] for k in sorted(by_step)]
         return tl
+
+    @property
+    def is_fleet(self) -> bool:
+        """Whether this is a fleet mission's recording (its aircraft drawn from ``/console/fleet``)."""
+        return bool(fleet_aircraft(self.start))
+
+    def fleet_at(self, upto: int) -> dict[str, Any]:
+        """The ``/console/fleet`` event of every aircraft after step ``upto``."""
+        board = FleetBoard(self.start)
+        for s in self.steps[: upto + 1]:
+            for topic, msg in s.get("fleet", ()):
+                board.ingest(topic, msg)
+        return board.data()
 
     @property
     def n_steps(self) -> int:
@@ -97,7 +114,8 @@ class RecordingTimeline:
         return {"file": self.path.name, "steps": self.n_steps, "planner": s["planner"], "preset": s["preset"],
                 "seed": s["seed"], "start_name": s.get("start_name"), "rescuer": s.get("rescuer"),
                 "revisions": len(self.revisions), "inputs": len(self.inputs), "outcome": self.outcome,
-                "scenario_name": s["scenario_name"], "scenario_hash": s["scenario_hash"]}
+                "scenario_name": s["scenario_name"], "scenario_hash": s["scenario_hash"],
+                "aircraft": [str(a["name"]) for a in fleet_aircraft(s)] or None}
 
     def frames(self, step: int) -> list[str]:
         """The frames that show the mission as it was at ``step`` (clamped to the recording)."""
@@ -109,7 +127,11 @@ class RecordingTimeline:
             if i < len(self.geojson):
                 out.append(frame_text(topics.OPERATOR_GEOJSON, k, self.geojson[i]))
         out.extend(frame_text(topics.OPERATOR_INPUT, at, msg) for at, msg in self.inputs if at <= k)
-        out.append(frame_text(PATH_TOPIC, k, {"cells": self.path_cells(k)}))
+        if self.is_fleet:  # no single path: each aircraft's, with its name, colour, sortie and battery
+            out.append(frame_text(PATH_TOPIC, k, {"cells": []}))
+            out.append(frame_text(FLEET_TOPIC, k, self.fleet_at(k)))
+        else:
+            out.append(frame_text(PATH_TOPIC, k, {"cells": self.path_cells(k)}))
         if self.steps:
             for key, topic in (("planner_step", topics.PLANNER_STEP), ("observation", topics.UAS_OBSERVATION),
                                ("belief", topics.PLANNER_BELIEF)):

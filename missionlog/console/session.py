@@ -69,13 +69,46 @@ class MissionRequest(BaseModel):
     """The body of ``POST /api/mission``: fly the planned inputs, live, from a launch point."""
 
     model_config = ConfigDict(extra="forbid")
-    planner: str = Field(default="pomcp", min_length=1)
+    planner: str | None = Field(default=None, min_length=1)  # default pomcp (a fleet: fleet_pomcp)
     start: str | None = None  # a named launch point (default: the scenario's first)
     preset: str = Field(default="default", min_length=1)
     seed: int = Field(default=0, ge=0, le=(1 << 63) - 1)
     step_seconds: float = Field(default=1.0, gt=0, le=600, allow_inf_nan=False)
     sensor: str = Field(default="sim", min_length=1)  # an observation source (missionlog.live.sensors)
     sensor_settings: dict[str, Any] | None = None  # its settings section (None: its defaults)
+    # a simulated fleet (docs/fleet.md): K identical aircraft from the launch point, with their battery
+    # (minutes a sortie; None: one sortie of the preset's battery) and swap, or the --fleet file's JSON
+    aircraft: int | None = Field(default=None, ge=1, le=16, strict=True)
+    endurance_min: float | None = Field(default=None, gt=0, le=1440, allow_inf_nan=False)
+    swap_min: float | None = Field(default=None, ge=0, le=1440, allow_inf_nan=False)
+    fleet: list[Any] | dict[str, Any] | None = None
+
+
+def _fleet_speed(fleet: Any) -> float | None:
+    """The mission clock's speed of a fleet object: its slowest aircraft's (as ``simulate --fleet``)."""
+    crafts = fleet.get("aircraft") if isinstance(fleet, dict) else fleet
+    if not isinstance(crafts, list):
+        return None
+    speeds = [a.get("speed_m_s") for a in crafts if isinstance(a, dict) and "speed_m_s" in a]
+    good = [float(v) for v in speeds if isinstance(v, int | float) and not isinstance(v, bool) and 0 < v <= 100]
+    return min(good) if good and len(good) == len(speeds) else None  # a bad speed: fleet_of_file names it
+
+
+def _mission_fleet(req: MissionRequest, spec: MissionSpec) -> Any:
+    """The fleet of ``POST /api/mission``: ``aircraft`` K identical ones, or the ``fleet`` object (InputError
+    naming the field: ``fleet[1].speed_m_s: ...``)."""
+    from missionlog.mission.fleet import fleet_of_file, identical_aircraft
+
+    if req.fleet is not None:
+        if req.aircraft is not None or req.endurance_min is not None or req.swap_min is not None:
+            raise InputError("fleet: give aircraft (with endurance_min, swap_min) or a fleet object, not both")
+        return fleet_of_file(spec, req.fleet)
+    assert req.aircraft is not None
+    try:
+        return identical_aircraft(spec, req.aircraft, endurance_min=req.endurance_min, swap_min=req.swap_min)
+    except InputError as exc:  # the CLI's flag names become the body's keys
+        raise InputError(str(exc).replace("--aircraft", "aircraft").replace("--endurance-min", "endurance_min")
+                         .replace("--swap-min", "swap_min")) from None
 
 
 class Console:
@@ -176,20 +209,27 @@ class Console:
         if start is None:
             raise InputError("start: the scenario has no named launch points")
         section = source_settings(req.sensor, req.sensor_settings, "sensor_settings")  # InputError: unknown, bad
-        spec = make_spec(self.scenario, planner=req.planner, start=start, rescuer=self.config.rescuer,
+        flies_fleet = req.aircraft is not None or req.fleet is not None
+        if not flies_fleet and (req.endurance_min is not None or req.swap_min is not None):
+            raise InputError("endurance_min: only with aircraft (a fleet); one aircraft flies the preset's battery")
+        planner = req.planner or ("fleet_pomcp" if flies_fleet else "pomcp")
+        spec = make_spec(self.scenario, planner=planner, start=start, rescuer=self.config.rescuer,
                          preset=req.preset, seed=req.seed, features=self.config.features, mode="live",
                          step_seconds=req.step_seconds, start_ns=time.time_ns(), ipp=self.config.ipp,
-                         overrides=live_overrides(None, req.sensor) or None)
+                         overrides=live_overrides(None, req.sensor) or None, fleet=flies_fleet,
+                         **({"ground_speed_m_s": _fleet_speed(req.fleet)} if _fleet_speed(req.fleet) else {}))
+        mfleet = _mission_fleet(req, spec) if flies_fleet else None
         g = self.scenario.grid
         view = MissionView(rows=g.rows, cols=g.cols, mode="live")
-        live = LiveMission(spec, _fresh_recording(self.config.record_dir, req.planner), view, self.bus,
-                           sensor=req.sensor, sensor_settings=section)
+        live = LiveMission(spec, _fresh_recording(self.config.record_dir, planner), view, self.bus,
+                           sensor=req.sensor, sensor_settings=section, fleet=mfleet)
         for payload in self.planning.entries:
             live.submit(json.dumps(payload))  # arrive during step 0; answered on the page from the log
         self.view, self.live, self.planning, self._scenario_json = view, live, None, None
         live.start()
         self.bus.publish(frame_text(MODE_TOPIC, None, {"mode": "live"}))
-        return {"started": True, "output": live.output.name, "planner": spec.planner, "start": start}
+        return {"started": True, "output": live.output.name, "planner": spec.planner, "start": start,
+                "aircraft": [a.name for a in mfleet.aircraft] if mfleet is not None else None}
 
     # --- reading -----------------------------------------------------------------------------
     def scenario_json(self) -> dict[str, Any]:

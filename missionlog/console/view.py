@@ -16,6 +16,7 @@ import numpy as np
 import pybase64
 
 from missionlog.console.bus import frame_text
+from missionlog.console.fleet_view import FLEET_TOPIC, FLEET_TOPICS, FleetBoard, fleet_aircraft
 from missionlog.log import topics
 from missionlog.log.schemas.uas import OBSERVATION_NAMES
 
@@ -82,13 +83,18 @@ class MissionView:
     undone: list[dict[str, Any]] = field(default_factory=list)
     revision_of_input: dict[int, int] = field(default_factory=dict)
     messages: int = 0
+    fleet: FleetBoard | None = None  # a fleet mission's aircraft (console/fleet_view.py)
 
     def ingest(self, topic: str, step: int | None, data: dict[str, Any]) -> list[str]:
         """Take one frame's message into the view; the console frames it gives rise to (a new detection)."""
         self.messages += 1
         if topic == topics.MISSION_START:
             self.start = data
-            self.path = [(data["start_row"], data["start_col"])]
+            self.fleet = FleetBoard(data) if fleet_aircraft(data) else None
+            self.path = [] if self.fleet is not None else [(data["start_row"], data["start_col"])]
+        elif topic in FLEET_TOPICS and self.fleet is not None:
+            if self.fleet.ingest(topic, data):
+                return [frame_text(FLEET_TOPIC, step, self.fleet.data())]
         elif topic == topics.FUSION_MAP:
             self.fusion_map, self.fusion_step = data, step
             if data["input_indices"]:
@@ -136,7 +142,8 @@ class MissionView:
         battery = obs.get("battery") if obs is not None else (ps["battery"] if ps is not None else None)
         return {
             "mode": self.mode,
-            "step": int(obs["step"]) if obs is not None else None,
+            "step": int(obs["step"]) if obs is not None else (
+                int(self.belief["step"]) if self.fleet is not None and self.belief is not None else None),
             "robot_cell": robot,
             "battery": battery,
             "map_revision": self.revision,
@@ -147,6 +154,7 @@ class MissionView:
             "detections": [d.as_json() for d in self.detections.values()],
             "outcome": self.outcome,
             "path_cells": len(self.path),
+            "fleet": self.fleet.summary() if self.fleet is not None else None,
         }
 
     def snapshot(self) -> list[str]:
@@ -167,6 +175,8 @@ class MissionView:
             if msg is not None:
                 frames.append(frame_text(topic, msg.get("step"), msg))
         frames.extend(frame_text(DETECTION_TOPIC, d.step, d.as_json()) for d in self.detections.values())
+        if self.fleet is not None:
+            frames.append(frame_text(FLEET_TOPIC, None, self.fleet.data()))
         frames.append(frame_text(SYNCED_TOPIC, None, {"messages": self.messages}))
         return frames
 

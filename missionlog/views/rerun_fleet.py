@@ -3,7 +3,7 @@
 A fleet recording (``/mission/start`` ``settings.fleet``) has no ``/uas/observation``; each aircraft's
 part of a step is on ``/fleet/aircraft`` and its sortie boundaries on ``/fleet/sortie``. Under the
 recording's root, for each aircraft ``<name>`` (colour ``FLEET_PALETTE[i]``, i its place in the
-fleet's order; its name as the label):
+fleet's order, ``views/fleet_colours.py``; its name as the label):
 
 - ``map/fleet/<name>/position``: the cell it is in after each step it flew (2D, cell units);
 - ``map/fleet/<name>/path``: its flown path so far, one strip a sortie from its launch cell;
@@ -25,21 +25,11 @@ import rerun as rr
 
 from missionlog.log.schemas import FleetAircraftStep, FleetSortie, FleetStep, MissionStart
 from missionlog.views.blueprint import GEO, LOG, MAP, SERIES
+from missionlog.views.fleet_colours import FLEET_PALETTE, fleet_colour
 
-# A fixed colour per aircraft (its index in the fleet's order, cycling): Okabe-Ito's colour-blind-safe set
-# without black, then three more; none is the single aircraft's trajectory red nor the target's magenta.
-FLEET_PALETTE: tuple[tuple[int, int, int], ...] = (
-    (230, 159, 0), (86, 180, 233), (0, 158, 115), (240, 228, 66), (0, 114, 178), (213, 94, 0), (204, 121, 167),
-    (255, 255, 255), (153, 153, 153), (148, 103, 189),
-)
 FLEET = "fleet"
 _DRAW_PATH = 8.5  # above the single trajectory's layer, below the positions
 _DRAW_POSITION = 10.5
-
-
-def fleet_colour(index: int) -> tuple[int, int, int]:
-    """The fixed colour of the aircraft at ``index`` in the fleet's order."""
-    return FLEET_PALETTE[index % len(FLEET_PALETTE)]
 
 
 @dataclass
