@@ -187,6 +187,8 @@ class MapPane {
     this.pathLine = L.polyline([], { color: "#0d47a1", weight: 3, opacity: 0.9 }).addTo(map);
     overlays["path"] = this.pathLine;
     this.drone = L.circleMarker([0, 0], { radius: 8, color: "#fff", weight: 3, fillColor: "#0d47a1", fillOpacity: 1 });
+    this.fleetLayer = L.layerGroup().addTo(map);  // a fleet mission: every aircraft (/console/fleet)
+    overlays["fleet: aircraft and paths"] = this.fleetLayer;
     this.layersCtl = L.control.layers(null, overlays, { collapsed: true }).addTo(map);
     L.control.scale({ imperial: false }).addTo(map);
     this.rewardLegend = legendControl("reward map (mean)", VIRIDIS);
@@ -223,6 +225,8 @@ class MapPane {
     this.pathLine.setLatLngs([]);
     this.belief.setValues(null, 0, 1);
     this.drone.remove();
+    this.fleetLayer.clearLayers();
+    this.fleet = null;
     this.revision = null;
     this.container.dataset.revision = "";
     this.container.dataset.step = "";
@@ -232,6 +236,25 @@ class MapPane {
     this.path = cells.map(([r, c]) => this.cellCentre(r, c));
     this.pathLine.setLatLngs(this.path);
     if (cells.length) this._moveDrone(cells[cells.length - 1]);
+  }
+
+  setFleet(aircraft) {
+    // each aircraft in its colour: one line a sortie from its launch cell, and where it is, labelled
+    this.fleet = aircraft;
+    this.fleetLayer.clearLayers();
+    let step = -1;
+    for (const a of aircraft) {
+      const lines = a.paths.map((p) => p.map(([r, c]) => this.cellCentre(r, c)));
+      if (lines.length) L.polyline(lines, { color: a.colour, weight: 3, opacity: 0.9, className: "fleet-path" }).addTo(this.fleetLayer);
+      const label = `${a.name} · sortie ${a.sortie} · battery ${a.battery === null ? "-" : a.battery} · ${a.status}`;
+      L.circleMarker(this.cellCentre(...a.cell), { radius: 8, color: "#1d2430", weight: 2, fillColor: a.colour, fillOpacity: 1,
+        className: "fleet-aircraft" })
+        .bindTooltip(el("span", {}, label), { permanent: true, direction: "right", className: "fleet-label" })
+        .addTo(this.fleetLayer);
+      if (a.step !== null && a.step > step) step = a.step;
+    }
+    this.container.dataset.fleet = aircraft.map((a) => `${a.name}:${a.sortie}:${a.battery}:${a.cell.join(",")}`).join(" ");
+    if (step >= 0) this.container.dataset.step = String(step);
   }
 
   _moveDrone([r, c]) {
@@ -261,6 +284,9 @@ class MapPane {
         break;
       case "/console/path":
         this.setPath(d.cells);
+        break;
+      case "/console/fleet":
+        this.setFleet(d.aircraft);
         break;
       case "/uas/observation": {
         const cell = [d.robot_row, d.robot_col];
@@ -448,12 +474,31 @@ function applyStatus(frame) {
       setText("belief-max", (page.panes[0].beliefMax || 0).toFixed(4));
       break;
     case "/console/detection": showDetection(d); break;
+    case "/console/fleet": showFleet(d.aircraft); break;
     case "/mission/outcome":
       setText("outcome", `${d.found ? "found" : d.reason} after ${d.steps} steps`);
       break;
     case "/console/error": setText("outcome", d.error); break;
     default: break;
   }
+}
+
+function showFleet(aircraft) {
+  // the side panel: every aircraft's colour, name, sortie, battery and what it does (names are text, never HTML)
+  document.getElementById("fleet-panel").hidden = false;
+  const list = document.getElementById("fleet-list");
+  list.innerHTML = "";
+  for (const a of aircraft) {
+    const li = el("li", { "data-aircraft": a.name });
+    const swatch = el("span", { class: "swatch" });
+    swatch.style.background = a.colour;
+    li.appendChild(swatch);
+    li.appendChild(el("span", {}, `${a.name}: sortie ${a.sortie}, battery ${a.battery === null ? "-" : a.battery}, ${a.status}`));
+    list.appendChild(li);
+  }
+  setText("battery", aircraft.map((a) => `${a.name} ${a.battery === null ? "-" : a.battery}`).join(" / "));
+  const steps = aircraft.map((a) => a.step).filter((t) => t !== null);
+  if (steps.length) setText("step", String(Math.max(...steps)));
 }
 
 function connectWs() {
@@ -549,8 +594,16 @@ function wireFly() {
   for (const s of page.scenario.starts) start.appendChild(el("option", { value: s.name }, `from ${s.name}`));
   document.getElementById("fly").addEventListener("click", async () => {
     showError("fly-error", "");
-    const ans = await postJson("/api/mission", { planner: planner.value, start: start.value || null,
-      step_seconds: Number(document.getElementById("fly-step").value) });
+    const body = { planner: planner.value, start: start.value || null,
+      step_seconds: Number(document.getElementById("fly-step").value) };
+    const k = Number(document.getElementById("fly-aircraft").value || "1");
+    if (k > 1) {  // a simulated fleet: K identical aircraft from the launch point (docs/console.md)
+      body.aircraft = k;
+      const endurance = document.getElementById("fly-endurance").value, swap = document.getElementById("fly-swap").value;
+      if (endurance !== "") body.endurance_min = Number(endurance);
+      if (endurance !== "" && swap !== "") body.swap_min = Number(swap);
+    }
+    const ans = await postJson("/api/mission", body);
     if (!ans.started) showError("fly-error", ans.error);  // on success the page reloads into the mission
   });
 }
