@@ -48,7 +48,7 @@ from missionlog.mission.pos import PosLog
 from missionlog.mission.recorder import Recorder
 from missionlog.mission.reviews import ReviewJudge
 from missionlog.mission.revisions import MapBook, MapRevision
-from missionlog.mission.run import _input_json, _target, initial_inputs
+from missionlog.mission.run import _input_json, _target, initial_inputs, recording_path
 from missionlog.mission.sinks import MessageSink, sink_for
 from missionlog.mission.spec import MissionSpec
 from planner import make_updater
@@ -495,10 +495,5 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
 def record_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, **kwargs: Any
                          ) -> FleetMissionResult:
     """Run the fleet mission recording to ``output`` (``output.part`` until a clean finish)."""
-    out = Path(output)
-    if out.suffix != ".mcap":
-        raise InputError(f"-o: {str(out)!r} must end in .mcap")
-    if not out.parent.exists():
-        raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
-    with MissionWriter(out) as writer:
+    with MissionWriter(recording_path(output)) as writer:
         return run_fleet_mission(spec, mfleet, writer=writer, **kwargs)

@@ -248,15 +248,20 @@ def pos_recorder(sink: MessageSink | None, spec: MissionSpec, settings: PlannerS
                        lpb=lpb if spec.poa_prior == "lpb" else None)
 
 
-def record_mission(spec: MissionSpec, output: str | Path, *, inputs: InputSource | None = None,
-                   stop: StopCheck | None = None, on_input: InputObserver | None = None,
-                   parts: MissionParts | None = None) -> MissionResult:
-    """Run ``spec`` recording to ``output`` (written as ``output.part``, renamed on a clean finish)."""
+def recording_path(output: str | Path) -> Path:
+    """``output`` as a recording's path: InputError (flag ``-o``) unless it ends in .mcap in a folder that exists."""
     out = Path(output)
     if out.suffix != ".mcap":
         raise InputError(f"-o: {str(out)!r} must end in .mcap")
     if not out.parent.exists():
         raise InputError(f"-o: folder {str(out.parent)!r} does not exist")
-    with MissionWriter(out) as writer:
+    return out
+
+
+def record_mission(spec: MissionSpec, output: str | Path, *, inputs: InputSource | None = None,
+                   stop: StopCheck | None = None, on_input: InputObserver | None = None,
+                   parts: MissionParts | None = None) -> MissionResult:
+    """Run ``spec`` recording to ``output`` (written as ``output.part``, renamed on a clean finish)."""
+    with MissionWriter(recording_path(output)) as writer:
         return run_mission(spec, writer=writer, inputs=inputs, stop=stop, on_input=on_input, parts=parts)
 

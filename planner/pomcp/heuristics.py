@@ -113,17 +113,21 @@ class RolloutParams:
     expected: bool
 
 
-class RolloutPolicy:
-    """A rollout policy: its name, settings section (or None) and the kernels' parameters."""
+class _Sectioned:
+    """A heuristic known by name, with its settings section (or None) and those settings."""
 
     name: ClassVar[str]
     section: ClassVar[str | None] = None
     settings_model: ClassVar[type[BaseModel] | None] = None
 
     def __init__(self, settings: BaseModel | None = None) -> None:
-        """``settings``: the policy's section (its defaults when None)."""
+        """``settings``: the heuristic's section (its defaults when None)."""
         model = self.settings_model
         self.settings = settings if settings is not None or model is None else model()
+
+
+class RolloutPolicy(_Sectioned):
+    """A rollout policy: its name, settings section (or None) and the kernels' parameters."""
 
     def kernel_params(self, problem: Any) -> RolloutParams:
         """The kernels' parameters for ``problem``."""
@@ -174,17 +178,8 @@ class MdpRollout(RolloutPolicy):
         return RolloutParams(_MDP, solve_mdp(problem, self.target(problem)), 0, 0.0, False, False)
 
 
-class LeafEstimate:
+class LeafEstimate(_Sectioned):
     """A leaf estimate: what a simulation that reaches the depth adds (the kernels' gap parameters)."""
-
-    name: ClassVar[str]
-    section: ClassVar[str | None] = None
-    settings_model: ClassVar[type[BaseModel] | None] = None
-
-    def __init__(self, settings: BaseModel | None = None) -> None:
-        """``settings``: the estimate's section (its defaults when None)."""
-        model = self.settings_model
-        self.settings = settings if settings is not None or model is None else model()
 
     def gap_params(self) -> tuple[float, bool]:
         """(gap penalty per cell, counted in the rollout too); (0, True) adds nothing."""
