@@ -72,3 +72,23 @@ def rewrite(src: Path, dst: Path, transform: Callable[[Envelope], Envelope | Non
             if new is not None:
                 w.write(new.topic, new.message, log_time_ns=new.log_time_ns)
     return dst
+
+
+# Two aircraft with short batteries and different launches, speeds and swaps: sorties within 40 steps.
+SORTIE_FLEET = [
+    {"name": "alpha", "start": "north", "endurance_min": 4, "speed_m_s": 5, "swap_min": 1},
+    {"name": "bravo", "start": "west", "endurance_min": 3, "speed_m_s": 4, "swap_min": 0.5},
+]
+
+
+def fleet_recording(folder: Path, *, max_steps: int = 40) -> Path:
+    """`simulate` SORTIE_FLEET (fleet_greedy, rescuer 1, seed 4) into ``folder``/f.mcap."""
+    import json
+
+    from missionlog.cli import main
+
+    (folder / "fleet.json").write_text(json.dumps(SORTIE_FLEET))
+    out = folder / "f.mcap"
+    assert main(["simulate", "--rescuer", "1", "--seed", "4", "--fleet", str(folder / "fleet.json"), "--planner",
+                 "fleet_greedy", "--set", f"max_steps={max_steps}", "-o", str(out)]) == 0
+    return out

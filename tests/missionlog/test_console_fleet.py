@@ -9,20 +9,17 @@ import time
 from pathlib import Path
 
 import pytest
+from _mission_helpers import SORTIE_FLEET, fleet_recording
 from starlette.testclient import TestClient
 
 from missionlog.area.scenario import load_scenario
-from missionlog.cli import main
 from missionlog.console.app import build_app
 from missionlog.console.fleet_view import FLEET_TOPIC
 from missionlog.console.session import Console, ConsoleConfig
 from missionlog.readback.fleet import load_fleet, replay_fleet
 from missionlog.views.fleet_colours import fleet_colour_hex
 
-FLEET = [
-    {"name": "alpha", "start": "north", "endurance_min": 4, "speed_m_s": 5, "swap_min": 1},
-    {"name": "bravo", "start": "west", "endurance_min": 3, "speed_m_s": 4, "swap_min": 0.5},
-]
+FLEET = SORTIE_FLEET
 
 
 @pytest.fixture(scope="module")
@@ -32,12 +29,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("fleet")
-    (d / "fleet.json").write_text(json.dumps(FLEET))
-    out = d / "f.mcap"
-    assert main(["simulate", "--rescuer", "1", "--seed", "4", "--fleet", str(d / "fleet.json"), "--planner",
-                 "fleet_greedy", "--set", "max_steps=40", "-o", str(out)]) == 0
-    return out
+    return fleet_recording(tmp_path_factory.mktemp("fleet"))
 
 
 def _client(console: Console) -> TestClient:

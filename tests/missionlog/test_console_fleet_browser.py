@@ -4,14 +4,13 @@ panel; the page flies a simulated fleet (aircraft K) and follows it. docs/img/co
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
 import pytest
+from _mission_helpers import SORTIE_FLEET, fleet_recording
 from test_console_browser import browser, open_console, scenario, shots  # noqa: F401 - the shared fixtures
 
-from missionlog.cli import main
 from missionlog.console.session import Console, ConsoleConfig
 from missionlog.readback.fleet import load_fleet
 from missionlog.views.fleet_colours import fleet_colour_hex
@@ -19,21 +18,13 @@ from missionlog.views.fleet_colours import fleet_colour_hex
 playwright_api = pytest.importorskip("playwright.sync_api")
 expect = playwright_api.expect
 
-FLEET = [
-    {"name": "alpha", "start": "north", "endurance_min": 4, "speed_m_s": 5, "swap_min": 1},
-    {"name": "bravo", "start": "west", "endurance_min": 3, "speed_m_s": 4, "swap_min": 0.5},
-]
+FLEET = SORTIE_FLEET
 AT = 24  # the replay step checked and shown
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("fleet")
-    (d / "fleet.json").write_text(json.dumps(FLEET))
-    out = d / "f.mcap"
-    assert main(["simulate", "--rescuer", "1", "--seed", "4", "--fleet", str(d / "fleet.json"), "--planner",
-                 "fleet_greedy", "--set", "max_steps=40", "-o", str(out)]) == 0
-    return out
+    return fleet_recording(tmp_path_factory.mktemp("fleet"))
 
 
 def _expected(lf, k: int) -> list[tuple[str, int, int, list[int]]]:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _mission_helpers import SORTIE_FLEET, fleet_recording
 from test_export_rerun import Rrd
 
 from missionlog.cli import main
@@ -15,20 +16,12 @@ from missionlog.readback.fleet import load_fleet
 from missionlog.views.rerun_export import export_rrd
 from missionlog.views.rerun_fleet import FLEET_PALETTE, fleet_colour
 
-FLEET = [
-    {"name": "alpha", "start": "north", "endurance_min": 4, "speed_m_s": 5, "swap_min": 1},
-    {"name": "bravo", "start": "west", "endurance_min": 3, "speed_m_s": 4, "swap_min": 0.5},
-]
+FLEET = SORTIE_FLEET
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("fleet")
-    (d / "fleet.json").write_text(json.dumps(FLEET))
-    out = d / "f.mcap"
-    assert main(["simulate", "--rescuer", "1", "--seed", "4", "--fleet", str(d / "fleet.json"), "--planner",
-                 "fleet_greedy", "--set", "max_steps=50", "-o", str(out)]) == 0
-    return out
+    return fleet_recording(tmp_path_factory.mktemp("fleet"), max_steps=50)
 
 
 @pytest.fixture(scope="module")

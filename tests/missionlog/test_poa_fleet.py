@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _mission_helpers import walker
+from _mission_helpers import SORTIE_FLEET, fleet_recording, walker
 
 from missionlog.cli import main
 from missionlog.readback.fleet import load_fleet
@@ -16,21 +16,13 @@ from missionlog.views.poa import poa_snapshot
 from planner.belief import BayesUpdater
 from planner.model import SearchProblem
 
-FLEET = [
-    {"name": "alpha", "start": "north", "endurance_min": 4, "speed_m_s": 5, "swap_min": 1},
-    {"name": "bravo", "start": "west", "endurance_min": 3, "speed_m_s": 4, "swap_min": 0.5},
-]
+FLEET = SORTIE_FLEET
 PLUS = ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1))  # the default sensor: the cell and its 4 neighbours
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("fleet")
-    (d / "fleet.json").write_text(json.dumps(FLEET))
-    out = d / "f.mcap"
-    assert main(["simulate", "--rescuer", "1", "--seed", "4", "--fleet", str(d / "fleet.json"), "--planner",
-                 "fleet_greedy", "--set", "max_steps=40", "-o", str(out)]) == 0
-    return out
+    return fleet_recording(tmp_path_factory.mktemp("fleet"))
 
 
 def _looks(lf):
