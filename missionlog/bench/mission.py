@@ -58,6 +58,10 @@ def run(quick: bool) -> dict[str, float]:
         for i in range(pairs):
             # Pairs run back to back, in alternating order, so that the machine's load (2 shared
             # cores) hits both runs of a pair alike; the figure is the median of the pair ratios.
+            # Each recorded run writes a new file, as `simulate -o` does (it refuses to overwrite);
+            # the previous one is deleted outside the timed region (until 0.4 every run replaced
+            # the last one's file, and the kernel's unlink of it, 2-8 ms, was timed as recording).
+            out.unlink(missing_ok=True)
             if i % 2 == 0:
                 b, bc = _timed_both(lambda: run_mission(spec))
                 r, rc = _timed_both(lambda: record_mission(spec, out))

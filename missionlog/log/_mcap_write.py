@@ -64,16 +64,18 @@ def _record(opcode: int, body: bytes) -> bytes:
     return _REC.pack(opcode, len(body)) + body
 
 
-# zstd for one step's chunk (tens of kB): level 3's strategy with a 128 kB window and 16 kB hash
+# zstd for one step's chunk (tens of kB): level 1's strategy with a 128 kB window and 16 kB hash
 # and chain tables instead of level 3's ~1 MB of tables, which every compress call sweeps through
-# and so evicts the planner's working set from the CPU caches between steps.
+# and so evicts the planner's working set from the CPU caches between steps. Level 1 instead of 3
+# (since 0.4): half the time a chunk (a 104-step POMCP mission: 5.7 ms against 11.2 ms) for 0.7%
+# more bytes.
 _ZSTD_SMALL = {"window_log": 17, "hash_log": 12, "chain_log": 12}
 
 
 def _compressor(compression: Compression, zstd_level: int | None = None) -> tuple[str, Callable[[bytes], bytes]]:
     """(the chunk's compression string, the function that compresses a chunk's records).
 
-    ``zstd_level`` None: the small-table parameters above; an int: that zstd level with its
+    ``zstd_level`` None: the small-table level-1 parameters above; an int: that zstd level with its
     standard parameters (3 is what the ``mcap`` library writes).
     """
     if compression == "zstd":
@@ -81,7 +83,7 @@ def _compressor(compression: Compression, zstd_level: int | None = None) -> tupl
 
         if zstd_level is not None:
             return "zstd", zstandard.ZstdCompressor(level=zstd_level).compress
-        params = zstandard.ZstdCompressionParameters.from_level(3, **_ZSTD_SMALL)
+        params = zstandard.ZstdCompressionParameters.from_level(1, **_ZSTD_SMALL)
         return "zstd", zstandard.ZstdCompressor(compression_params=params).compress
     if compression == "lz4":
         import lz4.frame

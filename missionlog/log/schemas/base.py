@@ -26,8 +26,39 @@ from pydantic import (
 _DTYPES: dict[str, str] = {"float32": "<f4", "float64": "<f8"}
 
 
+def _plain_json(value: Any) -> bool:
+    """Whether ``value`` is finite, plain JSON: one walk with no paths built (the common case)."""
+    stack = [value]
+    isfinite = math.isfinite
+    while stack:
+        v = stack.pop()
+        t = type(v)
+        if t is str or t is int or t is bool or v is None:
+            continue
+        if t is float:
+            if not isfinite(v):
+                return False
+        elif t is dict:
+            for key in v:
+                if type(key) is not str:
+                    return False
+            stack.extend(v.values())
+        elif t is list or t is tuple:
+            stack.extend(v)
+        else:
+            return False  # a subclass or another type: the full check decides
+    return True
+
+
 def _check_json_value(value: Any, path: str) -> None:
     """Raise ValueError (naming the path) unless ``value`` is finite, plain JSON."""
+    if _plain_json(value):
+        return
+    _explain_json_value(value, path)
+
+
+def _explain_json_value(value: Any, path: str) -> None:
+    """The full check, which names the first offending path."""
     if value is None or isinstance(value, (bool, str, int)):
         return
     if isinstance(value, float):
@@ -38,11 +69,11 @@ def _check_json_value(value: Any, path: str) -> None:
         for key, item in value.items():
             if not isinstance(key, str):
                 raise ValueError(f"{path}: key {key!r} is not a string")
-            _check_json_value(item, f"{path}.{key}" if path else key)
+            _explain_json_value(item, f"{path}.{key}" if path else key)
         return
     if isinstance(value, (list, tuple)):
         for i, item in enumerate(value):
-            _check_json_value(item, f"{path}[{i}]")
+            _explain_json_value(item, f"{path}[{i}]")
         return
     raise ValueError(f"{path or 'value'}: {type(value).__name__} is not a JSON value")
 
