@@ -34,9 +34,10 @@ from missionlog.cli.simulate import (
 from missionlog.core.errors import InputError, printable
 from missionlog.core.limits import MAX_LINE_CHARS, MAX_STEP_SECONDS
 from missionlog.core.outputs import check_recording_output, part_of
+from missionlog.live.fleet_vehicles import parse_vehicles
 from missionlog.live.flight import LiveOptions, LiveResult, fly_live, live_overrides
 from missionlog.live.sensors import get_source, source_names
-from missionlog.live.vehicle import FlightSettings, parse_vehicle
+from missionlog.live.vehicle import FlightSettings
 from missionlog.live.vehicle.flight import END_ACTIONS, EndReport
 from missionlog.live.viewers.foxglove_live import parse_host_port
 from missionlog.mission.inputs_file import TimedInput, read_inputs_file
@@ -65,8 +66,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_flight_args(p, start_time=False)  # --agl (also the flown vehicle's height) and --ground-speed
     p.add_argument("--record-timing", action="store_true", help="also log wall-clock timings on /timing")
     v = p.add_argument_group("vehicle")
-    v.add_argument("--vehicle", default="sim", help="sim (default) or mavlink:URL with a pymavlink connection "
-                   "string: udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:127.0.0.1:5760, /dev/ttyUSB0,57600")
+    v.add_argument("--vehicle", action="append", default=None, metavar="[NAME=]sim|mavlink:URL",
+                   help="sim (default) or mavlink:URL with a pymavlink connection string: udpin:0.0.0.0:14550, "
+                   "udpout:HOST:PORT, tcp:127.0.0.1:5760, /dev/ttyUSB0,57600; a fleet flown live: NAME=mavlink:URL "
+                   "once per aircraft (uas1..uasK with --aircraft K, the names of --fleet; NAME=sim beside them)")
     v.add_argument("--link-timeout", type=float, default=30.0, help="seconds to wait for the first HEARTBEAT (30)")
     v.add_argument("--link-lost", type=float, default=5.0,
                    help="seconds without a HEARTBEAT mid-flight that count as a lost link (5)")
@@ -178,7 +181,7 @@ def _ready(urls: dict[str, str]) -> None:
 
 def options_from(args: argparse.Namespace) -> LiveOptions:
     """The live options of the parsed flags (InputError naming the flag when bad)."""
-    vehicle = parse_vehicle(args.vehicle)
+    vehicle, _ = parse_vehicles(args.vehicle)
     flight = FlightSettings(agl_m=args.agl, takeoff=args.takeoff, tolerance_m=args.tolerance,
                             leg_timeout_s=args.leg_timeout, link_timeout_s=args.link_timeout,
                             link_lost_s=args.link_lost, min_battery_pct=args.min_battery,
@@ -205,8 +208,9 @@ def run(args: argparse.Namespace) -> int:
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     opts = options_from(args)
+    _, named = parse_vehicles(args.vehicle)
     ipp = mission_ipp(scenario, ipp_of_args(args, subject_alone_ok=bool(args.inputs_file)))
-    fleet = _fleet.wants_fleet(args)
+    fleet = _fleet.wants_fleet(args) or named is not None
     if fleet:
         from missionlog.live.fleet import check_fleet_options
 
@@ -220,7 +224,11 @@ def run(args: argparse.Namespace) -> int:
                      features=args.features, mode="live", step_seconds=args.step_seconds,
                      start_ns=time.time_ns(), clock="wall-clock", record_timing=args.record_timing,
                      agl_m=args.agl, ground_speed_m_s=speed, ipp=ipp, **({"fleet": True} if fleet else {}))
-    mission_fleet = _fleet.fleet_of_args(args, spec) if fleet else None
+    mission_fleet = _fleet.fleet_of_args(args, spec) if _fleet.wants_fleet(args) else None
+    if named is not None:
+        from missionlog.live.fleet_vehicles import fleet_for_vehicles
+
+        mission_fleet = fleet_for_vehicles(spec, mission_fleet, named)
     timed = read_inputs_file(args.inputs_file, ipp_from=args.ipp_from, subject=getattr(args, "subject", None),
                              note=lambda text: print(f"missionlog live: {printable(text)}", file=sys.stderr)
                              ) if args.inputs_file else []
@@ -228,12 +236,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--ipp-from: only with --inputs-file (a team's map)")
     check_recording_output(args.output, force=args.force, inputs=[("--inputs-file", args.inputs_file)])
     if mission_fleet is not None:
-        return _run_fleet(args, spec, mission_fleet, opts, timed)
+        return _run_fleet(args, spec, mission_fleet, opts, timed, named)
     try:
         if getattr(args, "console", None):
             from missionlog.console.attach import run_attached
 
-            if timed or str(getattr(args, "vehicle", "sim")) != "sim":
+            if timed or opts.vehicle.kind != "sim":
                 raise InputError("--console: only with the simulated vehicle and without --inputs-file, for now")
             # run_attached gives the mission's result; the summary and the lines below want a LiveResult
             result = LiveResult(mission=run_attached(spec, args.output, args.console))
@@ -266,13 +274,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: LiveOptions,
-               timed: list[TimedInput]) -> int:
-    """``live --aircraft K`` / ``--fleet``: the simulated fleet in real time (missionlog.live.fleet)."""
+               timed: list[TimedInput], named: dict[str, Any] | None = None) -> int:
+    """``live --aircraft K`` / ``--fleet`` / ``--vehicle NAME=...``: the fleet in real time (missionlog.live.fleet)."""
     from missionlog.live.fleet import fly_live_fleet
 
+    ends: list[Any] = []
     try:
         result, _, why = fly_live_fleet(spec, mission_fleet, args.output, opts, stdin=stdin_lines(),  # type: ignore[arg-type]
-                                        on_input=_report, on_ready=_ready, timed=timed)
+                                        on_input=_report, on_ready=_ready, timed=timed, vehicles=named,
+                                        on_end=_end_after_error, ends=ends)
     except KeyboardInterrupt:
         print("missionlog live: interrupted twice; the fleet's recording is left as it is (recover the .part)",
               file=sys.stderr, flush=True)
@@ -280,7 +290,12 @@ def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: Li
     if why:
         print(f"missionlog live: mission interrupted: {why}", file=sys.stderr, flush=True)
     if args.json:
-        print_json(result.summary())
+        print_json({**result.summary(), **({"flown": [e.to_json() for e in ends]} if ends else {})})
     else:
         print(_fleet.format_fleet_result(result))
+        for e in ends:
+            gone = f"out at step {e.out_step}: {printable(e.why or '')}" if e.out_step is not None else "flew to the end"
+            told = (f"; --on-end {e.end.action}: {e.end.commanded or 'nothing sent'}; {printable(e.end.result)}"
+                    if e.end is not None else "")
+            print(f"  {e.name}: {gone}{told}")
     return 0

@@ -7,23 +7,36 @@ fleet's messages (docs/fleet.md: ``/fleet/*``, ``/uas/<name>/location``, the bel
 recording and, through a :class:`~missionlog.mission.sinks.ViewerSink`, to the live viewers (each
 aircraft's ``LocationFix`` appears on Foxglove's map as it flies). The mission itself is
 :func:`missionlog.mission.fleet.run_fleet_mission`; ``/mission/start`` records ``settings.live``.
-Not yet: MAVLink vehicles (one link per aircraft) and live detections; both are refused (exit 2).
+With ``--vehicle NAME=mavlink:URL`` once per aircraft the fleet is flown
+(:mod:`missionlog.live.fleet_vehicles`: one link, failsafes and pilot override per aircraft; one
+aircraft out leaves the others flying); its steps are then paced by the legs, not ``--step-seconds``.
+Not yet: live detections (refused, exit 2); a flown fleet's sensor is the simulated one.
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import ExitStack
 from pathlib import Path
 from typing import IO, Any
 
 from missionlog.core.errors import InputError
 from missionlog.core.signals import StopFlag, stop_on_signals
+from missionlog.live.fleet_vehicles import (
+    AircraftEnd,
+    FlownFleetRecorder,
+    fleet_for_vehicles,
+    fleet_vehicles,
+    live_settings,
+    open_flights,
+)
 from missionlog.live.flight import LiveOptions, open_session
 from missionlog.live.pacing import StepPacer, WithTimed
 from missionlog.live.parts import FeedInputs
+from missionlog.live.vehicle import VehicleSpec
+from missionlog.live.vehicle.flight import EndReport
 from missionlog.log import MissionWriter
 from missionlog.mission.arrivals import InputObserver
 from missionlog.mission.fleet import FleetMissionResult, MissionFleet, run_fleet_mission
@@ -33,10 +46,10 @@ from missionlog.mission.spec import MissionSpec
 
 
 def check_fleet_options(opts: LiveOptions) -> None:
-    """InputError for what a live fleet cannot do yet: a MAVLink vehicle, live detections."""
+    """InputError for what a live fleet cannot do: one nameless MAVLink vehicle, live detections."""
     if opts.vehicle.kind != "sim":
-        raise InputError("--vehicle: a live fleet flies simulated aircraft only so far (--vehicle sim); "
-                         "MAVLink vehicles, one per aircraft, are not built yet")
+        raise InputError("--vehicle: a live fleet flies one link per aircraft: give --vehicle NAME=mavlink:URL "
+                         "once per aircraft (NAME as the fleet names it: uas1..uasK with --aircraft K)")
     if opts.sensor_kind != "sim":
         raise InputError("--sensor: a live fleet's sensors are simulated only so far (--sensor sim)")
 
@@ -44,9 +57,16 @@ def check_fleet_options(opts: LiveOptions) -> None:
 def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, opts: LiveOptions, *,
                    stdin: IO[str] | None = None, stop: StopFlag | None = None,
                    on_input: InputObserver | None = None, on_ready: Callable[[dict[str, str]], None] | None = None,
-                   timed: Sequence[TimedInput] = ()) -> tuple[FleetMissionResult, dict[str, str], str | None]:
-    """Fly the fleet live (module docstring): (the mission's result, the viewers' addresses, why it was stopped)."""
+                   timed: Sequence[TimedInput] = (), vehicles: Mapping[str, VehicleSpec] | None = None,
+                   on_end: Callable[[EndReport], None] | None = None, ends: list[AircraftEnd] | None = None,
+                   ) -> tuple[FleetMissionResult, dict[str, str], str | None]:
+    """Fly the fleet live (module docstring): (the mission's result, the viewers' addresses, why it was stopped).
+
+    ``vehicles``: each aircraft's ``--vehicle`` (None: all simulated); ``on_end`` is told an end action carried
+    out after an error; ``ends``, when given, receives each flown aircraft's :class:`AircraftEnd`."""
     check_fleet_options(opts)
+    if vehicles:
+        mfleet = fleet_for_vehicles(spec, mfleet, vehicles)
     out = Path(output)
     if out.suffix != ".mcap":
         raise InputError(f"-o: {str(out)!r} must end in .mcap")
@@ -58,12 +78,28 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
     with ExitStack() as stack, stop_on_signals(flag):
         session = open_session(spec, opts, flag, stack, stdin=stdin if stdin is not None else sys.stdin,
                                on_ready=on_ready)
-        live: Any = FeedInputs(session.inputs, StepPacer(spec.step_seconds, flag))
+        flights = open_flights(spec, mfleet, vehicles, opts.flight, flag, stack, on_end) if vehicles else {}
+        live: Any = FeedInputs(session.inputs, None if flights else StepPacer(spec.step_seconds, flag))
         inputs = WithTimed(live, timed) if timed else live
         viewers = [ViewerSink(session.listeners)] if session.listeners else []
+        settings = opts.settings_json(None)
+        crafts, recorders = None, []
+        if flights:
+            assert vehicles is not None
+            settings = live_settings(settings, vehicles, flights, opts.flight)
+            crafts = fleet_vehicles(mfleet, flights, flag)
+
+        def companions(rec: Any) -> list[FlownFleetRecorder]:
+            recorders.append(FlownFleetRecorder(rec, crafts or [], flag))
+            return recorders[-1:]
+
         with MissionWriter(out) as writer:
             result = run_fleet_mission(spec, mfleet, writer=writer, inputs=inputs, stop=flag, on_input=on_input,
-                                       sinks=viewers, start_settings={"live": opts.settings_json(None)})
+                                       sinks=viewers, start_settings={"live": settings}, vehicles=crafts,
+                                       companions=companions if flights else None,
+                                       vehicle_failure="out" if flights else "end")
+        if ends is not None and recorders:
+            ends.extend(recorders[0].ends())
         why = f"operator: {flag.reason}" if result.reason == "interrupted" else None
         return result, dict(session.viewers), why
     raise AssertionError("unreachable")  # pragma: no cover

@@ -56,15 +56,20 @@ class VehicleRecorder(Listener):
     """The flown vehicle's messages, written through the mission's recorder (its companion)."""
 
     def __init__(self, recorder: Recorder, flight: MavlinkFlight, legs: dict[int, Leg] | None, *,
-                 finish: Callable[[EngineResult], EndReport | None] | None = None) -> None:
+                 finish: Callable[[EngineResult], EndReport | None] | None = None, aircraft: str | None = None) -> None:
         self.recorder = recorder
         self.flight = flight
         self.legs = legs if legs is not None else {}
         self.finish = finish
         self.link_label = flight.link.spec.label
+        # a flown fleet's aircraft writes on its own topics: /uas/<name>/state, /uas/<name>/mavlink/in|out
+        self.topics = {} if aircraft is None else {
+            topics.UAS_STATE: topics.aircraft_topic(aircraft, "state"),
+            topics.MAVLINK_IN: topics.aircraft_topic(aircraft, "mavlink/in"),
+            topics.MAVLINK_OUT: topics.aircraft_topic(aircraft, "mavlink/out")}
 
     def _w(self, topic: str, msg: Any, step: int) -> None:
-        self.recorder.write_message(topic, msg, step)
+        self.recorder.write_message(self.topics.get(topic, topic), msg, step)
 
     def vehicle_messages(self, step: int, *, leg: Leg | None = None, event: str | None = None,
                          end: EndReport | None = None) -> None:

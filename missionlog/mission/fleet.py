@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -66,6 +66,7 @@ from planner.fleet.engine import (
     FleetStart,
     FleetStepRecord,
     SimulatedFleetSensor,
+    VehicleFailure,
 )
 from planner.fleet.episode import fleet_problems
 from planner.fleet.registry import build_fleet_policy
@@ -455,8 +456,13 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
                       inputs: InputSource | None = None, stop: StopCheck | None = None,
                       on_input: InputObserver | None = None, vehicles: Sequence[Vehicle] | None = None,
                       sensor: FleetObservationSource | None = None, sinks: Sequence[MessageSink] = (),
-                      start_settings: Mapping[str, Any] | None = None) -> FleetMissionResult:
-    """Fly the fleet mission of ``spec`` (recorded to ``writer``, None: not recorded); see the module docstring."""
+                      start_settings: Mapping[str, Any] | None = None,
+                      companions: Callable[[Recorder], Sequence[FleetListener]] | None = None,
+                      vehicle_failure: VehicleFailure = "end") -> FleetMissionResult:
+    """Fly the fleet mission of ``spec`` (recorded to ``writer``, None: not recorded); see the module docstring.
+
+    ``companions(recorder)``: more listeners, told before the recorder ends each step (a flown fleet's
+    vehicle messages); ``vehicle_failure``: the fleet engine's (``"out"``: a failed vehicle leaves alone)."""
     settings = spec.settings
     fleet = mfleet.fleet.check_grid(spec.scenario.grid.shape)
     sink = sink_for(writer, sinks)
@@ -480,7 +486,8 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
         updater=make_updater(settings=settings), moves=moves,
         vehicles=list(vehicles) if vehicles is not None else [GridVehicle() for _ in fleet.aircraft],
         sensor=sensor if sensor is not None else SimulatedFleetSensor(target, spec.seed),  # type: ignore[arg-type]
-        mission_seed=spec.seed, arrivals=feed, listeners=[pos, FleetRecorder(rec, fleet, moves)], stop=stop)
+        mission_seed=spec.seed, arrivals=feed, stop=stop, vehicle_failure=vehicle_failure,
+        listeners=[pos, *(companions(rec) if companions is not None else ()), FleetRecorder(rec, fleet, moves)])
     res = engine.run(rev, settings.search.max_steps)
     out_path = writer.finish() if writer is not None else None
     return FleetMissionResult(

@@ -61,7 +61,7 @@ from missionlog.readback.recording import load_recording, scenario_of, settings_
 from missionlog.readback.replay import LoggedArrivals, replay_maps
 from planner import make_updater
 from planner.belief import Belief, BeliefImpossibleError
-from planner.engine import Decision, GridVehicle
+from planner.engine import Decision, Executed, GridVehicle
 from planner.errors import PlannerConfigError
 from planner.fleet.engine import FleetEngine, FleetListener, FleetPolicy, FleetStepRecord, stream
 from planner.model import AgentState
@@ -187,6 +187,33 @@ class LoggedFleetObservations:
 
     def observe(self, step: int, index: int, state: AgentState, problem: Any) -> int:
         return self.obs.get((step, index), 0)
+
+
+def flown_aircraft(start: MissionStart) -> set[str]:
+    """The aircraft of a fleet flown live on MAVLink (``settings.live.vehicles``: name -> its link)."""
+    live = start.settings.get("live")
+    vehicles = live.get("vehicles") if isinstance(live, dict) else None
+    if not isinstance(vehicles, dict):
+        return set()
+    return {str(n) for n, v in vehicles.items() if isinstance(v, dict) and str(v.get("link", "")).startswith("mavlink:")}
+
+
+class LoggedFleetVehicle(GridVehicle):
+    """One aircraft as the log says it flew: out of the search at its logged ``out`` event; a flown aircraft
+    at the cell logged (where its vehicle got to), hovering over its launch cell while not in the grid."""
+
+    def __init__(self, lf: LoggedFleet, name: str, flown: bool) -> None:
+        self.out = {e.step for evs in lf.sorties.values() for e in evs if e.aircraft == name and e.kind == "out"}
+        self.cells = {t: (a.robot_row, a.robot_col) for t, steps in lf.aircraft.items() for a in steps
+                      if a.aircraft == name} if flown else {}
+        self.occupies_pad = flown
+
+    def execute(self, step: int, state: AgentState, action: int, problem: Any) -> Executed:
+        if step in self.out:
+            return Executed(None, "out of the search (logged)")
+        if step in self.cells:
+            return Executed(self.cells[step])
+        return super().execute(step, state, action, problem)
 
 
 class _FleetChecker(FleetListener):
@@ -321,8 +348,10 @@ def replay_fleet(path: str | Path, *, scenario: str | Path | None = None,
     checker.builder = builder
     arrivals = LoggedArrivals(rec, book, log_inputs=False)
     arrivals.n = n
+    flown = flown_aircraft(start)
     engine = FleetEngine(build=rebuild, fleet=fleet, updater=make_updater(settings=settings), moves=moves,
-                         vehicles=[GridVehicle() for _ in fleet.aircraft], sensor=LoggedFleetObservations(lf),
+                         vehicles=[LoggedFleetVehicle(lf, a.name, a.name in flown) for a in fleet.aircraft],
+                         sensor=LoggedFleetObservations(lf), vehicle_failure="out",
                          mission_seed=start.seed, arrivals=arrivals,
                          listeners=[*([pos] if pos is not None else []), builder, checker], stop=checker)
     try:

@@ -103,9 +103,12 @@ class _Board:
         return None
 
 
-def resolve(shape: tuple[int, int], requests: Sequence[Request]) -> dict[int, Resolved]:
-    """The commanded move of every aircraft of ``requests`` (module docstring for the rules)."""
+def resolve(shape: tuple[int, int], requests: Sequence[Request], *,
+            blocked: Sequence[Cell] = ()) -> dict[int, Resolved]:
+    """The commanded move of every aircraft of ``requests`` (module docstring for the rules);
+    ``blocked`` cells are taken before anyone moves (an aircraft out of the search, where it was last known)."""
     board = _Board(shape, requests)
+    board.claimed.update((int(r), int(c)) for r, c in blocked)
     by_index = {r.index: r for r in requests}
     returning = sorted((r for r in requests if r.role == "return"), key=lambda r: (r.slack, r.index))
     for req in returning:

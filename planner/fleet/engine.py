@@ -24,12 +24,22 @@ The mission ends when the target is found (after the step's every observation), 
 aircraft searches nor will search again (reason "battery"), at the step limit, on a stop
 request, or when a vehicle cannot carry a move out. A fleet of one aircraft with one sortie and
 no reserve flies exactly the single-aircraft mission (same seeds, same steps, same floats).
+
+With ``vehicle_failure="out"`` (a fleet flown live, one link per aircraft) a vehicle that cannot
+carry its move out takes only its own aircraft out of the search (a sortie event ``out``; no
+more moves are planned for it; its last known cell stays occupied for the deconfliction, the
+safe choice: nobody is sent where it was last seen); the others fly on over the one belief, so
+the cells it did not search are planned by them. The mission then ends when no aircraft searches
+any more (reason ``vehicle`` when every aircraft is out). Vehicles with ``concurrent = True``
+fly a step's moves at once, one thread each (a leg of a real aircraft takes seconds); the moves
+are booked in the fleet's order all the same.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal, Protocol
 
@@ -54,8 +64,9 @@ from planner.fleet.spec import Fleet
 from planner.model import AgentState, Obs, SearchProblem
 from planner.seeding import rng_for, step_seed
 
-Phase = Literal["ready", "search", "return", "ground", "done"]
-EventKind = Literal["launched", "return", "landed", "ready"]
+Phase = Literal["ready", "search", "return", "ground", "done", "out"]
+EventKind = Literal["launched", "return", "landed", "ready", "out"]
+VehicleFailure = Literal["end", "out"]  # a vehicle that cannot carry its move out: the mission ends, or it is out
 
 
 def stream(name: str, index: int) -> str:
@@ -267,6 +278,7 @@ class _Craft:
     state: AgentState | None = None  # airborne state (None on the ground)
     sortie: int = 0  # sorties begun
     ground_left: int = 0
+    out_cell: tuple[int, int] | None = None  # where it was last known when it went out (airborne)
 
     def more_sorties(self) -> bool:
         """Whether it may fly another sortie after the current one."""
@@ -287,6 +299,7 @@ class FleetEngine:
     arrivals: ArrivalSource = field(default_factory=NoArrivals)
     listeners: Sequence[FleetListener] = ()
     stop: StopCheck | None = None
+    vehicle_failure: VehicleFailure = "end"
 
     def run(self, first: MapLike, max_steps: int) -> FleetResult:
         """Fly the fleet from the launch on ``first`` until found, battery, ``max_steps``, a stop or a vehicle failure."""
@@ -436,8 +449,8 @@ class _FleetRun:
         t_plan = time.perf_counter()
         decisions = self.e.moves.decide(t, states, self.belief, policy, rev)
         t_move = time.perf_counter()
-        resolved = resolve(self.problems[0].shape, self._requests(states, decisions))
-        flown = self._fly(t, states, resolved)
+        resolved = resolve(self.problems[0].shape, self._requests(states, decisions), blocked=self._blocked())
+        flown = self._fly(t, states, resolved, events)
         if flown is None:
             return False
         steps, waiting = self._book(t, states, decisions, resolved, flown, events)
@@ -457,28 +470,73 @@ class _FleetRun:
             self.reason = "found"
             return False
         if not self.anyone_searches():
-            self.reason = "battery"
+            self.reason = self._end_reason()
             return False
         return True
 
-    def _fly(self, t: int, states: list[AgentState | None], resolved: dict[int, Resolved]) -> dict[int, int] | None:
+    def _blocked(self) -> list[tuple[int, int]]:
+        """Cells nobody may enter this step: where each aircraft out of the search was last known, and the
+        launch cell of an aircraft not in the grid whose vehicle ``occupies_pad`` (it hovers there: flown)."""
+        out = []
+        for c in self.crafts:
+            if c.phase == "out" and c.out_cell is not None:
+                out.append(c.out_cell)
+            elif c.phase in ("ready", "ground", "done") and getattr(self.e.vehicles[c.index], "occupies_pad", False):
+                out.append(c.launch)
+        return out
+
+    def _end_reason(self) -> EndReason:
+        """Why a mission nobody searches any more ends: battery, or (aircraft out) a stop or the vehicles."""
+        if not any(c.phase == "out" for c in self.crafts):
+            return "battery"
+        if self.e.stop is not None and self.e.stop.is_set():
+            return "interrupted"
+        return "vehicle" if all(c.phase == "out" for c in self.crafts) else "battery"
+
+    def _fly(self, t: int, states: list[AgentState | None], resolved: dict[int, Resolved],
+             events: list[SortieEvent]) -> dict[int, int] | None:
         """Each vehicle flies its commanded move; the action that reached its cell, by aircraft (None: failure)."""
-        out: dict[int, int] = {}
+        jobs = []
         for i, res in sorted(resolved.items()):
             if res.action is None:
                 continue
             c = self.crafts[i]
             state = c.state if c.phase in ("search", "return") else states[i]
             assert state is not None
-            p = self.problems[i]
-            done = self.e.vehicles[i].execute(t, state, res.action, p)
-            moved = _moved(p, state, res.action, done.cell)
+            jobs.append((i, state, res.action))
+        dones = self._execute(t, jobs)
+        out: dict[int, int] = {}
+        for (i, state, action), done in zip(jobs, dones, strict=True):
+            c, p = self.crafts[i], self.problems[i]
+            moved = _moved(p, state, action, done.cell)
             if moved is None:
-                self.reason = "vehicle"
                 self.vehicle_error = done.reason or f"step {t}: {c.name}: cell {done.cell} is not one move from {state.robot}"
-                return None
+                stopped = self.e.stop is not None and self.e.stop.is_set()
+                if self.e.vehicle_failure == "end" or stopped:  # a stop ends the mission, it takes nobody out
+                    self.reason = "interrupted" if self.e.vehicle_failure == "out" else "vehicle"
+                    return None
+                self._take_out(c, t, state, events)
+                continue
             out[i] = moved
         return out
+
+    def _execute(self, t: int, jobs: list[tuple[int, AgentState, int]]) -> list[Any]:
+        """The vehicles' ``execute`` of the step's moves: at once when every one of them is ``concurrent``."""
+        vehicles = self.e.vehicles
+        if len(jobs) > 1 and all(getattr(vehicles[i], "concurrent", False) for i, _, _ in jobs):
+            with ThreadPoolExecutor(max_workers=len(jobs), thread_name_prefix="fleet-leg") as pool:
+                futures = [pool.submit(vehicles[i].execute, t, st, a, self.problems[i]) for i, st, a in jobs]
+                return [f.result() for f in futures]
+        return [vehicles[i].execute(t, st, a, self.problems[i]) for i, st, a in jobs]
+
+    def _take_out(self, c: _Craft, t: int, state: AgentState, events: list[SortieEvent]) -> None:
+        """Aircraft ``c`` leaves the search (its vehicle failed): no more moves, its last known cell kept occupied."""
+        airborne = c.phase in ("search", "return")
+        hovering = airborne or getattr(self.e.vehicles[c.index], "occupies_pad", False)
+        c.out_cell = state.robot if hovering else None  # on the ground (about to launch): in no cell
+        c.phase = "out"
+        c.state = None
+        events.append(SortieEvent(t, c.name, "out", c.sortie if airborne else c.sortie + 1, int(state.battery)))
 
     def _book(self, t: int, states: list[AgentState | None], decisions: list[Decision | None],
               resolved: dict[int, Resolved], flown: dict[int, int],

@@ -121,12 +121,12 @@ def test_a_foxglove_client_watches_a_live_fleet_and_steers_it(tmp_path) -> None:
     assert report.integrity and report.planner_reproduced is True
 
 
-def test_a_live_fleet_refuses_what_it_cannot_fly_yet(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_live_fleet_refuses_what_it_cannot_fly(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
     s = _spec()
     mf = identical_aircraft(s, 2)
     from missionlog.core.errors import InputError
 
-    with pytest.raises(InputError, match="--vehicle: a live fleet flies simulated aircraft only"):
+    with pytest.raises(InputError, match="--vehicle: a live fleet flies one link per aircraft: give --vehicle NAME="):
         fly_live_fleet(s, mf, tmp_path / "x.mcap", LiveOptions(vehicle=VehicleSpec(kind="mavlink",
                                                                                        device="udpin:127.0.0.1:14550",
                                                                                        scheme="udpin")))
@@ -134,5 +134,5 @@ def test_a_live_fleet_refuses_what_it_cannot_fly_yet(tmp_path, capsys: pytest.Ca
         fly_live_fleet(s, mf, tmp_path / "x.mcap", LiveOptions(sensor="detections", detections="udp:127.0.0.1:0"))
     assert main(["live", "--rescuer", "1", "--aircraft", "2", "--vehicle", "mavlink:udpin:127.0.0.1:14550", "--sensor", "sim",
                  "-o", str(tmp_path / "y.mcap")]) == 2
-    assert "--vehicle: a live fleet flies simulated aircraft only" in capsys.readouterr().err
+    assert "--vehicle: a live fleet flies one link per aircraft" in capsys.readouterr().err
     assert not (tmp_path / "x.mcap").exists() and not (tmp_path / "y.mcap").exists()

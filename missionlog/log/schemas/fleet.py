@@ -93,10 +93,11 @@ class FleetAircraftStep(Message):
 
 
 class FleetSortie(Message):
-    """A sortie boundary of one aircraft: launched, turned home (return), landed, ready after the swap."""
+    """A sortie boundary of one aircraft: launched, turned home (return), landed, ready after the swap, or
+    out of the search (a flown fleet: its pilot took it back, its failsafe or its link ended its commanding)."""
 
     step: NonNegInt
     aircraft: AircraftName
-    kind: Literal["launched", "return", "landed", "ready"]
+    kind: Literal["launched", "return", "landed", "ready", "out"]
     sortie: Annotated[int, Field(ge=1)]
     battery: int
