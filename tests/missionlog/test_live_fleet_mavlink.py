@@ -16,8 +16,8 @@ from missionlog.area.scenario import load_scenario
 from missionlog.cli import main
 from missionlog.core.signals import StopFlag
 from missionlog.live.fleet import fly_live_fleet
-from missionlog.live.flight import LiveOptions, live_overrides
 from missionlog.live.fleet_vehicles import parse_vehicles
+from missionlog.live.flight import LiveOptions, live_overrides
 from missionlog.live.vehicle import FlightSettings, Terrain
 from missionlog.live.vehicle.kinematic import COPTER_LOITER, KinematicVehicle
 from missionlog.log import iter_mission, topics
