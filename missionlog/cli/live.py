@@ -70,6 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sim (default) or mavlink:URL with a pymavlink connection string: udpin:0.0.0.0:14550, "
                    "udpout:HOST:PORT, tcp:127.0.0.1:5760, /dev/ttyUSB0,57600; a fleet flown live: NAME=mavlink:URL "
                    "once per aircraft (uas1..uasK with --aircraft K, the names of --fleet; NAME=sim beside them)")
+    v.add_argument("--separation-m", type=float, default=None, metavar="M",
+                   help="a fleet flown live: aircraft i of the fleet flies --agl + i * M above the terrain (default 20)")
     v.add_argument("--link-timeout", type=float, default=30.0, help="seconds to wait for the first HEARTBEAT (30)")
     v.add_argument("--link-lost", type=float, default=5.0,
                    help="seconds without a HEARTBEAT mid-flight that count as a lost link (5)")
@@ -226,9 +228,17 @@ def run(args: argparse.Namespace) -> int:
                      agl_m=args.agl, ground_speed_m_s=speed, ipp=ipp, **({"fleet": True} if fleet else {}))
     mission_fleet = _fleet.fleet_of_args(args, spec) if _fleet.wants_fleet(args) else None
     if named is not None:
-        from missionlog.live.fleet_vehicles import fleet_for_vehicles
+        from missionlog.live.fleet_vehicles import (
+            DEFAULT_SEPARATION_M,
+            aircraft_settings,
+            fleet_for_vehicles,
+        )
 
         mission_fleet = fleet_for_vehicles(spec, mission_fleet, named)
+        aircraft_settings(opts.flight, mission_fleet, DEFAULT_SEPARATION_M if args.separation_m is None
+                          else args.separation_m)
+    elif args.separation_m is not None:
+        raise InputError("--separation-m: only for a fleet flown live (--vehicle NAME=mavlink:URL once per aircraft)")
     timed = read_inputs_file(args.inputs_file, ipp_from=args.ipp_from, subject=getattr(args, "subject", None),
                              note=lambda text: print(f"missionlog live: {printable(text)}", file=sys.stderr)
                              ) if args.inputs_file else []
@@ -282,7 +292,8 @@ def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: Li
     try:
         result, _, why = fly_live_fleet(spec, mission_fleet, args.output, opts, stdin=stdin_lines(),  # type: ignore[arg-type]
                                         on_input=_report, on_ready=_ready, timed=timed, vehicles=named,
-                                        on_end=_end_after_error, ends=ends)
+                                        on_end=_end_after_error, ends=ends, **({} if args.separation_m is None else
+                                                                             {"separation_m": args.separation_m}))
     except KeyboardInterrupt:
         print("missionlog live: interrupted twice; the fleet's recording is left as it is (recover the .part)",
               file=sys.stderr, flush=True)

@@ -25,8 +25,10 @@ from typing import IO, Any
 from missionlog.core.errors import InputError
 from missionlog.core.signals import StopFlag, stop_on_signals
 from missionlog.live.fleet_vehicles import (
+    DEFAULT_SEPARATION_M,
     AircraftEnd,
     FlownFleetRecorder,
+    aircraft_settings,
     fleet_for_vehicles,
     fleet_vehicles,
     live_settings,
@@ -59,14 +61,18 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
                    on_input: InputObserver | None = None, on_ready: Callable[[dict[str, str]], None] | None = None,
                    timed: Sequence[TimedInput] = (), vehicles: Mapping[str, VehicleSpec] | None = None,
                    on_end: Callable[[EndReport], None] | None = None, ends: list[AircraftEnd] | None = None,
+                   separation_m: float = DEFAULT_SEPARATION_M,
                    ) -> tuple[FleetMissionResult, dict[str, str], str | None]:
     """Fly the fleet live (module docstring): (the mission's result, the viewers' addresses, why it was stopped).
 
     ``vehicles``: each aircraft's ``--vehicle`` (None: all simulated); ``on_end`` is told an end action carried
-    out after an error; ``ends``, when given, receives each flown aircraft's :class:`AircraftEnd`."""
+    out after an error; ``ends``, when given, receives each flown aircraft's :class:`AircraftEnd`;
+    ``separation_m``: aircraft i flies ``--agl`` + i x it."""
     check_fleet_options(opts)
+    per_aircraft = {}
     if vehicles:
         mfleet = fleet_for_vehicles(spec, mfleet, vehicles)
+        per_aircraft = aircraft_settings(opts.flight, mfleet, separation_m)
     out = Path(output)
     if out.suffix != ".mcap":
         raise InputError(f"-o: {str(out)!r} must end in .mcap")
@@ -78,7 +84,7 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
     with ExitStack() as stack, stop_on_signals(flag):
         session = open_session(spec, opts, flag, stack, stdin=stdin if stdin is not None else sys.stdin,
                                on_ready=on_ready)
-        flights = open_flights(spec, mfleet, vehicles, opts.flight, flag, stack, on_end) if vehicles else {}
+        flights = open_flights(spec, mfleet, vehicles, per_aircraft, flag, stack, on_end) if vehicles else {}
         live: Any = FeedInputs(session.inputs, None if flights else StepPacer(spec.step_seconds, flag))
         inputs = WithTimed(live, timed) if timed else live
         viewers = [ViewerSink(session.listeners)] if session.listeners else []

@@ -10,7 +10,9 @@ where it was last known occupied; the others fly on over the one belief (the cel
 search are theirs to plan). Its end action is carried out at once (nothing on a pilot takeover or a
 lost link: :meth:`MavlinkFlight.finish`); an aircraft whose sortie ends over its launch cell gets
 its end action then. What each aircraft's link says is recorded on ``/uas/<name>/state`` and
-``/uas/<name>/mavlink/in|out``.
+``/uas/<name>/mavlink/in|out``. Aircraft i of the fleet's order flies ``--agl`` + i x ``--separation-m``
+above the terrain (20 m by default, as the fleet's flight plans), so that two aircraft over the same
+ground are that far apart in height besides the deconfliction's one aircraft a cell.
 
 What is refused before anything is opened (exit 2, one line): names that are not the fleet's,
 two aircraft on one link, flown aircraft sharing a launch cell (they would hover at one point),
@@ -46,6 +48,7 @@ from planner.engine import Executed, GridVehicle
 from planner.fleet.engine import FleetListener, FleetResult, FleetStart, FleetStepRecord
 from planner.model import AgentState, SearchProblem
 
+DEFAULT_SEPARATION_M = 20.0  # as the fleet's flight plans (missionlog.views.fleet_flightplan)
 _NAMED = re.compile(r"^([A-Za-z][A-Za-z0-9_-]{0,31})=(.+)$")
 
 
@@ -110,6 +113,22 @@ def fleet_for_vehicles(spec: MissionSpec, mfleet: MissionFleet | None, named: Ma
     return mfleet
 
 
+def aircraft_settings(settings: FlightSettings, mfleet: MissionFleet, separation_m: float
+                      ) -> dict[str, FlightSettings]:
+    """Each aircraft's flight settings: ``--agl`` + i x ``separation_m`` for aircraft i (InputError above 120 m)."""
+    if not (isinstance(separation_m, int | float) and 0 <= separation_m <= 120):
+        raise InputError(f"--separation-m: must be a number in [0, 120], got {separation_m!r}")
+    out = {}
+    for i, a in enumerate(mfleet.aircraft):
+        mine = replace(settings, agl_m=settings.agl_m + i * float(separation_m))
+        if mine.agl_m > 120.0:
+            raise InputError(f"--separation-m: {a.name} would fly {mine.agl_m:g} m above the ground (--agl + {i} x "
+                             f"{separation_m:g} m), above 120 m, the usual legal ceiling for small UAS")
+        mine.check()
+        out[a.name] = mine
+    return out
+
+
 class FleetFlownVehicle:
     """One flown aircraft of the fleet: its :class:`FlownVehicle`, flown beside the others' (``concurrent``);
     hovering over its launch cell while not in the grid (``occupies_pad``); its end action carried out the
@@ -144,9 +163,9 @@ class SimAircraft(GridVehicle):
     concurrent = True
 
 
-def open_flights(spec: MissionSpec, mfleet: MissionFleet, named: Mapping[str, VehicleSpec], settings: FlightSettings,
-                 stop: StopFlag, stack: ExitStack, told: Callable[[EndReport], None] | None = None
-                 ) -> dict[str, MavlinkFlight]:
+def open_flights(spec: MissionSpec, mfleet: MissionFleet, named: Mapping[str, VehicleSpec],
+                 settings: Mapping[str, FlightSettings], stop: StopFlag, stack: ExitStack,
+                 told: Callable[[EndReport], None] | None = None) -> dict[str, MavlinkFlight]:
     """Open every flown aircraft's link and wait for it (all first), then prepare each over its launch cell."""
     terrain = Terrain.of(spec.scenario)
     flights: dict[str, MavlinkFlight] = {}
@@ -155,7 +174,7 @@ def open_flights(spec: MissionSpec, mfleet: MissionFleet, named: Mapping[str, Ve
         if vspec.kind != "mavlink":
             continue
         link = MavlinkLink(vspec).open()
-        flight = MavlinkFlight(link, terrain, settings, stop=stop.is_set)
+        flight = MavlinkFlight(link, terrain, settings[a.name], stop=stop.is_set)
         stack.callback(flight.close)
         stack.push(_end_on_error(flight, told))
         flights[a.name] = flight
@@ -184,7 +203,8 @@ def live_settings(base: dict[str, Any], named: Mapping[str, VehicleSpec], flight
     """``settings.live`` of a flown fleet: the live options, each aircraft's link and autopilot, the flight's."""
     out = dict(base, vehicle="fleet")
     out["vehicles"] = {n: {"link": v.label, "autopilot": (flights[n].guidance.name if n in flights
-                                                          and flights[n].guidance else None)}
+                                                          and flights[n].guidance else None),
+                           "agl_m": flights[n].settings.agl_m if n in flights else None}
                        for n, v in named.items()}
     f = settings
     out.update(agl_m=f.agl_m, takeoff=f.takeoff, tolerance_m=f.tolerance_m, leg_timeout_s=f.leg_timeout_s,

@@ -114,6 +114,11 @@ def test_two_vehicles_fly_at_once_and_one_pilot_override_leaves_the_other_flying
     assert [m.end_result for m in st1 if m.end_result] == ["vehicle in LOITER"]
     assert got[topics.aircraft_topic("uas1", "mavlink/out")] and got[topics.aircraft_topic("uas2", "mavlink/in")]
     assert {e.name: e.out_step for e in ends} == {"uas1": None, "uas2": t_out}
+    # aircraft i flies --agl + i x --separation-m (20 m) above each cell's ground
+    for states, agl in ((st1, 60.0), (st2, 80.0)):
+        legs = [m for m in states if m.target_row is not None and m.step >= 0]
+        assert legs and all(m.target_alt_amsl_m == pytest.approx(TER.ground((m.target_row, m.target_col)) + agl)
+                            for m in legs)
     start = got[topics.MISSION_START][0]
     assert set(start.settings["live"]["vehicles"]) == {"uas1", "uas2"}
     # the legs of a step were flown at once: from step 1's state to step k's, the wall clock ran for about the
@@ -143,6 +148,11 @@ def test_bad_vehicle_values_are_one_line_and_exit_2(tmp_path, capsys):
         (["--fleet", str(swaps), "--vehicle", f"uas1={a}", "--vehicle", f"uas2={b}"], "give it one sortie"),
         (["--fleet", str(fleet), "--vehicle", "uas1=mavlink:nope:1", "--vehicle", f"uas2={b}"], "--vehicle: uas1:"),
         (["--aircraft", "2", "--vehicle", a, "--sensor", "sim"], "one link per aircraft"),
+        (["--fleet", str(fleet), "--vehicle", f"uas1={a}", "--vehicle", f"uas2={b}", "--agl", "100",
+          "--separation-m", "30"], "--separation-m: uas2 would fly 130 m above the ground"),
+        (["--fleet", str(fleet), "--vehicle", f"uas1={a}", "--vehicle", f"uas2={b}", "--separation-m", "nan"],
+         "--separation-m: must be a number in [0, 120]"),
+        (["--aircraft", "2", "--separation-m", "10"], "--separation-m: only for a fleet flown live"),
     ]
     for extra, words in cases:
         out = tmp_path / "x.mcap"
