@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _mission_helpers import rewrite
 
 from missionlog.area.scenario import load_scenario
 from missionlog.cli import main
@@ -130,6 +131,11 @@ def test_two_vehicles_fly_at_once_and_one_pilot_override_leaves_the_other_flying
     assert span < 0.8 * both, (span, both)
     report = replay_fleet(out)
     assert report.integrity and report.outcome_checked and report.planner_reproduced is True
+    assert main(["replay", str(out), "--strict"]) == 0
+    # without its "out" event the recording no longer holds together: replay flies uas2 on and fails
+    bad = rewrite(out, tmp_path / "bad.mcap",
+                  lambda env: None if env.topic == topics.FLEET_SORTIE and env.message.kind == "out" else env)
+    assert not replay_fleet(bad).integrity
 
 
 def test_bad_vehicle_values_are_one_line_and_exit_2(tmp_path, capsys):
@@ -186,6 +192,9 @@ def test_the_cli_flies_two_vehicles_and_a_lost_link_takes_one_out(tmp_path, caps
     assert v2_points == 1 + 10
     report = replay_fleet(out)
     assert report.integrity and report.outcome_checked
+    assert main(["info", str(out), "--json"]) == 0
+    info = {a["name"]: a for a in json.loads(capsys.readouterr().out)["fleet"]}
+    assert info["uas2"]["steps"] == 10 and info["uas1"]["steps"] == flown["uas1"]["out_step"]
 
 
 def test_a_stop_ends_a_flown_fleet_interrupted_and_it_replays(tmp_path):
