@@ -223,3 +223,26 @@ def test_a_name_that_is_not_an_aircraft_name_is_refused(value):
 
     with pytest.raises(InputError, match="^--vehicle"):
         parse_vehicles([value, "uas2=sim"])
+
+
+def test_a_flown_aircraft_whose_sortie_ends_over_its_launch_cell_gets_its_end_action_then(tmp_path):
+    out = tmp_path / "home.mcap"
+    s = spec(20)
+    # 1.6 min at 5 m/s over 76.6 m cells: 6 cells of battery, so it turns home after a few steps and lands
+    mf = fleet_of_file(s, [{"name": "uas1", "start": "north", "endurance_min": 1.6, "sorties": 1}])
+    with kinematic("north") as v1:
+        _, named = parse_vehicles([f"uas1=mavlink:udpout:127.0.0.1:{v1.port}"])
+        ends: list = []
+        result, _, _ = fly_live_fleet(s, mf, out, LiveOptions(flight=FLIGHT, sensor="sim", inputs="udp:127.0.0.1:0"),
+                                      vehicles=named, ends=ends, stdin=None)
+        modes = list(v1.modes_commanded)
+    assert result.reason == "battery" and result.steps < 20
+    got = by_topic(out)
+    kinds = [e.kind for e in got[topics.FLEET_SORTIE]]
+    assert kinds == ["launched", "return", "landed"]
+    landed = got[topics.FLEET_SORTIE][-1].step
+    ended = [m for m in got[topics.aircraft_topic("uas1", "state")] if m.end_cause]
+    assert len(ended) == 1 and ended[0].end_cause == "search ended: uas1's sortie ended over its launch cell"
+    assert ended[0].step == landed and ended[0].end_result == "vehicle in LOITER" and modes[-1] == COPTER_LOITER
+    assert ends[0].out_step is None and ends[0].end.cause == ended[0].end_cause
+    assert replay_fleet(out).integrity
