@@ -17,7 +17,8 @@ happens to a request for a taken cell:
   aircraft's cell); only when no such move exists does the returning aircraft hold.
 
 Aircraft on the ground (before launch, landed, swapping) are in no cell: several may share a
-launch point. An aircraft one move from its launch cell on the way home always lands: it is on
+launch point. ``blocked`` cells (the engine's: an aircraft out of the search where it was last
+known, the launch cell a flown aircraft hovers over) are claimed before anyone moves. An aircraft one move from its launch cell on the way home always lands: it is on
 the ground at the end of that step, whoever flies over the launch point.
 """
 
