@@ -103,7 +103,7 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
             result = run_fleet_mission(spec, mfleet, writer=writer, inputs=inputs, stop=flag, on_input=on_input,
                                        sinks=viewers, start_settings={"live": settings}, vehicles=crafts,
                                        companions=companions if flights else None,
-                                       vehicle_failure="out" if flights else "end")
+                                       vehicle_failure="out" if flights else "end", no_follow=bool(flights))
         if ends is not None and recorders:
             ends.extend(recorders[0].ends())
         why = f"operator: {flag.reason}" if result.reason == "interrupted" else None

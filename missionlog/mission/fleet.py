@@ -458,11 +458,12 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
                       sensor: FleetObservationSource | None = None, sinks: Sequence[MessageSink] = (),
                       start_settings: Mapping[str, Any] | None = None,
                       companions: Callable[[Recorder], Sequence[FleetListener]] | None = None,
-                      vehicle_failure: VehicleFailure = "end") -> FleetMissionResult:
+                      vehicle_failure: VehicleFailure = "end", no_follow: bool = False) -> FleetMissionResult:
     """Fly the fleet mission of ``spec`` (recorded to ``writer``, None: not recorded); see the module docstring.
 
     ``companions(recorder)``: more listeners, told before the recorder ends each step (a flown fleet's
-    vehicle messages); ``vehicle_failure``: the fleet engine's (``"out"``: a failed vehicle leaves alone)."""
+    vehicle messages); ``vehicle_failure``, ``no_follow``: the fleet engine's (``"out"``: a failed vehicle leaves
+    alone; the strict deconfliction of flown aircraft)."""
     settings = spec.settings
     fleet = mfleet.fleet.check_grid(spec.scenario.grid.shape)
     sink = sink_for(writer, sinks)
@@ -486,7 +487,7 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
         updater=make_updater(settings=settings), moves=moves,
         vehicles=list(vehicles) if vehicles is not None else [GridVehicle() for _ in fleet.aircraft],
         sensor=sensor if sensor is not None else SimulatedFleetSensor(target, spec.seed),  # type: ignore[arg-type]
-        mission_seed=spec.seed, arrivals=feed, stop=stop, vehicle_failure=vehicle_failure,
+        mission_seed=spec.seed, arrivals=feed, stop=stop, vehicle_failure=vehicle_failure, no_follow=no_follow,
         listeners=[pos, *(companions(rec) if companions is not None else ()), FleetRecorder(rec, fleet, moves)])
     res = engine.run(rev, settings.search.max_steps)
     out_path = writer.finish() if writer is not None else None

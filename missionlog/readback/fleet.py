@@ -351,7 +351,7 @@ def replay_fleet(path: str | Path, *, scenario: str | Path | None = None,
     flown = flown_aircraft(start)
     engine = FleetEngine(build=rebuild, fleet=fleet, updater=make_updater(settings=settings), moves=moves,
                          vehicles=[LoggedFleetVehicle(lf, a.name, a.name in flown) for a in fleet.aircraft],
-                         sensor=LoggedFleetObservations(lf), vehicle_failure="out",
+                         sensor=LoggedFleetObservations(lf), vehicle_failure="out", no_follow=bool(flown),
                          mission_seed=start.seed, arrivals=arrivals,
                          listeners=[*([pos] if pos is not None else []), builder, checker], stop=checker)
     try:

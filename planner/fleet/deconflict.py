@@ -18,13 +18,16 @@ happens to a request for a taken cell:
 
 Aircraft on the ground (before launch, landed, swapping) are in no cell: several may share a
 launch point. ``blocked`` cells (the engine's: an aircraft out of the search where it was last
-known, the launch cell a flown aircraft hovers over) are claimed before anyone moves. An aircraft one move from its launch cell on the way home always lands: it is on
+known, the launch cell a flown aircraft hovers over) are kept for that one aircraft. ``strict``
+(a fleet flown live, where legs are flown at once and one may stop short): no aircraft enters a
+cell another airborne aircraft was in at the start of the step, so nobody follows into a cell
+being left nor pushes a searcher; the K - 1 holds of the return reserve are then not a guarantee. An aircraft one move from its launch cell on the way home always lands: it is on
 the ground at the end of that step, whoever flies over the launch point.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from planner.model import ACTION_DELTAS, N_ACTIONS
@@ -72,15 +75,20 @@ def home_moves(cell: Cell, home: Cell) -> list[int]:
 class _Board:
     """The cells claimed so far this step and the airborne aircraft not yet resolved."""
 
-    def __init__(self, shape: tuple[int, int], requests: Sequence[Request]) -> None:
+    def __init__(self, shape: tuple[int, int], requests: Sequence[Request], strict: bool = False) -> None:
         self.shape = shape
         self.claimed: set[Cell] = set()
         self.waiting: dict[int, Cell] = {r.index: r.cell for r in requests if r.cell is not None}
+        self.strict = strict  # never enter a cell another airborne aircraft was in at the start of the step
+        self.start_cells = dict(self.waiting)
         self.out: dict[int, Resolved] = {}
+        self.blocked: dict[Cell, int] = {}  # cell -> the one aircraft that may be there
 
     def free(self, index: int, cell: Cell, *, also_not: Cell | None = None) -> bool:
         """Whether aircraft ``index`` may enter ``cell`` now."""
-        if cell in self.claimed or cell == also_not:
+        if cell in self.claimed or cell == also_not or self.blocked.get(cell, index) != index:
+            return False
+        if self.strict and any(c == cell for j, c in self.start_cells.items() if j != index):
             return False
         return all(c != cell for j, c in self.waiting.items() if j != index)
 
@@ -105,11 +113,13 @@ class _Board:
 
 
 def resolve(shape: tuple[int, int], requests: Sequence[Request], *,
-            blocked: Sequence[Cell] = ()) -> dict[int, Resolved]:
+            blocked: Mapping[Cell, int] | None = None, strict: bool = False) -> dict[int, Resolved]:
     """The commanded move of every aircraft of ``requests`` (module docstring for the rules);
-    ``blocked`` cells are taken before anyone moves (an aircraft out of the search, where it was last known)."""
-    board = _Board(shape, requests)
-    board.claimed.update((int(r), int(c)) for r, c in blocked)
+    ``blocked``: cell -> the aircraft it is kept for (an aircraft out of the search where it was last
+    known, a flown aircraft's launch cell); nobody else may enter it. ``strict`` (flown aircraft): no
+    aircraft enters a cell another was in at the start of the step (no following, no pushing)."""
+    board = _Board(shape, requests, strict)
+    board.blocked = {(int(r), int(c)): int(i) for (r, c), i in (blocked or {}).items()}
     by_index = {r.index: r for r in requests}
     returning = sorted((r for r in requests if r.role == "return"), key=lambda r: (r.slack, r.index))
     for req in returning:
@@ -137,7 +147,8 @@ def _resolve_return(board: _Board, req: Request, by_index: dict[int, Request]) -
     """An aircraft on the way home: a free shortest move, else push a searcher off it, else hold."""
     assert req.cell is not None and req.pad is not None
     moves = home_moves(req.cell, req.pad)
-    if len(moves) == 1 and move(board.shape, req.cell, moves[0]) == req.pad:
+    lands = len(moves) == 1 and move(board.shape, req.cell, moves[0]) == req.pad
+    if lands and (not board.strict or board.free(req.index, req.pad)):  # strict: a flown one hovers over its pad
         board.take(req.index, moves[0], None)  # lands: on the ground at the end of the step, in no cell
         board.out[req.index] = Resolved(moves[0], req.pad)
         return
@@ -146,7 +157,7 @@ def _resolve_return(board: _Board, req: Request, by_index: dict[int, Request]) -
         if board.free(req.index, cell):
             board.take(req.index, a, cell, held=k > 0 or a != req.action)
             return
-    for a in moves:
+    for a in moves if not board.strict else ():  # strict: nobody is pushed (that is following into its cell)
         cell = move(board.shape, req.cell, a)
         if cell in board.claimed:
             continue

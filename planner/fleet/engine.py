@@ -30,7 +30,8 @@ carry its move out takes only its own aircraft out of the search (a sortie event
 more moves are planned for it; its last known cell stays occupied for the deconfliction, the
 safe choice: nobody is sent where it was last seen); the others fly on over the one belief, so
 the cells it did not search are planned by them. The mission then ends when no aircraft searches
-any more (reason ``vehicle`` when every aircraft is out). Vehicles with ``concurrent = True``
+any more (reason ``vehicle`` when every aircraft is out); with ``no_follow`` the deconfliction is
+strict (no aircraft enters a cell another was in at the start of the step). Vehicles with ``concurrent = True``
 fly a step's moves at once, one thread each (a leg of a real aircraft takes seconds); the moves
 are booked in the fleet's order all the same.
 """
@@ -300,6 +301,7 @@ class FleetEngine:
     listeners: Sequence[FleetListener] = ()
     stop: StopCheck | None = None
     vehicle_failure: VehicleFailure = "end"
+    no_follow: bool = False  # deconfliction's strict rule (flown aircraft): never into a cell being left
 
     def run(self, first: MapLike, max_steps: int) -> FleetResult:
         """Fly the fleet from the launch on ``first`` until found, battery, ``max_steps``, a stop or a vehicle failure."""
@@ -449,7 +451,8 @@ class _FleetRun:
         t_plan = time.perf_counter()
         decisions = self.e.moves.decide(t, states, self.belief, policy, rev)
         t_move = time.perf_counter()
-        resolved = resolve(self.problems[0].shape, self._requests(states, decisions), blocked=self._blocked())
+        resolved = resolve(self.problems[0].shape, self._requests(states, decisions), blocked=self._blocked(),
+                           strict=self.e.no_follow)
         flown = self._fly(t, states, resolved, events)
         if flown is None:
             return False
@@ -474,15 +477,16 @@ class _FleetRun:
             return False
         return True
 
-    def _blocked(self) -> list[tuple[int, int]]:
-        """Cells nobody may enter this step: where each aircraft out of the search was last known, and the
-        launch cell of an aircraft not in the grid whose vehicle ``occupies_pad`` (it hovers there: flown)."""
-        out = []
+    def _blocked(self) -> dict[tuple[int, int], int]:
+        """Cells kept for one aircraft this step (nobody else may enter): where each aircraft out of the search
+        was last known, and the launch cell of an aircraft not in the grid whose vehicle ``occupies_pad``
+        (it hovers there: flown; it may still launch from it, also in place)."""
+        out: dict[tuple[int, int], int] = {}
         for c in self.crafts:
             if c.phase == "out" and c.out_cell is not None:
-                out.append(c.out_cell)
+                out[c.out_cell] = c.index
             elif c.phase in ("ready", "ground", "done") and getattr(self.e.vehicles[c.index], "occupies_pad", False):
-                out.append(c.launch)
+                out.setdefault(c.launch, c.index)
         return out
 
     def _end_reason(self) -> EndReason:

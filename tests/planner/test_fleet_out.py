@@ -6,11 +6,13 @@ from __future__ import annotations
 import threading
 
 import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from planner.belief import BayesUpdater
 from planner.config import SearchConfig
 from planner.engine import Executed, FixedMap, GridVehicle
-from planner.fleet import identical_fleet
+from planner.fleet import fleet_from, identical_fleet
 from planner.fleet.engine import (
     FleetEngine,
     FleetListener,
@@ -31,6 +33,13 @@ class Scripted:
 
     def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict]:
         return (self.actions[state.step] if state.step < len(self.actions) else 4), {}
+
+
+class RandomMoves:
+    """A seeded random move each step (the seed is the step's plan seed)."""
+
+    def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict]:
+        return int(np.random.default_rng(seed).integers(5)), {}
 
 
 class Records(FleetListener):
@@ -129,3 +138,70 @@ def test_concurrent_vehicles_fly_a_step_at_once_and_are_booked_in_the_fleets_ord
     assert (res.reason, res.steps) == ("max_steps", 3)
     assert all(r.order == ("uas1", "uas2") for r in rec.steps)
     assert res.tracks[0].cells == [(0, 1), (0, 2), (0, 3)] and res.tracks[1].cells == [(1, 0), (2, 0), (3, 0)]
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(rows=st.integers(2, 6), cols=st.integers(2, 6), k=st.integers(1, 4), data=st.data())
+def test_property_out_aircraft_blocked_cells_and_strict_deconfliction(rows, cols, k, data) -> None:
+    """Random fleets, random moves, random failures: nobody enters a cell kept for an aircraft out of the search
+    or a hovering aircraft's launch cell; strict: nobody enters a cell another was in; one aircraft a cell."""
+    launches = [data.draw(st.tuples(st.integers(0, rows - 1), st.integers(0, cols - 1))) for _ in range(k)]
+    fails = [data.draw(st.one_of(st.none(), st.integers(0, 14))) for _ in range(k)]
+    strict, pad = data.draw(st.booleans()), data.draw(st.booleans())
+    endurance = data.draw(st.integers(3, 16))
+    fleet = fleet_from({"aircraft": [{"name": f"a{i}", "launch": list(c), "endurance_steps": endurance,
+                                      "swap_steps": 0, "sorties": 1} for i, c in enumerate(launches)]})
+
+    class V(FailsAt):
+        occupies_pad = pad
+
+    vehicles = [V(f) if f is not None else V(10**6) for f in fails]
+
+    def build(rev):  # type: ignore[no-untyped-def]
+        probs = fleet_problems(np.ones((rows, cols)), fleet, SearchConfig(battery_max=endurance))
+        return probs, IndependentFleet([RandomMoves() for _ in range(k)])
+
+    rec = Records()
+    res = FleetEngine(build, fleet, BayesUpdater(), FleetPolicyMoves(4), vehicles,
+                      SimulatedFleetSensor((rows - 1, cols - 1), 4), 4, listeners=[rec], vehicle_failure="out",
+                      no_follow=strict).run(FixedMap(), 20)
+    last: dict[str, tuple[int, int]] = {}  # where each airborne aircraft is
+    out_cell: dict[str, tuple[int, int] | None] = {}
+    grounded = {f"a{i}": launches[i] for i in range(k)}  # not (or no longer) in the grid
+    for r in rec.steps:
+        landed = {e.aircraft for e in r.events if e.kind == "landed"}
+        starts = dict(last)
+        kept = {c for c in out_cell.values() if c is not None}
+        if pad:
+            kept |= {c for n, c in grounded.items() if n not in out_cell}
+        after: dict[str, tuple[int, int]] = {}
+        for a in r.aircraft:
+            assert a.name not in out_cell  # never flown once out
+            before, cell = a.state.robot, a.advance.state.robot
+            entered = cell != before or a.role == "launch"
+            if a.name in landed:
+                assert not strict or all(cell != c for n, c in starts.items() if n != a.name)
+                continue
+            if entered:
+                assert cell not in {c for c in kept if c != grounded.get(a.name)}, (r.step, a.name, cell)
+                if strict:
+                    assert all(cell != c for n, c in starts.items() if n != a.name), (r.step, a.name, cell)
+            after[a.name] = cell
+        assert len(set(after.values())) == len(after)  # one airborne aircraft a cell
+        for e in r.events:
+            if e.kind == "out":
+                out_cell[e.aircraft] = starts.get(e.aircraft, launches[int(e.aircraft[1:])] if pad else None)
+                after.pop(e.aircraft, None)
+            elif e.kind == "launched":
+                grounded.pop(e.aircraft, None)
+        for n in landed:
+            grounded[n] = launches[int(n[1:])]
+        last = {n: c for n, c in {**{n: c for n, c in last.items() if n not in landed}, **after}.items()
+                if n not in out_cell}
+    names_out = {e.aircraft for e in res.events if e.kind == "out"}
+    assert (res.reason == "vehicle") == (len(names_out) == k and res.reason not in ("found", "max_steps"))
+    for i, f in enumerate(fails):
+        if f is None:
+            assert f"a{i}" not in names_out
+        elif f"a{i}" in names_out:
+            assert [e.step for e in res.events if e.kind == "out" and e.aircraft == f"a{i}"][0] >= f
