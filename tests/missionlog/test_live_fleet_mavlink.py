@@ -246,3 +246,92 @@ def test_a_flown_aircraft_whose_sortie_ends_over_its_launch_cell_gets_its_end_ac
     assert ended[0].step == landed and ended[0].end_result == "vehicle in LOITER" and modes[-1] == COPTER_LOITER
     assert ends[0].out_step is None and ends[0].end.cause == ended[0].end_cause
     assert replay_fleet(out).integrity
+
+
+async def _watch(url: str, want: set[str], seen: dict) -> None:
+    """A Foxglove WebSocket client (subprotocol foxglove.sdk.v1): subscribe to every channel until ``want`` came."""
+    import asyncio
+    import struct
+
+    import websockets
+
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+        json.loads(await ws.recv())  # serverInfo
+        subs: dict[int, str] = {}
+        deadline = time.monotonic() + 40
+        while time.monotonic() < deadline and not want <= set(seen.get("messages", {})):
+            try:
+                msg = await asyncio.wait_for(ws.recv(), 1.0)
+            except TimeoutError:
+                continue
+            if isinstance(msg, str):
+                m = json.loads(msg)
+                if m["op"] == "advertise":
+                    for ch in m["channels"]:
+                        subs[100 + ch["id"]] = ch["topic"]
+                        seen.setdefault("schemas", {})[ch["topic"]] = ch["schemaName"]
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": 100 + ch["id"], "channelId": ch["id"]} for ch in m["channels"]]}))
+                continue
+            sub_id, _ = struct.unpack_from("<IQ", msg, 1)
+            seen.setdefault("messages", {}).setdefault(subs[sub_id], []).append(json.loads(msg[13:]))
+
+
+def test_foxglove_sees_each_flown_aircraft_on_its_own_topics(tmp_path):
+    import asyncio
+
+    s = spec(40)
+    mf = fleet_of_file(s, fleet_json())
+    opts = LiveOptions(flight=FLIGHT, sensor="sim", inputs="udp:127.0.0.1:0", foxglove=("127.0.0.1", 0))
+    urls: dict[str, str] = {}
+    ready, stop, box = threading.Event(), StopFlag(), {}
+    with kinematic("north", speed_mps=150.0) as v1, kinematic("west", speed_mps=150.0) as v2:
+        _, named = parse_vehicles([f"uas1=mavlink:udpout:127.0.0.1:{v1.port}",
+                                   f"uas2=mavlink:udpout:127.0.0.1:{v2.port}"])
+
+        def run() -> None:
+            try:
+                box["result"] = fly_live_fleet(s, mf, tmp_path / "fox.mcap", opts, vehicles=named, stop=stop,
+                                               stdin=None, on_ready=lambda u: (urls.update(u), ready.set()))
+            except BaseException as exc:  # noqa: BLE001 - surfaced by the test
+                box["error"] = exc
+                ready.set()
+
+        th = threading.Thread(target=run, daemon=True)
+        th.start()
+        assert ready.wait(30) and "error" not in box, box.get("error")
+        want = {f"/uas/{n}/{leaf}" for n in STARTS for leaf in ("state", "location")}
+        seen: dict = {}
+        try:
+            asyncio.run(_watch(urls["foxglove"], want, seen))
+        finally:
+            stop.set("test")
+            th.join(30)
+    assert "error" not in box, box.get("error")
+    assert want <= set(seen["messages"])
+    for n in STARTS:
+        assert seen["schemas"][f"/uas/{n}/state"] == "missionlog.UasState"
+        assert seen["schemas"][f"/uas/{n}/location"] == "foxglove.LocationFix"
+        assert all(m["link"].startswith("mavlink:udpout:127.0.0.1:") for m in seen["messages"][f"/uas/{n}/state"])
+    assert box["result"][0].reason == "interrupted"
+    assert replay_fleet(tmp_path / "fox.mcap").integrity
+
+
+def test_a_simulated_aircraft_flies_beside_a_flown_one(tmp_path):
+    out = tmp_path / "mixed.mcap"
+    s = spec(6)
+    mf = fleet_of_file(s, fleet_json())
+    with kinematic("north") as v1:
+        _, named = parse_vehicles([f"uas1=mavlink:udpout:127.0.0.1:{v1.port}", "uas2=sim"])
+        result, _, _ = fly_live_fleet(s, mf, out, LiveOptions(flight=FLIGHT, sensor="sim", inputs="udp:127.0.0.1:0"),
+                                      vehicles=named, stdin=None)
+        points = v1.setpoints
+    assert (result.reason, result.steps) == ("max_steps", 6) and points == 1 + 6
+    got = by_topic(out)
+    assert [a.aircraft for a in got[topics.FLEET_AIRCRAFT]].count("uas2") == 6
+    assert topics.aircraft_topic("uas2", "state") not in got and got[topics.aircraft_topic("uas1", "state")]
+    vehicles = got[topics.MISSION_START][0].settings["live"]["vehicles"]
+    assert vehicles["uas2"] == {"link": "sim", "autopilot": None, "agl_m": None}
+    assert vehicles["uas1"]["autopilot"] == "ardupilot-copter"
+    report = replay_fleet(out)
+    assert report.integrity and report.outcome_checked
