@@ -70,7 +70,8 @@ def fleet_lines(fleet: list[dict]) -> list[str]:
         lines.append(f"    {a['name']}: launch ({a['start'][0]}, {a['start'][1]}), {a['sorties']} sorties, "
                      f"{a['steps']} steps flown ({a['minutes_flown']:.1f} min); battery {a['endurance_min']:.1f} min "
                      f"({a['endurance_steps']} cells at {a['speed_m_s']:g} m/s), swap {a['swap_min']:g} min "
-                     f"({a['swap_steps']} steps)")
+                     f"({a['swap_steps']} steps)" + (f"; out of the search at step {a['out_step']}"
+                                                       if a.get("out_step") is not None else ""))
     return lines
 
 

@@ -2,7 +2,8 @@
 
 :func:`load_fleet` groups the fleet topics (``/fleet/step``, ``/fleet/aircraft``, ``/fleet/sortie``,
 ``/uas/<name>/location``, the belief once a step, the outcome); :func:`fleet_summary` is what
-``info`` shows (``fleet``: per aircraft ``name``, ``start``, ``sorties``, ``steps``);
+``info`` shows (``fleet``: per aircraft ``name``, ``start``, ``sorties``, ``steps``, ``out_step``: the
+step a flown aircraft left the search, or null);
 :func:`replay_fleet` answers replay's two questions for a fleet. *Integrity*: the maps are fused
 again (:func:`missionlog.readback.replay.replay_maps`), then the fleet engine flies again following
 the log (the logged decisions, the logged observations of each aircraft, the logged arrivals), and
@@ -167,10 +168,12 @@ def fleet_summary(lf: LoggedFleet) -> list[dict[str, Any]]:
     out = []
     for a in lf.fleet.aircraft:
         launched = sum(1 for evs in lf.sorties.values() for e in evs if e.aircraft == a.name and e.kind == "launched")
+        outs = [e.step for evs in lf.sorties.values() for e in evs if e.aircraft == a.name and e.kind == "out"]
         steps = len(lf.flown_steps(a.name))
         out.append({"name": a.name, "start": [a.start[0], a.start[1]], "sorties": launched, "steps": steps,
                     "minutes_flown": steps * step_min, "endurance_min": a.endurance_min, "speed_m_s": a.speed_m_s,
-                    "swap_min": a.swap_min, "endurance_steps": a.endurance_steps, "swap_steps": a.swap_steps})
+                    "swap_min": a.swap_min, "endurance_steps": a.endurance_steps, "swap_steps": a.swap_steps,
+                    "out_step": outs[0] if outs else None})
     return out
 
 

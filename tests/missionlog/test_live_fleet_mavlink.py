@@ -195,6 +195,9 @@ def test_the_cli_flies_two_vehicles_and_a_lost_link_takes_one_out(tmp_path, caps
     assert main(["info", str(out), "--json"]) == 0
     info = {a["name"]: a for a in json.loads(capsys.readouterr().out)["fleet"]}
     assert info["uas2"]["steps"] == 10 and info["uas1"]["steps"] == flown["uas1"]["out_step"]
+    assert (info["uas1"]["out_step"], info["uas2"]["out_step"]) == (flown["uas1"]["out_step"], None)
+    assert main(["info", str(out)]) == 0
+    assert f"out of the search at step {flown['uas1']['out_step']}" in capsys.readouterr().out
 
 
 def test_a_stop_ends_a_flown_fleet_interrupted_and_it_replays(tmp_path):
