@@ -30,6 +30,7 @@ from missionlog.live.fleet_vehicles import (
     FlownFleetRecorder,
     aircraft_settings,
     fleet_for_vehicles,
+    fleet_topics,
     fleet_vehicles,
     live_settings,
     open_flights,
@@ -83,7 +84,7 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
     flag = stop if stop is not None else StopFlag()
     with ExitStack() as stack, stop_on_signals(flag):
         session = open_session(spec, opts, flag, stack, stdin=stdin if stdin is not None else sys.stdin,
-                               on_ready=on_ready)
+                               on_ready=on_ready, advertise=fleet_topics(mfleet, vehicles))
         flights = open_flights(spec, mfleet, vehicles, per_aircraft, flag, stack, on_end) if vehicles else {}
         live: Any = FeedInputs(session.inputs, None if flights else StepPacer(spec.step_seconds, flag))
         inputs = WithTimed(live, timed) if timed else live

@@ -41,6 +41,9 @@ from missionlog.live.vehicle import (
     parse_vehicle,
 )
 from missionlog.live.vehicle.flight import EndReport
+from missionlog.log import topics
+from missionlog.log.schemas import LocationFix
+from missionlog.log.schemas.base import LogModel
 from missionlog.mission.fleet import MissionFleet, identical_aircraft
 from missionlog.mission.recorder import Recorder
 from missionlog.mission.spec import MissionSpec
@@ -190,6 +193,17 @@ def open_flights(spec: MissionSpec, mfleet: MissionFleet, named: Mapping[str, Ve
             except InputError as exc:
                 raise InputError(f"{exc} ({a.name})") from None
     return flights
+
+
+def fleet_topics(mfleet: MissionFleet, named: Mapping[str, VehicleSpec] | None) -> dict[str, type[LogModel]]:
+    """The fleet's topics a live viewer announces from the start: ``/fleet/*``, each aircraft's location, and each
+    flown aircraft's ``/uas/<name>/state`` and ``mavlink/in|out``."""
+    out: dict[str, type[LogModel]] = dict(topics.FLEET_TOPIC_MODELS)
+    for a in mfleet.aircraft:
+        out[topics.aircraft_location(a.name)] = LocationFix
+        if named is not None and named[a.name].kind == "mavlink":
+            out.update({topics.aircraft_topic(a.name, leaf): m for leaf, m in topics.AIRCRAFT_VEHICLE_LEAVES.items()})
+    return out
 
 
 def fleet_vehicles(mfleet: MissionFleet, flights: Mapping[str, MavlinkFlight], stop: StopFlag) -> list[Any]:

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -61,6 +61,7 @@ from missionlog.live.sensors.registry import (
 from missionlog.live.vehicle import FlightSettings, MavlinkFlight, MavlinkLink, Terrain, VehicleSpec
 from missionlog.live.vehicle.flight import EndReport
 from missionlog.log import MissionWriter
+from missionlog.log.schemas.base import LogModel
 from missionlog.mission.arrivals import InputObserver
 from missionlog.mission.inputs_file import TimedInput
 from missionlog.mission.recorder import Recorder
@@ -182,8 +183,8 @@ def _open_feeds(opts: LiveOptions, stdin: IO[str] | None, stack: ExitStack) -> t
     return inputs, sensor, pushed_inputs
 
 
-def _open_viewers(opts: LiveOptions, pushed_inputs: PushFeed, sensor: OpenedSensor, stack: ExitStack
-                  ) -> tuple[list[Any], dict[str, str]]:
+def _open_viewers(opts: LiveOptions, pushed_inputs: PushFeed, sensor: OpenedSensor, stack: ExitStack,
+                  ahead: Mapping[str, type[LogModel]] | None = None) -> tuple[list[Any], dict[str, str]]:
     listeners: list[Any] = []
     urls: dict[str, str] = {}
     if opts.foxglove is not None:
@@ -191,6 +192,8 @@ def _open_viewers(opts: LiveOptions, pushed_inputs: PushFeed, sensor: OpenedSens
 
         fox = FoxgloveLive(*opts.foxglove, on_input=pushed_inputs.push, on_detection=sensor.push)
         stack.callback(fox.close)
+        for topic, model in (ahead or {}).items():  # a fleet's per-aircraft topics, before any client can connect
+            fox.advertise(topic, model)
         listeners.append(fox)
         urls["foxglove"] = f"ws://{fox.host}:{fox.port}"
     if opts.rerun is not None:
@@ -244,11 +247,14 @@ def _open_flight(spec: MissionSpec, opts: LiveOptions, stop: StopFlag, stack: Ex
 
 def open_session(spec: MissionSpec, opts: LiveOptions, stop: StopFlag, stack: ExitStack, *,
                  stdin: IO[str] | None = None, on_ready: Callable[[dict[str, str]], None] | None = None,
-                 on_end: Callable[[EndReport], None] | None = None) -> _Session:
-    """Open feeds, viewers and the vehicle (all before the recording); InputError when any fails."""
+                 on_end: Callable[[EndReport], None] | None = None,
+                 advertise: Mapping[str, type[LogModel]] | None = None) -> _Session:
+    """Open feeds, viewers and the vehicle (all before the recording); InputError when any fails.
+
+    ``advertise``: topics beyond the standard ones that the live viewers announce from the start."""
     opts.check()
     inputs, sensor, pushed_inputs = _open_feeds(opts, stdin, stack)
-    listeners, urls = _open_viewers(opts, pushed_inputs, sensor, stack)
+    listeners, urls = _open_viewers(opts, pushed_inputs, sensor, stack, advertise)
     address = getattr(inputs, "address", None)
     if address is not None:
         urls["inputs"] = address

@@ -267,6 +267,8 @@ async def _watch(url: str, want: set[str], seen: dict) -> None:
                 msg = await asyncio.wait_for(ws.recv(), 1.0)
             except TimeoutError:
                 continue
+            except websockets.ConnectionClosed:  # the mission ended (the test says what was missing)
+                return
             if isinstance(msg, str):
                 m = json.loads(msg)
                 if m["op"] == "advertise":
@@ -311,7 +313,7 @@ def test_foxglove_sees_each_flown_aircraft_on_its_own_topics(tmp_path):
             stop.set("test")
             th.join(30)
     assert "error" not in box, box.get("error")
-    assert want <= set(seen["messages"])
+    assert want <= set(seen["messages"]), (sorted(seen.get("messages", {})), box["result"][0].summary())
     for n in STARTS:
         assert seen["schemas"][f"/uas/{n}/state"] == "missionlog.UasState"
         assert seen["schemas"][f"/uas/{n}/location"] == "foxglove.LocationFix"

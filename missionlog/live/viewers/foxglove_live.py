@@ -99,6 +99,11 @@ class FoxgloveLive:
             self._channels[topic] = ch
         return ch
 
+    def advertise(self, topic: str, model: type[LogModel]) -> None:
+        """Announce ``topic`` now, before its first message (a fleet's ``/uas/<name>/...`` topics)."""
+        with self._lock:
+            self._channel(topic, model)
+
     def on_message(self, topic: str, model: type[LogModel], data: bytes, log_time_ns: int) -> None:
         with self._lock:
             ch = self._channel(topic, model)
