@@ -20,12 +20,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from missionlog import __version__
 from missionlog.area.clock import view_of_start
 from missionlog.core.errors import RecordingError, one_line
 from missionlog.log import topics
-from missionlog.log.integrity import check_metadata_copy
-from missionlog.log.reader import read_metadata_checked
 from missionlog.log.schemas import (
     FleetAircraftStep,
     FleetSortie,
@@ -55,11 +52,10 @@ from missionlog.readback.compare import (
     Divergence,
     ReplayReport,
     compare_messages,
-    planner_version,
 )
 from missionlog.readback.reader import Recording
-from missionlog.readback.recording import load_recording, scenario_of, settings_of
-from missionlog.readback.replay import LoggedArrivals, replay_maps
+from missionlog.readback.recording import load_recording
+from missionlog.readback.replay import LoggedArrivals, open_report, replay_maps
 from planner import make_updater
 from planner.belief import Belief, BeliefImpossibleError
 from planner.engine import Decision, Executed, GridVehicle
@@ -308,19 +304,11 @@ def replay_fleet(path: str | Path, *, scenario: str | Path | None = None,
                  allow_incomplete: bool = False) -> ReplayReport:
     """Replay a fleet recording through the fleet engine, following the log; see the module docstring."""
     rec = load_recording(path, allow_incomplete=allow_incomplete)
-    metadata, damage = read_metadata_checked(path)
-    check_metadata_copy(path, rec.start, metadata, damage=damage)
+    report, sc, settings = open_report(path, rec.start, scenario)
     lf = load_fleet(path, allow_incomplete=allow_incomplete)
     start = lf.start
-    report = ReplayReport(path=Path(path))
-    report.recorded_planner_version = planner_version(start.software_version, start.planner, start.planner_config)
-    try:
-        sc = scenario_of(start, scenario, recording=path)
-    except RecordingError as exc:
-        report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
+    if sc is None or settings is None:
         return report
-    settings = settings_of(start)
-    report.running_planner_version = planner_version(__version__, start.planner, settings.model_dump(mode="json"))
     if lf.stray_topics:
         report.divergences.append(Divergence(None, lf.stray_topics[0], "aircraft", "an aircraft of the fleet",
                                              "no such aircraft"))

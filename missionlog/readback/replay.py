@@ -71,6 +71,7 @@ from missionlog.readback.recording import (
 )
 from planner import make_updater
 from planner.belief import Belief, BeliefImpossibleError
+from planner.config import PlannerSettings
 from planner.engine import (
     Arrival,
     Decision,
@@ -342,25 +343,35 @@ def _follows_log(start: MissionStart) -> bool:
     return start.mode == "replan" and start.settings.get("replan") == COUNTERFACTUAL
 
 
+def open_report(path: str | Path, start: MissionStart, scenario: str | Path | None
+                ) -> tuple[ReplayReport, Scenario | None, PlannerSettings | None]:
+    """A replay's report begun: the metadata copy of ``/mission/start`` checked (RecordingError), the
+    recorded and running planner versions, the scenario and settings (None, None: a divergence says why)."""
+    # the copy of /mission/start in the file's metadata (outside every chunk: no CRC) must agree
+    metadata, damage = read_metadata_checked(path)
+    check_metadata_copy(path, start, metadata, damage=damage)
+    report = ReplayReport(path=Path(path))
+    report.recorded_planner_version = planner_version(start.software_version, start.planner, start.planner_config)
+    try:
+        sc = scenario_of(start, scenario, recording=path)
+    except RecordingError as exc:
+        report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
+        return report, None, None
+    settings = settings_of(start)
+    report.running_planner_version = planner_version(__version__, start.planner, settings.model_dump(mode="json"))
+    return report, sc, settings
+
+
 def replay(path: str | Path, *, scenario: str | Path | None = None, allow_incomplete: bool = False) -> ReplayReport:
     """Replay a recording through the engine, following the log; see the module docstring."""
     rec = load_recording(path, allow_incomplete=allow_incomplete)
     if isinstance(rec.start.settings.get("fleet"), dict):  # its steps are /fleet/*, replayed by the fleet engine
         raise InputError(f"recording: {path} is a fleet recording; replay it with "
                          "missionlog.readback.fleet.replay_fleet (missionlog replay does)")
-    # the copy of /mission/start in the file's metadata (outside every chunk: no CRC) must agree
-    metadata, damage = read_metadata_checked(path)
-    check_metadata_copy(path, rec.start, metadata, damage=damage)
-    report = ReplayReport(path=Path(path))
     start = rec.start
-    report.recorded_planner_version = planner_version(start.software_version, start.planner, start.planner_config)
-    try:
-        sc = scenario_of(start, scenario, recording=path)
-    except RecordingError as exc:
-        report.divergences.append(Divergence(None, topics.MISSION_START, "scenario_hash", start.scenario_hash, str(exc)))
+    report, sc, settings = open_report(path, start, scenario)
+    if sc is None or settings is None:
         return report
-    settings = settings_of(start)
-    report.running_planner_version = planner_version(__version__, start.planner, settings.model_dump(mode="json"))
     # A counterfactual replan scores and tracks the belief with the source's settings (the UAS
     # flew the source's mission); its policy is the new one.
     follow_log = _follows_log(start)
