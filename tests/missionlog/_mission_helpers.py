@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -91,4 +93,26 @@ def fleet_recording(folder: Path, *, max_steps: int = 40) -> Path:
     out = folder / "f.mcap"
     assert main(["simulate", "--rescuer", "1", "--seed", "4", "--fleet", str(folder / "fleet.json"), "--planner",
                  "fleet_greedy", "--set", f"max_steps={max_steps}", "-o", str(out)]) == 0
+    return out
+
+
+def when(cond: Callable[[], bool], action: Callable[[], object], timeout: float = 30.0) -> threading.Thread:
+    """Run ``action`` once ``cond()`` holds (polled), in a thread."""
+    def run() -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if cond():
+                action()
+                return
+            time.sleep(0.005)
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+def by_topic(path: Path) -> dict[str, list]:
+    """A recording's messages by topic, in log order."""
+    out: dict[str, list] = {}
+    for env in iter_mission(path):
+        out.setdefault(env.topic, []).append(env.message)
     return out

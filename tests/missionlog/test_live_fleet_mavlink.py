@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _mission_helpers import rewrite
+from _mission_helpers import by_topic, rewrite, when
 
 from missionlog.area.scenario import load_scenario
 from missionlog.cli import main
@@ -21,7 +21,7 @@ from missionlog.live.fleet_vehicles import parse_vehicles
 from missionlog.live.flight import LiveOptions, live_overrides
 from missionlog.live.vehicle import FlightSettings, Terrain
 from missionlog.live.vehicle.kinematic import COPTER_LOITER, KinematicVehicle
-from missionlog.log import iter_mission, topics
+from missionlog.log import topics
 from missionlog.log.schemas import FleetAircraftStep, FleetSortie, FleetStep, UasState
 from missionlog.mission.fleet import fleet_of_file
 from missionlog.mission.spec import make_spec
@@ -52,25 +52,6 @@ def fleet_json() -> list[dict]:
     return [{"name": n, "start": s, "endurance_min": 30.0, "sorties": 1} for n, s in STARTS.items()]
 
 
-def when(cond, action, timeout: float = 30.0) -> threading.Thread:
-    """Run ``action`` once ``cond()`` holds (polled), in a thread."""
-    def run() -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if cond():
-                action()
-                return
-            time.sleep(0.005)
-    th = threading.Thread(target=run, daemon=True)
-    th.start()
-    return th
-
-
-def by_topic(path: Path) -> dict[str, list]:
-    out: dict[str, list] = {}
-    for env in iter_mission(path):
-        out.setdefault(env.topic, []).append(env.message)
-    return out
 
 
 def test_two_vehicles_fly_at_once_and_one_pilot_override_leaves_the_other_flying(tmp_path):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pybase64
 import pytest
+from _mission_helpers import by_topic, when
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from missionlog.area.scenario import load_scenario
@@ -80,25 +81,6 @@ def opts(v: KinematicVehicle, **kw) -> LiveOptions:
     return LiveOptions(**base)
 
 
-def when(cond, action, timeout: float = 20.0) -> threading.Thread:
-    """Run ``action`` once ``cond()`` holds (polled), in a thread."""
-    def run() -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if cond():
-                action()
-                return
-            time.sleep(0.005)
-    th = threading.Thread(target=run, daemon=True)
-    th.start()
-    return th
-
-
-def by_topic(path: Path) -> dict[str, list]:
-    out: dict[str, list] = {}
-    for env in iter_mission(path):
-        out.setdefault(env.topic, []).append(env.message)
-    return out
 
 
 def decode(frames: list[MavlinkFrame]) -> list:
