@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _fleet_helpers import RandomMoves, Records, Scripted
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -13,38 +14,12 @@ from planner.config import SearchConfig
 from planner.errors import PlannerConfigError
 from planner.fleet import fleet_from, identical_fleet, minutes_of_steps, steps_of_minutes
 from planner.fleet.deconflict import Request, home_moves, resolve
-from planner.fleet.engine import FleetListener, FleetStepRecord
 from planner.fleet.episode import fleet_problems, run_fleet_episode
 from planner.fleet.planners import IndependentFleet
 from planner.fleet.registry import build_fleet_policy
 from planner.model import AgentState, Obs
 from planner.presets import settings_for
 from planner.simulate import run_episode
-
-
-class Scripted:
-    """Flies ``actions[state.step]`` (its sortie's step), then stays."""
-
-    def __init__(self, actions: list[int]) -> None:
-        self.actions = actions
-
-    def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict]:
-        return (self.actions[state.step] if state.step < len(self.actions) else 4), {}
-
-
-class RandomMoves:
-    """A seeded random move each step (the seed is the step's plan seed)."""
-
-    def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict]:
-        return int(np.random.default_rng(seed).integers(5)), {}
-
-
-class Records(FleetListener):
-    def __init__(self) -> None:
-        self.steps: list[FleetStepRecord] = []
-
-    def on_step(self, record: FleetStepRecord) -> None:
-        self.steps.append(record)
 
 
 def _single_vs_fleet(reward: np.ndarray, start: tuple[int, int], target: tuple[int, int], name: str, seed: int,

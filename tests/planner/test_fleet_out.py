@@ -6,6 +6,7 @@ from __future__ import annotations
 import threading
 
 import numpy as np
+from _fleet_helpers import RandomMoves, Records, Scripted
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -15,39 +16,11 @@ from planner.engine import Executed, FixedMap, GridVehicle
 from planner.fleet import fleet_from, identical_fleet
 from planner.fleet.engine import (
     FleetEngine,
-    FleetListener,
     FleetPolicyMoves,
-    FleetStepRecord,
     SimulatedFleetSensor,
 )
 from planner.fleet.episode import fleet_problems
 from planner.fleet.planners import IndependentFleet
-from planner.model import AgentState
-
-
-class Scripted:
-    """Flies ``actions[state.step]`` (its sortie's step), then stays."""
-
-    def __init__(self, actions: list[int]) -> None:
-        self.actions = actions
-
-    def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict]:
-        return (self.actions[state.step] if state.step < len(self.actions) else 4), {}
-
-
-class RandomMoves:
-    """A seeded random move each step (the seed is the step's plan seed)."""
-
-    def plan(self, state: AgentState, belief: object, *, seed: int) -> tuple[int, dict]:
-        return int(np.random.default_rng(seed).integers(5)), {}
-
-
-class Records(FleetListener):
-    def __init__(self) -> None:
-        self.steps: list[FleetStepRecord] = []
-
-    def on_step(self, record: FleetStepRecord) -> None:
-        self.steps.append(record)
 
 
 class FailsAt(GridVehicle):
