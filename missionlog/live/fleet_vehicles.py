@@ -29,7 +29,7 @@ from typing import Any
 
 from missionlog.core.errors import InputError
 from missionlog.core.signals import StopFlag
-from missionlog.live.flight import _end_on_error
+from missionlog.live.flight import _end_on_error, flight_settings_json
 from missionlog.live.parts import FlownVehicle
 from missionlog.live.recorder import VehicleRecorder
 from missionlog.live.vehicle import (
@@ -220,11 +220,7 @@ def live_settings(base: dict[str, Any], named: Mapping[str, VehicleSpec], flight
                                                           and flights[n].guidance else None),
                            "agl_m": flights[n].settings.agl_m if n in flights else None}
                        for n, v in named.items()}
-    f = settings
-    out.update(agl_m=f.agl_m, takeoff=f.takeoff, tolerance_m=f.tolerance_m, leg_timeout_s=f.leg_timeout_s,
-               link_lost_s=f.link_lost_s, min_battery_pct=f.min_battery_pct, speed_mps=f.speed_mps,
-               battery_grace_s=f.battery_grace_s, on_end=f.on_end,
-               altitude_reference="scenario terrain (cells.csv elevation_m) + agl_m, AMSL")
+    out.update(flight_settings_json(settings))
     return out
 
 

@@ -133,12 +133,16 @@ class LiveOptions:
         out: dict[str, Any] = {"vehicle": self.vehicle.label, "sensor": self.sensor_kind, "inputs": self.inputs}
         out.update(self.sensor_source.settings_json(self.sensor_section()))
         if flight is not None:
-            out.update(autopilot=flight.guidance.name if flight.guidance else None, agl_m=f.agl_m,
-                       takeoff=f.takeoff, tolerance_m=f.tolerance_m, leg_timeout_s=f.leg_timeout_s,
-                       link_lost_s=f.link_lost_s, min_battery_pct=f.min_battery_pct, speed_mps=f.speed_mps,
-                       battery_grace_s=f.battery_grace_s, on_end=f.on_end,
-                       altitude_reference="scenario terrain (cells.csv elevation_m) + agl_m, AMSL")
+            out.update(autopilot=flight.guidance.name if flight.guidance else None, **flight_settings_json(f))
         return out
+
+
+def flight_settings_json(f: FlightSettings) -> dict[str, Any]:
+    """A MAVLink flight's settings as ``/mission/start`` records them (``settings.live``)."""
+    return dict(agl_m=f.agl_m, takeoff=f.takeoff, tolerance_m=f.tolerance_m, leg_timeout_s=f.leg_timeout_s,
+                link_lost_s=f.link_lost_s, min_battery_pct=f.min_battery_pct, speed_mps=f.speed_mps,
+                battery_grace_s=f.battery_grace_s, on_end=f.on_end,
+                altitude_reference="scenario terrain (cells.csv elevation_m) + agl_m, AMSL")
 
 
 @dataclass
