@@ -162,11 +162,12 @@ def _report(*, index: int, item: TimedInput, accepted: bool, reason: str | None)
               file=sys.stderr, flush=True)
 
 
-def _report_detection(step: int, record: object) -> None:
-    """One stderr line per rejected report, and per report that changed the observation."""
+def _report_detection(step: int, record: object, aircraft: str | None = None) -> None:
+    """One stderr line per rejected report (a fleet's: the aircraft looking when it was taken)."""
     if not getattr(record, "accepted", True):
+        who = f" for {aircraft}'s look" if aircraft is not None else ""
         print(f"missionlog live: report ({getattr(record, 'source', '?')} line {getattr(record, 'line', 0)}) at "
-              f"step {step} rejected: {printable(getattr(record, 'rejection_reason', '') or '')}", file=sys.stderr,
+              f"step {step}{who} rejected: {printable(getattr(record, 'rejection_reason', '') or '')}", file=sys.stderr,
               flush=True)
 
 
@@ -217,8 +218,8 @@ def run(args: argparse.Namespace) -> int:
         from missionlog.live.fleet import check_fleet_options
 
         check_fleet_options(opts)
-        if getattr(args, "console", None) or args.record_timing:
-            raise InputError("--aircraft: a live fleet takes neither --console nor --record-timing yet")
+        if getattr(args, "console", None):
+            raise InputError("--aircraft: a live fleet takes no --console yet")
     speed = (_fleet.fleet_speed(args) or DEFAULT_GROUND_SPEED_M_S) if fleet else args.ground_speed
     spec = make_spec(scenario, planner=args.planner or (_fleet.DEFAULT_FLEET_PLANNER if fleet else "pomcp"),
                      start=start, rescuer=args.rescuer, preset=args.preset or "default", seed=args.seed,
@@ -292,6 +293,7 @@ def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: Li
     try:
         result, _, why = fly_live_fleet(spec, mission_fleet, args.output, opts, stdin=stdin_lines(),  # type: ignore[arg-type]
                                         on_input=_report, on_ready=_ready, timed=timed, vehicles=named,
+                                        on_report=lambda name, step, r: _report_detection(step, r, name),
                                         on_end=_end_after_error, ends=ends, **({} if args.separation_m is None else
                                                                              {"separation_m": args.separation_m}))
     except KeyboardInterrupt:

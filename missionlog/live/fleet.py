@@ -10,7 +10,9 @@ aircraft's ``LocationFix`` appears on Foxglove's map as it flies). The mission i
 With ``--vehicle NAME=mavlink:URL`` once per aircraft the fleet is flown
 (:mod:`missionlog.live.fleet_vehicles`: one link, failsafes and pilot override per aircraft; one
 aircraft out leaves the others flying); its steps are then paced by the legs, not ``--step-seconds``.
-Not yet: live detections (refused, exit 2); a flown fleet's sensor is the simulated one.
+With ``--sensor detections`` each aircraft's observations come from one ``--detections`` feed whose
+reports name their aircraft (:mod:`missionlog.live.fleet_detections`, recorded on
+``/uas/<name>/observation``); ``--record-timing`` writes each step's ``/timing``.
 """
 
 from __future__ import annotations
@@ -24,6 +26,12 @@ from typing import IO, Any
 
 from missionlog.core.errors import InputError
 from missionlog.core.signals import StopFlag, stop_on_signals
+from missionlog.live.fleet_detections import (
+    FleetBeliefs,
+    FleetLiveDetections,
+    FleetObservationRecorder,
+    FleetTimingRecorder,
+)
 from missionlog.live.fleet_vehicles import (
     DEFAULT_SEPARATION_M,
     AircraftEnd,
@@ -37,10 +45,13 @@ from missionlog.live.fleet_vehicles import (
 )
 from missionlog.live.flight import LiveOptions, open_session
 from missionlog.live.pacing import StepPacer, WithTimed
-from missionlog.live.parts import FeedInputs
+from missionlog.live.parts import FeedInputs, LiveDetections
+from missionlog.live.sensors.registry import OpenedSensor, SensorRun
 from missionlog.live.vehicle import VehicleSpec
 from missionlog.live.vehicle.flight import EndReport
-from missionlog.log import MissionWriter
+from missionlog.log import MissionWriter, topics
+from missionlog.log.schemas import UasObservation
+from missionlog.log.schemas.vehicle import DetectionRecord
 from missionlog.mission.arrivals import InputObserver
 from missionlog.mission.fleet import FleetMissionResult, MissionFleet, run_fleet_mission
 from missionlog.mission.inputs_file import TimedInput
@@ -49,12 +60,13 @@ from missionlog.mission.spec import MissionSpec
 
 
 def check_fleet_options(opts: LiveOptions) -> None:
-    """InputError for what a live fleet cannot do: one nameless MAVLink vehicle, live detections."""
+    """InputError for what a live fleet cannot do: one nameless MAVLink vehicle, a sensor other than sim or
+    detections."""
     if opts.vehicle.kind != "sim":
         raise InputError("--vehicle: a live fleet flies one link per aircraft: give --vehicle NAME=mavlink:URL "
                          "once per aircraft (NAME as the fleet names it: uas1..uasK with --aircraft K)")
-    if opts.sensor_kind != "sim":
-        raise InputError("--sensor: a live fleet's sensors are simulated only so far (--sensor sim)")
+    if opts.sensor_kind not in ("sim", "detections"):
+        raise InputError(f"--sensor: a live fleet observes with sim or detections, not {opts.sensor_kind!r}")
 
 
 def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, opts: LiveOptions, *,
@@ -63,12 +75,14 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
                    timed: Sequence[TimedInput] = (), vehicles: Mapping[str, VehicleSpec] | None = None,
                    on_end: Callable[[EndReport], None] | None = None, ends: list[AircraftEnd] | None = None,
                    separation_m: float = DEFAULT_SEPARATION_M,
+                   on_report: Callable[[str, int, DetectionRecord], None] | None = None,
                    ) -> tuple[FleetMissionResult, dict[str, str], str | None]:
     """Fly the fleet live (module docstring): (the mission's result, the viewers' addresses, why it was stopped).
 
     ``vehicles``: each aircraft's ``--vehicle`` (None: all simulated); ``on_end`` is told an end action carried
     out after an error; ``ends``, when given, receives each flown aircraft's :class:`AircraftEnd`;
-    ``separation_m``: aircraft i flies ``--agl`` + i x it."""
+    ``separation_m``: aircraft i flies ``--agl`` + i x it; ``on_report(aircraft, step, record)`` is told of each
+    live report taken (``--sensor detections``)."""
     check_fleet_options(opts)
     per_aircraft = {}
     if vehicles:
@@ -83,8 +97,13 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
         raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
     flag = stop if stop is not None else StopFlag()
     with ExitStack() as stack, stop_on_signals(flag):
+        ahead = fleet_topics(mfleet, vehicles)
+        if opts.sensor_kind == "detections":
+            ahead.update({topics.aircraft_topic(a.name, "observation"): UasObservation for a in mfleet.aircraft})
         session = open_session(spec, opts, flag, stack, stdin=stdin if stdin is not None else sys.stdin,
-                               on_ready=on_ready, advertise=fleet_topics(mfleet, vehicles))
+                               on_ready=on_ready, advertise=ahead)
+        beliefs = FleetBeliefs()
+        sensor = fleet_sensor(session.sensor, mfleet, beliefs, flag, on_report) if opts.sensor_kind != "sim" else None
         flights = open_flights(spec, mfleet, vehicles, per_aircraft, flag, stack, on_end) if vehicles else {}
         live: Any = FeedInputs(session.inputs, None if flights else StepPacer(spec.step_seconds, flag))
         inputs = WithTimed(live, timed) if timed else live
@@ -96,17 +115,34 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
             settings = live_settings(settings, vehicles, flights, opts.flight)
             crafts = fleet_vehicles(mfleet, flights, flag)
 
-        def companions(rec: Any) -> list[FlownFleetRecorder]:
-            recorders.append(FlownFleetRecorder(rec, crafts or [], flag))
-            return recorders[-1:]
+        def companions(rec: Any) -> list[Any]:
+            more: list[Any] = [beliefs]
+            if sensor is not None:
+                more.append(FleetObservationRecorder(rec, sensor, opts.sensor_kind))
+            if spec.record_timing:
+                more.append(FleetTimingRecorder(rec, sensor))
+            if flights:
+                recorders.append(FlownFleetRecorder(rec, crafts or [], flag))
+            return more + recorders[-1:]
 
         with MissionWriter(out) as writer:
             result = run_fleet_mission(spec, mfleet, writer=writer, inputs=inputs, stop=flag, on_input=on_input,
                                        sinks=viewers, start_settings={"live": settings}, vehicles=crafts,
-                                       companions=companions if flights else None,
+                                       companions=companions, sensor=sensor,
+                                       on_belief=beliefs.told if sensor is not None else None,
                                        vehicle_failure="out" if flights else "end", no_follow=bool(flights))
         if ends is not None and recorders:
             ends.extend(recorders[0].ends())
         why = f"operator: {flag.reason}" if result.reason == "interrupted" else None
         return result, dict(session.viewers), why
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def fleet_sensor(opened: OpenedSensor, mfleet: MissionFleet, beliefs: FleetBeliefs, flag: StopFlag,
+                 on_report: Callable[[str, int, DetectionRecord], None] | None) -> FleetLiveDetections:
+    """The fleet's live detections over the feed the ``detections`` source opened (its Foxglove publishes too)."""
+    single = opened.build(SensorRun(beliefs, flag, None))
+    if not isinstance(single, LiveDetections):  # pragma: no cover - check_fleet_options admits detections only
+        raise InputError("--sensor: a live fleet's detections need the detections source")
+    return FleetLiveDetections(single.feed, single.calibration, single.clear_after_s,
+                               [a.name for a in mfleet.aircraft], beliefs, flag, on_report)

@@ -110,20 +110,26 @@ AIRCRAFT_VEHICLE_LEAVES: dict[str, type[LogModel]] = {
     "state": UasState, "mavlink/in": MavlinkFrame, "mavlink/out": MavlinkFrame}
 """A flown fleet's per-aircraft vehicle topics ``/uas/<name>/<leaf>`` (docs/fleet.md, flying a fleet live)."""
 
+AIRCRAFT_SENSOR_LEAVES: dict[str, type[LogModel]] = {"observation": UasObservation}
+"""A live fleet's per-aircraft sensor topic ``/uas/<name>/observation``: the step's reports for it (--sensor
+detections; docs/fleet.md)."""
+
+AIRCRAFT_LEAVES: dict[str, type[LogModel]] = {**AIRCRAFT_VEHICLE_LEAVES, **AIRCRAFT_SENSOR_LEAVES}
+
 
 def aircraft_topic(name: str, leaf: str) -> str:
-    """Aircraft ``name``'s vehicle topic ``/uas/<name>/<leaf>`` (``state``, ``mavlink/in``, ``mavlink/out``)."""
-    if leaf not in AIRCRAFT_VEHICLE_LEAVES:
-        raise ValueError(f"leaf: {leaf!r} is not one of {', '.join(AIRCRAFT_VEHICLE_LEAVES)}")
+    """Aircraft ``name``'s topic ``/uas/<name>/<leaf>`` (``state``, ``mavlink/in``, ``mavlink/out``, ``observation``)."""
+    if leaf not in AIRCRAFT_LEAVES:
+        raise ValueError(f"leaf: {leaf!r} is not one of {', '.join(AIRCRAFT_LEAVES)}")
     return f"{AIRCRAFT_LOCATION_PREFIX}{name}/{leaf}"
 
 
 def aircraft_of_topic(topic: str) -> tuple[str, str] | None:
-    """(aircraft name, leaf) of a ``/uas/<name>/<leaf>`` vehicle topic (None for any other topic)."""
+    """(aircraft name, leaf) of a ``/uas/<name>/<leaf>`` vehicle or sensor topic (None for any other topic)."""
     if not topic.startswith(AIRCRAFT_LOCATION_PREFIX):
         return None
     name, sep, leaf = topic[len(AIRCRAFT_LOCATION_PREFIX):].partition("/")
-    return (name, leaf) if sep and name and leaf in AIRCRAFT_VEHICLE_LEAVES else None
+    return (name, leaf) if sep and name and leaf in AIRCRAFT_LEAVES else None
 
 
 def expected_model(topic: str) -> type[LogModel] | None:
@@ -132,5 +138,5 @@ def expected_model(topic: str) -> type[LogModel] | None:
     if known is None and aircraft_of_location(topic) is not None:
         return LocationFix
     if known is None and (vehicle := aircraft_of_topic(topic)) is not None:
-        return AIRCRAFT_VEHICLE_LEAVES[vehicle[1]]
+        return AIRCRAFT_LEAVES[vehicle[1]]
     return known

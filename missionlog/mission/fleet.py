@@ -458,12 +458,14 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
                       sensor: FleetObservationSource | None = None, sinks: Sequence[MessageSink] = (),
                       start_settings: Mapping[str, Any] | None = None,
                       companions: Callable[[Recorder], Sequence[FleetListener]] | None = None,
-                      vehicle_failure: VehicleFailure = "end", no_follow: bool = False) -> FleetMissionResult:
+                      vehicle_failure: VehicleFailure = "end", no_follow: bool = False,
+                      on_belief: Callable[[Any], None] | None = None) -> FleetMissionResult:
     """Fly the fleet mission of ``spec`` (recorded to ``writer``, None: not recorded); see the module docstring.
 
     ``companions(recorder)``: more listeners, told before the recorder ends each step (a flown fleet's
     vehicle messages); ``vehicle_failure``, ``no_follow``: the fleet engine's (``"out"``: a failed vehicle leaves
-    alone; the strict deconfliction of flown aircraft)."""
+    alone; the strict deconfliction of flown aircraft); ``on_belief(belief)`` is told the belief after each
+    aircraft's observation (a live sensor judges the next aircraft's reports against it)."""
     settings = spec.settings
     fleet = mfleet.fleet.check_grid(spec.scenario.grid.shape)
     sink = sink_for(writer, sinks)
@@ -484,7 +486,8 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
     pos = FleetPosRecorder(rec, pos_log(spec, settings, lpb=rev.prior_poa))
     engine = FleetEngine(
         build=lambda r: fleet_policy_for_revision(spec.planner, r, fleet, settings), fleet=fleet,
-        updater=make_updater(settings=settings), moves=moves,
+        updater=_TellingUpdater(make_updater(settings=settings), on_belief) if on_belief else make_updater(settings=settings),
+        moves=moves,
         vehicles=list(vehicles) if vehicles is not None else [GridVehicle() for _ in fleet.aircraft],
         sensor=sensor if sensor is not None else SimulatedFleetSensor(target, spec.seed),  # type: ignore[arg-type]
         mission_seed=spec.seed, arrivals=feed, stop=stop, vehicle_failure=vehicle_failure, no_follow=no_follow,
@@ -498,6 +501,21 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
         target=target,
         map_revisions=len(book.revisions), inputs_accepted=feed.next_index - feed.rejected,
         inputs_rejected=feed.rejected, output=out_path)
+
+
+class _TellingUpdater:
+    """An updater that tells ``told`` each belief it makes (everything else is the wrapped updater's)."""
+
+    def __init__(self, inner: Any, told: Callable[[Any], None]) -> None:
+        self.inner, self.told = inner, told
+
+    def update(self, *args: Any, **kwargs: Any) -> Any:
+        belief = self.inner.update(*args, **kwargs)
+        self.told(belief)
+        return belief
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
 
 
 def record_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, **kwargs: Any

@@ -9,7 +9,9 @@ again (:func:`missionlog.readback.replay.replay_maps`), then the fleet engine fl
 the log (the logged decisions, the logged observations of each aircraft, the logged arrivals), and
 every message of every step (the step and its decisions' states, each aircraft's move and
 observation, its ``LocationFix``, the sortie boundaries, the belief and its grid) and the outcome
-must come out as logged. *Reproducibility*: at every step this version's fleet planner is asked
+must come out as logged; with live detections (``/uas/<name>/observation``) each aircraft's logged reports
+must make its logged observation (:func:`missionlog.mission.sensing.combine`, as for one aircraft) and
+the message must match the replayed look. *Reproducibility*: at every step this version's fleet planner is asked
 again and its decisions compared with the logged ones. ``/sim/truth`` is never read.
 """
 
@@ -33,6 +35,7 @@ from missionlog.log.schemas import (
     MissionStart,
     PlannerBelief,
     SearchPos,
+    UasObservation,
 )
 from missionlog.mission.fleet import (
     FleetPosRecorder,
@@ -44,9 +47,11 @@ from missionlog.mission.fleet import (
     fleet_policy_for_revision,
     outcome_message,
 )
+from missionlog.mission.messages import observation_message
 from missionlog.mission.pos import PosLog
 from missionlog.mission.recorder import Recorder
 from missionlog.mission.revisions import MapRevision
+from missionlog.mission.sensing import combine
 from missionlog.readback.compare import (
     PLANNER_FIELDS,
     Divergence,
@@ -85,6 +90,7 @@ class LoggedFleet:
     search_pos: dict[int, SearchPos] = field(default_factory=dict)
     belief_grids: list[FoxgloveGrid] = field(default_factory=list)
     outcome: MissionOutcome | None = None
+    observations: dict[tuple[str, int], UasObservation] = field(default_factory=dict)  # live reports, per look
     stray_topics: list[str] = field(default_factory=list)  # /uas/<name>/location of no aircraft of the fleet
     _fix_of: dict[tuple[str, int], LocationFix] | None = field(default=None, repr=False)
 
@@ -148,6 +154,11 @@ def _add(out: LoggedFleet, topic: str, msg: Any) -> None:
         out.belief_grids.append(msg)
     elif isinstance(msg, MissionOutcome):
         out.outcome = msg
+    elif isinstance(msg, UasObservation) and (who := topics.aircraft_of_topic(topic)) is not None:
+        if who[0] in {a.name for a in out.fleet.aircraft}:
+            out.observations[(who[0], msg.step)] = msg
+        else:
+            out.stray_topics.append(topic)
     elif isinstance(msg, LocationFix):
         name = topics.aircraft_of_location(topic)
         if name is not None and name in {a.name for a in out.fleet.aircraft}:
@@ -295,9 +306,31 @@ class _FleetChecker(FleetListener):
                     divs.append(Divergence(t, topic, "message", "missing", "replayed"))
                 else:
                     divs += compare_messages(a, b, step=t, topic=topic)
-        self._fail(divs)
+        self._fail(divs + self._looks(record))
         if not self.stopped:
             self.report.steps = t + 1
+
+    def _looks(self, record: FleetStepRecord) -> list[Divergence]:
+        """Each aircraft's ``/uas/<name>/observation`` of the step (live detections): its reports make its
+        observation, and it is the replayed look's message."""
+        live = self.lf.start.settings.get("live")
+        if not self.lf.observations and not (isinstance(live, dict) and live.get("sensor") == "detections"):
+            return []
+        divs: list[Divergence] = []
+        for a in record.aircraft:
+            where = topics.aircraft_topic(a.name, "observation")
+            logged = self.lf.observations.get((a.name, record.step))
+            if logged is None:
+                divs.append(Divergence(record.step, where, "message", "missing", "replayed"))
+                continue
+            mine = observation_message(self.builder.rec.scenario, record.step, a.advance).model_copy(
+                update={"source": logged.source, "reports": logged.reports})
+            divs += compare_messages(logged, mine, step=record.step, topic=where)
+            made = combine(logged.reports or [])
+            if made != logged.observation:
+                divs.append(Divergence(record.step, where, "reports", logged.observation,
+                                       f"the logged reports make observation {made}"))
+        return divs
 
 
 def replay_fleet(path: str | Path, *, scenario: str | Path | None = None,

@@ -130,8 +130,6 @@ def test_a_live_fleet_refuses_what_it_cannot_fly(tmp_path, capsys: pytest.Captur
         fly_live_fleet(s, mf, tmp_path / "x.mcap", LiveOptions(vehicle=VehicleSpec(kind="mavlink",
                                                                                        device="udpin:127.0.0.1:14550",
                                                                                        scheme="udpin")))
-    with pytest.raises(InputError, match="--sensor: a live fleet's sensors are simulated"):
-        fly_live_fleet(s, mf, tmp_path / "x.mcap", LiveOptions(sensor="detections", detections="udp:127.0.0.1:0"))
     assert main(["live", "--rescuer", "1", "--aircraft", "2", "--vehicle", "mavlink:udpin:127.0.0.1:14550", "--sensor", "sim",
                  "-o", str(tmp_path / "y.mcap")]) == 2
     assert "--vehicle: a live fleet flies one link per aircraft" in capsys.readouterr().err

@@ -1,0 +1,192 @@
+"""A live fleet's detections (issue 29): one UDP feed on 127.0.0.1 whose reports name their aircraft. A
+detection for uas2 ends the mission found at that step, by uas2; reports naming no aircraft of the fleet are
+rejected and logged and the mission goes on; replay re-judges each aircraft's reports and a tampered one
+fails; --record-timing writes each step's /timing with each aircraft's look."""
+
+from __future__ import annotations
+
+import io
+import json
+import socket
+from pathlib import Path
+
+import pytest
+from _mission_helpers import rewrite, walker
+
+from missionlog.core.errors import InputError
+from missionlog.live.detections import Calibration, ReportLine
+from missionlog.live.fleet import fly_live_fleet
+from missionlog.live.fleet_detections import route_report
+from missionlog.live.flight import LiveOptions, live_overrides
+from missionlog.log import iter_mission, topics
+from missionlog.log.schemas import Timing, UasObservation
+from missionlog.mission.fleet import identical_aircraft
+from missionlog.readback.fleet import replay_fleet
+
+FOUND_STEP = 4
+STRAY_STEP = 2
+
+
+def _spec(record_timing: bool):
+    from missionlog.mission.spec import make_spec
+
+    return make_spec(walker(), planner="fleet_greedy", start="north", rescuer=1, seed=2, mode="live",
+                     overrides=live_overrides({"max_steps": 40}, "detections"), step_seconds=0.02,
+                     start_ns=1_700_000_000_000_000_000, ground_speed_m_s=5.0, fleet=True,
+                     record_timing=record_timing)
+
+
+def _fly(tmp_path: Path, record_timing: bool = True):
+    """Fly two aircraft; after uas2's look of the step before, the reports of a step are sent (stray ones, then
+    uas2's detection): they wait in the feed for the step's looks."""
+    spec = _spec(record_timing)
+    mf = identical_aircraft(spec, 2)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    where: dict[str, tuple[str, int]] = {}
+    seen: list[tuple[str, int, object]] = []
+    sent: set[int] = set()
+
+    def on_ready(urls: dict[str, str]) -> None:
+        host, port = urls["detections"].removeprefix("udp:").rsplit(":", 1)
+        where["to"] = (host, int(port))
+
+    def send(obj: dict) -> None:
+        sock.sendto((json.dumps(obj) + "\n").encode(), where["to"])
+
+    def on_report(name: str, step: int, record) -> None:
+        seen.append((name, step, record))
+        if name != "uas2" or step in sent:
+            return
+        sent.add(step)
+        if step + 1 == STRAY_STEP:  # for no aircraft of the fleet, and for none at all: rejected, the mission goes on
+            send({"aircraft": "uas9", "kind": "detection", "confidence": 0.95})
+            send({"kind": "detection", "confidence": 0.95})
+        if step + 1 == FOUND_STEP:  # uas2's look of the next step takes it
+            send({"aircraft": "uas2", "kind": "detection", "confidence": 0.9, "label": "person"})
+
+    opts = LiveOptions(sensor="detections", detections="udp:127.0.0.1:0", clear_after_s=1.0)
+    try:
+        result, _, why = fly_live_fleet(spec, mf, tmp_path / "f.mcap", opts, stdin=io.StringIO(""), on_ready=on_ready,
+                                        on_report=on_report)
+    finally:
+        sock.close()
+    return result, why, seen
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory: pytest.TempPathFactory):
+    folder = tmp_path_factory.mktemp("fleetdet")
+    return folder, *_fly(folder)
+
+
+def test_a_detection_for_uas2_ends_the_mission_found_by_uas2_at_its_step(flown) -> None:
+    folder, result, why, seen = flown
+    assert why is None
+    assert result.found and result.found_by == "uas2" and result.steps == FOUND_STEP + 1
+    got: dict[str, list[UasObservation]] = {"uas1": [], "uas2": []}
+    for env in iter_mission(folder / "f.mcap"):
+        for name in got:
+            if env.topic == topics.aircraft_topic(name, "observation"):
+                got[name].append(env.message)
+    assert [m.step for m in got["uas1"]] == list(range(FOUND_STEP + 1))
+    assert [m.step for m in got["uas2"]] == list(range(1, FOUND_STEP + 1))  # held on the shared pad at step 0
+    assert [m.observation for m in got["uas2"]] == [0] * (FOUND_STEP - 1) + [1]
+    assert all(m.observation == 0 and m.source == "detections" for m in got["uas1"])
+    taken = [r for r in got["uas2"][-1].reports if r.accepted]
+    assert len(taken) == 1 and taken[0].raw == {"aircraft": "uas2", "kind": "detection", "confidence": 0.9,
+                                                "label": "person"}
+    assert taken[0].confidence_bin == "high" and taken[0].observation == 1
+    # every look without a report for its aircraft is "clear" after --clear-after
+    assert all(any(r.source == "clear-after" for r in m.reports) for m in got["uas1"])
+
+
+def test_reports_for_no_aircraft_of_the_fleet_are_rejected_and_logged(flown) -> None:
+    folder, result, _, seen = flown
+    rejected = [(n, s, r) for n, s, r in seen if not r.accepted]
+    reasons = sorted(r.rejection_reason for _, _, r in rejected)
+    assert reasons == ["aircraft: 'uas9' is no aircraft of the fleet (uas1, uas2)",
+                       "aircraft: missing (a fleet's report names its aircraft: one of uas1, uas2)"]
+    assert {s for _, s, _ in rejected} == {STRAY_STEP}  # logged at the step they arrived, the mission went on
+    logged = [r for env in iter_mission(folder / "f.mcap") if isinstance(env.message, UasObservation)
+              for r in env.message.reports or [] if not r.accepted]
+    assert sorted(r.rejection_reason for r in logged) == reasons
+    assert {json.dumps(r.raw, sort_keys=True) for r in logged} == {
+        json.dumps({"aircraft": "uas9", "kind": "detection", "confidence": 0.95}, sort_keys=True),
+        json.dumps({"kind": "detection", "confidence": 0.95}, sort_keys=True)}
+
+
+def test_the_fleet_records_timing_each_step_with_each_aircrafts_look(flown) -> None:
+    folder, result, _, _ = flown
+    timing = [env.message for env in iter_mission(folder / "f.mcap") if env.topic == topics.TIMING]
+    assert all(isinstance(t, Timing) for t in timing)
+    assert [t.step for t in timing] == list(range(result.steps))
+    for t in timing[1:]:
+        assert t.plan_ms is not None and t.update_ms is not None and t.step_ms >= t.plan_ms
+        assert set(t.other_ms) == {"observe_ms.uas1", "observe_ms.uas2"}
+    # a look with no report for its aircraft waits out the step's one deadline (--clear-after 1 s), shared
+    assert set(timing[0].other_ms) == {"observe_ms.uas1"}  # uas2 held on the pad: no look
+    assert 900 <= timing[1].other_ms["observe_ms.uas1"] + timing[1].other_ms["observe_ms.uas2"] < 1500
+
+
+def test_replay_rejudges_each_aircrafts_reports_and_a_tampered_one_fails(flown, tmp_path: Path) -> None:
+    folder, *_ = flown
+    report = replay_fleet(folder / "f.mcap")
+    assert report.integrity and report.outcome_checked and report.planner_reproduced is True
+
+    def untake(env):
+        m = env.message
+        if env.topic == topics.aircraft_topic("uas2", "observation") and m.step == FOUND_STEP:
+            reports = [r.model_copy(update={"accepted": False, "rejection_reason": "x", "observation": None})
+                       for r in m.reports]
+            return type(env)(env.topic, env.log_time_ns, env.sequence, m.model_copy(update={"reports": reports}))
+        return env
+
+    bad = replay_fleet(rewrite(folder / "f.mcap", tmp_path / "bad.mcap", untake))
+    assert not bad.integrity
+    assert any(d.topic == "/uas/uas2/observation" and d.step == FOUND_STEP for d in bad.divergences)
+
+    def drop(env):
+        return None if env.topic == topics.aircraft_topic("uas1", "observation") and env.message.step == 2 else env
+
+    gone = replay_fleet(rewrite(folder / "f.mcap", tmp_path / "gone.mcap", drop))
+    assert not gone.integrity and gone.divergences[0].step == 2
+
+
+@pytest.mark.parametrize(("line", "name", "accepted"), [
+    ('{"aircraft": "uas2", "kind": "direction", "dir": "N", "confidence": 0.7}', "uas2", True),
+    ('{"aircraft": "uas1", "kind": "clear"}', "uas1", True),
+    ('{"aircraft": "uas1", "kind": "detection", "confidence": 1.5}', "uas1", False),
+    ('{"aircraft": 2, "kind": "clear"}', None, False),
+    ('not json', None, False),
+])
+def test_a_report_line_is_routed_to_the_aircraft_it_names(line: str, name: str | None, accepted: bool) -> None:
+    got, record = route_report(ReportLine("udp", 1, 0, line), Calibration(), ("uas1", "uas2"))
+    assert got == name and record.accepted is accepted
+    if name is not None:
+        assert record.raw["aircraft"] == name
+    if name == "uas2":
+        assert record.observation == 5  # north, medium confidence
+
+
+def test_a_live_fleet_refuses_another_source(tmp_path: Path) -> None:
+    from missionlog.live.sensors import (
+        ObservationSourceType,
+        OpenedSensor,
+        register_source,
+        unregister_source,
+    )
+
+    class Other(ObservationSourceType):
+        name = "fleetdet-other"
+
+        def open(self, settings, ctx):
+            return OpenedSensor(build=lambda run: None)
+
+    register_source(Other, replace=True)
+    try:
+        spec = _spec(False)
+        with pytest.raises(InputError, match="^--sensor: a live fleet observes with sim or detections"):
+            fly_live_fleet(spec, identical_aircraft(spec, 2), tmp_path / "x.mcap", LiveOptions(sensor="fleetdet-other"))
+    finally:
+        unregister_source("fleetdet-other")
+    assert not (tmp_path / "x.mcap").exists()
