@@ -190,3 +190,28 @@ def test_a_live_fleet_refuses_another_source(tmp_path: Path) -> None:
     finally:
         unregister_source("fleetdet-other")
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_the_cli_flies_a_fleet_on_a_file_of_reports_and_records_timing(tmp_path: Path, monkeypatch,
+                                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """A FILE feed is read one line a look: uas1 alone at step 0 (uas2 held on the shared pad), then both."""
+    from missionlog.cli import main
+
+    lines = [{"aircraft": "uas9", "kind": "clear"},  # step 0, uas1's look: rejected, logged, the mission goes on
+             {"aircraft": "uas1", "kind": "clear"}, {"aircraft": "uas2", "kind": "clear"},  # step 1
+             {"aircraft": "uas1", "kind": "clear"},
+             {"aircraft": "uas2", "kind": "detection", "confidence": 0.9}]  # step 2, uas2's look: found
+    feed = tmp_path / "reports.jsonl"
+    feed.write_text("".join(json.dumps(x) + "\n" for x in lines))
+    monkeypatch.setattr("sys.stdin", io.StringIO(""))
+    out = tmp_path / "cli.mcap"
+    assert main(["live", "--rescuer", "1", "--start", "north", "--seed", "2", "--aircraft", "2", "--planner",
+                 "fleet_greedy", "--step-seconds", "0.02", "--sensor", "detections", "--detections", str(feed),
+                 "--record-timing", "--set", "max_steps=20", "--json", "-o", str(out)]) == 0
+    got = capsys.readouterr()
+    summary = json.loads(got.out)
+    assert summary["found"] is True and summary["found_by"] == "uas2" and summary["steps"] == 3
+    assert "at step 0 for uas1's look rejected: aircraft: 'uas9' is no aircraft of the fleet (uas1, uas2)" in got.err
+    timing = [env.message.step for env in iter_mission(out) if env.topic == topics.TIMING]
+    assert timing == [0, 1, 2]
+    assert main(["replay", str(out)]) == 0
