@@ -215,3 +215,50 @@ def test_the_cli_flies_a_fleet_on_a_file_of_reports_and_records_timing(tmp_path:
     timing = [env.message.step for env in iter_mission(out) if env.topic == topics.TIMING]
     assert timing == [0, 1, 2]
     assert main(["replay", str(out)]) == 0
+
+
+def test_a_flown_fleet_takes_its_detections_per_aircraft_and_replays(tmp_path: Path) -> None:
+    """Two kinematic copters behind pymavlink on 127.0.0.1, a FILE of reports one line a look: uas2's
+    detection at step 1 ends the search found by uas2; both get their end action; replay passes."""
+    from missionlog.area.scenario import load_scenario
+    from missionlog.live.fleet_vehicles import parse_vehicles
+    from missionlog.live.vehicle import FlightSettings, Terrain
+    from missionlog.live.vehicle.kinematic import KinematicVehicle
+    from missionlog.mission.fleet import fleet_of_file
+    from missionlog.mission.spec import make_spec
+
+    sc = load_scenario("walker-ranch")
+    ter = Terrain.of(sc)
+
+    def copter(start: str) -> KinematicVehicle:
+        cell = sc.starts[start]
+        lat, lon = ter.centre(cell)
+        return KinematicVehicle(lat=lat, lon=lon, ground_amsl_m=ter.ground(cell), speed_mps=150.0, climb_mps=2000.0,
+                                rate_hz=50.0)
+
+    s = make_spec(sc, planner="fleet_greedy", start="north", seed=3, mode="live", step_seconds=1.0,
+                  overrides=live_overrides({"max_steps": 10}, "detections"), start_ns=1_700_000_000_000_000_000,
+                  ground_speed_m_s=5.0, fleet=True, record_timing=True)
+    mf = fleet_of_file(s, [{"name": "uas1", "start": "north", "endurance_min": 30.0, "sorties": 1},
+                           {"name": "uas2", "start": "west", "endurance_min": 30.0, "sorties": 1}])
+    feed = tmp_path / "reports.jsonl"
+    feed.write_text("".join(json.dumps(x) + "\n" for x in [
+        {"aircraft": "uas1", "kind": "clear"}, {"aircraft": "uas2", "kind": "clear"},
+        {"aircraft": "uas1", "kind": "clear"}, {"aircraft": "uas2", "kind": "detection", "confidence": 0.8}]))
+    flight = FlightSettings(takeoff=True, link_timeout_s=5.0, leg_timeout_s=5.0, link_lost_s=1.5)
+    opts = LiveOptions(flight=flight, sensor="detections", detections=str(feed), inputs="udp:127.0.0.1:0")
+    out = tmp_path / "flown.mcap"
+    with copter("north") as v1, copter("west") as v2:
+        _, named = parse_vehicles([f"uas1=mavlink:udpout:127.0.0.1:{v1.port}",
+                                   f"uas2=mavlink:udpout:127.0.0.1:{v2.port}"])
+        ends: list = []
+        result, _, why = fly_live_fleet(s, mf, out, opts, vehicles=named, ends=ends, stdin=None)
+    assert (result.found, result.found_by, result.steps, why) == (True, "uas2", 2, None)
+    assert sorted(e.name for e in ends if e.end is not None) == ["uas1", "uas2"]
+    obs = {(env.topic, env.message.step): env.message.observation for env in iter_mission(out)
+           if isinstance(env.message, UasObservation)}
+    assert obs == {("/uas/uas1/observation", 0): 0, ("/uas/uas2/observation", 0): 0,
+                   ("/uas/uas1/observation", 1): 0, ("/uas/uas2/observation", 1): 1}
+    assert [env.message.step for env in iter_mission(out) if env.topic == topics.TIMING] == [0, 1]
+    report = replay_fleet(out)
+    assert report.integrity and report.outcome_checked
