@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 from _mission_helpers import rewrite, walker
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from missionlog.core.errors import InputError
 from missionlog.live.detections import Calibration, ReportLine
@@ -262,3 +264,24 @@ def test_a_flown_fleet_takes_its_detections_per_aircraft_and_replays(tmp_path: P
     assert [env.message.step for env in iter_mission(out) if env.topic == topics.TIMING] == [0, 1]
     report = replay_fleet(out)
     assert report.integrity and report.outcome_checked
+
+
+@settings(max_examples=150, deadline=None)
+@given(name=st.sampled_from(["uas1", "uas2", "uas3", "", "UAS1"]),
+       report=st.fixed_dictionaries({"kind": st.sampled_from(["detection", "direction", "clear", "other"]),
+                                     "confidence": st.one_of(st.floats(-0.5, 1.5), st.booleans(), st.text(max_size=3)),
+                                     "dir": st.sampled_from(["N", "E", "S", "W", "X"])}))
+def test_routing_judges_a_fleets_line_as_the_single_aircraft_line_without_its_aircraft(name: str, report: dict) -> None:
+    from missionlog.live.detections import judge_report
+
+    names = ("uas1", "uas2")
+    line = json.dumps({"aircraft": name, **report})
+    got, record = route_report(ReportLine("udp", 7, 5, line), Calibration(), names)
+    if name not in names:
+        assert got is None and not record.accepted and record.rejection_reason.startswith("aircraft: ")
+        return
+    alone = judge_report(ReportLine("udp", 7, 5, json.dumps(report)), Calibration())
+    assert got == name
+    assert (record.accepted, record.observation, record.confidence_bin, record.rejection_reason) == (
+        alone.accepted, alone.observation, alone.confidence_bin, alone.rejection_reason)
+    assert record.raw == {"aircraft": name, **alone.raw}
