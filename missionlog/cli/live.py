@@ -290,10 +290,17 @@ def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: Li
     from missionlog.live.fleet import fly_live_fleet
 
     ends: list[Any] = []
+    taken = {"reports": 0, "reports_rejected": 0}
+
+    def on_report(name: str, step: int, record: Any) -> None:
+        taken["reports"] += 1
+        taken["reports_rejected"] += int(not record.accepted)
+        _report_detection(step, record, name)
+
     try:
         result, _, why = fly_live_fleet(spec, mission_fleet, args.output, opts, stdin=stdin_lines(),  # type: ignore[arg-type]
                                         on_input=_report, on_ready=_ready, timed=timed, vehicles=named,
-                                        on_report=lambda name, step, r: _report_detection(step, r, name),
+                                        on_report=on_report,
                                         on_end=_end_after_error, ends=ends, **({} if args.separation_m is None else
                                                                              {"separation_m": args.separation_m}))
     except KeyboardInterrupt:
@@ -303,9 +310,12 @@ def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: Li
     if why:
         print(f"missionlog live: mission interrupted: {why}", file=sys.stderr, flush=True)
     if args.json:
-        print_json({**result.summary(), **({"flown": [e.to_json() for e in ends]} if ends else {})})
+        print_json({**result.summary(), **({"flown": [e.to_json() for e in ends]} if ends else {}),
+                    **(taken if opts.sensor_kind == "detections" else {})})
     else:
         print(_fleet.format_fleet_result(result))
+        if taken["reports"]:
+            print(f"  reports: {taken['reports']} ({taken['reports_rejected']} rejected)")
         for e in ends:
             gone = f"out at step {e.out_step}: {printable(e.why or '')}" if e.out_step is not None else "flew to the end"
             told = (f"; --on-end {e.end.action}: {e.end.commanded or 'nothing sent'}; {printable(e.end.result)}"

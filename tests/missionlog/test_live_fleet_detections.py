@@ -213,6 +213,7 @@ def test_the_cli_flies_a_fleet_on_a_file_of_reports_and_records_timing(tmp_path:
     got = capsys.readouterr()
     summary = json.loads(got.out)
     assert summary["found"] is True and summary["found_by"] == "uas2" and summary["steps"] == 3
+    assert (summary["reports"], summary["reports_rejected"]) == (5, 1)  # every line a look, one for no aircraft
     assert "at step 0 for uas1's look rejected: aircraft: 'uas9' is no aircraft of the fleet (uas1, uas2)" in got.err
     timing = [env.message.step for env in iter_mission(out) if env.topic == topics.TIMING]
     assert timing == [0, 1, 2]
