@@ -234,6 +234,7 @@ class _FleetChecker(FleetListener):
         self.lf, self.builder, self.report, self.pos = lf, builder, report, pos
         self.stopped = False
         self.next_step = 0
+        self.looked: set[tuple[str, int]] = set()  # (aircraft, step) of every replayed look
 
     def is_set(self) -> bool:
         return self.stopped
@@ -318,6 +319,7 @@ class _FleetChecker(FleetListener):
             return []
         divs: list[Divergence] = []
         for a in record.aircraft:
+            self.looked.add((a.name, record.step))
             where = topics.aircraft_topic(a.name, "observation")
             logged = self.lf.observations.get((a.name, record.step))
             if logged is None:
@@ -389,6 +391,12 @@ def replay_fleet(path: str | Path, *, scenario: str | Path | None = None,
     if res.steps < n:
         report.divergences.append(Divergence(res.steps - 1, topics.FLEET_STEP, "steps", f"{n} steps logged",
                                              f"mission ends after step {res.steps - 1}"))
+        return report
+    unlooked = sorted((t, name) for name, t in set(lf.observations) - checker.looked)
+    if unlooked:
+        t, name = unlooked[0]
+        report.divergences.append(Divergence(t, topics.aircraft_topic(name, "observation"), "message", "logged",
+                                             f"{name} made no look at step {t}"))
         return report
     extra = sorted(set(lf.steps) - set(range(n)))
     if extra:

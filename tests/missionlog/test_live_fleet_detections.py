@@ -153,6 +153,23 @@ def test_replay_rejudges_each_aircrafts_reports_and_a_tampered_one_fails(flown, 
     gone = replay_fleet(rewrite(folder / "f.mcap", tmp_path / "gone.mcap", drop))
     assert not gone.integrity and gone.divergences[0].step == 2
 
+    from missionlog.log import MissionWriter
+
+    envs = list(iter_mission(folder / "f.mcap"))
+    look = next(e.message for e in envs if e.topic == topics.aircraft_topic("uas2", "observation"))
+    shift = 0
+    with MissionWriter(tmp_path / "extra.mcap") as w:  # a look logged for uas2 at step 0, held on the pad then
+        w.start(envs[0].message)
+        for env in envs[1:]:
+            w.write(env.topic, env.message, log_time_ns=env.log_time_ns + shift)
+            if env.topic == topics.aircraft_topic("uas1", "observation") and env.message.step == 0:
+                shift = 1
+                w.write(topics.aircraft_topic("uas2", "observation"), look.model_copy(update={"step": 0}),
+                        log_time_ns=env.log_time_ns + shift)
+    extra = replay_fleet(tmp_path / "extra.mcap")
+    assert not extra.integrity
+    assert (extra.divergences[0].step, extra.divergences[0].topic) == (0, "/uas/uas2/observation")
+
 
 @pytest.mark.parametrize(("line", "name", "accepted"), [
     ('{"aircraft": "uas2", "kind": "direction", "dir": "N", "confidence": 0.7}', "uas2", True),
