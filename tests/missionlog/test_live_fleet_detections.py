@@ -303,3 +303,16 @@ def test_routing_judges_a_fleets_line_as_the_single_aircraft_line_without_its_ai
     assert (record.accepted, record.observation, record.confidence_bin, record.rejection_reason) == (
         alone.accepted, alone.observation, alone.confidence_bin, alone.rejection_reason)
     assert record.raw == {"aircraft": name, **alone.raw}
+
+
+def test_record_timing_with_a_simulated_sensor_fleet_and_without_the_flag(tmp_path: Path) -> None:
+    for timed in (True, False):
+        spec = _spec(timed)
+        out = tmp_path / f"sim-{timed}.mcap"
+        result, _, _ = fly_live_fleet(spec, identical_aircraft(spec, 2), out, LiveOptions(sensor="sim"),
+                                      stdin=io.StringIO(""))
+        timing = [env.message for env in iter_mission(out) if env.topic == topics.TIMING]
+        assert [t.step for t in timing] == (list(range(result.steps)) if timed else [])
+        assert all(t.other_ms == {} and t.step_ms >= t.plan_ms for t in timing)
+        assert not any(env.topic.endswith("/observation") for env in iter_mission(out))
+        assert replay_fleet(out).integrity
