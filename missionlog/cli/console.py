@@ -21,6 +21,9 @@ from missionlog.core.errors import InputError
 LIVE_FLAGS = {"scenario", "rescuer", "start", "planner", "preset", "set_items", "seed", "step_seconds",
               "features", "record_timing", "output", "force", "json", "verb", "func", "agl", "ground_speed",
               "ipp", "subject", "ecoregion", "terrain"}  # not "console": this is the console
+# a fleet (simulated, or flown with --vehicle NAME=mavlink:URL once per aircraft: console/live_fleet.py)
+FLEET_FLAGS = {"aircraft", "fleet", "endurance_min", "swap_min", "vehicle", "separation_m", "link_timeout",
+               "link_lost", "takeoff", "tolerance", "leg_timeout", "min_battery", "battery_grace", "on_end"}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -76,15 +79,50 @@ def parse_live_flags(flags: list[str], console_args: argparse.Namespace) -> argp
     from missionlog.live.sensors import get_source, source_dests
 
     args.sensor = args.sensor or "sim"  # the console's vehicle is the simulated one
-    allowed = LIVE_FLAGS | {"sensor"} | source_dests(get_source(args.sensor))  # the chosen source's own flags
+    allowed = LIVE_FLAGS | FLEET_FLAGS | {"sensor"} | source_dests(get_source(args.sensor))  # and the source's own
     for dest, value in vars(args).items():
         if dest not in allowed and value != defaults.get(dest):
             raise InputError(f"--live: --{dest.replace('_', '-')} is not supported by the console's live mission yet")
+    _check_fleet_flags(args, defaults)
     if args.scenario == defaults["scenario"]:
         args.scenario = console_args.scenario
     if args.rescuer is None:
         args.rescuer = console_args.rescuer
     return args
+
+
+def _check_fleet_flags(args: argparse.Namespace, defaults: dict) -> None:
+    """InputError for a MAVLink flag the console's live mission cannot honour: it flies MAVLink aircraft as a
+    fleet only (``--vehicle NAME=mavlink:URL`` once per aircraft), so a flight flag needs such a vehicle."""
+    from missionlog.live.fleet_vehicles import parse_vehicles
+
+    vehicle, named = parse_vehicles(args.vehicle)
+    if vehicle.kind != "sim":
+        raise InputError("--live: --vehicle: the console flies MAVLink aircraft as a fleet only so far: give "
+                         "--vehicle NAME=mavlink:URL once per aircraft (uas1..uasK with --aircraft K, or the "
+                         "names of --fleet)")
+    flown = named is not None and any(v.kind == "mavlink" for v in named.values())
+    for dest in sorted(FLEET_FLAGS - {"aircraft", "fleet", "endurance_min", "swap_min", "vehicle"}):
+        if not flown and getattr(args, dest) != defaults.get(dest):
+            raise InputError(f"--live: --{dest.replace('_', '-')} is only for aircraft flown on MAVLink "
+                             "(--vehicle NAME=mavlink:URL once per aircraft)")
+
+
+def _live_fleet(live: argparse.Namespace, spec: object) -> tuple[object, object]:
+    """The live flags' fleet (a MissionFleet or None) and its flown aircraft (a FlownFleet or None)."""
+    from missionlog.cli import _fleet
+    from missionlog.live.fleet_vehicles import DEFAULT_SEPARATION_M, parse_vehicles
+
+    mfleet = _fleet.fleet_of_args(live, spec) if _fleet.wants_fleet(live) else None  # type: ignore[arg-type]
+    _, named = parse_vehicles(live.vehicle)
+    if named is None:
+        return mfleet, None
+    from missionlog.cli.live import options_from
+    from missionlog.console.live_fleet import FlownFleet
+
+    flight = options_from(live).flight
+    sep = DEFAULT_SEPARATION_M if live.separation_m is None else live.separation_m
+    return mfleet, FlownFleet(vehicles=named, flight=flight, separation_m=sep)
 
 
 def recording_scenario(path: Path) -> str:
@@ -103,16 +141,25 @@ def _live_spec(args: argparse.Namespace, scenario: object, ipp: dict | None = No
         raise InputError("--start: the scenario has no named launch points")
     if not args.step_seconds > 0:
         raise InputError(f"--step-seconds: must be > 0, got {args.step_seconds}")
+    from missionlog.cli import _fleet
+
+    fleet = _fleet.wants_fleet(args) or bool(getattr(args, "vehicle", None))
     flight = {k: getattr(args, a) for k, a in (("agl_m", "agl"), ("ground_speed_m_s", "ground_speed"))
               if getattr(args, a, None) is not None}
+    if fleet:  # the clock at the slowest aircraft's speed (as `live --fleet`)
+        from missionlog.area.terrain import DEFAULT_GROUND_SPEED_M_S
+
+        flight["ground_speed_m_s"] = _fleet.fleet_speed(args) or DEFAULT_GROUND_SPEED_M_S
     from missionlog.live.flight import live_overrides
 
     overrides = live_overrides(parse_set_args(args.set_items), getattr(args, "sensor", None) or "sim")
-    return make_spec(scenario, planner=args.planner or "pomcp", start=start, rescuer=args.rescuer,  # type: ignore[arg-type]
+    return make_spec(scenario, planner=args.planner or (_fleet.DEFAULT_FLEET_PLANNER if fleet else "pomcp"),
+                     start=start, rescuer=args.rescuer,  # type: ignore[arg-type]
                      preset=args.preset or "default", overrides=overrides, seed=args.seed,
                      features=args.features, mode="live", step_seconds=args.step_seconds,
                      start_ns=time.time_ns(), record_timing=args.record_timing,
-                     ipp=mission_ipp(scenario, ipp_of_args(args) or ipp), **flight)  # type: ignore[arg-type]
+                     ipp=mission_ipp(scenario, ipp_of_args(args) or ipp), **flight,  # type: ignore[arg-type]
+                     **({"fleet": True} if fleet else {}))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -153,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
 
         config.live_sensor = live.sensor  # any registered observation source, with its own flags
         config.live_sensor_settings = get_source(live.sensor).settings_from_args(live)
+        config.live_fleet, config.live_flown = _live_fleet(live, config.live_spec)
     console = Console(config)
     sock = bind_socket(args.host, args.port)
     app = build_app(console, access=access)

@@ -4,7 +4,7 @@
 fed the logged JSON of ``/fleet/aircraft`` and ``/fleet/sortie``; :meth:`FleetBoard.data` is the
 console event ``/console/fleet`` the page draws: ``{"aircraft": [{"name", "index", "colour"
 ("#rrggbb", views/fleet_colours.py), "sortie" (0 before its first launch), "battery", "cell"
-[row, col], "status" (on the ground, searching, launching, returning, landed, ready), "step" (the
+[row, col], "status" (on the ground, searching, launching, returning, landed, ready, out), "step" (the
 last step it flew, null before), "paths" (one list of [row, col] a sortie, from its launch cell)}]}``.
 The live view and the replay send one after every fleet message / with every replay frame.
 """
@@ -19,7 +19,7 @@ from missionlog.views.fleet_colours import fleet_colour_hex
 FLEET_TOPIC = "/console/fleet"  # console event: every aircraft of a fleet mission
 FLEET_TOPICS = (topics.FLEET_AIRCRAFT, topics.FLEET_SORTIE)
 _ROLE_STATUS = {"search": "searching", "launch": "launching", "return": "returning"}
-_EVENT_STATUS = {"landed": "landed", "ready": "ready", "return": "returning"}
+_EVENT_STATUS = {"landed": "landed", "ready": "ready", "return": "returning", "out": "out"}  # out: taken out
 
 
 def fleet_aircraft(start: dict[str, Any]) -> list[dict[str, Any]]:

@@ -26,6 +26,7 @@ from pydantic import BaseModel
 
 from missionlog.area.clock import view_of_spec
 from missionlog.console.bus import Bus, frame_from_json, frame_text
+from missionlog.console.live_fleet import FlownFleet, OpenedFleet
 from missionlog.console.planning import InputAnswer
 from missionlog.console.view import MissionView, loads
 from missionlog.core.errors import InputError, one_line
@@ -170,12 +171,12 @@ SHOWN_TOPICS = frozenset({topics.MISSION_START, topics.OPERATOR_INPUT, topics.FU
 
 
 class LiveMission:
-    """One simulated live mission recorded to ``output``, flown in a thread, shown and fed by the console."""
+    """One live mission (simulated, or a fleet flown on MAVLink) recorded to ``output``, flown in a thread, shown and fed by the console."""
 
     def __init__(self, spec: MissionSpec, output: str | Path, view: MissionView, bus: Bus, *,
                  force: bool = False, sensor: str = "sim", sensor_settings: BaseModel | None = None,
-                 fleet: MissionFleet | None = None) -> None:
-        if fleet is not None and sensor != "sim":
+                 fleet: MissionFleet | None = None, flown: FlownFleet | None = None) -> None:
+        if (fleet is not None or flown is not None) and sensor != "sim":
             raise InputError("sensor: a fleet flies with the simulated sensor only so far (sim)")
         if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
             raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
@@ -184,12 +185,17 @@ class LiveMission:
         self.fleet = fleet  # a simulated fleet (missionlog.mission.fleet), None: one aircraft
         self.stop_flag = StopFlag()
         self._stack = ExitStack()  # the observation source's feeds, closed when the mission ends
+        self.flown: OpenedFleet | None = None  # a fleet flown on MAVLink (console/live_fleet.py)
         try:
             self._parts = self._sensor_parts(sensor, sensor_settings)
-        except BaseException:
-            self._stack.close()
+            if flown is not None:  # every link open and each aircraft over its launch cell, before any recording
+                self.flown = OpenedFleet(spec, fleet, flown, self.stop_flag, self._stack)
+                self.fleet = self.flown.mfleet
+        except BaseException as exc:
+            self._stack.__exit__(type(exc), exc, exc.__traceback__)  # an aircraft already prepared is ended
             raise
-        self.inputs = ConsoleInputs(StepPacer(spec.step_seconds, self.stop_flag))
+        # a flown fleet's steps are paced by its legs (as `live --vehicle NAME=...`), not step_seconds
+        self.inputs = ConsoleInputs(StepPacer(0.0 if flown else spec.step_seconds, self.stop_flag))
         self.result: Any = None  # MissionResult, or a fleet's FleetMissionResult
         self.error: str | None = None
         self.done = threading.Event()
@@ -228,16 +234,21 @@ class LiveMission:
         if self.fleet is None:
             return record_mission(self.spec, self.output, inputs=self.inputs, stop=self.stop_flag,
                                   on_input=self.inputs.on_input, parts=self._parts)
-        live = {"vehicle": "sim", "sensor": "sim", "inputs": "console"}
+        live: dict[str, Any] = {"vehicle": "sim", "sensor": "sim", "inputs": "console"}
+        flown = self.flown
+        more: dict[str, Any] = {} if flown is None else {
+            "vehicles": flown.crafts, "companions": flown.companions, "vehicle_failure": "out", "no_follow": True}
         return record_fleet_mission(self.spec, self.fleet, self.output, inputs=self.inputs, stop=self.stop_flag,
                                     on_input=self.inputs.on_input, sinks=self._parts.sinks,
-                                    start_settings={"live": live})
+                                    start_settings={"live": live if flown is None else flown.settings(live)}, **more)
 
     def _run(self) -> None:
         try:
             self.result = self._fly()
         except Exception as exc:  # the mission must not take the console down; the page is told why
             self.error = one_line(exc)
+            with contextlib.suppress(Exception):  # the first error is the one to report
+                self._stack.__exit__(type(exc), exc, exc.__traceback__)  # each flown aircraft's end action, once
             self.bus.publish(frame_text("/console/error", None, {"error": f"mission: {self.error}"}))
         finally:
             self._stack.close()

@@ -60,6 +60,8 @@ class ConsoleConfig:
     live_force: bool = False  # --force of the live flags: discard a crashed mission's .part there
     live_sensor: str = "sim"  # --sensor of the live flags: the observation source (missionlog.live.sensors)
     live_sensor_settings: BaseModel | None = None  # its settings section (None: its defaults)
+    live_fleet: Any = None  # --aircraft K / --fleet of the live flags: a MissionFleet (None: one aircraft)
+    live_flown: Any = None  # --vehicle NAME=mavlink:URL of the live flags: a console.live_fleet.FlownFleet
     tiles: str | None = None  # basemap tile URL template ({z}/{x}/{y}), or None: no basemap
     record_dir: Path | None = None  # where missions started from the page are recorded (None: they cannot be)
     ipp: dict[str, Any] | None = None  # the incident's ipp input (--ipp/--subject or ipp.json), fused at the start
@@ -136,7 +138,8 @@ class Console:
             assert config.live_output is not None
             self.view.mode = "live"
             self.live = LiveMission(config.live_spec, config.live_output, self.view, self.bus, force=config.live_force,
-                                    sensor=config.live_sensor, sensor_settings=config.live_sensor_settings)
+                                    sensor=config.live_sensor, sensor_settings=config.live_sensor_settings,
+                                    fleet=config.live_fleet, flown=config.live_flown)
         else:
             self.view.mode = ("replay" if self.recordings and config.rescuer is None and config.ipp is None
                               else "planning")
