@@ -217,8 +217,8 @@ def run(args: argparse.Namespace) -> int:
         from missionlog.live.fleet import check_fleet_options
 
         check_fleet_options(opts)
-        if getattr(args, "console", None) or args.record_timing:
-            raise InputError("--aircraft: a live fleet takes neither --console nor --record-timing yet")
+        if args.record_timing:
+            raise InputError("--aircraft: a live fleet takes no --record-timing yet")
     speed = (_fleet.fleet_speed(args) or DEFAULT_GROUND_SPEED_M_S) if fleet else args.ground_speed
     spec = make_spec(scenario, planner=args.planner or (_fleet.DEFAULT_FLEET_PLANNER if fleet else "pomcp"),
                      start=start, rescuer=args.rescuer, preset=args.preset or "default", seed=args.seed,
@@ -290,10 +290,13 @@ def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: Li
 
     ends: list[Any] = []
     try:
-        result, _, why = fly_live_fleet(spec, mission_fleet, args.output, opts, stdin=stdin_lines(),  # type: ignore[arg-type]
-                                        on_input=_report, on_ready=_ready, timed=timed, vehicles=named,
-                                        on_end=_end_after_error, ends=ends, **({} if args.separation_m is None else
-                                                                             {"separation_m": args.separation_m}))
+        if getattr(args, "console", None):  # shown on and fed by a running console (console/attach_fleet.py)
+            result, why = _attached_fleet(args, spec, mission_fleet, opts, timed, named, ends), None
+        else:
+            result, _, why = fly_live_fleet(spec, mission_fleet, args.output, opts, stdin=stdin_lines(),  # type: ignore[arg-type]
+                                            on_input=_report, on_ready=_ready, timed=timed, vehicles=named,
+                                            on_end=_end_after_error, ends=ends, **({} if args.separation_m is None
+                                                                                 else {"separation_m": args.separation_m}))
     except KeyboardInterrupt:
         print("missionlog live: interrupted twice; the fleet's recording is left as it is (recover the .part)",
               file=sys.stderr, flush=True)
@@ -310,3 +313,20 @@ def _run_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: Li
                     if e.end is not None else "")
             print(f"  {e.name}: {gone}{told}")
     return 0
+
+
+def _attached_fleet(args: argparse.Namespace, spec: Any, mission_fleet: Any, opts: LiveOptions,
+                    timed: list[TimedInput], named: dict[str, Any] | None, ends: list[Any]) -> Any:
+    """``live --aircraft K | --fleet F [--vehicle NAME=mavlink:URL ...] --console URL``: the fleet's result."""
+    from missionlog.console.attach_fleet import run_attached_fleet
+    from missionlog.console.live_fleet import FlownFleet
+    from missionlog.live.fleet_vehicles import DEFAULT_SEPARATION_M
+
+    if timed or opts.inputs != "stdin" or opts.foxglove is not None or opts.rerun is not None:
+        raise InputError("--console: a fleet attached to a console takes its inputs from the page only and no "
+                         "other viewer (no --inputs-file, --inputs, --foxglove, --rerun)")
+    flown = None if named is None else FlownFleet(vehicles=named, flight=opts.flight, separation_m=(
+        DEFAULT_SEPARATION_M if args.separation_m is None else args.separation_m))
+    result, flown_ends = run_attached_fleet(spec, mission_fleet, args.output, args.console, flown=flown)
+    ends.extend(flown_ends)
+    return result

@@ -145,3 +145,85 @@ def test_the_page_cannot_point_the_console_at_a_link(tmp_path: Path) -> None:
             assert bad.status_code == 422, bad.json()
         assert client.get("/api/state").json().get("mission_running") in (None, False)
     assert not list(tmp_path.glob("*.mcap*"))
+
+
+class _Http:
+    """A plain HTTP client for a console served on a real port (status, JSON body)."""
+
+    def __init__(self, url: str) -> None:
+        import http.client
+
+        host, port = url.removeprefix("http://").rsplit(":", 1)
+        self._conn = http.client.HTTPConnection(host, int(port), timeout=30)
+
+    def get(self, path: str) -> dict:
+        self._conn.request("GET", path)
+        return json.loads(self._conn.getresponse().read())
+
+
+def _attached(tmp_path: Path, flags: list[str], watch) -> tuple[int, dict, list[dict]]:
+    """``missionlog live FLAGS --console URL`` against a planning console on a real port: (exit code, the
+    --json summary, the console's ``/api/state`` while the fleet flew)."""
+    import contextlib
+    import io
+    import threading
+
+    from missionlog.console.server import serve_in_thread
+
+    server = serve_in_thread(build_app(Console(ConsoleConfig(scenario=SC, rescuer=2))))
+    box: dict = {}
+    buf = io.StringIO()
+
+    def fly() -> None:
+        with contextlib.redirect_stdout(buf):
+            box["code"] = main(["live", "--scenario", "walker-ranch", "--start", "north", *flags,
+                                "--console", server.url, "--json"])
+
+    states: list[dict] = []
+    th = threading.Thread(target=fly, daemon=True)
+    try:
+        http = _Http(server.url)
+        th.start()
+        watch()
+        deadline = time.monotonic() + 90
+        while th.is_alive() and time.monotonic() < deadline:
+            states.append(http.get("/api/state"))
+            time.sleep(0.05)
+        th.join(5)
+        assert not th.is_alive(), "the attached fleet did not end"
+    finally:
+        server.stop()
+    return box["code"], json.loads(buf.getvalue()), states
+
+
+def test_a_simulated_fleet_attaches_to_a_running_console(tmp_path: Path) -> None:
+    out = tmp_path / "attached.mcap"
+    code, summary, states = _attached(tmp_path, ["--aircraft", "2", "--planner", "fleet_greedy", "--seed", "2",
+                                                 "--step-seconds", "0.05", "--set", "max_steps=20", "-o", str(out)],
+                                      lambda: None)
+    assert code == 0 and (summary["reason"], summary["steps"]) == ("max_steps", 20)
+    live = [s for s in states if s["mode"] == "live" and s["fleet"]]
+    assert live and [a["name"] for a in live[-1]["fleet"]] == ["uas1", "uas2"]
+    assert all(a["sortie"] == 1 for a in live[-1]["fleet"])
+    assert replay_fleet(out).integrity
+    assert by_topic(out)[topics.MISSION_START][0].settings["live"]["inputs"] == "console"
+
+
+def test_a_flown_fleet_attaches_and_one_pilot_override_leaves_the_other_flying(tmp_path: Path) -> None:
+    out = tmp_path / "attached-flown.mcap"
+    with kinematic("north") as v1, kinematic("west") as v2:
+        ports = {"uas1": v1.port, "uas2": v2.port}
+        flags = live_flags(tmp_path, ports, 12)
+        flags[flags.index("-o") + 1] = str(out)
+        code, summary, states = _attached(tmp_path, flags, lambda: when(
+            lambda: v2.setpoints >= 8, lambda: v2.pilot_mode(COPTER_LOITER)))
+        v1_points = v1.setpoints
+    assert code == 0 and (summary["reason"], summary["steps"]) == ("max_steps", 12)
+    flown = {e["aircraft"]: e for e in summary["flown"]}
+    assert flown["uas1"]["out_step"] is None and flown["uas2"]["out_step"] is not None
+    assert flown["uas2"]["end_action"]["result"] == "nothing sent: the pilot has control"
+    assert v1_points == 1 + 12
+    shown = [{a["name"]: a["status"] for a in s["fleet"]} for s in states if s["mode"] == "live" and s["fleet"]]
+    assert any(s == {"uas1": "searching", "uas2": "out"} for s in shown), shown[-3:]
+    report = replay_fleet(out)
+    assert report.integrity and report.outcome_checked
