@@ -15,7 +15,7 @@ from pathlib import Path
 
 from missionlog.cli._common import add_scenario_arg, parse_set_args
 from missionlog.cli._ipp import add_ipp_args, ipp_of_args
-from missionlog.core.errors import InputError
+from missionlog.core.errors import InputError, printable
 
 # missionlog live's flags the console's live mission honours; any other one given is refused.
 LIVE_FLAGS = {"scenario", "rescuer", "start", "planner", "preset", "set_items", "seed", "step_seconds",
@@ -119,9 +119,12 @@ def _live_fleet(live: argparse.Namespace, spec: object) -> tuple[object, object]
         return mfleet, None
     from missionlog.cli.live import options_from
     from missionlog.console.live_fleet import FlownFleet
+    from missionlog.live.fleet_vehicles import aircraft_settings, fleet_for_vehicles
 
     flight = options_from(live).flight
     sep = DEFAULT_SEPARATION_M if live.separation_m is None else live.separation_m
+    mfleet = fleet_for_vehicles(spec, mfleet, named)  # type: ignore[arg-type]  # checked before anything is opened
+    aircraft_settings(flight, mfleet, sep)
     return mfleet, FlownFleet(vehicles=named, flight=flight, separation_m=sep)
 
 
@@ -201,8 +204,8 @@ def run(args: argparse.Namespace) -> int:
         config.live_sensor = live.sensor  # any registered observation source, with its own flags
         config.live_sensor_settings = get_source(live.sensor).settings_from_args(live)
         config.live_fleet, config.live_flown = _live_fleet(live, config.live_spec)
+    sock = bind_socket(args.host, args.port)  # before the console: a flown fleet's aircraft are prepared there
     console = Console(config)
-    sock = bind_socket(args.host, args.port)
     app = build_app(console, access=access)
     url = url_of(sock)
     if warning is not None:
@@ -221,4 +224,9 @@ def run(args: argparse.Namespace) -> int:
     if console.live is not None and console.live.result is not None:
         res = console.live.result
         print(f"missionlog console: mission {res.reason} after {res.steps} steps, recorded to {res.output}", flush=True)
+        flown = getattr(console.live, "flown", None)  # a fleet flown on MAVLink: how each aircraft's part ended
+        for e in flown.ends() if flown is not None else []:
+            gone = f"out at step {e.out_step}: {printable(e.why or '')}" if e.out_step is not None else "flew to the end"
+            told = f"; --on-end {e.end.action}: {printable(e.end.result)}" if e.end is not None else ""
+            print(f"missionlog console: {e.name}: {gone}{told}", flush=True)
     return 0
