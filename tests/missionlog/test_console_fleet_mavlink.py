@@ -227,3 +227,35 @@ def test_a_flown_fleet_attaches_and_one_pilot_override_leaves_the_other_flying(t
     assert any(s == {"uas1": "searching", "uas2": "out"} for s in shown), shown[-3:]
     report = replay_fleet(out)
     assert report.integrity and report.outcome_checked
+
+
+def test_stopping_the_console_ends_a_flown_fleet_interrupted_and_both_hold(tmp_path: Path) -> None:
+    with kinematic("north") as v1, kinematic("west") as v2:
+        console = console_of(live_flags(tmp_path, {"uas1": v1.port, "uas2": v2.port}, 60))
+        with TestClient(build_app(console), base_url="http://127.0.0.1"):
+            _wait(lambda: v1.setpoints >= 4)
+            console.close()  # what Ctrl-C does: the step in flight, then the recording is finished
+        modes = (list(v1.modes_commanded), list(v2.modes_commanded))
+    result = console.live.result
+    assert result.reason == "interrupted" and result.steps < 60
+    assert modes[0][-1] == COPTER_LOITER and modes[1][-1] == COPTER_LOITER  # --on-end hold, each aircraft
+    out = tmp_path / "console-fleet.mcap"
+    got = by_topic(out)
+    assert not [e for e in got.get(topics.FLEET_SORTIE, []) if e.kind == "out"]  # a stop takes nobody out
+    ended = [m.end_cause for n in STARTS for m in got[topics.aircraft_topic(n, "state")] if m.end_cause]
+    assert ended == ["operator: console stopped"] * 2
+    assert replay_fleet(out).integrity
+
+
+def test_console_live_flies_a_simulated_fleet(tmp_path: Path) -> None:
+    out = tmp_path / "sim-fleet.mcap"
+    console = console_of(["--aircraft", "2", "--planner", "fleet_greedy", "--seed", "4", "--step-seconds", "0.05",
+                          "--set", "max_steps=8", "-o", str(out)])
+    with TestClient(build_app(console), base_url="http://127.0.0.1") as client:
+        _wait(lambda: console.live.done.is_set())
+        state = client.get("/api/state").json()
+    assert console.live.result.reason == "max_steps" and console.live.result.steps == 8
+    assert [a["name"] for a in state["fleet"]] == ["uas1", "uas2"] and all(a["step"] == 7 for a in state["fleet"])
+    assert by_topic(out)[topics.MISSION_START][0].settings["live"] == {"vehicle": "sim", "sensor": "sim",
+                                                                       "inputs": "console"}
+    assert replay_fleet(out).integrity
