@@ -32,7 +32,7 @@ from missionlog.core.errors import printable
 from missionlog.core.json_input import parse_json
 from missionlog.live.detections import Calibration, ReportLine, judge_report
 from missionlog.live.feeds import Feed
-from missionlog.live.parts import CLEAR_AFTER_SOURCE, LiveDetections
+from missionlog.live.parts import LiveDetections, collect_reports
 from missionlog.log import topics
 from missionlog.log.schemas import Timing
 from missionlog.log.schemas.vehicle import DetectionRecord
@@ -109,20 +109,12 @@ class ReportRouter:
         """Aircraft ``name``'s reports of ``step``: until one is accepted or the step's deadline (then ``clear``)."""
         if self.step != step:
             self.step, self.deadline = step, time.monotonic() + self.clear_after_s
-        out: list[DetectionRecord] = []
-        while True:
+
+        def take() -> list[DetectionRecord]:
             self._pump()
-            out += self._take(name)
-            if any(r.accepted for r in out) or self.feed.paced:
-                return out
-            left = self.deadline - time.monotonic()
-            if left <= 0 or (self.stop is not None and self.stop.is_set()):
-                break
-            self.feed.wait(min(left, 0.05))
-        out.append(DetectionRecord(source=CLEAR_AFTER_SOURCE, wall_time_ns=time.time_ns(),
-                                   raw={"kind": "clear", "after_s": self.clear_after_s}, accepted=True,
-                                   observation=0))
-        return out
+            return self._take(name)
+
+        return collect_reports(take, self.feed, self.deadline, self.clear_after_s, self.stop)
 
 
 class AircraftDetections(LiveDetections):

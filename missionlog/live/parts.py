@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -81,6 +82,24 @@ class FlownVehicle:
         return min(sorted(options), key=lambda c: ground_distance_m(leg.lat_deg, leg.lon_deg, *terrain.centre(c)))
 
 
+def collect_reports(take: Callable[[], list[DetectionRecord]], feed: Feed, deadline: float, clear_after_s: float,
+                    stop: Any = None) -> list[DetectionRecord]:
+    """A step's reports: ``take()`` until one is accepted, the feed is paced (a file: one line a step),
+    ``deadline`` (monotonic) passes or ``stop`` is set; without an accepted one, a ``clear`` after the wait."""
+    out: list[DetectionRecord] = []
+    while True:
+        out += take()
+        if any(r.accepted for r in out) or feed.paced:
+            return out
+        left = deadline - time.monotonic()
+        if left <= 0 or (stop is not None and stop.is_set()):
+            break
+        feed.wait(min(left, 0.05))
+    out.append(DetectionRecord(source=CLEAR_AFTER_SOURCE, wall_time_ns=time.time_ns(),
+                               raw={"kind": "clear", "after_s": clear_after_s}, accepted=True, observation=0))
+    return out
+
+
 @dataclass
 class LiveDetections:
     """The engine's observation source for live reports (see the module docstring)."""
@@ -94,20 +113,8 @@ class LiveDetections:
     on_report: Any = None  # callable(step, record) told of each report (the CLI prints rejections)
 
     def _collect(self, step: int) -> list[DetectionRecord]:
-        out: list[DetectionRecord] = []
-        deadline = time.monotonic() + self.clear_after_s
-        while True:
-            out += [judge_report(item, self.calibration) for item in self.feed.drain()]
-            if any(r.accepted for r in out) or self.feed.paced:
-                return out
-            left = deadline - time.monotonic()
-            if left <= 0 or (self.stop is not None and self.stop.is_set()):
-                break
-            self.feed.wait(min(left, 0.05))
-        out.append(DetectionRecord(source=CLEAR_AFTER_SOURCE, wall_time_ns=time.time_ns(),
-                                   raw={"kind": "clear", "after_s": self.clear_after_s}, accepted=True,
-                                   observation=0))
-        return out
+        return collect_reports(lambda: [judge_report(item, self.calibration) for item in self.feed.drain()],
+                               self.feed, time.monotonic() + self.clear_after_s, self.clear_after_s, self.stop)
 
     def _possible(self, problem: SearchProblem, robot: tuple[int, int], code: int) -> bool:
         belief = self.beliefs.belief
