@@ -109,9 +109,3 @@ def is_fleet_recording(recording: str) -> bool:
     except (RecordingError, InputError):
         return False
 
-
-def refuse_fleet(recording: str, verb: str) -> None:
-    """InputError (exit 2) for a fleet recording given to a verb that reads single-aircraft ones only."""
-    if is_fleet_recording(recording):
-        raise InputError(f"recording: {recording!r} is a fleet recording; {verb} reads single-aircraft recordings "
-                         "only so far (docs/fleet.md, what of issue 29 remains)")
