@@ -13,11 +13,22 @@ import argparse
 import math
 from typing import Any
 
+from missionlog import __version__
 from missionlog.area.terrain import DEFAULT_GROUND_SPEED_M_S
 from missionlog.cli._common import parse_int_list, parse_name_list, parse_set_args, print_json
 from missionlog.core.errors import InputError
+from missionlog.core.progress import progress_bar
+from missionlog.evaluation.results_store import ResultsStore
 from planner.errors import PlannerConfigError
-from planner.fleet.evaluate import evaluate_fleet, fleet_settings_from
+from planner.evaluate import mission_seed
+from planner.fleet.evaluate import (
+    FleetEpisodes,
+    FleetEvaluationSettings,
+    FleetOutcome,
+    evaluate_fleet,
+    fleet_episode_ids,
+    fleet_settings_from,
+)
 from planner.fleet.registry import FLEET_PLANNERS, check_fleet_planner
 from planner.fleet.spec import steps_of_minutes
 
@@ -41,7 +52,7 @@ def wants_fleet(args: argparse.Namespace) -> bool:
 
 
 def _refuse_others(args: argparse.Namespace) -> None:
-    for flag, value in (("--sweep", args.sweep), ("--results", args.results), ("--png", args.png),
+    for flag, value in (("--sweep", args.sweep), ("--png", args.png),
                         ("--lawnmower-sketches", args.lawnmower_sketches), ("--batch-size", args.batch_size)):
         if value:
             raise InputError(f"--aircraft: {flag} is not supported with a fleet evaluation")
@@ -72,6 +83,45 @@ def fleet_plan(args: argparse.Namespace, cell_m: float) -> dict[str, Any]:
     return out
 
 
+def results_header(args: argparse.Namespace, scen: Any, settings: FleetEvaluationSettings) -> dict[str, Any]:
+    """What decides a fleet episode's outcome (a results file written with other values is refused);
+    the fleet size is each line's ``set``, so more sizes, runs or planners extend a file."""
+    return {
+        "scenario": scen.name, "scenario_hash": scen.content_hash, "features": args.features,
+        "preset": settings.preset, "overrides": dict(settings.overrides), "sweep_keys": ["aircraft"],
+        "seed": settings.seed, "max_steps": settings.max_steps, "missionlog_version": __version__,
+        "fleet": {"endurance_steps": settings.endurance_steps, "swap_steps": settings.swap_steps,
+                  "sorties": settings.sorties, "launch": "every aircraft at the start"},
+    }
+
+
+def _evaluate(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dict[str, tuple[int, int]],
+              settings: FleetEvaluationSettings) -> dict[str, Any]:
+    """Run the episodes not yet in ``--results`` (appending each as it finishes), with a progress bar."""
+    store = ResultsStore.open(args.results, results_header(args, scen, settings)) if args.results else None
+    try:
+        done = {} if store is None else {
+            (o.rescuer, o.start, o.run, o.planner, o.aircraft): o for o in store.done.values()
+            if isinstance(o, FleetOutcome)}
+        wanted = set(fleet_episode_ids(FleetEpisodes({c.rescuer: c for c in cases}, starts, scen.truth, settings)))
+        resumed = len(wanted & set(done))
+        with progress_bar(len(wanted), initial=resumed, enabled=not args.no_progress) as bar:
+            def finished(o: FleetOutcome) -> None:
+                if store is not None:
+                    store.append(o, values={"aircraft": o.aircraft}, seed=settings.seed,
+                                 mission_seed=mission_seed(settings.seed, o.rescuer, o.start, o.run))
+                bar.update(1)
+
+            d = evaluate_fleet(cases, starts, scen.truth, settings, workers=args.workers or 1,
+                               done={i: done[i] for i in wanted & set(done)}, on_outcome=finished)
+    finally:
+        if store is not None:
+            store.close()
+    d["settings"].update(episodes_run=len(wanted) - resumed, episodes_resumed=resumed,
+                         **({"results": str(args.results)} if args.results else {}))
+    return d
+
+
 def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: dict[str, tuple[int, int]],
               cases: list[Any]) -> int:
     """Run the fleet table and print it (text, or one JSON object with ``--json``)."""
@@ -88,7 +138,7 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
         "preset": args.preset, "overrides": parse_set_args(args.set), "seed": args.seed, "max_steps": args.max_steps,
         **plan,
     })
-    d = evaluate_fleet(cases, starts, scen.truth, settings, workers=args.workers or 1)
+    d = _evaluate(args, scen, cases, starts, settings)
     d["settings"].update(scenario=scen.name, features=args.features, cell_m=float(scen.ground_cell_size_m))
     if args.json:
         print_json(d)

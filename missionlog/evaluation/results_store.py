@@ -35,6 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from missionlog.core.errors import InputError, validation_message
 from missionlog.core.outputs import naming
 from planner.evaluate import EpisodeOutcome
+from planner.fleet.evaluate import FleetOutcome
 
 FORMAT = "missionlog.results"
 VERSION = 1
@@ -80,6 +81,8 @@ def outcome_record(outcome: EpisodeOutcome, *, values: Mapping[str, Any], seed: 
         "wall_s": outcome.wall_s,
         "set": dict(values),
         "pos_curve": list(outcome.pos_curve),  # cumulative POS every planner.evaluate.POS_EVERY steps
+        **({"fleet": {"aircraft": outcome.aircraft, "found_by": outcome.found_by, "flown_steps": list(outcome.flown_steps),
+                      "sorties": list(outcome.sorties)}} if isinstance(outcome, FleetOutcome) else {}),
     }
 
 
@@ -87,6 +90,25 @@ _REMOVE_LINE = "not a result as missionlog writes it: remove the line to run tha
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 Probability = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 Count = Annotated[int, Field(ge=0)]
+
+
+class FleetFields(BaseModel):
+    """A fleet episode's own fields (``evaluate search --aircraft``): its fleet size, who found, per aircraft
+    the steps flown and the sorties launched."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+
+    aircraft: Annotated[int, Field(ge=1, le=16)]
+    found_by: Annotated[str, Field(min_length=1)] | None
+    flown_steps: tuple[Count, ...]
+    sorties: tuple[Count, ...]
+
+    @model_validator(mode="after")
+    def _one_entry_an_aircraft(self) -> FleetFields:
+        for name in ("flown_steps", "sorties"):
+            if len(getattr(self, name)) != self.aircraft:
+                raise ValueError(f"{name}: {len(getattr(self, name))} entries for {self.aircraft} aircraft")
+        return self
 
 
 class ResultLine(BaseModel):
@@ -111,11 +133,16 @@ class ResultLine(BaseModel):
     wall_s: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
     set: dict[str, Any]
     pos_curve: tuple[Probability, ...] = ()
+    fleet: FleetFields | None = None
 
     @model_validator(mode="after")
     def _found_is_the_outcome(self) -> ResultLine:
         if self.found != (self.outcome == "found"):
             raise ValueError(f"found is {str(self.found).lower()} but the outcome is {self.outcome!r}")
+        if self.fleet is not None and "aircraft" in self.set and self.set["aircraft"] != self.fleet.aircraft:
+            raise ValueError(f"set: aircraft {self.set['aircraft']!r} is not fleet.aircraft {self.fleet.aircraft}")
+        if self.fleet is not None and (self.fleet.found_by is not None) != self.found:
+            raise ValueError(f"fleet.found_by is {self.fleet.found_by!r} but found is {str(self.found).lower()}")
         return self
 
     def episode(self) -> EpisodeOutcome:
@@ -124,8 +151,15 @@ class ResultLine(BaseModel):
 
 
 def outcome_of(rec: Mapping[str, Any]) -> EpisodeOutcome:
-    """The EpisodeOutcome of a line (exact floats: JSON keeps Python floats' shortest repr)."""
-    return EpisodeOutcome(
+    """The EpisodeOutcome of a line (exact floats: JSON keeps Python floats' shortest repr); a
+    FleetOutcome for a fleet episode's line."""
+    fleet = rec.get("fleet")
+    cls, extra = EpisodeOutcome, {}
+    if fleet is not None:
+        cls, extra = FleetOutcome, {"aircraft": int(fleet["aircraft"]), "found_by": fleet["found_by"],
+                                    "flown_steps": tuple(int(x) for x in fleet["flown_steps"]),
+                                    "sorties": tuple(int(x) for x in fleet["sorties"])}
+    return cls(
         rescuer=int(rec["rescuer"]),
         start=str(rec["start"]),
         run=int(rec["run"]),
@@ -139,6 +173,7 @@ def outcome_of(rec: Mapping[str, Any]) -> EpisodeOutcome:
         wall_s=float(rec["wall_s"]),
         end_reason=str(rec["outcome"]),
         pos_curve=tuple(float(x) for x in rec.get("pos_curve", ())),
+        **extra,
     )
 
 
@@ -237,6 +272,9 @@ class ResultsStore:
                 return None
             raise InputError(f"--results: {str(self.path)!r} line {number}: {validation_message(exc)}; "
                              f"{_REMOVE_LINE}") from None
+        if (self.settings.get("fleet") is not None) != (line.fleet is not None):
+            what = "missing in a fleet evaluation's file" if line.fleet is None else "only in a fleet evaluation's file"
+            raise InputError(f"--results: {str(self.path)!r} line {number}: fleet: {what}; {_REMOVE_LINE}")
         keys = self.settings.get("sweep_keys")
         if isinstance(keys, list) and sorted(line.set) != sorted(keys):
             raise InputError(f"--results: {str(self.path)!r} line {number}: set: keys {sorted(line.set)} are not "

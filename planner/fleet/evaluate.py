@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -212,10 +212,16 @@ FleetEpisodeId = tuple[int, str, int, str, int]  # (rescuer, start, run, planner
 
 
 def fleet_episode_ids(episodes: FleetEpisodes) -> list[FleetEpisodeId]:
-    """Every (rescuer, start, run, planner, K): the biggest fleets first (the slow ones)."""
+    """Every (rescuer, start, run, planner, K), run by run: a run stopped part way (resumed from a
+    results file) has the same runs of every planner, fleet size, rescuer and start."""
     s = episodes.settings
-    return [(r, st, run, p, k) for k in sorted(s.aircraft, reverse=True) for p in s.planners
-            for run in range(s.runs_per_start) for r in episodes.cases for st in episodes.starts]
+    return [(r, st, run, p, k) for run in range(s.runs_per_start) for k in s.aircraft for p in s.planners
+            for r in episodes.cases for st in episodes.starts]
+
+
+def fleet_episode_id(o: FleetOutcome) -> FleetEpisodeId:
+    """The id of an outcome: (rescuer, start, run, planner, K)."""
+    return (o.rescuer, o.start, o.run, o.planner, o.aircraft)
 
 
 _WORKER: FleetEpisodes | None = None
@@ -232,8 +238,14 @@ def _task(task: FleetEpisodeId) -> FleetOutcome:
 
 
 def evaluate_fleet(cases: Sequence[RescuerCase], starts: Mapping[str, Cell], truth: np.ndarray,
-                   settings: FleetEvaluationSettings, *, workers: int = 1) -> dict[str, Any]:
-    """Run every fleet episode (``workers`` processes) and return the summary (:func:`summarize_fleet`)."""
+                   settings: FleetEvaluationSettings, *, workers: int = 1,
+                   done: Mapping[FleetEpisodeId, FleetOutcome] | None = None,
+                   on_outcome: Callable[[FleetOutcome], None] | None = None) -> dict[str, Any]:
+    """Run every fleet episode not in ``done`` (``workers`` processes) and return the summary
+    (:func:`summarize_fleet`) of those and the ``done`` ones of this selection.
+
+    ``on_outcome`` is told of each new outcome as it finishes (a results file appends it there).
+    """
     if not cases or not starts:
         raise PlannerConfigError("rescuers: at least one rescuer and one start are needed")
     truth = np.asarray(truth, dtype=np.float64)
@@ -242,16 +254,30 @@ def evaluate_fleet(cases: Sequence[RescuerCase], starts: Mapping[str, Cell], tru
     first_r, first_s = cases[0].rescuer, next(iter(starts))
     for p in settings.planners:  # fail before any episode on a bad planner or setting
         episodes.built(first_r, first_s, p, settings.aircraft[0])
+    done = dict(done or {})
     ids = fleet_episode_ids(episodes)
+    outcomes = [done[i] for i in ids if i in done]
+    todo = [i for i in ids if i not in done]
     t0 = time.perf_counter()
-    if workers <= 1:
-        outcomes = [episodes.run(*i) for i in ids]
-    else:
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ctx.Pool(min(workers, len(ids)), initializer=_init, initargs=(episodes,)) as pool:
-            outcomes = list(pool.imap_unordered(_task, ids, chunksize=1))
+    for outcome in _run_ids(episodes, todo, workers):
+        outcomes.append(outcome)
+        if on_outcome is not None:
+            on_outcome(outcome)
     return summarize_fleet(settings, tuple(episodes.cases), tuple(episodes.starts), outcomes,
                            wall_s=time.perf_counter() - t0, workers=workers)
+
+
+def _run_ids(episodes: FleetEpisodes, ids: Sequence[FleetEpisodeId], workers: int) -> Iterator[FleetOutcome]:
+    """The outcomes of ``ids`` as they finish (in this process, or in ``workers`` forked ones)."""
+    if not ids:
+        return
+    if workers <= 1:
+        for i in ids:
+            yield episodes.run(*i)
+        return
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    with ctx.Pool(min(workers, len(ids)), initializer=_init, initargs=(episodes,)) as pool:
+        yield from pool.imap_unordered(_task, ids, chunksize=1)
 
 
 def _table(settings: FleetEvaluationSettings, rescuers: tuple[int, ...], starts: tuple[str, ...],
@@ -332,6 +358,8 @@ def time_to_find_test(a: Sequence[FleetOutcome], b: Sequence[FleetOutcome], limi
 def summarize_fleet(settings: FleetEvaluationSettings, rescuers: tuple[int, ...], starts: tuple[str, ...],
                     outcomes: Sequence[FleetOutcome], *, wall_s: float = 0.0, workers: int = 1) -> dict[str, Any]:
     """``{"by_aircraft": {K: Table II}, "scaling_efficiency": ..., "coordination": ..., "episodes": [...], "settings": ...}``."""
+    order = {p: i for i, p in enumerate(settings.planners)}
+    outcomes = sorted(outcomes, key=lambda o: (o.aircraft, *o.key(order)))  # arrival order changes nothing
     tables = {k: _table(settings, rescuers, starts, outcomes, k) for k in settings.aircraft}
     limit = settings.max_steps or settings.planner_settings().search.max_steps
     coordination: dict[str, Any] = {}

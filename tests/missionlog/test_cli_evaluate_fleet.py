@@ -62,3 +62,76 @@ def test_bad_fleet_flags_exit_2_with_one_line(capsys, flags, needle) -> None:
     assert main(["evaluate", "search", "--runs-per-start", "1", "--no-progress", *flags]) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and "\n" not in err
+
+
+RESUME = [*SMALL[:-1], "fleet_pomcp,fleet_greedy", "--aircraft", "1,2", "--endurance-min", "8", "--swap-min", "2",
+          "--json"]
+
+
+def _table_only(d: dict) -> dict:
+    """The JSON without what differs between runs of the same episodes (wall times, where they came from)."""
+    d = json.loads(json.dumps(d))
+    for key in ("wall_s", "episodes_run", "episodes_resumed", "results", "workers"):
+        d["settings"].pop(key, None)
+    for table in d["by_aircraft"].values():
+        table.pop("timing", None)
+        table["settings"].pop("wall_s", None)
+    return d
+
+
+def test_results_file_resumes_and_gives_the_fresh_table(capsys, tmp_path) -> None:
+    """Runs 1 then 2 a start on one file: the second run flies only run 1, and its table is a fresh run's."""
+    path = tmp_path / "fleet.jsonl"
+    one = [*RESUME[:RESUME.index("--runs-per-start") + 1], "1", *RESUME[RESUME.index("--runs-per-start") + 2:]]
+    assert main([*one, "--results", str(path)]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert first["settings"]["episodes_run"] == 4 and first["settings"]["episodes_resumed"] == 0
+    assert main([*RESUME, "--results", str(path)]) == 0
+    resumed = json.loads(capsys.readouterr().out)
+    assert resumed["settings"]["episodes_run"] == 4 and resumed["settings"]["episodes_resumed"] == 4
+    assert main(RESUME) == 0
+    fresh = json.loads(capsys.readouterr().out)
+    assert _table_only(resumed) == _table_only(fresh)
+    # read back with json alone: a header, then one line an episode with its fleet fields
+    lines = [json.loads(x) for x in path.read_text().splitlines()]
+    assert lines[0]["format"] == "missionlog.results" and lines[0]["settings"]["sweep_keys"] == ["aircraft"]
+    assert lines[0]["settings"]["fleet"]["endurance_steps"] == fresh["settings"]["endurance_steps"]
+    got = {(x["planner"], x["fleet"]["aircraft"], x["run"]): x for x in lines[1:]}
+    assert len(got) == 8 == len(fresh["episodes"])
+    for e in fresh["episodes"]:
+        x = got[(e["planner"], e["aircraft"], e["run"])]
+        assert (x["found"], x["steps"], x["fleet"]["found_by"], x["fleet"]["sorties"], x["set"]) == (
+            e["found"], e["steps"], e["found_by"], e["sorties"], {"aircraft": e["aircraft"]})
+        assert len(x["fleet"]["flown_steps"]) == e["aircraft"]
+    # every episode in the file: nothing runs, the same table
+    assert main([*RESUME, "--results", str(path)]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["settings"]["episodes_run"] == 0 and _table_only(again) == _table_only(fresh)
+
+
+def test_results_file_of_other_settings_or_a_bad_line_is_refused(capsys, tmp_path) -> None:
+    path = tmp_path / "fleet.jsonl"
+    assert main([*RESUME, "--results", str(path)]) == 0
+    capsys.readouterr()
+    before = path.read_bytes()
+    other = [*RESUME[:RESUME.index("8")], "9", *RESUME[RESUME.index("8") + 1:]]  # another battery
+    assert main([*other, "--results", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "written with other settings (fleet is" in err and "\n" not in err
+    single = [*SMALL[:-1], "greedy", "--json"]  # a single-aircraft evaluation on the fleet's file
+    assert main([*single, "--results", str(path)]) == 2
+    assert "other settings" in capsys.readouterr().err
+    assert path.read_bytes() == before
+    lines = path.read_text().splitlines()
+    bad = json.loads(lines[1])
+    bad["fleet"]["flown_steps"] = [*bad["fleet"]["flown_steps"], 3]
+    lines[1] = json.dumps(bad)
+    path.write_text("\n".join(lines) + "\n")
+    assert main([*RESUME, "--results", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "line 2" in err and "flown_steps" in err and "\n" not in err
+    bad.pop("fleet")
+    lines[1] = json.dumps(bad)
+    path.write_text("\n".join(lines) + "\n")
+    assert main([*RESUME, "--results", str(path)]) == 2
+    assert "line 2: fleet: missing in a fleet evaluation's file" in capsys.readouterr().err

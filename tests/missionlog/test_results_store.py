@@ -15,6 +15,7 @@ from missionlog.evaluation.executors.base import Shared, auto_batch_size, run_ba
 from missionlog.evaluation.executors.local import LocalExecutor
 from missionlog.evaluation.results_store import ResultsStore, outcome_of, outcome_record
 from planner.evaluate import EpisodeOutcome
+from planner.fleet.evaluate import FleetOutcome
 
 SETTINGS = {"scenario": "walker-ranch", "seed": 0, "preset": "default", "overrides": {}}
 
@@ -33,6 +34,23 @@ def test_an_outcome_survives_its_json_line_exactly(reward: float, rps: float) ->
     o = EpisodeOutcome(**{**o.__dict__, "reward_per_step": rps})
     line = json.dumps(outcome_record(o, values={"c": 5}, seed=0, mission_seed=7), allow_nan=False)
     assert outcome_of(json.loads(line)) == o
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 16), st.booleans(), st.data())
+def test_a_fleet_outcome_survives_its_json_line_exactly(k: int, found: bool, data: st.DataObject) -> None:
+    """A fleet episode's line (``evaluate search --aircraft --results``) gives back the same FleetOutcome,
+    and its checks pass: one entry an aircraft, found_by exactly when found."""
+    from missionlog.evaluation.results_store import ResultLine
+
+    counts = st.lists(st.integers(0, 10_000), min_size=k, max_size=k).map(tuple)
+    base = _outcome().__dict__
+    o = FleetOutcome(**{**base, "found": found, "end_reason": "found" if found else "max_steps"}, aircraft=k,
+                     found_by=f"uas{data.draw(st.integers(1, k))}" if found else None,
+                     flown_steps=data.draw(counts), sorties=data.draw(counts))
+    line = json.dumps(outcome_record(o, values={"aircraft": k}, seed=0, mission_seed=7), allow_nan=False)
+    assert outcome_of(json.loads(line)) == o
+    assert ResultLine.model_validate_json(line).episode() == o
 
 
 def test_append_reopen_and_resume(tmp_path) -> None:
