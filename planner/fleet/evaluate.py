@@ -10,6 +10,10 @@ mean steps to find, POS at fixed steps, p-values against the reference), plus mi
 mean steps to find, per planner, per rescuer and on the average row; and coordinated against
 independent planning on time to find (a paired Wilcoxon signed-rank test, an unfound target
 counting as the step limit + 1).
+
+Two planners that fly the same single-aircraft planner with one aircraft (``fleet_pomcp`` and
+``independent`` are both ``pomcp``: :data:`planner.fleet.registry.ONE_AIRCRAFT`) fly their K = 1
+episodes once; the second's are the first's, copied (``settings.one_aircraft_copies``).
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -38,7 +42,7 @@ from planner.evaluate import (
     summarize,
 )
 from planner.fleet.episode import fleet_problems, run_fleet_episode
-from planner.fleet.registry import build_fleet_policy, check_fleet_planner
+from planner.fleet.registry import build_fleet_policy, check_fleet_planner, one_aircraft_planner
 from planner.fleet.spec import identical_fleet
 from planner.presets import settings_for
 from planner.registry import PlannerContext
@@ -256,15 +260,41 @@ def evaluate_fleet(cases: Sequence[RescuerCase], starts: Mapping[str, Cell], tru
         episodes.built(first_r, first_s, p, settings.aircraft[0])
     done = dict(done or {})
     ids = fleet_episode_ids(episodes)
+    copies = one_aircraft_copies(settings.planners)
     outcomes = [done[i] for i in ids if i in done]
-    todo = [i for i in ids if i not in done]
+    todo = [i for i in ids if i not in done and not (i[4] == 1 and i[3] in copies)]
     t0 = time.perf_counter()
-    for outcome in _run_ids(episodes, todo, workers):
-        outcomes.append(outcome)
+
+    def finished(o: FleetOutcome) -> None:
+        outcomes.append(o)
         if on_outcome is not None:
-            on_outcome(outcome)
+            on_outcome(o)
+
+    for i in ids:  # a copy whose source was done in an earlier run
+        if i not in done and i[4] == 1 and i[3] in copies and (src := (*i[:3], copies[i[3]], 1)) in done:
+            finished(replace(done[src], planner=i[3]))
+    for outcome in _run_ids(episodes, todo, workers):
+        finished(outcome)
+        if outcome.aircraft == 1:
+            for name, source in copies.items():
+                if source == outcome.planner and (*fleet_episode_id(outcome)[:3], name, 1) not in done:
+                    finished(replace(outcome, planner=name))
     return summarize_fleet(settings, tuple(episodes.cases), tuple(episodes.starts), outcomes,
                            wall_s=time.perf_counter() - t0, workers=workers)
+
+
+def one_aircraft_copies(planners: Sequence[str]) -> dict[str, str]:
+    """Planners whose one-aircraft episodes are another's (the same single planner at K = 1):
+    name -> the first planner of ``planners`` flying the same; those are flown once and copied."""
+    first: dict[str, str] = {}
+    out = {}
+    for p in planners:
+        same = one_aircraft_planner(p)
+        if same in first:
+            out[p] = first[same]
+        else:
+            first[same] = p
+    return out
 
 
 def _run_ids(episodes: FleetEpisodes, ids: Sequence[FleetEpisodeId], workers: int) -> Iterator[FleetOutcome]:
@@ -378,5 +408,6 @@ def summarize_fleet(settings: FleetEvaluationSettings, rescuers: tuple[int, ...]
                       "end_reason": o.end_reason, "sorties": list(o.sorties)}
                      for o in sorted(outcomes, key=lambda o: (o.aircraft, o.planner, o.rescuer, o.start, o.run))],
         "settings": {**settings.model_dump(mode="json"), "rescuers": list(rescuers), "starts": list(starts),
-                     "reference": settings.reference_planner, "workers": workers, "wall_s": wall_s},
+                     "reference": settings.reference_planner, "workers": workers, "wall_s": wall_s,
+                     "one_aircraft_copies": one_aircraft_copies(settings.planners)},
     }

@@ -27,6 +27,16 @@ FLEET_PLANNERS: dict[str, str] = {
 }
 
 
+# fleet planner -> the single-aircraft planner it is with one aircraft (the K = 1 property, tested
+# bit for bit in tests/planner/test_fleet.py); a fleet planner not listed is its own
+ONE_AIRCRAFT: dict[str, str] = {"fleet_pomcp": "pomcp", "independent": "pomcp", "fleet_greedy": "greedy"}
+
+
+def one_aircraft_planner(name: str) -> str:
+    """The planner ``name`` flies with one aircraft: two names with the same one fly the same episodes."""
+    return ONE_AIRCRAFT.get(name, name)
+
+
 def fleet_planner_names() -> tuple[str, ...]:
     """The planners that can fly a fleet: the fleet planners, then every single-aircraft planner (K copies)."""
     return tuple(FLEET_PLANNERS) + planner_names()

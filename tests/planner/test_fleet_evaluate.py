@@ -113,3 +113,38 @@ def test_the_table_does_not_depend_on_the_workers() -> None:
             t.pop("timing")
             t["settings"].pop("wall_s"), t["settings"].pop("workers")
     assert one == two
+
+
+def test_one_aircraft_episodes_of_the_same_planner_are_flown_once_and_are_what_flying_gives() -> None:
+    """fleet_pomcp and independent are both pomcp with one aircraft: at K = 1 independent's episodes are
+    fleet_pomcp's, copied; flying independent alone gives them too (wall time aside)."""
+    from dataclasses import replace
+
+    from planner.fleet.evaluate import one_aircraft_copies
+
+    assert one_aircraft_copies(["fleet_pomcp", "independent", "fleet_greedy", "greedy", "fleet_lawnmower"]) == {
+        "independent": "fleet_pomcp", "greedy": "fleet_greedy"}
+    cases, starts, truth = _case()
+    over = {**OVER, "tree_queries": 40}
+    both = fleet_settings_from({"runs_per_start": 2, "planners": ["fleet_pomcp", "independent"], "aircraft": [1, 2],
+                                "overrides": over, "seed": 3})
+    told: list[FleetOutcome] = []
+    d = evaluate_fleet(cases, starts, truth, both, workers=1, on_outcome=told.append)
+    assert len(told) == 32 == len(d["episodes"])  # 2 rescuers, 2 starts, 2 runs, 2 planners, 2 sizes; copies too
+    alone = fleet_settings_from({"runs_per_start": 2, "planners": ["independent"], "aircraft": [1],
+                                 "overrides": over, "seed": 3})
+    flown: list[FleetOutcome] = []
+    evaluate_fleet(cases, starts, truth, alone, workers=1, on_outcome=flown.append)
+    copied = {(o.rescuer, o.start, o.run): o for o in told if o.aircraft == 1 and o.planner == "independent"}
+    assert len(copied) == len(flown) == 8
+    for o in flown:
+        assert replace(copied[(o.rescuer, o.start, o.run)], wall_s=0.0) == replace(o, wall_s=0.0)
+    # resumed with only the source done: the copies are made, nothing is flown
+    src = {(o.rescuer, o.start, o.run, o.planner, o.aircraft): o for o in told
+           if not (o.aircraft == 1 and o.planner == "independent")}
+    again: list[FleetOutcome] = []
+    d2 = evaluate_fleet(cases, starts, truth, both, workers=1, done=src, on_outcome=again.append)
+    assert len(again) == 8 and {o.planner for o in again} == {"independent"}
+    assert d2["episodes"] == d["episodes"]
+    for k, table in d["by_aircraft"].items():
+        assert {**d2["by_aircraft"][k], "timing": None} == {**table, "timing": None}
