@@ -218,8 +218,6 @@ def run(args: argparse.Namespace) -> int:
         from missionlog.live.fleet import check_fleet_options
 
         check_fleet_options(opts)
-        if getattr(args, "console", None) and args.record_timing:
-            raise InputError("--record-timing: a fleet attached to a console (--console) takes no --record-timing yet")
     speed = (_fleet.fleet_speed(args) or DEFAULT_GROUND_SPEED_M_S) if fleet else args.ground_speed
     spec = make_spec(scenario, planner=args.planner or (_fleet.DEFAULT_FLEET_PLANNER if fleet else "pomcp"),
                      start=start, rescuer=args.rescuer, preset=args.preset or "default", seed=args.seed,

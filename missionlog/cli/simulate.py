@@ -153,8 +153,6 @@ def run(args: argparse.Namespace) -> int:
                      features=args.features, record_timing=args.record_timing, poa_prior=args.poa_prior, ipp=ipp,
                      **extra, **clock)
     mission_fleet = _fleet.fleet_of_args(args, spec) if fleet else None
-    if mission_fleet is not None and args.record_timing:
-        raise InputError("--record-timing: not with a fleet yet")
     if not str(args.output).endswith(".mcap"):
         raise InputError(f"-o: {args.output!r} must end in .mcap")
     timed = read_inputs_file(args.inputs_file, ipp_from=args.ipp_from, subject=getattr(args, "subject", None),

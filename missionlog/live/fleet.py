@@ -30,7 +30,6 @@ from missionlog.live.fleet_detections import (
     FleetBeliefs,
     FleetLiveDetections,
     FleetObservationRecorder,
-    FleetTimingRecorder,
 )
 from missionlog.live.fleet_vehicles import (
     DEFAULT_SEPARATION_M,
@@ -119,8 +118,6 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
             more: list[Any] = [beliefs]
             if sensor is not None:
                 more.append(FleetObservationRecorder(rec, sensor, opts.sensor_kind))
-            if spec.record_timing:
-                more.append(FleetTimingRecorder(rec, sensor))
             if flights:
                 recorders.append(FlownFleetRecorder(rec, crafts or [], flag))
             return more + recorders[-1:]

@@ -16,8 +16,8 @@ for an aircraft that arrive after its look of the step wait for its next look.
 Each aircraft's reports of a step are recorded on ``/uas/<name>/observation`` (the single
 aircraft's ``/uas/observation`` message: its cell, the observation, ``source``, ``reports``),
 which replay re-judges per aircraft (:mod:`missionlog.readback.fleet`). With ``--record-timing``
-each step's ``/timing`` holds the fleet engine's ``plan_ms``, ``update_ms``, ``step_ms`` and, per
-aircraft, the seconds its look took (``other_ms``: ``observe_ms.<name>``).
+each step's ``/timing`` (:mod:`missionlog.mission.fleet_timing`) also holds, per aircraft, the
+milliseconds its look took (``other_ms``: ``observe_ms.<name>``, from :attr:`FleetLiveDetections.observe_ms`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ from missionlog.live.detections import Calibration, ReportLine, judge_report
 from missionlog.live.feeds import Feed
 from missionlog.live.parts import LiveDetections, collect_reports
 from missionlog.log import topics
-from missionlog.log.schemas import Timing
 from missionlog.log.schemas.vehicle import DetectionRecord
 from missionlog.mission.messages import observation_message
 from missionlog.mission.recorder import Recorder
@@ -170,20 +169,3 @@ class FleetObservationRecorder(FleetListener):
             msg = observation_message(self.rec.scenario, record.step, a.advance).model_copy(
                 update={"source": self.label, "reports": self.sensor.records(a.name).get(record.step, [])})
             self.rec.write_message(topics.aircraft_topic(a.name, "observation"), msg, record.step)
-
-
-class FleetTimingRecorder(FleetListener):
-    """Each step's ``/timing`` of a live fleet: the engine's phases, and each aircraft's look (when live)."""
-
-    def __init__(self, recorder: Recorder, sensor: FleetLiveDetections | None) -> None:
-        self.rec, self.sensor = recorder, sensor
-
-    def on_step(self, record: FleetStepRecord) -> None:
-        if not self.rec.active:
-            return
-        t = record.timing
-        looks = self.sensor.observe_ms.pop(record.step, {}) if self.sensor is not None else {}
-        msg = Timing(step=record.step, plan_ms=max(0.0, t["plan_ms"]), update_ms=max(0.0, t["update_ms"]),
-                     step_ms=max(0.0, t["step_ms"]),
-                     other_ms={f"observe_ms.{n}": max(0.0, ms) for n, ms in looks.items()})
-        self.rec.write_message(topics.TIMING, msg, record.step)

@@ -42,6 +42,7 @@ from missionlog.log.schemas import (
 from missionlog.log.schemas.foxglove import grid_message, location_fix
 from missionlog.log.schemas.uas import OBSERVATION_NAMES
 from missionlog.mission.arrivals import InputObserver, InputSource, OperatorArrivals, TimedInputs
+from missionlog.mission.fleet_timing import FleetTimingRecorder
 from missionlog.mission.messages import belief_message, mission_start_message
 from missionlog.mission.opening import Truth, open_mission, shipped_input
 from missionlog.mission.pos import PosLog
@@ -491,7 +492,8 @@ def run_fleet_mission(spec: MissionSpec, mfleet: MissionFleet, *, writer: Missio
         vehicles=list(vehicles) if vehicles is not None else [GridVehicle() for _ in fleet.aircraft],
         sensor=sensor if sensor is not None else SimulatedFleetSensor(target, spec.seed),  # type: ignore[arg-type]
         mission_seed=spec.seed, arrivals=feed, stop=stop, vehicle_failure=vehicle_failure, no_follow=no_follow,
-        listeners=[pos, *(companions(rec) if companions is not None else ()), FleetRecorder(rec, fleet, moves)])
+        listeners=[pos, *(companions(rec) if companions is not None else ()),
+                   *([FleetTimingRecorder(rec, sensor)] if spec.record_timing else []), FleetRecorder(rec, fleet, moves)])
     res = engine.run(rev, settings.search.max_steps)
     out_path = writer.finish() if writer is not None else None
     return FleetMissionResult(

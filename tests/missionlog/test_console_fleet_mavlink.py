@@ -199,7 +199,8 @@ def _attached(tmp_path: Path, flags: list[str], watch) -> tuple[int, dict, list[
 def test_a_simulated_fleet_attaches_to_a_running_console(tmp_path: Path) -> None:
     out = tmp_path / "attached.mcap"
     code, summary, states = _attached(tmp_path, ["--aircraft", "2", "--planner", "fleet_greedy", "--seed", "2",
-                                                 "--step-seconds", "0.05", "--set", "max_steps=20", "-o", str(out)],
+                                                 "--step-seconds", "0.05", "--set", "max_steps=20", "--record-timing",
+                                                 "-o", str(out)],
                                       lambda: None)
     assert code == 0 and (summary["reason"], summary["steps"]) == ("max_steps", 20)
     live = [s for s in states if s["mode"] == "live" and s["fleet"]]
@@ -207,6 +208,7 @@ def test_a_simulated_fleet_attaches_to_a_running_console(tmp_path: Path) -> None
     assert all(a["sortie"] == 1 for a in live[-1]["fleet"])
     assert replay_fleet(out).integrity
     assert by_topic(out)[topics.MISSION_START][0].settings["live"]["inputs"] == "console"
+    assert [t.step for t in by_topic(out)[topics.TIMING]] == list(range(20))  # --record-timing, attached
 
 
 def test_a_flown_fleet_attaches_and_one_pilot_override_leaves_the_other_flying(tmp_path: Path) -> None:

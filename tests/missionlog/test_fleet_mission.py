@@ -638,3 +638,23 @@ def test_the_issue_command_as_written(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["info", str(f), "--json"]) == 0
     fleet = json.loads(capsys.readouterr().out)["fleet"]
     assert [a["name"] for a in fleet] == ["uas1", "uas2"] and all(a["steps"] >= 1 for a in fleet)
+
+
+def test_simulate_fleet_record_timing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``simulate --aircraft 2 --record-timing``: one /timing a step, read by a second reader; the rest of the
+    recording is the one without the flag, message for message; replay --strict passes."""
+    args = ["simulate", "--rescuer", "2", "--seed", "5", "--aircraft", "2", "--endurance-min", "3", "--swap-min", "1",
+            "--planner", "fleet_greedy", "--set", "max_steps=40", "--json"]
+    timed, plain = tmp_path / "t.mcap", tmp_path / "p.mcap"
+    assert main([*args, "--record-timing", "-o", str(timed)]) == 0
+    steps = json.loads(capsys.readouterr().out)["steps"]
+    assert main([*args, "-o", str(plain)]) == 0
+    capsys.readouterr()
+    got, ref = _second_reader(timed), _second_reader(plain)
+    timing = got.pop(topics.TIMING)
+    assert len(timing) == steps and [m["step"] for _, _, m in timing] == list(range(steps))
+    assert all(m["step_ms"] >= m["plan_ms"] >= 0 and m["update_ms"] >= 0 for _, _, m in timing)
+    assert topics.TIMING not in ref
+    # the same messages (log times are nudged a nanosecond a message to keep them unique: /timing shifts them)
+    assert {t: [(s, m) for s, _, m in v] for t, v in got.items()} == {t: [(s, m) for s, _, m in v] for t, v in ref.items()}
+    assert main(["replay", str(timed), "--strict"]) == 0
