@@ -32,6 +32,9 @@ def add_fleet_args(p: argparse.ArgumentParser) -> None:
                    help="minutes of flight a battery (then as many sorties as the clock allows; default: one sortie "
                    "of the preset's battery_max)")
     p.add_argument("--swap-min", type=float, default=None, help="minutes on the ground between sorties (default 0)")
+    p.add_argument("--takeoff-landing-min", type=float, default=None,
+                   help="minutes of each battery kept for take-off, climb, descent and landing (with --endurance-min; "
+                   "default 0)")
 
 
 def fleet_speed(args: argparse.Namespace) -> float | None:
@@ -49,7 +52,8 @@ def fleet_speed(args: argparse.Namespace) -> float | None:
 
 def wants_fleet(args: argparse.Namespace) -> bool:
     """Whether any fleet flag was given (without one the mission is today's single-aircraft mission)."""
-    return any(getattr(args, k, None) is not None for k in ("aircraft", "fleet", "endurance_min", "swap_min"))
+    return any(getattr(args, k, None) is not None
+               for k in ("aircraft", "fleet", "endurance_min", "swap_min", "takeoff_landing_min"))
 
 
 def _read_fleet(path: str) -> Any:
@@ -65,12 +69,13 @@ def fleet_of_args(args: argparse.Namespace, spec: MissionSpec) -> MissionFleet:
     if args.fleet is not None:
         if args.aircraft is not None:
             raise InputError("--aircraft: give --aircraft K or --fleet FILE.json, not both")
-        for flag, v in (("--endurance-min", args.endurance_min), ("--swap-min", args.swap_min)):
+        for flag, v in (("--endurance-min", args.endurance_min), ("--swap-min", args.swap_min),
+                        ("--takeoff-landing-min", args.takeoff_landing_min)):
             if v is not None:
                 raise InputError(f"{flag}: with --fleet each aircraft's file entry gives it")
         return fleet_of_file(spec, _read_fleet(args.fleet))
-    return identical_aircraft(spec, 1 if args.aircraft is None else args.aircraft,
-                              endurance_min=args.endurance_min, swap_min=args.swap_min)
+    return identical_aircraft(spec, 1 if args.aircraft is None else args.aircraft, endurance_min=args.endurance_min,
+                              swap_min=args.swap_min, takeoff_landing_min=args.takeoff_landing_min)
 
 
 def format_fleet_result(result: FleetMissionResult) -> str:

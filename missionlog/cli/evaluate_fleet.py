@@ -42,13 +42,16 @@ def add_fleet_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--endurance-min", type=float, default=None,
                    help="minutes of flight a battery (default: one sortie of the preset's battery_max steps)")
     p.add_argument("--swap-min", type=float, default=None, help="minutes on the ground between sorties (default 0)")
+    p.add_argument("--takeoff-landing-min", type=float, default=None,
+                   help="minutes of each battery kept for take-off, climb, descent and landing (with --endurance-min)")
     p.add_argument("--speed-m-s", type=float, default=None,
                    help=f"ground speed of every aircraft (default {DEFAULT_GROUND_SPEED_M_S:g} m/s)")
 
 
 def wants_fleet(args: argparse.Namespace) -> bool:
     """Whether the fleet evaluation was asked for (any fleet flag)."""
-    return any(getattr(args, k, None) is not None for k in ("aircraft", "endurance_min", "swap_min", "speed_m_s"))
+    return any(getattr(args, k, None) is not None
+               for k in ("aircraft", "endurance_min", "swap_min", "speed_m_s", "takeoff_landing_min"))
 
 
 def _refuse_others(args: argparse.Namespace) -> None:
@@ -70,14 +73,23 @@ def fleet_plan(args: argparse.Namespace, cell_m: float) -> dict[str, Any]:
         raise InputError(f"--speed-m-s: must be in (0, 100], got {speed}")
     step_min = cell_m / speed / 60.0
     out: dict[str, Any] = {"aircraft": sizes, "step_minutes": step_min}
-    for flag, value in (("--endurance-min", args.endurance_min), ("--swap-min", args.swap_min)):
+    allowance = args.takeoff_landing_min or 0.0
+    for flag, value in (("--endurance-min", args.endurance_min), ("--swap-min", args.swap_min),
+                        ("--takeoff-landing-min", args.takeoff_landing_min)):
         if value is not None and (not math.isfinite(value) or value < 0):
             raise InputError(f"{flag}: must be a finite number >= 0, got {value}")
+    if allowance and args.endurance_min is None:
+        raise InputError("--takeoff-landing-min: only with --endurance-min (a battery in minutes)")
     if args.endurance_min is not None:
-        steps = steps_of_minutes(args.endurance_min, cell_m, speed, where="--endurance-min")
+        if allowance >= args.endurance_min:
+            raise InputError(f"--takeoff-landing-min: {allowance:g} min leaves no flight of the "
+                             f"{args.endurance_min:g}-minute battery")
+        steps = steps_of_minutes(args.endurance_min - allowance, cell_m, speed, where="--endurance-min")
         if steps < 2:
             raise InputError(f"--endurance-min: {args.endurance_min} min is {steps} steps at {speed} m/s; need >= 2")
         out.update(endurance_steps=steps, sorties=None)
+        if allowance:
+            out["takeoff_landing_min"] = allowance
     swap = args.swap_min or 0.0
     out["swap_steps"] = int(math.ceil(swap / step_min - 1e-9)) if swap > 0 else 0
     return out
@@ -133,13 +145,15 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
         except PlannerConfigError as exc:
             raise InputError(str(exc)) from None
     plan = fleet_plan(args, float(scen.ground_cell_size_m))
+    allowance = plan.pop("takeoff_landing_min", 0.0)  # already taken off the battery (endurance_steps)
     settings = fleet_settings_from({
         "runs_per_start": args.runs_per_start, "planners": names, "reference": args.reference,
         "preset": args.preset, "overrides": parse_set_args(args.set), "seed": args.seed, "max_steps": args.max_steps,
         **plan,
     })
     d = _evaluate(args, scen, cases, starts, settings)
-    d["settings"].update(scenario=scen.name, features=args.features, cell_m=float(scen.ground_cell_size_m))
+    d["settings"].update(scenario=scen.name, features=args.features, cell_m=float(scen.ground_cell_size_m),
+                         takeoff_landing_min=allowance)
     if args.json:
         print_json(d)
         return 0

@@ -22,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--endurance-min", type=float, default=None,
                    help="with --aircraft: minutes of flight a battery (then sorties; default one sortie)")
     p.add_argument("--swap-min", type=float, default=None, help="with --aircraft: minutes on the ground between sorties")
+    p.add_argument("--takeoff-landing-min", type=float, default=None,
+                   help="with --aircraft and --endurance-min: minutes of each battery kept for take-off and landing")
     p.add_argument("-o", "--output", required=True, help="output recording OUT.mcap")
     add_force_arg(p)
     add_json_arg(p)
@@ -68,9 +70,11 @@ def run(args: argparse.Namespace) -> int:
 
         report = replan_fleet(args.recording, args.output, aircraft=args.aircraft, planner=args.planner,
                               preset=args.preset, overrides=parse_set_args(args.set_items), scenario=args.scenario,
-                              endurance_min=args.endurance_min, swap_min=args.swap_min)
+                              endurance_min=args.endurance_min, swap_min=args.swap_min,
+                              takeoff_landing_min=args.takeoff_landing_min)
     else:
-        for flag, v in (("--endurance-min", args.endurance_min), ("--swap-min", args.swap_min)):
+        for flag, v in (("--endurance-min", args.endurance_min), ("--swap-min", args.swap_min),
+                        ("--takeoff-landing-min", args.takeoff_landing_min)):
             if v is not None:
                 raise InputError(f"{flag}: only with --aircraft K")
         report = replan(args.recording, args.output, planner=args.planner, preset=args.preset,

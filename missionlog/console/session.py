@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from fusion import load_rescuer_inputs
 from fusion.inputs import parse_input
 from missionlog.area.scenario import Scenario
+from missionlog.area.terrain import DEFAULT_GROUND_SPEED_M_S
 from missionlog.console.attach import AttachedMission
 from missionlog.console.bus import Bus, frame_text
 from missionlog.console.exports import (
@@ -83,6 +84,7 @@ class MissionRequest(BaseModel):
     aircraft: int | None = Field(default=None, ge=1, le=16, strict=True)
     endurance_min: float | None = Field(default=None, gt=0, le=1440, allow_inf_nan=False)
     swap_min: float | None = Field(default=None, ge=0, le=1440, allow_inf_nan=False)
+    takeoff_landing_min: float | None = Field(default=None, ge=0, le=1440, allow_inf_nan=False)
     fleet: list[Any] | dict[str, Any] | None = None
 
 
@@ -102,15 +104,19 @@ def _mission_fleet(req: MissionRequest, spec: MissionSpec) -> Any:
     from missionlog.mission.fleet import fleet_of_file, identical_aircraft
 
     if req.fleet is not None:
-        if req.aircraft is not None or req.endurance_min is not None or req.swap_min is not None:
-            raise InputError("fleet: give aircraft (with endurance_min, swap_min) or a fleet object, not both")
+        if req.aircraft is not None or any(v is not None for v in (req.endurance_min, req.swap_min,
+                                                                    req.takeoff_landing_min)):
+            raise InputError("fleet: give aircraft (with endurance_min, swap_min, takeoff_landing_min) or a fleet "
+                             "object, not both")
         return fleet_of_file(spec, req.fleet)
     assert req.aircraft is not None
     try:
-        return identical_aircraft(spec, req.aircraft, endurance_min=req.endurance_min, swap_min=req.swap_min)
+        return identical_aircraft(spec, req.aircraft, endurance_min=req.endurance_min, swap_min=req.swap_min,
+                                  takeoff_landing_min=req.takeoff_landing_min)
     except InputError as exc:  # the CLI's flag names become the body's keys
         raise InputError(str(exc).replace("--aircraft", "aircraft").replace("--endurance-min", "endurance_min")
-                         .replace("--swap-min", "swap_min")) from None
+                         .replace("--swap-min", "swap_min").replace("--takeoff-landing-min", "takeoff_landing_min")
+                         ) from None
 
 
 class Console:
@@ -213,14 +219,16 @@ class Console:
             raise InputError("start: the scenario has no named launch points")
         section = source_settings(req.sensor, req.sensor_settings, "sensor_settings")  # InputError: unknown, bad
         flies_fleet = req.aircraft is not None or req.fleet is not None
-        if not flies_fleet and (req.endurance_min is not None or req.swap_min is not None):
+        if not flies_fleet and any(v is not None for v in (req.endurance_min, req.swap_min, req.takeoff_landing_min)):
             raise InputError("endurance_min: only with aircraft (a fleet); one aircraft flies the preset's battery")
         planner = req.planner or ("fleet_pomcp" if flies_fleet else "pomcp")
         spec = make_spec(self.scenario, planner=planner, start=start, rescuer=self.config.rescuer,
                          preset=req.preset, seed=req.seed, features=self.config.features, mode="live",
                          step_seconds=req.step_seconds, start_ns=time.time_ns(), ipp=self.config.ipp,
                          overrides=live_overrides(None, req.sensor) or None, fleet=flies_fleet,
-                         **({"ground_speed_m_s": _fleet_speed(req.fleet)} if _fleet_speed(req.fleet) else {}))
+                         # a fleet's batteries and swaps are flight time at its speed, not the page's pacing
+                         **({"ground_speed_m_s": _fleet_speed(req.fleet) or DEFAULT_GROUND_SPEED_M_S}
+                            if flies_fleet else {}))
         mfleet = _mission_fleet(req, spec) if flies_fleet else None
         g = self.scenario.grid
         view = MissionView(rows=g.rows, cols=g.cols, mode="live")

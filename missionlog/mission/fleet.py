@@ -76,7 +76,7 @@ from planner.model import SearchProblem
 from planner.registry import PlannerContext
 
 FLEET_KEYS = ("name", "start", "endurance_min", "speed_m_s", "swap_min")  # a --fleet file's per-aircraft keys
-_OPTIONAL = ("sorties",)
+_OPTIONAL = ("sorties", "takeoff_landing_min")
 
 
 @dataclass(frozen=True)
@@ -92,12 +92,14 @@ class AircraftPlan:
     endurance_steps: int
     swap_steps: int
     sorties: int | None
+    takeoff_landing_min: float = 0.0  # minutes of each battery kept for take-off, climb, descent, landing
 
     def to_json(self) -> dict[str, Any]:
-        """As ``/mission/start`` ``settings.fleet.aircraft[i]`` records it."""
+        """As ``/mission/start`` ``settings.fleet.aircraft[i]`` records it (the allowance only when given)."""
         return {"name": self.name, "start": [self.start[0], self.start[1]], "start_name": self.start_name,
                 "endurance_min": self.endurance_min, "speed_m_s": self.speed_m_s, "swap_min": self.swap_min,
-                "endurance_steps": self.endurance_steps, "swap_steps": self.swap_steps, "sorties": self.sorties}
+                "endurance_steps": self.endurance_steps, "swap_steps": self.swap_steps, "sorties": self.sorties,
+                **({"takeoff_landing_min": self.takeoff_landing_min} if self.takeoff_landing_min else {})}
 
 
 @dataclass(frozen=True)
@@ -128,7 +130,8 @@ def fleet_of_json(data: Mapping[str, Any], where: str = "settings.fleet") -> Mis
             name=str(a["name"]), start=(int(a["start"][0]), int(a["start"][1])), start_name=a.get("start_name"),
             endurance_min=float(a["endurance_min"]), speed_m_s=float(a["speed_m_s"]), swap_min=float(a["swap_min"]),
             endurance_steps=int(a["endurance_steps"]), swap_steps=int(a["swap_steps"]),
-            sorties=None if a.get("sorties") is None else int(a["sorties"])) for a in data["aircraft"])
+            sorties=None if a.get("sorties") is None else int(a["sorties"]),
+            takeoff_landing_min=float(a.get("takeoff_landing_min", 0.0))) for a in data["aircraft"])
         out = MissionFleet(crafts, str(data.get("source", "--fleet")), data.get("return_reserve"))
         out.fleet  # noqa: B018 - validates names, cells and steps
     except (KeyError, TypeError, ValueError, IndexError, PlannerConfigError) as exc:
@@ -176,21 +179,33 @@ def swap_steps_of(swap_min: float, step_seconds: float) -> int:
 
 
 def _plan(scenario: Scenario, spec: MissionSpec, name: str, start: tuple[int, int], start_name: str | None,
-          endurance_min: float | None, speed: float, swap_min: float, battery_max: int, where: str) -> AircraftPlan:
+          endurance_min: float | None, speed: float, swap_min: float, battery_max: int, where: str,
+          takeoff_landing_min: float = 0.0) -> AircraftPlan:
+    """One aircraft in steps: the cells its battery crosses at its speed once the take-off/landing allowance is kept."""
+    def field(key: str) -> str:  # a flag (--endurance-min) or a file's field (fleet[0].endurance_min)
+        return f"--{key.replace('_', '-')}" if where == "--" else f"{where}{key}"
+
     cell_m = float(scenario.ground_cell_size_m)
     if endurance_min is None:  # one sortie of the preset's battery
+        if takeoff_landing_min:
+            raise InputError(f"{field('takeoff_landing_min')}: only with a battery in minutes (endurance_min)")
         steps, sorties = battery_max, 1
         endurance_min = minutes_of_steps(steps, cell_m, speed)
     else:
-        steps, sorties = steps_of_minutes(endurance_min, cell_m, speed, where=f"{where}endurance_min"), None
+        if takeoff_landing_min >= endurance_min:
+            raise InputError(f"{field('takeoff_landing_min')}: {takeoff_landing_min:g} min leaves no flight of the "
+                             f"{endurance_min:g}-minute battery")
+        flight = endurance_min - takeoff_landing_min
+        steps, sorties = steps_of_minutes(flight, cell_m, speed, where=field("endurance_min")), None
         if steps < 2:
-            raise InputError(f"{where}endurance_min: {endurance_min:g} min is {steps} cells at {speed:g} m/s; need >= 2")
+            kept = f" ({takeoff_landing_min:g} min kept for take-off and landing)" if takeoff_landing_min else ""
+            raise InputError(f"{field('endurance_min')}: {flight:g} min is {steps} cells at {speed:g} m/s{kept}; need >= 2")
     return AircraftPlan(name, start, start_name, float(endurance_min), float(speed), float(swap_min), int(steps),
-                        swap_steps_of(swap_min, flight_step_seconds(spec)), sorties)
+                        swap_steps_of(swap_min, flight_step_seconds(spec)), sorties, float(takeoff_landing_min))
 
 
 def identical_aircraft(spec: MissionSpec, k: int, *, endurance_min: float | None = None,
-                       swap_min: float | None = None) -> MissionFleet:
+                       swap_min: float | None = None, takeoff_landing_min: float | None = None) -> MissionFleet:
     """``--aircraft K``: K identical aircraft ``uas1..uasK`` at the mission's launch point."""
     if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= 16:
         raise InputError(f"--aircraft: must be an integer in 1..16, got {k!r}")
@@ -199,10 +214,12 @@ def identical_aircraft(spec: MissionSpec, k: int, *, endurance_min: float | None
     swap = 0.0 if swap_min is None else _number(swap_min, "--swap-min", positive=False)
     if swap_min is not None and endurance_min is None:
         raise InputError("--swap-min: only with --endurance-min (without it each aircraft flies one sortie)")
+    allowance = 0.0 if takeoff_landing_min is None else _number(takeoff_landing_min, "--takeoff-landing-min",
+                                                                 positive=False)
     speed = float(spec.scenario.ground_cell_size_m / flight_step_seconds(spec))
     battery = int(spec.settings.search.battery_max)
     crafts = tuple(_plan(spec.scenario, spec, f"uas{i + 1}", spec.start, spec.start_name, endurance_min, speed, swap,
-                         battery, "--") for i in range(k))
+                         battery, "--", allowance) for i in range(k))
     return MissionFleet(crafts, "--aircraft")
 
 
@@ -235,7 +252,8 @@ def fleet_of_file(spec: MissionSpec, data: Any) -> MissionFleet:
         if speed > 100:
             raise InputError(f"{w}.speed_m_s: must be <= 100, got {speed:g}")
         swap = _number(a.get("swap_min", 0.0), f"{w}.swap_min", positive=False)
-        plan = _plan(spec.scenario, spec, name, start, start_name, endurance, speed, swap, 0, f"{w}.")
+        allowance = _number(a.get("takeoff_landing_min", 0.0), f"{w}.takeoff_landing_min", positive=False)
+        plan = _plan(spec.scenario, spec, name, start, start_name, endurance, speed, swap, 0, f"{w}.", allowance)
         sorties = a.get("sorties")
         if sorties is not None and (isinstance(sorties, bool) or not isinstance(sorties, int) or sorties < 1):
             raise InputError(f"{w}.sorties: must be an integer >= 1, got {sorties!r}")

@@ -180,7 +180,7 @@ def fleet_summary(lf: LoggedFleet) -> list[dict[str, Any]]:
         out.append({"name": a.name, "start": [a.start[0], a.start[1]], "sorties": launched, "steps": steps,
                     "minutes_flown": steps * step_min, "endurance_min": a.endurance_min, "speed_m_s": a.speed_m_s,
                     "swap_min": a.swap_min, "endurance_steps": a.endurance_steps, "swap_steps": a.swap_steps,
-                    "out_step": outs[0] if outs else None})
+                    "takeoff_landing_min": a.takeoff_landing_min, "out_step": outs[0] if outs else None})
     return out
 
 

@@ -39,7 +39,7 @@ FLEET_OF: dict[str, str] = {"pomcp": "fleet_pomcp", "greedy": "fleet_greedy", "l
 def replan_fleet(source: str | Path, output: str | Path, *, aircraft: int, planner: str | None = None,
                  preset: str | None = None, overrides: dict[str, Any] | None = None,
                  scenario: str | Path | None = None, endurance_min: float | None = None,
-                 swap_min: float | None = None) -> ReplanReport:
+                 swap_min: float | None = None, takeoff_landing_min: float | None = None) -> ReplanReport:
     """Fly the source's simulated incident again with ``aircraft`` aircraft, recording to ``output``."""
     src, out = Path(source), Path(output)
     if out.resolve() == src.resolve():
@@ -69,7 +69,8 @@ def replan_fleet(source: str | Path, output: str | Path, *, aircraft: int, plann
         initial_inputs=tuple(dict(m.raw_input) for m in rec.inputs if m.source == "rescuer-file"),
         poa_prior=_poa_prior_of(st, sc), target=(truth.target_row, truth.target_col),
         target_drawn_from=f"source:{truth.drawn_from}", target_seed=truth.target_seed)
-    mfleet = identical_aircraft(spec, aircraft, endurance_min=endurance_min, swap_min=swap_min)
+    mfleet = identical_aircraft(spec, aircraft, endurance_min=endurance_min, swap_min=swap_min,
+                                takeoff_landing_min=takeoff_landing_min)
     items, kind = timed_inputs_of(rec)
     result = record_fleet_mission(spec, mfleet, out, inputs=TimedInputs(items, kind))  # type: ignore[arg-type]
     replanned = _summary(name, label, result.found, result.steps, result.discounted_reward, result.undiscounted_reward)

@@ -135,3 +135,12 @@ def test_results_file_of_other_settings_or_a_bad_line_is_refused(capsys, tmp_pat
     path.write_text("\n".join(lines) + "\n")
     assert main([*RESUME, "--results", str(path)]) == 2
     assert "line 2: fleet: missing in a fleet evaluation's file" in capsys.readouterr().err
+
+
+def test_takeoff_landing_allowance_comes_off_each_battery(capsys) -> None:
+    assert main([*SMALL[:-1], "fleet_greedy", "--aircraft", "1", "--endurance-min", "8", "--takeoff-landing-min", "1.5",
+                 "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)["settings"]
+    assert s["endurance_steps"] == int(6.5 * 60 * 5 / s["cell_m"]) and s["takeoff_landing_min"] == 1.5
+    assert main([*SMALL[:-1], "fleet_greedy", "--aircraft", "1", "--takeoff-landing-min", "1"]) == 2
+    assert "--takeoff-landing-min: only with --endurance-min" in capsys.readouterr().err

@@ -87,8 +87,11 @@ def test_the_page_flies_a_simulated_fleet(scenario, tmp_path: Path) -> None:
         assert bad.status_code == 422 and bad.json()["error"].startswith("fleet[0].speed_m_s: must be > 0"), bad.json()
         bad = client.post("/api/mission", json={"swap_min": 1})
         assert bad.status_code == 422 and bad.json()["error"].startswith("endurance_min: only with aircraft")
-        started = client.post("/api/mission", json={"aircraft": 2, "endurance_min": 2, "swap_min": 0.5,
-                                                     "planner": "fleet_greedy", "step_seconds": 0.05, "seed": 3})
+        bad = client.post("/api/mission", json={"aircraft": 2, "endurance_min": 2, "takeoff_landing_min": 2})
+        assert bad.status_code == 422 and bad.json()["error"].startswith("takeoff_landing_min: 2 min leaves no flight")
+        started = client.post("/api/mission", json={"aircraft": 2, "endurance_min": 2.5, "swap_min": 0.5,
+                                                     "takeoff_landing_min": 0.5, "planner": "fleet_greedy",
+                                                     "step_seconds": 0.05, "seed": 3})
         assert started.status_code == 200, started.json()
         assert started.json()["aircraft"] == ["uas1", "uas2"] and started.json()["planner"] == "fleet_greedy"
         _wait(lambda: (client.get("/api/state").json()["step"] or 0) >= 12)
@@ -107,6 +110,10 @@ def test_the_page_flies_a_simulated_fleet(scenario, tmp_path: Path) -> None:
     lf = load_fleet(out)
     assert lf.start.settings["live"]["inputs"] == "console" and lf.n_steps >= 12
     assert [a.name for a in lf.fleet.aircraft] == ["uas1", "uas2"]
+    # flight time at 5 m/s, not the page's 0.05 s pacing (which made a 2-minute battery 2,400 cells)
+    assert [a.speed_m_s for a in lf.fleet.aircraft] == [5.0, 5.0]
+    assert [a.takeoff_landing_min for a in lf.fleet.aircraft] == [0.5, 0.5]  # 2 minutes of cells a battery
+    assert lf.fleet.aircraft[0].endurance_steps == int(2 * 60 * 5 / scenario.ground_cell_size_m)
     assert any(len(p) > 1 for a in snap for p in a["paths"])
     report = replay_fleet(out)
     assert report.integrity

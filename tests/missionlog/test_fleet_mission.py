@@ -220,6 +220,8 @@ def test_single_aircraft_mission_has_no_fleet_topics(tmp_path: Path, capsys: pyt
     ({"name": "1x"}, "fleet[1].name: must be a letter"),
     ({"colour": "red"}, "fleet[1].colour: unknown key"),
     ({"endurance_min": 0.1}, "fleet[1].endurance_min: 0.1 min is 0 cells"),
+    ({"takeoff_landing_min": -1}, "fleet[1].takeoff_landing_min: must be >= 0"),
+    ({"endurance_min": 3, "takeoff_landing_min": 3.5}, "fleet[1].takeoff_landing_min: 3.5 min leaves no flight"),
 ])
 def test_bad_fleet_files_exit_2_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                  entry: dict, message: str) -> None:
@@ -658,3 +660,47 @@ def test_simulate_fleet_record_timing(tmp_path: Path, capsys: pytest.CaptureFixt
     # the same messages (log times are nudged a nanosecond a message to keep them unique: /timing shifts them)
     assert {t: [(s, m) for s, _, m in v] for t, v in got.items()} == {t: [(s, m) for s, _, m in v] for t, v in ref.items()}
     assert main(["replay", str(timed), "--strict"]) == 0
+
+
+def test_takeoff_landing_allowance_shortens_each_battery(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--takeoff-landing-min 1.5`` of a 6-minute battery: 4.5 minutes of cells a sortie (hand-worked:
+    floor(4.5 * 60 * 5 / 76.6...) cells), recorded, replayed, in info; and the flight plans' estimate with the
+    climbs fits the endurance where the plans without the allowance warn (checked here, not assumed)."""
+    cell = walker().ground_cell_size_m
+    base = ["simulate", "--rescuer", "2", "--aircraft", "2", "--endurance-min", "6", "--swap-min", "1",
+            "--planner", "fleet_greedy", "--set", "max_steps=120", "--json"]
+    kept, none = tmp_path / "kept.mcap", tmp_path / "none.mcap"
+    assert main([*base, "--takeoff-landing-min", "1.5", "-o", str(kept)]) == 0
+    assert main([*base, "-o", str(none)]) == 0
+    capsys.readouterr()
+    fleet = _second_reader(kept)[topics.MISSION_START][0][2]["settings"]["fleet"]["aircraft"]
+    assert [a["endurance_steps"] for a in fleet] == [math.floor(4.5 * 60 * 5 / cell)] * 2
+    assert [a["takeoff_landing_min"] for a in fleet] == [1.5, 1.5]
+    plain = _second_reader(none)[topics.MISSION_START][0][2]["settings"]["fleet"]["aircraft"]
+    assert [a["endurance_steps"] for a in plain] == [math.floor(6 * 60 * 5 / cell)] * 2
+    assert "takeoff_landing_min" not in plain[0]  # without the flag the recording is as before
+    assert main(["replay", str(kept), "--strict"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(kept), "--json"]) == 0
+    assert [a["takeoff_landing_min"] for a in json.loads(capsys.readouterr().out)["fleet"]] == [1.5, 1.5]
+    warned = {}
+    for name, rec in (("kept", kept), ("none", none)):
+        capsys.readouterr()
+        assert main(["flightplan", str(rec), "-o", str(tmp_path / f"plans-{name}") + "/", "--format", "plan"]) == 0
+        warned[name] = "exceeds the endurance" in capsys.readouterr().err
+    assert warned == {"kept": False, "none": True}
+
+
+@pytest.mark.parametrize(("flags", "needle"), [
+    (["--aircraft", "2", "--endurance-min", "5", "--takeoff-landing-min", "5"],
+     "--takeoff-landing-min: 5 min leaves no flight of the 5-minute battery"),
+    (["--aircraft", "2", "--takeoff-landing-min", "1"], "--takeoff-landing-min: only with a battery in minutes"),
+    (["--aircraft", "2", "--endurance-min", "5", "--takeoff-landing-min", "-1"], "--takeoff-landing-min: must be >= 0"),
+    (["--aircraft", "2", "--endurance-min", "1", "--takeoff-landing-min", "0.9"], "--endurance-min: 0.1 min is 0 cells"),
+])
+def test_bad_takeoff_landing_allowance_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: list[str],
+                                               needle: str) -> None:
+    out = tmp_path / "x.mcap"
+    assert main(["simulate", "--rescuer", "1", *flags, "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "\n" not in err and not out.exists()
