@@ -214,6 +214,9 @@ def run(args: argparse.Namespace) -> int:
     _, named = parse_vehicles(args.vehicle)
     ipp = mission_ipp(scenario, ipp_of_args(args, subject_alone_ok=bool(args.inputs_file)))
     fleet = _fleet.wants_fleet(args) or named is not None
+    if not fleet and getattr(opts.sensor_section(), "aircraft_feeds", None):
+        raise InputError("--detections: NAME=SPEC is an aircraft's own feed, only with a fleet (--aircraft, --fleet, "
+                         "--vehicle NAME=...)")
     if fleet:
         from missionlog.live.fleet import check_fleet_options
 

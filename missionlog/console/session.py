@@ -219,6 +219,8 @@ class Console:
             raise InputError("start: the scenario has no named launch points")
         section = source_settings(req.sensor, req.sensor_settings, "sensor_settings")  # InputError: unknown, bad
         flies_fleet = req.aircraft is not None or req.fleet is not None
+        if getattr(section, "aircraft_feeds", None):
+            raise InputError("sensor_settings: aircraft_feeds: a console's mission takes one detections feed")
         if not flies_fleet and any(v is not None for v in (req.endurance_min, req.swap_min, req.takeoff_landing_min)):
             raise InputError("endurance_min: only with aircraft (a fleet); one aircraft flies the preset's battery")
         planner = req.planner or ("fleet_pomcp" if flies_fleet else "pomcp")

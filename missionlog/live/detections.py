@@ -144,6 +144,7 @@ class ReportLine:
     line: int
     wall_time_ns: int
     text: str
+    aircraft: str | None = None  # the aircraft whose own feed it came on (``--detections NAME=SPEC``)
 
 
 def _huge_int_at(obj: Any, path: str = "") -> str | None:

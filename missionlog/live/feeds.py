@@ -22,6 +22,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import IO, Protocol
 
@@ -270,6 +271,29 @@ class MergedFeed:
     def close(self) -> None:
         for f in self.feeds:
             f.close()
+
+
+class AircraftFeed:
+    """One aircraft's own feed (``--detections NAME=SPEC``): its lines are that aircraft's reports."""
+
+    def __init__(self, feed: Feed, aircraft: str) -> None:
+        self.feed, self.aircraft = feed, aircraft
+        self.source = f"{aircraft}={feed.source}"
+        self.paced = feed.paced
+
+    def drain(self) -> list[ReportLine]:
+        return [replace(r, aircraft=self.aircraft) for r in self.feed.drain()]
+
+    def wait(self, timeout_s: float) -> bool:
+        return self.feed.wait(timeout_s)
+
+    def close(self) -> None:
+        self.feed.close()
+
+    @property
+    def address(self) -> str | None:
+        """The address it bound (a UDP feed), or None."""
+        return getattr(self.feed, "address", None)
 
 
 def _udp(value: str, flag: str) -> tuple[str, int]:

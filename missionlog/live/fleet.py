@@ -95,6 +95,10 @@ def fly_live_fleet(spec: MissionSpec, mfleet: MissionFleet, output: str | Path, 
     if not (math.isfinite(spec.step_seconds) and spec.step_seconds > 0):
         raise InputError(f"--step-seconds: must be a finite number > 0, got {spec.step_seconds!r}")
     flag = stop if stop is not None else StopFlag()
+    names = [a.name for a in mfleet.aircraft]
+    for name in getattr(opts.sensor_section(), "aircraft_feeds", {}) if opts.sensor_kind != "sim" else ():
+        if name not in names:  # before any feed is opened
+            raise InputError(f"--detections: {name!r} is no aircraft of the fleet ({', '.join(names)})")
     with ExitStack() as stack, stop_on_signals(flag):
         ahead = fleet_topics(mfleet, vehicles)
         if opts.sensor_kind == "detections":

@@ -31,7 +31,7 @@ from typing import Any
 from missionlog.core.errors import printable
 from missionlog.core.json_input import parse_json
 from missionlog.live.detections import Calibration, ReportLine, judge_report
-from missionlog.live.feeds import Feed
+from missionlog.live.feeds import AircraftFeed, Feed
 from missionlog.live.parts import LiveDetections, collect_reports
 from missionlog.log import topics
 from missionlog.log.schemas.vehicle import DetectionRecord
@@ -61,19 +61,27 @@ class FleetBeliefs(FleetListener):
 
 
 def route_report(item: ReportLine, calibration: Calibration, names: Sequence[str]) -> tuple[str | None, DetectionRecord]:
-    """(the aircraft a report line is for, or None; the line judged, its raw form keeping ``aircraft``)."""
+    """(the aircraft a report line is for, or None; the line judged, its raw form keeping ``aircraft``).
+
+    A line on an aircraft's own feed (``item.aircraft``) is that aircraft's: it needs no ``aircraft``,
+    and one naming another aircraft is rejected (and logged with the feed's aircraft)."""
     obj, problem = parse_json(item.text.strip())
     if problem is not None or not isinstance(obj, dict):
-        return None, judge_report(item, calibration)  # not a JSON object: the single-aircraft reason
-    name = obj.get(AIRCRAFT_KEY)
+        return item.aircraft, judge_report(item, calibration)  # not a JSON object: the single-aircraft reason
+    name = obj.get(AIRCRAFT_KEY, item.aircraft)
     known = ", ".join(names)
-    if name is None or not isinstance(name, str) or name not in names:
+    why = None
+    if item.aircraft is not None and name != item.aircraft:
+        why = f"aircraft: {name!r} on the feed of {item.aircraft} ({item.source}); a line there is {item.aircraft}'s"
+    elif name is None or not isinstance(name, str) or name not in names:
         why = (f"aircraft: missing (a fleet's report names its aircraft: one of {known})" if name is None else
                f"aircraft: {name!r} is no aircraft of the fleet ({known})")
-        return None, DetectionRecord(source=item.source, line=item.line, wall_time_ns=item.wall_time_ns, raw=obj,
-                                     accepted=False, rejection_reason=printable(why))
+    if why is not None:
+        return item.aircraft, DetectionRecord(source=item.source, line=item.line, wall_time_ns=item.wall_time_ns,
+                                              raw=obj, accepted=False, rejection_reason=printable(why))
     rest = {k: v for k, v in obj.items() if k != AIRCRAFT_KEY}
     judged = judge_report(ReportLine(item.source, item.line, item.wall_time_ns, json.dumps(rest)), calibration)
+    assert isinstance(name, str)
     return name, judged.model_copy(update={"raw": {AIRCRAFT_KEY: name, **judged.raw}})
 
 
@@ -91,13 +99,17 @@ class ReportRouter:
     step: int | None = None
     deadline: float = 0.0
 
-    def _pump(self) -> None:
-        for item in self.feed.drain():
-            name, record = route_report(item, self.calibration, self.names)
-            if name is None:
-                self.strays.append(record)
-            else:
-                self.pending.setdefault(name, []).append(record)
+    def _pump(self, looking: str) -> None:
+        """Take what arrived; an aircraft's own FILE feed (one line a look) is read only at its own look."""
+        for feed in getattr(self.feed, "feeds", [self.feed]):
+            if isinstance(feed, AircraftFeed) and feed.paced and feed.aircraft != looking:
+                continue
+            for item in feed.drain():
+                name, record = route_report(item, self.calibration, self.names)
+                if name is None:
+                    self.strays.append(record)
+                else:
+                    self.pending.setdefault(name, []).append(record)
 
     def _take(self, name: str) -> list[DetectionRecord]:
         out = self.strays + self.pending.pop(name, [])
@@ -110,7 +122,7 @@ class ReportRouter:
             self.step, self.deadline = step, time.monotonic() + self.clear_after_s
 
         def take() -> list[DetectionRecord]:
-            self._pump()
+            self._pump(name)
             return self._take(name)
 
         return collect_reports(take, self.feed, self.deadline, self.clear_after_s, self.stop)

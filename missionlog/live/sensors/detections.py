@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from missionlog.core.errors import InputError
 from missionlog.live.detections import Calibration, load_calibration
-from missionlog.live.feeds import MergedFeed, PushFeed, open_feed
+from missionlog.live.feeds import AircraftFeed, MergedFeed, PushFeed, open_feed
 from missionlog.live.parts import LiveDetections
 from missionlog.live.sensors.registry import (
     ObservationSourceType,
@@ -34,16 +35,29 @@ DETECTOR_SENSOR_MODEL: dict[str, float] = {"z_true": 0.6, "z_prox": 0.1, "z_neg"
 (z_neg = 0.2: "clear" next to the target), so a detection next to a cell reported clear stays possible;
 the paper's simulated sensor (z_neg = 0) would rule it out."""
 
-FLAGS = {"detections": "--detections", "clear_after_s": "--clear-after", "calibration": "--calibration"}
+FLAGS = {"detections": "--detections", "clear_after_s": "--clear-after", "calibration": "--calibration",
+         "aircraft_feeds": "--detections"}
+AIRCRAFT_FEED = re.compile(r"([A-Za-z][A-Za-z0-9_-]{0,31})=(.+)")  # --detections NAME=SPEC: one aircraft's feed
 
 
 class DetectionsSettings(BaseModel):
     """The ``detections`` source's settings section (recorded in this order under ``settings.live``)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    detections: str = "stdin"  # stdin | FILE | FIFO | udp:[HOST:]PORT
+    detections: str | None = "stdin"  # stdin | FILE | FIFO | udp:[HOST:]PORT; None: the aircraft's own feeds only
     clear_after_s: float = 2.0  # seconds after arriving with no report before the step counts as clear
     calibration: Calibration = Field(default_factory=Calibration)
+    # a fleet's per-aircraft feeds (--detections NAME=SPEC): aircraft name -> its feed; each line is its reports
+    aircraft_feeds: dict[str, str] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _some_feed(self) -> DetectionsSettings:
+        if self.detections is None and not self.aircraft_feeds:
+            raise ValueError("give a feed (stdin, FILE, FIFO, udp:[HOST:]PORT) or one per aircraft (NAME=SPEC)")
+        for name, spec in self.aircraft_feeds.items():
+            if not AIRCRAFT_FEED.fullmatch(f"{name}={spec}"):
+                raise ValueError(f"{name!r}: an aircraft's feed is NAME=SPEC, NAME a letter then letters, digits, _ or -")
+        return self
 
     @field_validator("clear_after_s")
     @classmethod
@@ -63,17 +77,26 @@ class DetectionsSource(ObservationSourceType):
     records_reports = True
 
     def add_arguments(self, group: Any) -> None:
-        group.add_argument("--detections", default="stdin",
-                           help="stdin, FILE (one line a step), a FIFO or udp:[HOST:]PORT")
+        group.add_argument("--detections", action="append", default=None, metavar="[NAME=]SPEC",
+                           help="stdin, FILE (one line a step), a FIFO or udp:[HOST:]PORT (default stdin); with a fleet "
+                           "also NAME=SPEC once per aircraft: that aircraft's own feed")
         group.add_argument("--calibration", default=None,
                            help="JSON file: confidence bins and what each bin means (see docs/live.md)")
         group.add_argument("--clear-after", type=float, default=2.0,
                            help="seconds after arriving with no report before the step counts as clear (2)")
 
     def settings_from_args(self, args: argparse.Namespace) -> BaseModel:
-        return settings_of_flags(DetectionsSettings, {"detections": args.detections,
+        shared, named = split_feeds(args.detections)
+        return settings_of_flags(DetectionsSettings, {"detections": shared, "aircraft_feeds": named,
                                                       "calibration": load_calibration(args.calibration),
                                                       "clear_after_s": args.clear_after}, FLAGS)
+
+    def settings_json(self, settings: BaseModel) -> dict[str, Any]:
+        """Recorded under ``settings.live``; ``aircraft_feeds`` only when given (single missions as before)."""
+        out = settings.model_dump(mode="json")
+        if not out.get("aircraft_feeds"):
+            out.pop("aircraft_feeds", None)
+        return out
 
     def settings_from_options(self, opts: Any) -> BaseModel:
         """From ``LiveOptions.detections``, ``.calibration`` and ``.clear_after_s`` (the 0.3 fields)."""
@@ -82,28 +105,59 @@ class DetectionsSource(ObservationSourceType):
 
     def check(self, settings: BaseModel, opts: Any) -> None:
         assert isinstance(settings, DetectionsSettings)
-        if settings.detections == "stdin" and opts.inputs == "stdin":
+        feeds = [settings.detections, *settings.aircraft_feeds.values()]
+        if feeds.count("stdin") > 1:
+            raise InputError("--detections: stdin can be one feed only")
+        if "stdin" in feeds and opts.inputs == "stdin":
             raise InputError("--inputs: stdin carries the detections; give the operator inputs a FIFO or "
                              "udp:PORT (--inputs), or the detections a file, FIFO or udp:PORT (--detections)")
 
     def open(self, settings: BaseModel, ctx: SensorContext) -> OpenedSensor:
         """Open ``--detections`` (and take Foxglove's publishes beside it)."""
         assert isinstance(settings, DetectionsSettings)
-        if settings.detections == "stdin" and ctx.stdin is None:
+        if "stdin" in (settings.detections, *settings.aircraft_feeds.values()) and ctx.stdin is None:
             raise InputError("--detections: there is no stdin here; give a file, FIFO or udp:[HOST:]PORT")
-        feed = open_feed(settings.detections, "--detections", stdin=ctx.stdin)
-        ctx.stack.callback(feed.close)
+        feeds: list[Any] = []
+        if settings.detections is not None:
+            feeds.append(open_feed(settings.detections, "--detections", stdin=ctx.stdin))
+            ctx.stack.callback(feeds[-1].close)
+        for name, spec in settings.aircraft_feeds.items():
+            feeds.append(AircraftFeed(open_feed(spec, f"--detections {name}=", stdin=ctx.stdin), name))
+            ctx.stack.callback(feeds[-1].close)
+        if len({f.paced for f in feeds}) > 1:
+            raise InputError("--detections: a FILE is read one line a look, a FIFO or UDP feed as reports arrive; "
+                             "give the feeds of one kind")
         pushed = PushFeed("foxglove")
         reports: dict[int, list[Any]] = {}
 
         def build(run: SensorRun) -> LiveDetections:
-            merged = MergedFeed(feed, pushed) if ctx.foxglove else feed
+            merged = MergedFeed(*feeds, pushed) if ctx.foxglove else feeds[0] if len(feeds) == 1 else MergedFeed(*feeds)
             return LiveDetections(merged, settings.calibration, settings.clear_after_s, run.beliefs, run.stop,
                                   records=reports, on_report=run.on_report)
 
-        address = getattr(feed, "address", None)
-        return OpenedSensor(build=build, reports=reports, urls={"detections": address} if address is not None else {},
-                            push=pushed.push)
+        urls = {("detections" if not isinstance(f, AircraftFeed) else f"detections {f.aircraft}"): f.address
+                for f in feeds if getattr(f, "address", None) is not None}
+        return OpenedSensor(build=build, reports=reports, urls=urls, push=pushed.push,
+                            aircraft_feeds=tuple(settings.aircraft_feeds))
+
+
+def split_feeds(values: list[str] | str | None) -> tuple[str | None, dict[str, str]]:
+    """``--detections`` given 0..n times: (the shared feed, or "stdin" by default and None when only
+    aircraft feeds are given; aircraft name -> its own feed). InputError naming the flag."""
+    items = [values] if isinstance(values, str) else list(values or [])
+    shared, named = [], {}
+    for v in items:
+        m = AIRCRAFT_FEED.fullmatch(v)
+        if m is None or v.startswith("udp:"):
+            shared.append(v)
+        elif m.group(1) in named:
+            raise InputError(f"--detections: aircraft {m.group(1)!r} has two feeds")
+        else:
+            named[m.group(1)] = m.group(2)
+    if len(shared) > 1:
+        raise InputError(f"--detections: one shared feed at most, got {', '.join(shared)}; give each aircraft's "
+                         "own as NAME=SPEC")
+    return (shared[0] if shared else None if named else "stdin"), named
 
 
 SOURCE = DetectionsSource()
