@@ -55,7 +55,7 @@ def wants_fleet(args: argparse.Namespace) -> bool:
 
 
 def _refuse_others(args: argparse.Namespace) -> None:
-    for flag, value in (("--sweep", args.sweep), ("--png", args.png),
+    for flag, value in (("--sweep", args.sweep),
                         ("--lawnmower-sketches", args.lawnmower_sketches), ("--batch-size", args.batch_size)):
         if value:
             raise InputError(f"--aircraft: {flag} is not supported with a fleet evaluation")
@@ -154,6 +154,10 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
     d = _evaluate(args, scen, cases, starts, settings)
     d["settings"].update(scenario=scen.name, features=args.features, cell_m=float(scen.ground_cell_size_m),
                          takeoff_landing_min=allowance)
+    if args.png:
+        from missionlog.views.figures.fleet import write_fleet_figure
+
+        write_fleet_figure(d, args.png)
     if args.json:
         print_json(d)
         return 0
@@ -172,4 +176,6 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
         for label, t in cmp.items():
             print(f"{k} aircraft {label}: mean steps {t['mean_steps_a']:.1f} vs {t['mean_steps_b']:.1f}, "
                   f"faster {t['a_faster']} / {t['b_faster']}, p = {t['p_time_to_find']:.3g} (paired Wilcoxon)")
+    if args.png:
+        print(f"wrote {args.png}")
     return 0

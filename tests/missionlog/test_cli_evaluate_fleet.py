@@ -144,3 +144,19 @@ def test_takeoff_landing_allowance_comes_off_each_battery(capsys) -> None:
     assert s["endurance_steps"] == int(6.5 * 60 * 5 / s["cell_m"]) and s["takeoff_landing_min"] == 1.5
     assert main([*SMALL[:-1], "fleet_greedy", "--aircraft", "1", "--takeoff-landing-min", "1"]) == 2
     assert "--takeoff-landing-min: only with --endurance-min" in capsys.readouterr().err
+
+
+def test_png_of_a_fleet_evaluation(tmp_path, capsys) -> None:
+    png = tmp_path / "fleet.png"
+    assert main([*RESUME, "--png", str(png)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from matplotlib.image import imread
+
+    assert imread(str(png)).shape[1] > imread(str(png)).shape[0] * 2  # a panel per fleet size and the times
+    from missionlog.views.figures.fleet import fleet_figure, found_curve
+
+    assert len(fleet_figure(d).axes) == 3
+    eps = [{"found": True, "steps": 2}, {"found": False, "steps": 5}, {"found": True, "steps": 4}, {"found": True,
+                                                                                                 "steps": 9}]
+    assert found_curve(eps, 5).tolist() == [0, 0, 0.25, 0.25, 0.5, 0.5]  # hand-worked: 2 then 4; 9 is beyond
