@@ -42,11 +42,13 @@ def format_report(report: ReplanReport) -> str:
     """The comparison table: found, steps, rewards of the source and of the replanned mission."""
     how = ("re-simulated: same target, timed inputs and seed" if report.mode == "resimulated"
            else "counterfactual: no /sim/truth, the new planner asked at every logged step")
+    rows = (("source", report.source_summary), ("replanned", report.replanned_summary))
+    width = max([18] + [len(f"{s['planner']}/{s['preset']}") for _, s in rows])  # the column fits the names
     lines = [f"replan of {report.source} (sha256 {report.source_hash[:12]}) -> {report.output}", f"  {how}",
-             f"  {'':<10} {'planner':<18} {'found':>5} {'steps':>6} {'reward':>10} {'reward/step':>12}"]
-    for label, s in (("source", report.source_summary), ("replanned", report.replanned_summary)):
+             f"  {'':<10} {'planner':<{width}} {'found':>5} {'steps':>6} {'reward':>10} {'reward/step':>12}"]
+    for label, s in rows:
         who = f"{s['planner']}/{s['preset']}"
-        lines.append(f"  {label:<10} {who:<18} {_fmt(s['found'], ''):>5} {s['steps']:>6} "
+        lines.append(f"  {label:<10} {who:<{width}} {_fmt(s['found'], ''):>5} {s['steps']:>6} "
                      f"{_fmt(s['discounted_reward'], '.4g'):>10} {_fmt(s['reward_per_step'], '.4g'):>12}")
     fleet = report.replanned_summary.get("fleet")
     if fleet:  # replan --aircraft K: the source's and the fleet's minutes, then one line an aircraft

@@ -556,6 +556,13 @@ def test_replan_aircraft_text_report(single: Path, tmp_path: Path, capsys: pytes
                  "-o", str(out)]) == 0
     text = capsys.readouterr().out
     assert "minutes: source 30.7" in text  # 120 steps of 15.3 s
+    rows = [line for line in text.splitlines() if line.strip().startswith(("planner", "source ", "replanned"))]
+    assert len(rows) == 3
+    header, *body = rows
+    assert all(line.split()[1].endswith("/default") for line in body)
+    # the found column lines up under its header whatever the planner's name (fleet_pomcp/default is 19 wide)
+    end = header.index("found") + len("found")
+    assert all(line[:end].rstrip().endswith(("yes", "no")) for line in body)
     assert [line.split(":")[0].strip() for line in text.splitlines() if line.strip().startswith("uas")] == \
         ["uas1", "uas2", "uas3"]
     assert main(["info", str(out), "--json"]) == 0
