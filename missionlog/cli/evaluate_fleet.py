@@ -19,10 +19,10 @@ from missionlog.cli._common import parse_int_list, parse_name_list, parse_set_ar
 from missionlog.core.errors import InputError
 from missionlog.core.progress import progress_bar
 from missionlog.evaluation.results_store import ResultsStore
+from missionlog.mission.fleet import battery_steps
 from planner.errors import PlannerConfigError
 from planner.evaluate import mission_seed
 from planner.fleet.evaluate import (
-    FleetEpisodes,
     FleetEvaluationSettings,
     FleetOutcome,
     evaluate_fleet,
@@ -30,7 +30,6 @@ from planner.fleet.evaluate import (
     fleet_settings_from,
 )
 from planner.fleet.registry import FLEET_PLANNERS, check_fleet_planner
-from planner.fleet.spec import steps_of_minutes
 
 DEFAULT_FLEET_PLANNERS = tuple(FLEET_PLANNERS)
 
@@ -81,12 +80,8 @@ def fleet_plan(args: argparse.Namespace, cell_m: float) -> dict[str, Any]:
     if allowance and args.endurance_min is None:
         raise InputError("--takeoff-landing-min: only with --endurance-min (a battery in minutes)")
     if args.endurance_min is not None:
-        if allowance >= args.endurance_min:
-            raise InputError(f"--takeoff-landing-min: {allowance:g} min leaves no flight of the "
-                             f"{args.endurance_min:g}-minute battery")
-        steps = steps_of_minutes(args.endurance_min - allowance, cell_m, speed, where="--endurance-min")
-        if steps < 2:
-            raise InputError(f"--endurance-min: {args.endurance_min} min is {steps} steps at {speed} m/s; need >= 2")
+        steps = battery_steps(args.endurance_min, allowance, cell_m, speed, endurance_field="--endurance-min",
+                              allowance_field="--takeoff-landing-min")
         out.update(endurance_steps=steps, sorties=None)
         if allowance:
             out["takeoff_landing_min"] = allowance
@@ -115,7 +110,7 @@ def _evaluate(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dic
         done = {} if store is None else {
             (o.rescuer, o.start, o.run, o.planner, o.aircraft): o for o in store.done.values()
             if isinstance(o, FleetOutcome)}
-        wanted = set(fleet_episode_ids(FleetEpisodes({c.rescuer: c for c in cases}, starts, scen.truth, settings)))
+        wanted = set(fleet_episode_ids(settings, [c.rescuer for c in cases], starts))
         resumed = len(wanted & set(done))
         with progress_bar(len(wanted), initial=resumed, enabled=not args.no_progress) as bar:
             def finished(o: FleetOutcome) -> None:
@@ -125,7 +120,7 @@ def _evaluate(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dic
                 bar.update(1)
 
             d = evaluate_fleet(cases, starts, scen.truth, settings, workers=args.workers or 1,
-                               done={i: done[i] for i in wanted & set(done)}, on_outcome=finished)
+                               done=done, on_outcome=finished)
     finally:
         if store is not None:
             store.close()

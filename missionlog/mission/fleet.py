@@ -178,6 +178,21 @@ def swap_steps_of(swap_min: float, step_seconds: float) -> int:
     return int(math.ceil(60.0 * swap_min / step_seconds - 1e-9)) if swap_min > 0 else 0
 
 
+def battery_steps(endurance_min: float, takeoff_landing_min: float, cell_m: float, speed: float, *,
+                  endurance_field: str, allowance_field: str) -> int:
+    """The cells a battery crosses at ``speed`` once the take-off/landing allowance is kept (InputError naming
+    the field: no flight left, or fewer than 2 cells)."""
+    if takeoff_landing_min >= endurance_min:
+        raise InputError(f"{allowance_field}: {takeoff_landing_min:g} min leaves no flight of the "
+                         f"{endurance_min:g}-minute battery")
+    flight = endurance_min - takeoff_landing_min
+    steps = steps_of_minutes(flight, cell_m, speed, where=endurance_field)
+    if steps < 2:
+        kept = f" ({takeoff_landing_min:g} min kept for take-off and landing)" if takeoff_landing_min else ""
+        raise InputError(f"{endurance_field}: {flight:g} min is {steps} cells at {speed:g} m/s{kept}; need >= 2")
+    return steps
+
+
 def _plan(scenario: Scenario, spec: MissionSpec, name: str, start: tuple[int, int], start_name: str | None,
           endurance_min: float | None, speed: float, swap_min: float, battery_max: int, where: str,
           takeoff_landing_min: float = 0.0) -> AircraftPlan:
@@ -192,14 +207,9 @@ def _plan(scenario: Scenario, spec: MissionSpec, name: str, start: tuple[int, in
         steps, sorties = battery_max, 1
         endurance_min = minutes_of_steps(steps, cell_m, speed)
     else:
-        if takeoff_landing_min >= endurance_min:
-            raise InputError(f"{field('takeoff_landing_min')}: {takeoff_landing_min:g} min leaves no flight of the "
-                             f"{endurance_min:g}-minute battery")
-        flight = endurance_min - takeoff_landing_min
-        steps, sorties = steps_of_minutes(flight, cell_m, speed, where=field("endurance_min")), None
-        if steps < 2:
-            kept = f" ({takeoff_landing_min:g} min kept for take-off and landing)" if takeoff_landing_min else ""
-            raise InputError(f"{field('endurance_min')}: {flight:g} min is {steps} cells at {speed:g} m/s{kept}; need >= 2")
+        steps = battery_steps(endurance_min, takeoff_landing_min, cell_m, speed,
+                              endurance_field=field("endurance_min"), allowance_field=field("takeoff_landing_min"))
+        sorties = None
     return AircraftPlan(name, start, start_name, float(endurance_min), float(speed), float(swap_min), int(steps),
                         swap_steps_of(swap_min, flight_step_seconds(spec)), sorties, float(takeoff_landing_min))
 

@@ -215,12 +215,13 @@ def _baseline_score(op: np.ndarray, launches: Sequence[Cell], looks: Sequence[Se
 FleetEpisodeId = tuple[int, str, int, str, int]  # (rescuer, start, run, planner, aircraft)
 
 
-def fleet_episode_ids(episodes: FleetEpisodes) -> list[FleetEpisodeId]:
+def fleet_episode_ids(settings: FleetEvaluationSettings, rescuers: Iterable[int],
+                      starts: Iterable[str]) -> list[FleetEpisodeId]:
     """Every (rescuer, start, run, planner, K), run by run: a run stopped part way (resumed from a
     results file) has the same runs of every planner, fleet size, rescuer and start."""
-    s = episodes.settings
-    return [(r, st, run, p, k) for run in range(s.runs_per_start) for k in s.aircraft for p in s.planners
-            for r in episodes.cases for st in episodes.starts]
+    rescuers, starts = list(rescuers), list(starts)
+    return [(r, st, run, p, k) for run in range(settings.runs_per_start) for k in settings.aircraft
+            for p in settings.planners for r in rescuers for st in starts]
 
 
 def fleet_episode_id(o: FleetOutcome) -> FleetEpisodeId:
@@ -259,7 +260,7 @@ def evaluate_fleet(cases: Sequence[RescuerCase], starts: Mapping[str, Cell], tru
     for p in settings.planners:  # fail before any episode on a bad planner or setting
         episodes.built(first_r, first_s, p, settings.aircraft[0])
     done = dict(done or {})
-    ids = fleet_episode_ids(episodes)
+    ids = fleet_episode_ids(settings, episodes.cases, episodes.starts)
     copies = one_aircraft_copies(settings.planners)
     outcomes = [done[i] for i in ids if i in done]
     todo = [i for i in ids if i not in done and not (i[4] == 1 and i[3] in copies)]

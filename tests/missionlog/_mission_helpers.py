@@ -116,3 +116,15 @@ def by_topic(path: Path) -> dict[str, list]:
     for env in iter_mission(path):
         out.setdefault(env.topic, []).append(env.message)
     return out
+
+
+def kinematic_at(start: str, *, speed_mps: float, **kw):
+    """A kinematic copter on the ground at Walker Ranch launch point ``start`` (its own UDP port on 127.0.0.1)."""
+    from missionlog.live.vehicle import Terrain
+    from missionlog.live.vehicle.kinematic import KinematicVehicle
+
+    ter = Terrain.of(walker())
+    cell = walker().starts[start]
+    lat, lon = ter.centre(cell)
+    return KinematicVehicle(lat=lat, lon=lon, ground_amsl_m=ter.ground(cell),
+                            **{"speed_mps": speed_mps, "climb_mps": 2000.0, "rate_hz": 50.0, **kw})

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _mission_helpers import by_topic, when
+from _mission_helpers import by_topic, kinematic_at, when
 from starlette.testclient import TestClient
 
 from missionlog.area.scenario import load_scenario
@@ -20,24 +20,18 @@ from missionlog.cli.console import _live_fleet, _live_spec, parse_live_flags
 from missionlog.console.app import build_app
 from missionlog.console.session import Console, ConsoleConfig
 from missionlog.core.errors import InputError
-from missionlog.live.vehicle import Terrain
 from missionlog.live.vehicle.kinematic import COPTER_LOITER, KinematicVehicle
 from missionlog.log import topics
 from missionlog.readback.fleet import replay_fleet
 from missionlog.views.fleet_colours import fleet_colour_hex
 
 SC = load_scenario("walker-ranch")
-TER = Terrain.of(SC)
 STARTS = {"uas1": "north", "uas2": "west"}
 
 
 def kinematic(start: str, **kw) -> KinematicVehicle:
     """A kinematic copter on the ground at launch point ``start`` (its own UDP port on 127.0.0.1)."""
-    cell = SC.starts[start]
-    lat, lon = TER.centre(cell)
-    args = dict(speed_mps=150.0, climb_mps=2000.0, rate_hz=50.0)
-    args.update(kw)
-    return KinematicVehicle(lat=lat, lon=lon, ground_amsl_m=TER.ground(cell), **args)
+    return kinematic_at(start, **{"speed_mps": 150.0, **kw})
 
 
 def fleet_file(tmp_path: Path) -> Path:

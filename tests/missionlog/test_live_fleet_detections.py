@@ -11,7 +11,7 @@ import socket
 from pathlib import Path
 
 import pytest
-from _mission_helpers import rewrite, walker
+from _mission_helpers import kinematic_at, rewrite, walker
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -242,19 +242,14 @@ def test_a_flown_fleet_takes_its_detections_per_aircraft_and_replays(tmp_path: P
     detection at step 1 ends the search found by uas2; both get their end action; replay passes."""
     from missionlog.area.scenario import load_scenario
     from missionlog.live.fleet_vehicles import parse_vehicles
-    from missionlog.live.vehicle import FlightSettings, Terrain
-    from missionlog.live.vehicle.kinematic import KinematicVehicle
+    from missionlog.live.vehicle import FlightSettings
     from missionlog.mission.fleet import fleet_of_file
     from missionlog.mission.spec import make_spec
 
     sc = load_scenario("walker-ranch")
-    ter = Terrain.of(sc)
 
-    def copter(start: str) -> KinematicVehicle:
-        cell = sc.starts[start]
-        lat, lon = ter.centre(cell)
-        return KinematicVehicle(lat=lat, lon=lon, ground_amsl_m=ter.ground(cell), speed_mps=150.0, climb_mps=2000.0,
-                                rate_hz=50.0)
+    def copter(start: str):
+        return kinematic_at(start, speed_mps=150.0)
 
     s = make_spec(sc, planner="fleet_greedy", start="north", seed=3, mode="live", step_seconds=1.0,
                   overrides=live_overrides({"max_steps": 10}, "detections"), start_ns=1_700_000_000_000_000_000,

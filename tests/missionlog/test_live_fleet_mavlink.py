@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _mission_helpers import by_topic, rewrite, when
+from _mission_helpers import by_topic, kinematic_at, rewrite, when
 
 from missionlog.area.scenario import load_scenario
 from missionlog.cli import main
@@ -35,11 +35,7 @@ FLIGHT = FlightSettings(takeoff=True, link_timeout_s=5.0, leg_timeout_s=5.0, lin
 
 def kinematic(start: str, **kw) -> KinematicVehicle:
     """A kinematic copter on the ground at launch point ``start`` (its own UDP port on 127.0.0.1)."""
-    cell = SC.starts[start]
-    lat, lon = TER.centre(cell)
-    args = dict(speed_mps=400.0, climb_mps=2000.0, rate_hz=50.0)
-    args.update(kw)
-    return KinematicVehicle(lat=lat, lon=lon, ground_amsl_m=TER.ground(cell), **args)
+    return kinematic_at(start, **{"speed_mps": 400.0, **kw})
 
 
 def spec(steps: int):

@@ -131,14 +131,14 @@ class DetectionsSource(ObservationSourceType):
         reports: dict[int, list[Any]] = {}
 
         def build(run: SensorRun) -> LiveDetections:
-            merged = MergedFeed(*feeds, pushed) if ctx.foxglove else feeds[0] if len(feeds) == 1 else MergedFeed(*feeds)
+            parts = [*feeds, pushed] if ctx.foxglove else feeds
+            merged = parts[0] if len(parts) == 1 else MergedFeed(*parts)
             return LiveDetections(merged, settings.calibration, settings.clear_after_s, run.beliefs, run.stop,
                                   records=reports, on_report=run.on_report)
 
         urls = {("detections" if not isinstance(f, AircraftFeed) else f"detections {f.aircraft}"): f.address
                 for f in feeds if getattr(f, "address", None) is not None}
-        return OpenedSensor(build=build, reports=reports, urls=urls, push=pushed.push,
-                            aircraft_feeds=tuple(settings.aircraft_feeds))
+        return OpenedSensor(build=build, reports=reports, urls=urls, push=pushed.push)
 
 
 def split_feeds(values: list[str] | str | None) -> tuple[str | None, dict[str, str]]:
@@ -148,7 +148,7 @@ def split_feeds(values: list[str] | str | None) -> tuple[str | None, dict[str, s
     shared, named = [], {}
     for v in items:
         m = AIRCRAFT_FEED.fullmatch(v)
-        if m is None or v.startswith("udp:"):
+        if m is None:
             shared.append(v)
         elif m.group(1) in named:
             raise InputError(f"--detections: aircraft {m.group(1)!r} has two feeds")

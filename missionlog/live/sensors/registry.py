@@ -100,7 +100,6 @@ class OpenedSensor:
     reports: dict[int, list[DetectionRecord]] | None = None
     urls: dict[str, str] = field(default_factory=dict)
     push: Callable[[str], None] | None = None
-    aircraft_feeds: tuple[str, ...] = ()  # the aircraft with a feed of their own (a fleet's detections only)
 
 
 class ObservationSourceType:
