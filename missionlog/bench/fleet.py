@@ -3,6 +3,9 @@
 Setting: Walker Ranch, rescuer 1's fused map, north start (every aircraft launched there), the
 ``default`` preset with its tree asked on the launch opening (as ``pomcp_step_ms``), uniform
 belief. ``single_step_ms`` is one POMCP decision and one Bayes update of one aircraft;
+every repetition plans on a fresh state object, as every step of a mission does (the solver
+reuses its inputs for the object it has just searched, which only the paired check of the same
+step may do);
 ``fleet_step_ms[K]`` the ``fleet_pomcp`` decision of K aircraft (sequential allocation, each
 conditioned on the cells of those before it) and K updates; ``fleet_step_ratio[K]`` is
 ``fleet_step_ms[K] / (K * single_step_ms)`` (at or below 1: a fleet step costs no more than K steps);
@@ -11,6 +14,7 @@ conditioned on the cells of those before it) and K updates; ``fleet_step_ratio[K
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from missionlog.bench import median_time_s
@@ -34,8 +38,9 @@ def _single(repeats: int) -> float:
     seeds = iter(range(10**6))
 
     def step() -> None:
-        action, _ = policy.plan(state, belief, seed=next(seeds))
-        updater.update(belief, problem.transition(state, action), action, 0, seed=0)
+        fresh = replace(state)  # a new step's state: the solver's inputs are built for it
+        action, _ = policy.plan(fresh, belief, seed=next(seeds))
+        updater.update(belief, problem.transition(fresh, action), action, 0, seed=0)
 
     return median_time_s(step, repeats=repeats)
 
@@ -52,9 +57,10 @@ def _fleet(k: int, repeats: int, planner: str = "fleet_pomcp") -> float:
     seeds = iter(range(10**6))
 
     def step() -> None:
-        planned = policy.plan_fleet(states, belief, seeds=[next(seeds) for _ in states])
+        fresh = [replace(st) for st in states]  # a new step's states, as in a mission
+        planned = policy.plan_fleet(fresh, belief, seeds=[next(seeds) for _ in states])
         b = belief
-        for p, st, got in zip(problems, states, planned, strict=True):
+        for p, st, got in zip(problems, fresh, planned, strict=True):
             assert got is not None
             b = updater.update(b, p.transition(st, got[0]), got[0], 0, seed=0)
 

@@ -129,6 +129,13 @@ def _evaluate(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dic
     return d
 
 
+def _paired_eta(k: str, v: dict[str, Any]) -> str:
+    """``eta_K 0.77 (n 1236, transit ideal 0.91)`` of one fleet size's paired scaling efficiency."""
+    eta = "-" if v["eta"] is None else f"{v['eta']:.2f}"
+    ideal = v.get("eta_transit_ideal")
+    return f"eta_{k} {eta} (n {v['n']}" + ("" if ideal is None else f", transit ideal {ideal:.2f}") + ")"
+
+
 def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: dict[str, tuple[int, int]],
               cases: list[Any]) -> int:
     """Run the fleet table and print it (text, or one JSON object with ``--json``)."""
@@ -167,6 +174,10 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
         etas = ", ".join(f"eta_{k} {v['average']:.2f}" if v["average"] is not None else f"eta_{k} -"
                          for k, v in per.items())
         print(f"scaling efficiency {p}: {etas}")
+    for p, per in d["scaling_efficiency_paired"].items():
+        etas = ", ".join(_paired_eta(k, v) for k, v in per.items() if k != "1")
+        if etas:
+            print(f"paired scaling efficiency {p} (the episodes both sizes found): {etas}")
     for k, cmp in d["coordination"].items():
         for label, t in cmp.items():
             print(f"{k} aircraft {label}: mean steps {t['mean_steps_a']:.1f} vs {t['mean_steps_b']:.1f}, "

@@ -50,6 +50,8 @@ from planner.search_theory import look_window
 
 Cell = tuple[int, int]
 COORDINATED, INDEPENDENT = "fleet_pomcp", "independent"
+# the coordinated fleet planners, each tested against independent planning and against those before it
+COORDINATED_PLANNERS: tuple[str, ...] = (COORDINATED, "fleet_wedges")
 
 
 class FleetEvaluationSettings(BaseModel):
@@ -281,7 +283,7 @@ def evaluate_fleet(cases: Sequence[RescuerCase], starts: Mapping[str, Cell], tru
                 if source == outcome.planner and (*fleet_episode_id(outcome)[:3], name, 1) not in done:
                     finished(replace(outcome, planner=name))
     return summarize_fleet(settings, tuple(episodes.cases), tuple(episodes.starts), outcomes,
-                           wall_s=time.perf_counter() - t0, workers=workers)
+                           wall_s=time.perf_counter() - t0, workers=workers, launches=episodes.starts)
 
 
 def one_aircraft_copies(planners: Sequence[str]) -> dict[str, str]:
@@ -351,11 +353,15 @@ def scaling_efficiency(tables: Mapping[int, Mapping[str, Any]], planners: Sequen
     return out
 
 
-def paired_scaling_efficiency(settings: FleetEvaluationSettings, outcomes: Sequence[FleetOutcome]) -> dict[str, Any]:
+def paired_scaling_efficiency(settings: FleetEvaluationSettings, outcomes: Sequence[FleetOutcome],
+                               launches: Mapping[str, Cell] | None = None) -> dict[str, Any]:
     """eta_K on the episodes found by both 1 and K aircraft (planner -> K -> {eta, n}): no survivor bias.
 
     The table's means are over each fleet size's own finds; a bigger fleet that also finds the
-    hard targets has a larger mean for it. Here T_1 and T_K average the same episodes.
+    hard targets has a larger mean for it. Here T_1 and T_K average the same episodes. With the
+    start cells (``launches``) also ``eta_transit_ideal``: the eta of K aircraft that split the
+    single aircraft's time beyond the transit to the target perfectly (T_K = d + (T_1 - d) / K,
+    d the Manhattan distance from the launch to the target, which every fleet size must fly).
     """
     out: dict[str, Any] = {}
     if 1 not in settings.aircraft:
@@ -368,8 +374,41 @@ def paired_scaling_efficiency(settings: FleetEvaluationSettings, outcomes: Seque
                      and (key := (o.rescuer, o.start, o.run)) in one]
             t1 = float(np.mean([a.steps for a, _ in pairs])) if pairs else None
             tk = float(np.mean([b.steps for _, b in pairs])) if pairs else None
-            out[p][str(k)] = {"eta": None if not pairs or not tk else t1 / (k * tk), "n": len(pairs),
-                              "mean_steps_1": t1, "mean_steps_k": tk}
+            row: dict[str, Any] = {"eta": None if not pairs or not tk else t1 / (k * tk), "n": len(pairs),
+                                   "mean_steps_1": t1, "mean_steps_k": tk}
+            if launches is not None:
+                row["eta_transit_ideal"] = transit_ideal_eta([a for a, _ in pairs], launches, k)
+            out[p][str(k)] = row
+    return out
+
+
+def transit_ideal_eta(found_by_one: Sequence[FleetOutcome], launches: Mapping[str, Cell], k: int) -> float | None:
+    """T_1 / (K * mean(d + (T_1 - d) / K)) over the single aircraft's finds (see :func:`paired_scaling_efficiency`)."""
+    if not found_by_one:
+        return None
+    t1 = np.array([o.steps for o in found_by_one], dtype=np.float64)
+    d = np.array([abs(o.target[0] - launches[o.start][0]) + abs(o.target[1] - launches[o.start][1])
+                  for o in found_by_one], dtype=np.float64)
+    ideal = float(np.mean(d + (t1 - d) / k))
+    return float(t1.mean()) / (k * ideal) if ideal > 0 else None
+
+
+def coordination_tests(settings: FleetEvaluationSettings, outcomes: Sequence[FleetOutcome],
+                       limit: int) -> dict[str, Any]:
+    """K -> {"A_vs_B": time-to-find test}: every coordinated planner against independent and against
+    the coordinated ones before it (:data:`COORDINATED_PLANNERS`)."""
+    coordinated = [c for c in COORDINATED_PLANNERS if c in settings.planners]
+    pairs = [(c, INDEPENDENT) for c in coordinated if INDEPENDENT in settings.planners]
+    pairs += [(b, a) for i, a in enumerate(coordinated) for b in coordinated[i + 1:]]
+    out: dict[str, Any] = {}
+    for k in settings.aircraft:
+        tests = {}
+        for a_name, b_name in pairs:
+            a = [o for o in outcomes if o.aircraft == k and o.planner == a_name]
+            b = [o for o in outcomes if o.aircraft == k and o.planner == b_name]
+            tests[f"{a_name}_vs_{b_name}"] = time_to_find_test(a, b, limit)
+        if tests:
+            out[str(k)] = tests
     return out
 
 
@@ -387,23 +426,18 @@ def time_to_find_test(a: Sequence[FleetOutcome], b: Sequence[FleetOutcome], limi
 
 
 def summarize_fleet(settings: FleetEvaluationSettings, rescuers: tuple[int, ...], starts: tuple[str, ...],
-                    outcomes: Sequence[FleetOutcome], *, wall_s: float = 0.0, workers: int = 1) -> dict[str, Any]:
+                    outcomes: Sequence[FleetOutcome], *, wall_s: float = 0.0, workers: int = 1,
+                    launches: Mapping[str, Cell] | None = None) -> dict[str, Any]:
     """``{"by_aircraft": {K: Table II}, "scaling_efficiency": ..., "coordination": ..., "episodes": [...], "settings": ...}``."""
     order = {p: i for i, p in enumerate(settings.planners)}
     outcomes = sorted(outcomes, key=lambda o: (o.aircraft, *o.key(order)))  # arrival order changes nothing
     tables = {k: _table(settings, rescuers, starts, outcomes, k) for k in settings.aircraft}
     limit = settings.max_steps or settings.planner_settings().search.max_steps
-    coordination: dict[str, Any] = {}
-    if COORDINATED in settings.planners and INDEPENDENT in settings.planners:
-        for k in settings.aircraft:
-            a = [o for o in outcomes if o.aircraft == k and o.planner == COORDINATED]
-            b = [o for o in outcomes if o.aircraft == k and o.planner == INDEPENDENT]
-            coordination[str(k)] = {f"{COORDINATED}_vs_{INDEPENDENT}": time_to_find_test(a, b, limit)}
     return {
         "by_aircraft": {str(k): t for k, t in tables.items()},
         "scaling_efficiency": scaling_efficiency(tables, settings.planners, rescuers),
-        "scaling_efficiency_paired": paired_scaling_efficiency(settings, outcomes),
-        "coordination": coordination,
+        "scaling_efficiency_paired": paired_scaling_efficiency(settings, outcomes, launches),
+        "coordination": coordination_tests(settings, outcomes, limit),
         "episodes": [{"rescuer": o.rescuer, "start": o.start, "run": o.run, "planner": o.planner, "aircraft": o.aircraft,
                       "target": list(o.target), "found": o.found, "steps": o.steps, "found_by": o.found_by,
                       "end_reason": o.end_reason, "sorties": list(o.sorties)}

@@ -83,27 +83,38 @@ class SequentialFleet:
     def plan_fleet(self, states: Sequence[AgentState | None], belief: Belief, *,
                    seeds: Sequence[int]) -> list[tuple[int, dict[str, Any]] | None]:
         """In the fleet's order: condition on the committed cells, plan, commit."""
+        return self.plan_views([None if st is None else (st, belief) for st in states], seeds=seeds)
+
+    def plan_views(self, views: Sequence[tuple[AgentState, Belief] | None], *,
+                   seeds: Sequence[int]) -> list[tuple[int, dict[str, Any]] | None]:
+        """:meth:`plan_fleet` where each aircraft starts from its own (state, belief) view (None: not
+        planned); the shared belief's view is conditioned cell by cell as it is committed."""
         out: list[tuple[int, dict[str, Any]] | None] = []
         committed: list[Cell] = []
-        view_belief = belief
-        for i, st in enumerate(states):
-            if st is None:
+        shared = next((v[1] for v in views if v is not None), None)  # the first asking aircraft's belief
+        shared_cond = shared
+        for i, got in enumerate(views):
+            if got is None:
                 out.append(None)
                 continue
-            view = st
+            view, own = got
             if committed:
-                visited = st.visited.copy()
+                visited = view.visited.copy()
                 for c in committed:
                     visited[c] = True
                 visited.setflags(write=False)
-                view = replace(st, visited=visited)
+                view = replace(view, visited=visited)
+            is_shared = own is shared
+            view_belief = shared_cond if is_shared else conditioned_belief(self.problems[i], own, committed)
             action, info = self.policies[i].plan(view, view_belief, seed=int(seeds[i]))
             info = dict(info)
             info["conditioned_on"] = [list(c) for c in committed]
             out.append((int(action), info))
-            if any(s is not None for s in states[i + 1:]):  # what the next ones plan around
-                path, view_belief = self._commitment(i, view, int(action), view_belief)
+            if any(v is not None for v in views[i + 1:]):  # what the next ones plan around
+                path, after = self._commitment(i, view, int(action), view_belief)
                 committed.extend(path)
+                if is_shared:
+                    shared_cond = after
         return out
 
     def _commitment(self, i: int, state: AgentState, action: int, belief: Belief) -> tuple[list[Cell], Belief]:

@@ -24,12 +24,14 @@ FLEET_PLANNERS: dict[str, str] = {
     "independent": "planner.fleet.planners:make_independent",
     "fleet_greedy": "planner.fleet.planners:make_fleet_greedy",
     "fleet_lawnmower": "planner.fleet.planners:make_fleet_lawnmower",
+    "fleet_wedges": "planner.fleet.wedges:make_fleet_wedges",
 }
 
 
 # fleet planner -> the single-aircraft planner it is with one aircraft (the K = 1 property, tested
 # bit for bit in tests/planner/test_fleet.py); a fleet planner not listed is its own
-ONE_AIRCRAFT: dict[str, str] = {"fleet_pomcp": "pomcp", "independent": "pomcp", "fleet_greedy": "greedy"}
+ONE_AIRCRAFT: dict[str, str] = {"fleet_pomcp": "pomcp", "independent": "pomcp", "fleet_greedy": "greedy",
+                                 "fleet_wedges": "pomcp"}
 
 
 def one_aircraft_planner(name: str) -> str:

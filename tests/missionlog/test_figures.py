@@ -84,3 +84,36 @@ def test_bad_inputs(tmp_path) -> None:
         plot_trajectory(tmp_path / "missing.mcap", tmp_path / "x.png")
     with pytest.raises(InputError, match=r"^recordings"):
         plot_trajectory([tmp_path / "a.mcap"] * 5, tmp_path / "x.png")
+
+
+def test_a_fleet_recording_draws_every_aircraft_in_its_colour(tmp_path) -> None:
+    """Each aircraft's moves, read back by the fleet reader, are one line collection in its fleet colour,
+    fading with the mission clock; the recording's sorties restart at each launch cell."""
+    from _mission_helpers import SORTIE_FLEET, fleet_recording
+
+    from missionlog.readback.fleet import load_fleet
+    from missionlog.views.fleet_colours import fleet_colour
+
+    rec = fleet_recording(tmp_path)
+    panel = panel_from_recording(rec)
+    lf = load_fleet(rec)
+    names = [a["name"] for a in SORTIE_FLEET]
+    assert [t.name for t in panel.fleet] == names and [t.index for t in panel.fleet] == [0, 1]
+    for track in panel.fleet:
+        logged = [(t, (a.from_row, a.from_col), (a.robot_row, a.robot_col))
+                  for t in sorted(lf.aircraft) for a in lf.aircraft[t] if a.aircraft == track.name]
+        assert list(track.moves) == logged and logged
+    assert panel.steps == lf.outcome.steps
+    fig = trajectory_figure([panel])
+    ax = fig.axes[0]
+    lines = [c for c in ax.collections if isinstance(c, LineCollection)]
+    assert [lc.get_label() for lc in lines] == names  # no single-aircraft path: only the launch cell
+    for i, (lc, track) in enumerate(zip(lines, panel.fleet, strict=True)):
+        colors = lc.get_colors()
+        assert len(lc.get_segments()) == len(track.moves)
+        np.testing.assert_allclose(colors[:, :3], np.tile(np.array(fleet_colour(i)) / 255.0, (len(colors), 1)))
+        assert np.all(np.diff(colors[:, 3]) <= 0)  # later moves fade
+        first = track.moves[0]
+        assert lc.get_segments()[0].tolist() == [[first[1][1], first[1][0]], [first[2][1], first[2][0]]]
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend[:2] == names and "start" in legend

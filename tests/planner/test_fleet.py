@@ -41,9 +41,11 @@ def _single_vs_fleet(reward: np.ndarray, start: tuple[int, int], target: tuple[i
     assert res.discounted_reward == ep.discounted_reward
 
 
-@pytest.mark.parametrize("name", ["pomcp", "greedy", "lawnmower", "fleet_pomcp", "independent", "fleet_greedy"])
+@pytest.mark.parametrize("name", ["pomcp", "greedy", "lawnmower", "fleet_pomcp", "independent", "fleet_greedy",
+                                  "fleet_wedges"])
 def test_one_aircraft_is_the_single_aircraft_mission(name: str) -> None:
-    single = {"fleet_pomcp": "pomcp", "independent": "pomcp", "fleet_greedy": "greedy"}.get(name, name)
+    single = {"fleet_pomcp": "pomcp", "independent": "pomcp", "fleet_greedy": "greedy", "fleet_wedges": "pomcp"}.get(
+        name, name)
     rng = np.random.default_rng(3)
     reward = rng.random((14, 16))
     over = {"battery_max": 80, "max_steps": 120, "tree_queries": 200}

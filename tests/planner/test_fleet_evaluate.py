@@ -148,3 +148,39 @@ def test_one_aircraft_episodes_of_the_same_planner_are_flown_once_and_are_what_f
     assert d2["episodes"] == d["episodes"]
     for k, table in d["by_aircraft"].items():
         assert {**d2["by_aircraft"][k], "timing": None} == {**table, "timing": None}
+
+
+def test_transit_ideal_eta_is_hand_worked() -> None:
+    """T_1 = 100 and 40 steps to targets 10 and 20 cells from the launch: with 2 aircraft the ideal is
+    10 + 90 / 2 = 55 and 20 + 20 / 2 = 30, eta = 70 / (2 * 42.5)."""
+    from planner.fleet.evaluate import paired_scaling_efficiency, transit_ideal_eta
+
+    def o(run: int, k: int, steps: int, target: tuple[int, int]) -> FleetOutcome:
+        return FleetOutcome(1, "a", run, "greedy", target, True, steps, 0.0, 0.0, 0.0, 0.0, aircraft=k)
+
+    launches = {"a": (5, 5)}
+    ones = [o(0, 1, 100, (5, 15)), o(1, 1, 40, (15, 15))]
+    assert transit_ideal_eta(ones, launches, 2) == pytest.approx(70 / (2 * 42.5))
+    assert transit_ideal_eta(ones, launches, 1) == pytest.approx(1.0)
+    assert transit_ideal_eta([], launches, 2) is None
+    s = fleet_settings_from({"runs_per_start": 2, "planners": ["greedy"], "aircraft": [1, 2]})
+    got = paired_scaling_efficiency(s, [*ones, o(0, 2, 60, (5, 15)), o(1, 2, 30, (15, 15))], launches)
+    assert got["greedy"]["2"]["eta_transit_ideal"] == pytest.approx(70 / 85)
+    assert "eta_transit_ideal" not in paired_scaling_efficiency(s, ones)["greedy"]["2"]
+
+
+def test_every_coordinated_planner_is_tested_against_independent_and_the_ones_before() -> None:
+    from planner.fleet.evaluate import coordination_tests
+
+    s = fleet_settings_from({"runs_per_start": 3, "planners": ["fleet_pomcp", "independent", "fleet_wedges"],
+                             "aircraft": [2]})
+
+    def o(run: int, planner: str, steps: int) -> FleetOutcome:
+        return FleetOutcome(1, "a", run, planner, (0, 0), True, steps, 0.0, 0.0, 0.0, 0.0, aircraft=2)
+
+    outs = [o(r, "independent", 50) for r in range(3)] + [o(r, "fleet_pomcp", 40) for r in range(3)]
+    outs += [o(0, "fleet_wedges", 30), o(1, "fleet_wedges", 45), o(2, "fleet_wedges", 40)]
+    got = coordination_tests(s, outs, limit=100)["2"]
+    assert list(got) == ["fleet_pomcp_vs_independent", "fleet_wedges_vs_independent", "fleet_wedges_vs_fleet_pomcp"]
+    assert (got["fleet_wedges_vs_fleet_pomcp"]["a_faster"], got["fleet_wedges_vs_fleet_pomcp"]["b_faster"]) == (1, 1)
+    assert got["fleet_wedges_vs_independent"]["a_faster"] == 3

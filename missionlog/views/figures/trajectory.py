@@ -3,7 +3,9 @@
 One panel per recording (two side by side to compare planners on the same incident). Each
 panel shows the last reward map revision of the recording (``/fusion/map``), the path from the
 launch cell through every ``/uas/observation`` cell with opacity decreasing with time (as in the
-paper's figure), the start, the simulated target (``/sim/truth``) and where it was found.
+paper's figure), the start, the simulated target (``/sim/truth``) and where it was found. A
+fleet recording has no ``/uas/observation``: each aircraft's sorties (``/fleet/aircraft``, from
+its launch cell) are drawn in its fleet colour, fading with the mission clock, named in the legend.
 All read from the MCAP log; matplotlib with the Agg backend, headless.
 """
 
@@ -25,7 +27,9 @@ from missionlog.core.errors import InputError, RecordingError  # noqa: E402
 from missionlog.core.files import write_atomic  # noqa: E402
 from missionlog.log import topics  # noqa: E402
 from missionlog.log.schemas import FusionMap, MissionOutcome, MissionStart, SimTruth, UasObservation  # noqa: E402
+from missionlog.log.schemas.fleet import FleetAircraftStep  # noqa: E402
 from missionlog.readback.reader import Recording  # noqa: E402
+from missionlog.views.fleet_colours import fleet_colour  # noqa: E402
 
 ALPHA_START = 1.0  # opacity of the first move
 ALPHA_END = 0.12  # opacity of the last move
@@ -42,6 +46,18 @@ class TrajectoryPanel:
     target: tuple[int, int] | None = None
     found_step: int | None = None  # index into the moves (0-based step) when the target was found
     shape: tuple[int, int] | None = None  # (rows, cols) when there is no reward map
+    fleet: tuple[FleetTrack, ...] = ()  # a fleet recording: one track per aircraft (``cells`` is the launch only)
+    found_cell: tuple[int, int] | None = None  # where a fleet found the target
+    steps: int = 0  # the mission clock's steps (a fleet's fading runs over them)
+
+
+@dataclass(frozen=True)
+class FleetTrack:
+    """One aircraft of a fleet recording: its name, its place in the fleet, each move as (step, from, to)."""
+
+    name: str
+    index: int
+    moves: tuple[tuple[int, tuple[int, int], tuple[int, int]], ...]
 
 
 def segment_alphas(n_segments: int, *, start: float = ALPHA_START, end: float = ALPHA_END) -> np.ndarray:
@@ -71,8 +87,11 @@ def panel_from_recording(mcap_path: str | Path, *, title: str | None = None) -> 
     cells: list[tuple[int, int]] = []
     found_step: int | None = None
     outcome: MissionOutcome | None = None
+    moves: dict[str, list[tuple[int, tuple[int, int], tuple[int, int]]]] = {}
+    order: dict[str, int] = {}
+    found_cell: tuple[int, int] | None = None
     wanted = [topics.MISSION_START, topics.FUSION_MAP, topics.UAS_OBSERVATION, topics.SIM_TRUTH,
-              topics.MISSION_OUTCOME]
+              topics.MISSION_OUTCOME, topics.FLEET_AIRCRAFT]
     for env in Recording(path).messages(wanted, truth=True):  # the target is drawn: simulated only
         msg = env.message
         if isinstance(msg, MissionStart):
@@ -84,6 +103,12 @@ def panel_from_recording(mcap_path: str | Path, *, title: str | None = None) -> 
             cells.append((msg.robot_row, msg.robot_col))
             if msg.observation == 1 and found_step is None:
                 found_step = msg.step
+        elif isinstance(msg, FleetAircraftStep):
+            order.setdefault(msg.aircraft, msg.index)
+            moves.setdefault(msg.aircraft, []).append(
+                (msg.step, (msg.from_row, msg.from_col), (msg.robot_row, msg.robot_col)))
+            if msg.found and found_cell is None:
+                found_cell = (msg.robot_row, msg.robot_col)
         elif isinstance(msg, SimTruth):
             target = (msg.target_row, msg.target_col)
         elif isinstance(msg, MissionOutcome):
@@ -105,6 +130,9 @@ def panel_from_recording(mcap_path: str | Path, *, title: str | None = None) -> 
         target=target,
         found_step=found_step,
         shape=(start.grid.rows, start.grid.cols),
+        fleet=tuple(FleetTrack(n, order[n], tuple(m)) for n, m in sorted(moves.items(), key=lambda kv: order[kv[0]])),
+        found_cell=found_cell,
+        steps=outcome.steps if outcome is not None else max((m[-1][0] + 1 for m in moves.values()), default=0),
     )
 
 
@@ -122,14 +150,19 @@ def draw_panel(ax: matplotlib.axes.Axes, panel: TrajectoryPanel, *, vmin: float 
         colors[:, :3] = (1.0, 0.15, 0.1)
         colors[:, 3] = segment_alphas(len(segs))
         ax.add_collection(LineCollection(segs, colors=colors, linewidths=2.0, capstyle="round", zorder=3))
+    for track in panel.fleet:
+        _draw_track(ax, track, panel.steps)
     ax.plot(panel.start[1], panel.start[0], marker="^", ms=11, mec="black", mfc="lime", ls="none", zorder=5,
             label="start")
     if panel.target is not None:
         ax.plot(panel.target[1], panel.target[0], marker="*", ms=16, mec="black", mfc="magenta", ls="none",
                 zorder=6, label="target")
-    if panel.found_step is not None and panel.found_step + 1 < len(panel.cells):
-        r, c = panel.cells[panel.found_step + 1]
-        ax.plot(c, r, marker="o", ms=13, mec="white", mfc="none", mew=2.0, ls="none", zorder=6, label="found")
+    found = panel.found_cell
+    if found is None and panel.found_step is not None and panel.found_step + 1 < len(panel.cells):
+        found = tuple(panel.cells[panel.found_step + 1])
+    if found is not None:
+        ax.plot(found[1], found[0], marker="o", ms=13, mec="white", mfc="none", mew=2.0, ls="none", zorder=6,
+                label="found")
     ax.set_xlim(-0.5, cols - 0.5)
     ax.set_ylim(rows - 0.5, -0.5)
     ax.set_aspect("equal")
@@ -138,6 +171,20 @@ def draw_panel(ax: matplotlib.axes.Axes, panel: TrajectoryPanel, *, vmin: float 
     ax.set_title(panel.title, fontsize=10)
     ax.legend(loc="lower right", fontsize=8, framealpha=0.8)
     return image
+
+
+def _draw_track(ax: matplotlib.axes.Axes, track: FleetTrack, steps: int) -> None:
+    """One aircraft's moves in its fleet colour, fading with the mission clock (one legend entry)."""
+    if not track.moves:
+        return
+    segs = np.array([[[a[1], a[0]], [b[1], b[0]]] for _, a, b in track.moves], dtype=np.float64)
+    clock = np.array([t for t, _, _ in track.moves], dtype=np.float64)
+    span = max(steps - 1, 1)
+    colors = np.zeros((len(segs), 4))
+    colors[:, :3] = np.array(fleet_colour(track.index), dtype=np.float64) / 255.0
+    colors[:, 3] = ALPHA_START + (ALPHA_END - ALPHA_START) * np.clip(clock / span, 0.0, 1.0)
+    ax.add_collection(LineCollection(segs, colors=colors, linewidths=2.0, capstyle="round", zorder=3,
+                                     label=track.name))
 
 
 def trajectory_figure(panels: Sequence[TrajectoryPanel]) -> Figure:
