@@ -18,6 +18,8 @@ from missionlog.area.terrain import DEFAULT_GROUND_SPEED_M_S
 from missionlog.cli._common import parse_int_list, parse_name_list, parse_set_args, print_json
 from missionlog.core.errors import InputError
 from missionlog.core.progress import progress_bar
+from missionlog.evaluation.executors import open_executor
+from missionlog.evaluation.fleet_runs import EngineFleetRunner
 from missionlog.evaluation.results_store import ResultsStore
 from missionlog.mission.fleet import battery_steps
 from planner.errors import PlannerConfigError
@@ -54,12 +56,9 @@ def wants_fleet(args: argparse.Namespace) -> bool:
 
 
 def _refuse_others(args: argparse.Namespace) -> None:
-    for flag, value in (("--sweep", args.sweep),
-                        ("--lawnmower-sketches", args.lawnmower_sketches), ("--batch-size", args.batch_size)):
+    for flag, value in (("--sweep", args.sweep), ("--lawnmower-sketches", args.lawnmower_sketches)):
         if value:
             raise InputError(f"--aircraft: {flag} is not supported with a fleet evaluation")
-    if args.engine != "local":
-        raise InputError("--aircraft: only --engine local runs a fleet evaluation")
 
 
 def fleet_plan(args: argparse.Namespace, cell_m: float) -> dict[str, Any]:
@@ -104,29 +103,44 @@ def results_header(args: argparse.Namespace, scen: Any, settings: FleetEvaluatio
 
 def _evaluate(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dict[str, tuple[int, int]],
               settings: FleetEvaluationSettings) -> dict[str, Any]:
-    """Run the episodes not yet in ``--results`` (appending each as it finishes), with a progress bar."""
-    store = ResultsStore.open(args.results, results_header(args, scen, settings)) if args.results else None
+    """Open the engine (first: Ray missing leaves no new results file) and ``--results``, run the
+    episodes not yet in it (appending each as it finishes) with a progress bar, close both."""
+    engine = open_executor(args.engine, workers=args.workers, ray_address=args.ray_address,
+                           max_retries=args.max_retries)
     try:
-        done = {} if store is None else {
-            (o.rescuer, o.start, o.run, o.planner, o.aircraft): o for o in store.done.values()
-            if isinstance(o, FleetOutcome)}
-        wanted = set(fleet_episode_ids(settings, [c.rescuer for c in cases], starts))
-        resumed = len(wanted & set(done))
-        with progress_bar(len(wanted), initial=resumed, enabled=not args.no_progress) as bar:
-            def finished(o: FleetOutcome) -> None:
-                if store is not None:
-                    store.append(o, values={"aircraft": o.aircraft}, seed=settings.seed,
-                                 mission_seed=mission_seed(settings.seed, o.rescuer, o.start, o.run))
-                bar.update(1)
-
-            d = evaluate_fleet(cases, starts, scen.truth, settings, workers=args.workers or 1,
-                               done=done, on_outcome=finished)
+        store = ResultsStore.open(args.results, results_header(args, scen, settings)) if args.results else None
+        try:
+            d, wanted, resumed = _run(args, scen, cases, starts, settings, engine, store)
+        finally:
+            if store is not None:
+                store.close()
+        info = engine.describe()
     finally:
-        if store is not None:
-            store.close()
-    d["settings"].update(episodes_run=len(wanted) - resumed, episodes_resumed=resumed,
+        engine.close()
+    d["settings"].update(episodes_run=len(wanted) - resumed, episodes_resumed=resumed, **info,
                          **({"results": str(args.results)} if args.results else {}))
     return d
+
+
+def _run(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dict[str, tuple[int, int]],
+         settings: FleetEvaluationSettings, engine: Any, store: ResultsStore | None
+         ) -> tuple[dict[str, Any], set[Any], int]:
+    """The summary, the episode ids of this selection and how many of them the results file had."""
+    done = {} if store is None else {
+        (o.rescuer, o.start, o.run, o.planner, o.aircraft): o for o in store.done.values()
+        if isinstance(o, FleetOutcome)}
+    wanted = set(fleet_episode_ids(settings, [c.rescuer for c in cases], starts))
+    resumed = len(wanted & set(done))
+    with progress_bar(len(wanted), initial=resumed, enabled=not args.no_progress) as bar:
+        def finished(o: FleetOutcome) -> None:
+            if store is not None:
+                store.append(o, values={"aircraft": o.aircraft}, seed=settings.seed,
+                             mission_seed=mission_seed(settings.seed, o.rescuer, o.start, o.run))
+            bar.update(1)
+
+        d = evaluate_fleet(cases, starts, scen.truth, settings, workers=engine.parallelism, done=done,
+                           on_outcome=finished, runner=EngineFleetRunner(engine, args.batch_size))
+    return d, wanted, resumed
 
 
 def _paired_eta(k: str, v: dict[str, Any]) -> str:

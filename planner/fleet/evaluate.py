@@ -244,14 +244,20 @@ def _task(task: FleetEpisodeId) -> FleetOutcome:
     return _WORKER.run(*task)
 
 
+# where the episodes run: (the episodes, the ids to fly) -> their outcomes as they finish, any order
+FleetRunner = Callable[["FleetEpisodes", Sequence[FleetEpisodeId]], Iterable[FleetOutcome]]
+
+
 def evaluate_fleet(cases: Sequence[RescuerCase], starts: Mapping[str, Cell], truth: np.ndarray,
                    settings: FleetEvaluationSettings, *, workers: int = 1,
                    done: Mapping[FleetEpisodeId, FleetOutcome] | None = None,
-                   on_outcome: Callable[[FleetOutcome], None] | None = None) -> dict[str, Any]:
-    """Run every fleet episode not in ``done`` (``workers`` processes) and return the summary
-    (:func:`summarize_fleet`) of those and the ``done`` ones of this selection.
+                   on_outcome: Callable[[FleetOutcome], None] | None = None,
+                   runner: FleetRunner | None = None) -> dict[str, Any]:
+    """Run every fleet episode not in ``done`` (``workers`` processes, or on ``runner``: missionlog's
+    engines) and return the summary (:func:`summarize_fleet`) of those and the ``done`` ones.
 
     ``on_outcome`` is told of each new outcome as it finishes (a results file appends it there).
+    The summary does not depend on where or in what order the episodes ran.
     """
     if not cases or not starts:
         raise PlannerConfigError("rescuers: at least one rescuer and one start are needed")
@@ -276,7 +282,8 @@ def evaluate_fleet(cases: Sequence[RescuerCase], starts: Mapping[str, Cell], tru
     for i in ids:  # a copy whose source was done in an earlier run
         if i not in done and i[4] == 1 and i[3] in copies and (src := (*i[:3], copies[i[3]], 1)) in done:
             finished(replace(done[src], planner=i[3]))
-    for outcome in _run_ids(episodes, todo, workers):
+    flown = _run_ids(episodes, todo, workers) if runner is None else (runner(episodes, todo) if todo else ())
+    for outcome in flown:
         finished(outcome)
         if outcome.aircraft == 1:
             for name, source in copies.items():

@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from missionlog.cli import main
+from planner.fleet.evaluate import FleetOutcome
 
 SMALL = [
     "evaluate", "search", "--rescuers", "2", "--starts", "west", "--runs-per-start", "2",
@@ -71,7 +73,7 @@ RESUME = [*SMALL[:-1], "fleet_pomcp,fleet_greedy", "--aircraft", "1,2", "--endur
 def _table_only(d: dict) -> dict:
     """The JSON without what differs between runs of the same episodes (wall times, where they came from)."""
     d = json.loads(json.dumps(d))
-    for key in ("wall_s", "episodes_run", "episodes_resumed", "results", "workers"):
+    for key in ("wall_s", "episodes_run", "episodes_resumed", "results", "workers", "engine", "ray_nodes"):
         d["settings"].pop(key, None)
     for table in d["by_aircraft"].values():
         table.pop("timing", None)
@@ -160,3 +162,39 @@ def test_png_of_a_fleet_evaluation(tmp_path, capsys) -> None:
     eps = [{"found": True, "steps": 2}, {"found": False, "steps": 5}, {"found": True, "steps": 4}, {"found": True,
                                                                                                  "steps": 9}]
     assert found_curve(eps, 5).tolist() == [0, 0, 0.25, 0.25, 0.5, 0.5]  # hand-worked: 2 then 4; 9 is beyond
+
+
+def test_two_local_workers_give_the_one_worker_table(capsys) -> None:
+    """The fleet episodes on the local engine's forked workers (batches of one): the same table."""
+    args = [*RESUME, "--rescuers", "2", "--starts", "west,north"]
+    assert main([*args, "--workers", "1"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert main([*args, "--workers", "2", "--batch-size", "1"]) == 0
+    two = json.loads(capsys.readouterr().out)
+    assert two["settings"]["engine"] == "local" and two["settings"]["workers"] == 2
+    assert _table_only(one) == _table_only(two)
+
+
+def test_a_failed_episode_is_named_after_the_others_finished() -> None:
+    """An episode that raises is reported with its id and fleet size; the others are flown and told."""
+    from missionlog.evaluation.executors import open_executor
+    from missionlog.evaluation.fleet_runs import EngineFleetRunner
+    from missionlog.evaluation.runs import EvaluationFailed
+    from planner.fleet.evaluate import FleetEpisodes, fleet_settings_from
+
+    class Breaks(FleetEpisodes):
+        def run(self, rescuer, start, run, planner, k):  # type: ignore[override]
+            if run == 1 and k == 2:
+                raise ValueError("battery: boom")
+            return FleetOutcome(rescuer, start, run, planner, (0, 0), True, 5, 0.0, 0.0, 0.0, 0.0, aircraft=k)
+
+    settings = fleet_settings_from({"runs_per_start": 2, "planners": ["fleet_greedy"], "aircraft": [1, 2]})
+    episodes = Breaks({}, {"a": (0, 0)}, np.ones((2, 2)) / 4, settings)
+    ids = [(1, "a", r, "fleet_greedy", k) for r in (0, 1) for k in (1, 2)]
+    got: list = []
+    engine = open_executor("local", workers=1)
+    with pytest.raises(EvaluationFailed, match=r"run 1, planner fleet_greedy\) \[aircraft=2\]: ValueError: battery: boom"):
+        for o in EngineFleetRunner(engine, batch_size=2)(episodes, ids):
+            got.append((o.run, o.aircraft))
+    engine.close()
+    assert sorted(got) == [(0, 1), (0, 2), (1, 1)]

@@ -51,6 +51,25 @@ def test_cluster_table_is_byte_identical_to_the_local_engine(cluster, local_tabl
     assert s["episodes_run"] == 3 * 2 * RUNS
 
 
+FLEET = ["evaluate", "search", "--rescuers", "2", "--starts", "west,north", "--runs-per-start", "1", "--set",
+         "tree_queries=50", "--max-steps", "150", "--no-progress", "--json", "--planners", "fleet_pomcp,fleet_greedy",
+         "--aircraft", "1,2", "--endurance-min", "8", "--swap-min", "2"]
+
+
+def test_a_fleet_evaluation_on_the_cluster_gives_the_local_table(cluster) -> None:
+    """``evaluate search --aircraft`` on the two nodes, one episode a batch: every fleet size's table,
+    the scaling efficiency, the coordination test and the episodes are the local engine's."""
+    local = cli_json([*FLEET, "--engine", "local", "--workers", "1"])
+    ray = cli_json([*FLEET, "--engine", "ray", "--ray-address", cluster.address, "--batch-size", "1"])
+    assert set(ray["by_aircraft"]) == {"1", "2"}
+    for k in ("1", "2"):
+        assert table_bytes(ray["by_aircraft"][k]) == table_bytes(local["by_aircraft"][k])
+    for key in ("scaling_efficiency", "scaling_efficiency_paired", "coordination", "episodes"):
+        assert ray[key] == local[key]
+    s = ray["settings"]
+    assert s["engine"] == "ray" and s["ray_nodes"] == 2 and s["episodes_run"] == 8  # 2 planners, sizes, starts
+
+
 def test_killing_a_worker_mid_run_gives_the_same_table(cluster, local_table, tmp_path) -> None:
     """SIGKILL the second node's worker while it runs a batch: Ray retries it; same table."""
     results = tmp_path / "run.jsonl"
