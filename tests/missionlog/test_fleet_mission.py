@@ -711,3 +711,21 @@ def test_bad_takeoff_landing_allowance_exits_2(tmp_path: Path, capsys: pytest.Ca
     assert main(["simulate", "--rescuer", "1", *flags, "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and "\n" not in err and not out.exists()
+
+
+def test_a_fleet_wedges_mission_records_and_replays(tmp_path: Path) -> None:
+    """fleet_wedges (each aircraft on its own arc of the belief) is recorded like any fleet planner and
+    its decisions are made again the same on replay."""
+    from missionlog.log import MissionWriter
+    from missionlog.mission.fleet import fleet_of_file, run_fleet_mission
+    from missionlog.readback.fleet import load_fleet, replay_fleet
+
+    s = spec("fleet_wedges", steps=30, seed=5, fleet=True)
+    entries = [{"name": n, "start": "north", "endurance_min": 6, "speed_m_s": 5, "swap_min": 1} for n in ("a", "b")]
+    out = tmp_path / "w.mcap"
+    with MissionWriter(out) as w:
+        run_fleet_mission(s, fleet_of_file(s, entries), writer=w)
+    lf = load_fleet(out)
+    assert lf.start.planner == "fleet_wedges" and len(lf.steps) == 30
+    report = replay_fleet(out)
+    assert report.integrity and report.planner_reproduced is True, [d.line() for d in report.divergences]
