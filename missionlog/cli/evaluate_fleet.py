@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+from dataclasses import dataclass
 from typing import Any
 
 from missionlog import __version__
@@ -20,7 +22,8 @@ from missionlog.core.errors import InputError
 from missionlog.core.progress import progress_bar
 from missionlog.evaluation.executors import open_executor
 from missionlog.evaluation.fleet_runs import EngineFleetRunner
-from missionlog.evaluation.results_store import ResultsStore
+from missionlog.evaluation.results_store import ResultsStore, canonical
+from missionlog.evaluation.runs import EvaluationFailed, sweep_combinations
 from missionlog.mission.fleet import battery_steps
 from planner.errors import PlannerConfigError
 from planner.evaluate import mission_seed
@@ -56,9 +59,8 @@ def wants_fleet(args: argparse.Namespace) -> bool:
 
 
 def _refuse_others(args: argparse.Namespace) -> None:
-    for flag, value in (("--sweep", args.sweep), ("--lawnmower-sketches", args.lawnmower_sketches)):
-        if value:
-            raise InputError(f"--aircraft: {flag} is not supported with a fleet evaluation")
+    if args.lawnmower_sketches:
+        raise InputError("--aircraft: --lawnmower-sketches is not supported with a fleet evaluation")
 
 
 def fleet_plan(args: argparse.Namespace, cell_m: float) -> dict[str, Any]:
@@ -89,12 +91,14 @@ def fleet_plan(args: argparse.Namespace, cell_m: float) -> dict[str, Any]:
     return out
 
 
-def results_header(args: argparse.Namespace, scen: Any, settings: FleetEvaluationSettings) -> dict[str, Any]:
+def results_header(args: argparse.Namespace, scen: Any, settings: FleetEvaluationSettings,
+                   keys: list[str] | None = None) -> dict[str, Any]:
     """What decides a fleet episode's outcome (a results file written with other values is refused);
-    the fleet size is each line's ``set``, so more sizes, runs or planners extend a file."""
+    the fleet size (and the swept ``keys``' values) is each line's ``set``, so more sizes, runs or
+    planners extend a file."""
     return {
         "scenario": scen.name, "scenario_hash": scen.content_hash, "features": args.features,
-        "preset": settings.preset, "overrides": dict(settings.overrides), "sweep_keys": ["aircraft"],
+        "preset": settings.preset, "overrides": dict(settings.overrides), "sweep_keys": ["aircraft", *(keys or [])],
         "seed": settings.seed, "max_steps": settings.max_steps, "missionlog_version": __version__,
         "fleet": {"endurance_steps": settings.endurance_steps, "swap_steps": settings.swap_steps,
                   "sorties": settings.sorties, "launch": "every aircraft at the start"},
@@ -102,45 +106,77 @@ def results_header(args: argparse.Namespace, scen: Any, settings: FleetEvaluatio
 
 
 def _evaluate(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dict[str, tuple[int, int]],
-              settings: FleetEvaluationSettings) -> dict[str, Any]:
-    """Open the engine (first: Ray missing leaves no new results file) and ``--results``, run the
-    episodes not yet in it (appending each as it finishes) with a progress bar, close both."""
+              base: FleetEvaluationSettings, combos: list[FleetCombination], keys: list[str]) -> list[dict[str, Any]]:
+    """Open the engine (first: Ray missing leaves no new results file) and ``--results``, run each
+    combination's episodes not yet in it (appending each as it finishes) with one progress bar, close both."""
     engine = open_executor(args.engine, workers=args.workers, ray_address=args.ray_address,
                            max_retries=args.max_retries)
     try:
-        store = ResultsStore.open(args.results, results_header(args, scen, settings)) if args.results else None
+        header = results_header(args, scen, base, keys)
+        store = ResultsStore.open(args.results, header) if args.results else None
         try:
-            d, wanted, resumed = _run(args, scen, cases, starts, settings, engine, store)
+            wanted = {id(c): set(fleet_episode_ids(c.settings, [x.rescuer for x in cases], starts)) for c in combos}
+            done = {id(c): _done(store, c.values) for c in combos}
+            resumed = {id(c): len(wanted[id(c)] & set(done[id(c)])) for c in combos}
+            runner = EngineFleetRunner(engine, args.batch_size)
+            total = sum(len(w) for w in wanted.values())
+            with progress_bar(total, initial=sum(resumed.values()), enabled=not args.no_progress) as bar:
+                out = [_run_combination(c, cases, starts, scen, engine, runner, store, done[id(c)], bar)
+                       for c in combos]
         finally:
             if store is not None:
                 store.close()
         info = engine.describe()
     finally:
         engine.close()
-    d["settings"].update(episodes_run=len(wanted) - resumed, episodes_resumed=resumed, **info,
-                         **({"results": str(args.results)} if args.results else {}))
-    return d
+    for c, d in zip(combos, out, strict=True):
+        d["settings"].update(episodes_run=len(wanted[id(c)]) - resumed[id(c)], episodes_resumed=resumed[id(c)],
+                             **info, **({"results": str(args.results)} if args.results else {}))
+    return out
 
 
-def _run(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dict[str, tuple[int, int]],
-         settings: FleetEvaluationSettings, engine: Any, store: ResultsStore | None
-         ) -> tuple[dict[str, Any], set[Any], int]:
-    """The summary, the episode ids of this selection and how many of them the results file had."""
-    done = {} if store is None else {
-        (o.rescuer, o.start, o.run, o.planner, o.aircraft): o for o in store.done.values()
-        if isinstance(o, FleetOutcome)}
-    wanted = set(fleet_episode_ids(settings, [c.rescuer for c in cases], starts))
-    resumed = len(wanted & set(done))
-    with progress_bar(len(wanted), initial=resumed, enabled=not args.no_progress) as bar:
-        def finished(o: FleetOutcome) -> None:
-            if store is not None:
-                store.append(o, values={"aircraft": o.aircraft}, seed=settings.seed,
-                             mission_seed=mission_seed(settings.seed, o.rescuer, o.start, o.run))
-            bar.update(1)
+def _done(store: ResultsStore | None, values: dict[str, Any]) -> dict[Any, FleetOutcome]:
+    """The fleet episodes of the results file flown with the swept ``values`` (any fleet size)."""
+    if store is None:
+        return {}
+    out = {}
+    for key, o in store.done.items():
+        if isinstance(o, FleetOutcome) and key[0] == canonical({"aircraft": o.aircraft, **values}):
+            out[(o.rescuer, o.start, o.run, o.planner, o.aircraft)] = o
+    return out
 
-        d = evaluate_fleet(cases, starts, scen.truth, settings, workers=engine.parallelism, done=done,
-                           on_outcome=finished, runner=EngineFleetRunner(engine, args.batch_size))
-    return d, wanted, resumed
+
+def _run_combination(combo: FleetCombination, cases: list[Any], starts: dict[str, tuple[int, int]], scen: Any,
+                     engine: Any, runner: EngineFleetRunner, store: ResultsStore | None,
+                     done: dict[Any, FleetOutcome], bar: Any) -> dict[str, Any]:
+    """One combination's summary, each new episode appended to the results file as it finishes."""
+    def finished(o: FleetOutcome) -> None:
+        if store is not None:
+            store.append(o, values={"aircraft": o.aircraft, **combo.values}, seed=combo.settings.seed,
+                         mission_seed=mission_seed(combo.settings.seed, o.rescuer, o.start, o.run))
+        bar.update(1)
+
+    return evaluate_fleet(cases, starts, scen.truth, combo.settings, workers=engine.parallelism, done=done,
+                          on_outcome=finished, runner=runner)
+
+
+@dataclass(frozen=True)
+class FleetCombination:
+    """One point of a fleet sweep: the swept ``values`` and the fleet settings they give."""
+
+    values: dict[str, Any]
+    settings: FleetEvaluationSettings
+
+    def label(self) -> str:
+        """``key=value, ...`` (``base`` without a sweep)."""
+        return ", ".join(f"{k}={v}" for k, v in self.values.items()) or "base"
+
+
+def fleet_combinations(base: FleetEvaluationSettings, sweep: list[tuple[str, list[Any]]]) -> list[FleetCombination]:
+    """Every combination of the swept values over ``base`` (checked as ``evaluate search --sweep`` checks them)."""
+    combos = sweep_combinations(base.table_settings(), sweep)
+    return [FleetCombination(c.values, base.model_copy(update={"overrides": dict(c.settings.overrides)}))
+            for c in combos]
 
 
 def _paired_eta(k: str, v: dict[str, Any]) -> str:
@@ -151,9 +187,12 @@ def _paired_eta(k: str, v: dict[str, Any]) -> str:
 
 
 def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: dict[str, tuple[int, int]],
-              cases: list[Any]) -> int:
-    """Run the fleet table and print it (text, or one JSON object with ``--json``)."""
+              cases: list[Any], sweep: list[tuple[str, list[Any]]] | None = None) -> int:
+    """Run the fleet table (one a combination of ``--sweep``) and print it (text, or one JSON object)."""
     _refuse_others(args)
+    sweep = list(sweep or [])
+    if sweep and args.png:
+        raise InputError("--png: not with --sweep in a fleet evaluation (draw one combination: run it alone)")
     names = parse_name_list(args.planners, "--planners") if args.planners else list(DEFAULT_FLEET_PLANNERS)
     for name in names:
         try:
@@ -162,14 +201,28 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
             raise InputError(str(exc)) from None
     plan = fleet_plan(args, float(scen.ground_cell_size_m))
     allowance = plan.pop("takeoff_landing_min", 0.0)  # already taken off the battery (endurance_steps)
-    settings = fleet_settings_from({
+    base = fleet_settings_from({
         "runs_per_start": args.runs_per_start, "planners": names, "reference": args.reference,
         "preset": args.preset, "overrides": parse_set_args(args.set), "seed": args.seed, "max_steps": args.max_steps,
         **plan,
     })
-    d = _evaluate(args, scen, cases, starts, settings)
-    d["settings"].update(scenario=scen.name, features=args.features, cell_m=float(scen.ground_cell_size_m),
-                         takeoff_landing_min=allowance)
+    combos = fleet_combinations(base, sweep)
+    for combo in combos:  # a bad --set or --sweep value fails here, before a results file is opened
+        combo.settings.planner_settings()
+    try:
+        summaries = _evaluate(args, scen, cases, starts, base, combos, [k for k, _ in sweep])
+    except EvaluationFailed as exc:
+        for f in exc.failures[:20]:
+            print(f"missionlog evaluate: failed: {f.line()}", file=sys.stderr)
+        kept = f"; the finished ones are in {args.results}" if args.results else ""
+        print(f"missionlog evaluate: {len(exc.failures)} episodes failed{kept}", file=sys.stderr)
+        return 1
+    for d in summaries:
+        d["settings"].update(scenario=scen.name, features=args.features, cell_m=float(scen.ground_cell_size_m),
+                             takeoff_landing_min=allowance)
+    if sweep:
+        return _print_fleet_sweep(args, scen, combos, summaries, sweep)
+    d = summaries[0]
     if args.png:
         from missionlog.views.figures.fleet import write_fleet_figure
 
@@ -177,6 +230,55 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
     if args.json:
         print_json(d)
         return 0
+    _print_fleet_table(d, scen)
+    if args.png:
+        print(f"wrote {args.png}")
+    return 0
+
+
+def _print_fleet_sweep(args: argparse.Namespace, scen: Any, combos: list[FleetCombination],
+                       summaries: list[dict[str, Any]], sweep: list[tuple[str, list[Any]]]) -> int:
+    """One fleet table per combination (text), or one JSON object: ``sweep``, ``combinations``, ``summary``."""
+    summary = fleet_sweep_summary(combos, summaries)
+    if args.json:
+        print_json({"sweep": dict(sweep), "combinations": [{"set": c.values, **d}
+                                                           for c, d in zip(combos, summaries, strict=True)],
+                    "summary": summary})
+        return 0
+    for combo, d in zip(combos, summaries, strict=True):
+        print(f"=== {combo.label()} ===")
+        _print_fleet_table(d, scen)
+        print()
+    for row in summary:
+        label = ", ".join(f"{k}={v}" for k, v in row["set"].items())
+        for p, per in row["planners"].items():
+            cells = "; ".join(f"{k}: {100 * v['localization_ratio']:.1f}% found, "
+                              + ("-" if v["mean_minutes_to_find"] is None else f"{v['mean_minutes_to_find']:.1f} min")
+                              + ("" if v["eta"] is None else f", eta {v['eta']:.2f}") for k, v in per.items())
+            print(f"{label} | {p} | {cells}")
+    return 0
+
+
+def fleet_sweep_summary(combos: list[FleetCombination], summaries: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per combination: ``{"set", "planners": {planner: {K: {localization_ratio, mean_minutes_to_find, eta,
+    eta_paired}}}}`` from each summary's average rows and scaling efficiencies."""
+    rows = []
+    for combo, d in zip(combos, summaries, strict=True):
+        per: dict[str, dict[str, Any]] = {}
+        for p in d["settings"]["planners"]:
+            per[p] = {}
+            for k, table in d["by_aircraft"].items():
+                avg = table["average"][p]
+                eta = d["scaling_efficiency"].get(p, {}).get(k, {}).get("average")
+                paired = d["scaling_efficiency_paired"].get(p, {}).get(k, {}).get("eta")
+                per[p][k] = {"localization_ratio": avg["localization_ratio"],
+                             "mean_minutes_to_find": avg["mean_minutes_to_find"], "eta": eta, "eta_paired": paired}
+        rows.append({"set": dict(combo.values), "planners": per})
+    return rows
+
+
+def _print_fleet_table(d: dict[str, Any], scen: Any) -> None:
+    """The text of one fleet evaluation: a Table II per size, the scaling efficiencies, the coordination tests."""
     from missionlog.cli._table import format_table
 
     for k, table in d["by_aircraft"].items():
@@ -196,6 +298,3 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
         for label, t in cmp.items():
             print(f"{k} aircraft {label}: mean steps {t['mean_steps_a']:.1f} vs {t['mean_steps_b']:.1f}, "
                   f"faster {t['a_faster']} / {t['b_faster']}, p = {t['p_time_to_find']:.3g} (paired Wilcoxon)")
-    if args.png:
-        print(f"wrote {args.png}")
-    return 0

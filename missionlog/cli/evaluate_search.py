@@ -283,7 +283,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--scenario: scenario {scen.name!r} has no truth model to draw targets from")
     if wants_fleet(args):  # --aircraft and friends: Table II per fleet size (missionlog.cli.evaluate_fleet)
         rescuers, starts, _ = _selection(argparse.Namespace(**{**vars(args), "planners": None}), scen)
-        return run_fleet(args, scen, rescuers, starts, _cases(args, scen, rescuers))
+        return run_fleet(args, scen, rescuers, starts, _cases(args, scen, rescuers), sweep)
     rescuers, starts, planners = _selection(args, scen)
     from missionlog.mission.ipp import mission_ipp
 

@@ -57,7 +57,8 @@ def test_text_table_names_each_fleet_size(capsys) -> None:
         (["--aircraft", "1,x"], "--aircraft"),
         (["--aircraft", "2", "--endurance-min", "-3"], "--endurance-min"),
         (["--aircraft", "2", "--planners", "astar"], "--planners: unknown planner 'astar'"),
-        (["--aircraft", "2", "--sweep", "c=1,2"], "--aircraft: --sweep is not supported"),
+        (["--aircraft", "2", "--sweep", "c=1,2", "--png", "never.png"], "--png: not with --sweep"),
+        (["--aircraft", "2", "--sweep", "nonsense=1"], "--sweep: nonsense=1"),
     ],
 )
 def test_bad_fleet_flags_exit_2_with_one_line(capsys, flags, needle) -> None:
@@ -198,3 +199,42 @@ def test_a_failed_episode_is_named_after_the_others_finished() -> None:
             got.append((o.run, o.aircraft))
     engine.close()
     assert sorted(got) == [(0, 1), (0, 2), (1, 1)]
+
+
+SWEEP = ["evaluate", "search", "--rescuers", "2", "--starts", "west,north", "--runs-per-start", "2", "--workers", "1",
+         "--no-progress", "--max-steps", "150", "--planners", "fleet_greedy,fleet_lawnmower", "--aircraft", "1,2"]
+
+
+def test_a_fleet_sweep_is_each_combination_run_alone_and_resumes(capsys, tmp_path) -> None:
+    """``--sweep`` with ``--aircraft``: each combination's tables are those of ``--set`` with its values; the
+    results file keeps the swept values in each line's ``set`` and a rerun flies nothing."""
+    results = tmp_path / "sweep.jsonl"
+    assert main([*SWEEP, "--sweep", "battery_max=40,80", "--results", str(results), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["sweep"] == {"battery_max": [40, 80]} and [c["set"] for c in d["combinations"]] == [
+        {"battery_max": 40}, {"battery_max": 80}]
+    for combo in d["combinations"]:
+        assert main([*SWEEP, "--set", f"battery_max={combo['set']['battery_max']}", "--json"]) == 0
+        alone = json.loads(capsys.readouterr().out)
+        for k in ("1", "2"):
+            for part in ("average", "rescuers"):
+                assert combo["by_aircraft"][k][part] == alone["by_aircraft"][k][part]
+        assert combo["episodes"] == alone["episodes"]
+        assert combo["scaling_efficiency"] == alone["scaling_efficiency"]
+        assert combo["settings"]["episodes_run"] == 2 * 2 * 2 * 2  # planners, sizes, starts, runs
+    assert d["combinations"][0]["episodes"] != d["combinations"][1]["episodes"]  # the swept value is flown
+    row = d["summary"][0]["planners"]["fleet_greedy"]["2"]
+    assert row["localization_ratio"] == d["combinations"][0]["by_aircraft"]["2"]["average"]["fleet_greedy"][
+        "localization_ratio"]
+    lines = [json.loads(x) for x in results.read_text().splitlines()]
+    assert lines[0]["settings"]["sweep_keys"] == ["aircraft", "battery_max"]
+    assert sorted({json.dumps(x["set"], sort_keys=True) for x in lines[1:]}) == sorted(
+        json.dumps({"aircraft": k, "battery_max": b}, sort_keys=True) for k in (1, 2) for b in (40, 80))
+    assert main([*SWEEP, "--sweep", "battery_max=40,80", "--results", str(results), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    for a, b in zip(again["combinations"], d["combinations"], strict=True):
+        assert a["settings"]["episodes_run"] == 0 and a["settings"]["episodes_resumed"] == 16
+        assert _table_only(a) == _table_only(b)
+    assert main([*SWEEP, "--sweep", "battery_max=40,80", "--results", str(results)]) == 0
+    text = capsys.readouterr().out
+    assert "=== battery_max=40 ===" in text and "battery_max=80 | fleet_greedy | 1:" in text
