@@ -82,6 +82,7 @@ def assign_arcs(aircraft: Sequence[float | None], arcs: Sequence[float | None]) 
     k = len(arcs)
 
     def cost(perm: Sequence[int]) -> float:
+        """Summed angle between each aircraft with a side and its arc's mean under ``perm``."""
         total = 0.0
         for a, j in zip(aircraft, perm, strict=True):
             m = arcs[j]
