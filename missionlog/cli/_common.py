@@ -49,6 +49,15 @@ def print_json(obj: Any) -> None:
     sys.stdout.flush()
 
 
+def print_failures(exc: Any, results: Any) -> int:
+    """Report an evaluation's failed episodes (``EvaluationFailed``) on stderr, at most 20 named; exit code 1."""
+    for f in exc.failures[:20]:
+        print(f"missionlog evaluate: failed: {f.line()}", file=sys.stderr)
+    kept = f"; the finished ones are in {results}" if results else ""
+    print(f"missionlog evaluate: {len(exc.failures)} episodes failed{kept}", file=sys.stderr)
+    return 1
+
+
 def parse_set_args(items: list[str] | None) -> dict[str, Any]:
     """``--set key=value`` pairs into a dict; values parsed as JSON when they can be."""
     out: dict[str, Any] = {}

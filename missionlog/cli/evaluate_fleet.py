@@ -11,19 +11,23 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-from dataclasses import dataclass
 from typing import Any
 
 from missionlog import __version__
 from missionlog.area.terrain import DEFAULT_GROUND_SPEED_M_S
-from missionlog.cli._common import parse_int_list, parse_name_list, parse_set_args, print_json
+from missionlog.cli._common import (
+    parse_int_list,
+    parse_name_list,
+    parse_set_args,
+    print_failures,
+    print_json,
+)
 from missionlog.core.errors import InputError
 from missionlog.core.progress import progress_bar
 from missionlog.evaluation.executors import open_executor
 from missionlog.evaluation.fleet_runs import EngineFleetRunner
 from missionlog.evaluation.results_store import ResultsStore, canonical
-from missionlog.evaluation.runs import EvaluationFailed, sweep_combinations
+from missionlog.evaluation.runs import Combination, EvaluationFailed, sweep_combinations
 from missionlog.mission.fleet import battery_steps
 from planner.errors import PlannerConfigError
 from planner.evaluate import mission_seed
@@ -106,7 +110,7 @@ def results_header(args: argparse.Namespace, scen: Any, settings: FleetEvaluatio
 
 
 def _evaluate(args: argparse.Namespace, scen: Any, cases: list[Any], starts: dict[str, tuple[int, int]],
-              base: FleetEvaluationSettings, combos: list[FleetCombination], keys: list[str]) -> list[dict[str, Any]]:
+              base: FleetEvaluationSettings, combos: list[Combination], keys: list[str]) -> list[dict[str, Any]]:
     """Open the engine (first: Ray missing leaves no new results file) and ``--results``, run each
     combination's episodes not yet in it (appending each as it finishes) with one progress bar, close both."""
     engine = open_executor(args.engine, workers=args.workers, ray_address=args.ray_address,
@@ -146,7 +150,7 @@ def _done(store: ResultsStore | None, values: dict[str, Any]) -> dict[Any, Fleet
     return out
 
 
-def _run_combination(combo: FleetCombination, cases: list[Any], starts: dict[str, tuple[int, int]], scen: Any,
+def _run_combination(combo: Combination, cases: list[Any], starts: dict[str, tuple[int, int]], scen: Any,
                      engine: Any, runner: EngineFleetRunner, store: ResultsStore | None,
                      done: dict[Any, FleetOutcome], bar: Any) -> dict[str, Any]:
     """One combination's summary, each new episode appended to the results file as it finishes."""
@@ -160,23 +164,10 @@ def _run_combination(combo: FleetCombination, cases: list[Any], starts: dict[str
                           on_outcome=finished, runner=runner)
 
 
-@dataclass(frozen=True)
-class FleetCombination:
-    """One point of a fleet sweep: the swept ``values`` and the fleet settings they give."""
-
-    values: dict[str, Any]
-    settings: FleetEvaluationSettings
-
-    def label(self) -> str:
-        """``key=value, ...`` (``base`` without a sweep)."""
-        return ", ".join(f"{k}={v}" for k, v in self.values.items()) or "base"
-
-
-def fleet_combinations(base: FleetEvaluationSettings, sweep: list[tuple[str, list[Any]]]) -> list[FleetCombination]:
+def fleet_combinations(base: FleetEvaluationSettings, sweep: list[tuple[str, list[Any]]]) -> list[Combination]:
     """Every combination of the swept values over ``base`` (checked as ``evaluate search --sweep`` checks them)."""
-    combos = sweep_combinations(base.table_settings(), sweep)
-    return [FleetCombination(c.values, base.model_copy(update={"overrides": dict(c.settings.overrides)}))
-            for c in combos]
+    return [Combination(c.values, base.model_copy(update={"overrides": dict(c.settings.overrides)}))
+            for c in sweep_combinations(base.table_settings(), sweep)]
 
 
 def _paired_eta(k: str, v: dict[str, Any]) -> str:
@@ -212,11 +203,7 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
     try:
         summaries = _evaluate(args, scen, cases, starts, base, combos, [k for k, _ in sweep])
     except EvaluationFailed as exc:
-        for f in exc.failures[:20]:
-            print(f"missionlog evaluate: failed: {f.line()}", file=sys.stderr)
-        kept = f"; the finished ones are in {args.results}" if args.results else ""
-        print(f"missionlog evaluate: {len(exc.failures)} episodes failed{kept}", file=sys.stderr)
-        return 1
+        return print_failures(exc, args.results)
     for d in summaries:
         d["settings"].update(scenario=scen.name, features=args.features, cell_m=float(scen.ground_cell_size_m),
                              takeoff_landing_min=allowance)
@@ -236,7 +223,7 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
     return 0
 
 
-def _print_fleet_sweep(args: argparse.Namespace, scen: Any, combos: list[FleetCombination],
+def _print_fleet_sweep(args: argparse.Namespace, scen: Any, combos: list[Combination],
                        summaries: list[dict[str, Any]], sweep: list[tuple[str, list[Any]]]) -> int:
     """One fleet table per combination (text), or one JSON object: ``sweep``, ``combinations``, ``summary``."""
     summary = fleet_sweep_summary(combos, summaries)
@@ -259,7 +246,7 @@ def _print_fleet_sweep(args: argparse.Namespace, scen: Any, combos: list[FleetCo
     return 0
 
 
-def fleet_sweep_summary(combos: list[FleetCombination], summaries: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def fleet_sweep_summary(combos: list[Combination], summaries: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per combination: ``{"set", "planners": {planner: {K: {localization_ratio, mean_minutes_to_find, eta,
     eta_paired}}}}`` from each summary's average rows and scaling efficiencies."""
     rows = []

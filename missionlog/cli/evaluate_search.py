@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from dataclasses import replace
 from typing import Any
 
@@ -30,6 +29,7 @@ from missionlog.cli._common import (
     parse_int_list,
     parse_name_list,
     parse_set_args,
+    print_failures,
     print_json,
     scenario_folder,
 )
@@ -311,11 +311,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         outcome = _evaluate(args, scen, cases, starts, combos, results_settings(args, scen, settings, [k for k, _ in sweep]))
     except EvaluationFailed as exc:
-        for f in exc.failures[:20]:
-            print(f"missionlog evaluate: failed: {f.line()}", file=sys.stderr)
-        kept = f"; the finished ones are in {args.results}" if args.results else ""
-        print(f"missionlog evaluate: {len(exc.failures)} episodes failed{kept}", file=sys.stderr)
-        return 1
+        return print_failures(exc, args.results)
     extra = {"scenario": scen.name, "features": args.features, **outcome.engine,
              "episodes_run": outcome.ran, "episodes_resumed": outcome.resumed}
     if args.ipp_input is not None or args.poa_prior != "truth":

@@ -40,10 +40,11 @@ Cell = tuple[int, int]
 
 @dataclass(frozen=True)
 class Combination:
-    """One point of a sweep: the swept ``values`` and the full settings they give."""
+    """One point of a sweep: the swept ``values`` and the full settings they give (an
+    ``EvaluationSettings``, or a fleet evaluation's ``FleetEvaluationSettings``)."""
 
     values: dict[str, Any]
-    settings: EvaluationSettings
+    settings: Any
 
     def label(self) -> str:
         """``key=value, ...`` (``base`` without a sweep)."""

@@ -238,3 +238,20 @@ def test_a_fleet_sweep_is_each_combination_run_alone_and_resumes(capsys, tmp_pat
     assert main([*SWEEP, "--sweep", "battery_max=40,80", "--results", str(results)]) == 0
     text = capsys.readouterr().out
     assert "=== battery_max=40 ===" in text and "battery_max=80 | fleet_greedy | 1:" in text
+
+
+def test_failed_episodes_are_printed_one_a_line_and_exit_1(capsys) -> None:
+    from missionlog.cli._common import print_failures
+    from missionlog.evaluation.runs import EpisodeFailure, EvaluationFailed
+
+    exc = EvaluationFailed([EpisodeFailure({"aircraft": 2}, (1, "west", 0, "fleet_pomcp"), "ValueError: x"),
+                            EpisodeFailure({"aircraft": 4}, (1, "west", 3, "independent"), "battery: y")])
+    assert print_failures(exc, "r.jsonl") == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        "missionlog evaluate: failed: episode (rescuer 1, start west, run 0, planner fleet_pomcp) [aircraft=2]: "
+        "ValueError: x",
+        "missionlog evaluate: failed: episode (rescuer 1, start west, run 3, planner independent) [aircraft=4]: "
+        "battery: y",
+        "missionlog evaluate: 2 episodes failed; the finished ones are in r.jsonl",
+    ]
