@@ -403,7 +403,8 @@ def transit_ideal_eta(found_by_one: Sequence[FleetOutcome], launches: Mapping[st
 def coordination_tests(settings: FleetEvaluationSettings, outcomes: Sequence[FleetOutcome],
                        limit: int) -> dict[str, Any]:
     """K -> {"A_vs_B": time-to-find test}: every coordinated planner against independent and against
-    the coordinated ones before it (:data:`COORDINATED_PLANNERS`)."""
+    the coordinated ones before it (:data:`COORDINATED_PLANNERS`); not at K = 1 between two names of
+    one single-aircraft planner."""
     coordinated = [c for c in COORDINATED_PLANNERS if c in settings.planners]
     pairs = [(c, INDEPENDENT) for c in coordinated if INDEPENDENT in settings.planners]
     pairs += [(b, a) for i, a in enumerate(coordinated) for b in coordinated[i + 1:]]
@@ -411,6 +412,8 @@ def coordination_tests(settings: FleetEvaluationSettings, outcomes: Sequence[Fle
     for k in settings.aircraft:
         tests = {}
         for a_name, b_name in pairs:
+            if k == 1 and one_aircraft_planner(a_name) == one_aircraft_planner(b_name):
+                continue  # one aircraft: the same planner's same episodes (p = 1 says nothing)
             a = [o for o in outcomes if o.aircraft == k and o.planner == a_name]
             b = [o for o in outcomes if o.aircraft == k and o.planner == b_name]
             tests[f"{a_name}_vs_{b_name}"] = time_to_find_test(a, b, limit)

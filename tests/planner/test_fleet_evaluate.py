@@ -184,3 +184,13 @@ def test_every_coordinated_planner_is_tested_against_independent_and_the_ones_be
     assert list(got) == ["fleet_pomcp_vs_independent", "fleet_wedges_vs_independent", "fleet_wedges_vs_fleet_pomcp"]
     assert (got["fleet_wedges_vs_fleet_pomcp"]["a_faster"], got["fleet_wedges_vs_fleet_pomcp"]["b_faster"]) == (1, 1)
     assert got["fleet_wedges_vs_independent"]["a_faster"] == 3
+
+
+def test_no_coordination_test_between_two_names_of_one_planner_at_one_aircraft() -> None:
+    from planner.fleet.evaluate import coordination_tests
+
+    s = fleet_settings_from({"runs_per_start": 2, "planners": ["fleet_pomcp", "independent"], "aircraft": [1, 2]})
+    outs = [FleetOutcome(1, "a", r, p, (0, 0), True, 10 + r, 0.0, 0.0, 0.0, 0.0, aircraft=k)
+            for r in range(2) for p in ("fleet_pomcp", "independent") for k in (1, 2)]
+    got = coordination_tests(s, outs, limit=100)
+    assert list(got) == ["2"] and list(got["2"]) == ["fleet_pomcp_vs_independent"]
