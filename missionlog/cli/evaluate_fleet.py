@@ -32,6 +32,7 @@ from missionlog.mission.fleet import battery_steps
 from planner.errors import PlannerConfigError
 from planner.evaluate import mission_seed
 from planner.fleet.evaluate import (
+    FleetEpisodes,
     FleetEvaluationSettings,
     FleetOutcome,
     evaluate_fleet,
@@ -198,8 +199,8 @@ def run_fleet(args: argparse.Namespace, scen: Any, rescuers: list[int], starts: 
         **plan,
     })
     combos = fleet_combinations(base, sweep)
-    for combo in combos:  # a bad --set or --sweep value fails here, before a results file is opened
-        combo.settings.planner_settings()
+    for combo in combos:  # a bad --set or --sweep value (a planner's own section too) fails before a results file
+        FleetEpisodes({c.rescuer: c for c in cases}, starts, scen.truth, combo.settings).check_planners()
     try:
         summaries = _evaluate(args, scen, cases, starts, base, combos, [k for k, _ in sweep])
     except EvaluationFailed as exc:

@@ -168,6 +168,13 @@ class FleetEpisodes:
             self._built[key] = (fleet, problems, build_fleet_policy(planner, problems, self.planner_settings, ctxs))
         return self._built[key]
 
+    def check_planners(self) -> None:
+        """Build every planner once (first rescuer, start and fleet size): PlannerConfigError naming a bad
+        setting (a plug-in section is checked only by its factory) before any episode is flown."""
+        first_r, first_s = next(iter(self.cases)), next(iter(self.starts))
+        for p in self.settings.planners:
+            self.built(first_r, first_s, p, self.settings.aircraft[0])
+
     def run(self, rescuer: int, start: str, run: int, planner: str, k: int) -> FleetOutcome:
         """One episode of ``planner`` with ``k`` aircraft."""
         from planner import make_updater
@@ -264,9 +271,7 @@ def evaluate_fleet(cases: Sequence[RescuerCase], starts: Mapping[str, Cell], tru
     truth = np.asarray(truth, dtype=np.float64)
     truth = truth / truth.sum()
     episodes = FleetEpisodes({c.rescuer: c for c in cases}, starts, truth, settings)
-    first_r, first_s = cases[0].rescuer, next(iter(starts))
-    for p in settings.planners:  # fail before any episode on a bad planner or setting
-        episodes.built(first_r, first_s, p, settings.aircraft[0])
+    episodes.check_planners()  # fail before any episode on a bad planner or setting
     done = dict(done or {})
     ids = fleet_episode_ids(settings, episodes.cases, episodes.starts)
     copies = one_aircraft_copies(settings.planners)

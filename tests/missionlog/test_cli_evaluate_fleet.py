@@ -255,3 +255,14 @@ def test_failed_episodes_are_printed_one_a_line_and_exit_1(capsys) -> None:
         "battery: y",
         "missionlog evaluate: 2 episodes failed; the finished ones are in r.jsonl",
     ]
+
+
+def test_a_bad_planner_setting_exits_2_before_the_results_file(capsys, tmp_path) -> None:
+    """A plug-in section is checked by the planner's factory: still before any file is made."""
+    results = tmp_path / "r.jsonl"
+    assert main(["evaluate", "search", "--runs-per-start", "1", "--rescuers", "1", "--starts", "north",
+                 "--no-progress", "--aircraft", "2", "--planners", "fleet_wedges", "--sweep",
+                 "plugins.fleet_wedges.outside=0.2,2", "--results", str(results)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "plugins.fleet_wedges.outside: must be a number in 0..1, got 2" in err and "\n" not in err
+    assert not results.exists()
